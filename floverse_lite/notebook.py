@@ -1,0 +1,41 @@
+"""One call at the top of every notebook: seeds, thread counts and plotting defaults."""
+from __future__ import annotations
+
+import os
+import random
+
+
+def setup_notebook(seed: int = 0, threads: int = 1) -> None:
+    """Seed Python, NumPy and torch with `seed`, fix thread counts, set plot defaults.
+
+    One thread by default: results then do not depend on how many cores the
+    machine has, so the notebooks' stored outputs reproduce anywhere.
+    """
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    random.seed(seed)
+    import numpy as np
+
+    np.random.seed(seed)
+    try:
+        import torch
+
+        torch.manual_seed(seed)
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(True, warn_only=True)
+    except ImportError:  # torch is pinned in environment.txt; tolerate its absence for geometry-only use
+        pass
+    try:
+        import cv2
+
+        cv2.setNumThreads(threads)
+    except ImportError:
+        pass
+    import matplotlib
+
+    matplotlib.rcParams.update({
+        "figure.figsize": (7.0, 4.5), "figure.dpi": 90, "image.interpolation": "nearest",
+        "axes.grid": False, "font.size": 9, "axes.titlesize": 10,
+    })
+    import numpy
+
+    numpy.set_printoptions(precision=3, suppress=True)

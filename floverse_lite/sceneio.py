@@ -1,0 +1,296 @@
+"""The kit's scene type, its folder format, and loading of meshes a user brings.
+
+A `Scene` is a list of mesh `Part`s in the **world frame** (metres, Z up, yaw
+counter-clockwise from +x) plus the annotations the rest of the kit reads:
+floor heights (`levels`), typed `rooms`, `doors`, ground-truth `walls` and
+`objects`. Generated apartments (`floverse_lite.scenes`) fill all of them; a
+real mesh loaded with `load_mesh` has parts, objects when an object list is
+given, and nothing else (floor heights are then estimated from the mesh by
+`floverse_lite.floorplan`).
+
+A scene folder holds
+- `mesh.glb`: one glTF node per part, node name = part name, vertex colours,
+  coordinates stored **Z up, metres** (the glTF Y-up rule is not applied, as for
+  the real house in `../shared/scenes/aws_small_house/`);
+- `scene.json`: `format`, `name`, `levels` (floor heights, m), `rooms`
+  (`id`, `type`, `level`, `polygon` [[x, y], ...]), `doors` (`id`, `level`,
+  `center` [x, y], `width`, `axis` "x"/"y" the wall runs along, `rooms`
+  [a, b], `thickness`), `walls` (`level`, `polygon`: ground-truth wall
+  footprints as counter-clockwise rectangles), `objects` (`id`, `category`,
+  `room`, `center` [x, y, z] of the box, `size` [sx, sy, sz] before yaw, `yaw`,
+  `level`), `parts` (`name`, `kind`, `object_id`), and `meta`.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MeshError, SceneError
+from .fileio import atomic_write as _atomic_write
+
+SCENE_FORMAT = "floverse-lite-scene/1"
+PART_KINDS = ("floor", "ceiling", "wall", "lintel", "object", "other")
+
+
+@dataclass
+class Part:
+    """One piece of scene geometry with one colour.
+
+    vertices: (V, 3) float64, world frame, metres.
+    faces: (F, 3) int64 vertex indices, counter-clockwise seen from outside.
+    color: (4,) uint8 RGBA.
+    kind: one of PART_KINDS; object_id: index into `Scene.objects` or -1.
+    """
+
+    name: str
+    kind: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    color: np.ndarray
+    object_id: int = -1
+
+
+@dataclass
+class SceneObject:
+    """An annotated object: an oriented box in the world frame.
+
+    center: (3,) box centre (x, y, z), metres; size: (3,) extent along the
+    object's own x, y, z before `yaw` (radians, about +z) is applied.
+    """
+
+    id: int
+    category: str
+    center: np.ndarray
+    size: np.ndarray
+    yaw: float = 0.0
+    room: int = -1
+    level: int = 0
+
+    def footprint(self) -> np.ndarray:
+        """(4, 2) corners of the box's ground footprint, world frame, counter-clockwise."""
+        hx, hy = self.size[0] / 2, self.size[1] / 2
+        local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        return local @ np.array([[c, s], [-s, c]]) + self.center[:2]
+
+    def to_json(self) -> dict:
+        return {"id": int(self.id), "category": self.category, "room": int(self.room),
+                "center": [round(float(v), 4) for v in self.center],
+                "size": [round(float(v), 4) for v in self.size],
+                "yaw": round(float(self.yaw), 6), "level": int(self.level)}
+
+    @staticmethod
+    def from_json(d: dict) -> "SceneObject":
+        return SceneObject(int(d["id"]), str(d["category"]), np.asarray(d["center"], float),
+                           np.asarray(d["size"], float), float(d.get("yaw", 0.0)),
+                           int(d.get("room", -1)), int(d.get("level", 0)))
+
+
+@dataclass
+class Scene:
+    """A scene: mesh parts plus annotations (see the module docstring)."""
+
+    name: str
+    parts: list[Part]
+    levels: list[float] = field(default_factory=list)
+    rooms: list[dict] = field(default_factory=list)
+    doors: list[dict] = field(default_factory=list)
+    walls: list[dict] = field(default_factory=list)
+    objects: list[SceneObject] = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+
+    def mesh(self):
+        """All parts merged into one `trimesh.Trimesh` (world frame), face colours kept."""
+        import trimesh
+
+        verts, faces, colors, off = [], [], [], 0
+        for p in self.parts:
+            verts.append(p.vertices)
+            faces.append(p.faces + off)
+            colors.append(np.repeat(p.color[None], len(p.faces), axis=0))
+            off += len(p.vertices)
+        if not verts:
+            raise MeshError(f"scene {self.name!r} has no geometry")
+        return trimesh.Trimesh(np.concatenate(verts), np.concatenate(faces),
+                               face_colors=np.concatenate(colors), process=False)
+
+    @property
+    def n_faces(self) -> int:
+        return int(sum(len(p.faces) for p in self.parts))
+
+    def bounds(self) -> np.ndarray:
+        """(2, 3) world axis-aligned bounds [min, max], metres."""
+        v = np.concatenate([p.vertices for p in self.parts])
+        return np.stack([v.min(0), v.max(0)])
+
+    def objects_on_level(self, level: int) -> list[SceneObject]:
+        return [o for o in self.objects if o.level == level]
+
+
+# ----------------------------------------------------------------------------- save / load
+
+
+def save_scene(scene: Scene, folder: str | os.PathLike) -> Path:
+    """Write `scene` as a scene folder (`mesh.glb` + `scene.json`), each file atomically."""
+    import trimesh
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tscene = trimesh.Scene()
+    for p in scene.parts:
+        m = trimesh.Trimesh(p.vertices, p.faces, process=False,
+                            vertex_colors=np.repeat(p.color[None], len(p.vertices), axis=0))
+        tscene.add_geometry(m, node_name=p.name, geom_name=p.name)
+    _atomic_write(folder / "mesh.glb", tscene.export(file_type="glb"))
+    doc = {
+        "format": SCENE_FORMAT, "name": scene.name, "levels": [float(h) for h in scene.levels],
+        "rooms": scene.rooms, "doors": scene.doors, "walls": scene.walls,
+        "objects": [o.to_json() for o in scene.objects],
+        "parts": [{"name": p.name, "kind": p.kind, "object_id": int(p.object_id)} for p in scene.parts],
+        "meta": scene.meta,
+    }
+    _atomic_write(folder / "scene.json", json.dumps(doc, indent=1).encode())
+    return folder
+
+
+def load_scene(folder: str | os.PathLike) -> Scene:
+    """Read a scene folder written by `save_scene` (or by `python -m floverse_lite scenes`)."""
+    folder = Path(folder)
+    jpath, mpath = folder / "scene.json", folder / "mesh.glb"
+    if not folder.is_dir():
+        raise SceneError(f"scene folder {folder} does not exist")
+    if not jpath.is_file():
+        raise SceneError(f"{folder} has no scene.json; make scenes with `python -m floverse_lite scenes`"
+                         " or load a bare mesh with floverse_lite.load_mesh")
+    try:
+        doc = json.loads(jpath.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise SceneError(f"{jpath} is not valid JSON ({e}); regenerate the scene") from e
+    for key in ("levels", "objects", "parts"):
+        if key not in doc:
+            raise SceneError(f"{jpath} has no {key!r} field; regenerate it with "
+                             "`python -m floverse_lite scenes`")
+    if not mpath.is_file():
+        raise SceneError(f"{folder} has scene.json but no mesh.glb")
+    geoms = _read_geometries(mpath)
+    kinds = {d["name"]: d for d in doc["parts"]}
+    parts = []
+    for name, (v, f, c) in geoms.items():
+        d = kinds.get(name, {"kind": "other", "object_id": -1})
+        parts.append(Part(name, d["kind"], v, f, c, int(d["object_id"])))
+    order = {d["name"]: i for i, d in enumerate(doc["parts"])}
+    parts.sort(key=lambda p: order.get(p.name, len(order)))
+    return Scene(doc.get("name", folder.name), parts, [float(h) for h in doc["levels"]],
+                 doc.get("rooms", []), doc.get("doors", []), doc.get("walls", []),
+                 [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}))
+
+
+def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike | list | None = None,
+              name: str | None = None) -> Scene:
+    """Load a user's mesh file (GLB, GLTF, OBJ, PLY, ...) as a `Scene`.
+
+    up: "z" (default, coordinates used as they are) or "y" (a Y-up file, e.g. a
+    standard glTF: rotated +90 degrees about x so that its +y becomes world +z).
+    objects: an optional object list (a JSON file or a list of dicts), each with
+    `category` and either `aabb_min`/`aabb_max` (world boxes, metres, as in
+    `../shared/scenes/aws_small_house/small_house_objects.json`) or
+    `center`/`size`/`yaw`. Boxes are given in the file's frame and rotated like
+    the mesh. The scene has no `levels`: `floverse_lite.floorplan` estimates them.
+    """
+    path = Path(path)
+    if up not in ("z", "y"):
+        raise ValueError(f"up must be 'z' or 'y', not {up!r}")
+    geoms = _read_geometries(path)
+    rot = np.eye(3) if up == "z" else np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    parts = [Part(n, "other", v @ rot.T, f, c) for n, (v, f, c) in geoms.items()]
+    objs = _read_objects(objects, rot) if objects is not None else []
+    return Scene(name or path.stem, parts, objects=objs, meta={"source": path.name, "up": up})
+
+
+def _read_objects(objects, rot: np.ndarray) -> list[SceneObject]:
+    if not isinstance(objects, list):
+        p = Path(objects)
+        try:
+            objects = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise SceneError(f"object list {p} cannot be read as JSON ({e})") from e
+        if isinstance(objects, dict):
+            objects = objects.get("objects", [])
+    out = []
+    for i, d in enumerate(objects):
+        if "aabb_min" in d:
+            lo, hi = np.asarray(d["aabb_min"], float), np.asarray(d["aabb_max"], float)
+            corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                for z in (lo[2], hi[2])]) @ rot.T
+            lo, hi = corners.min(0), corners.max(0)
+            center, size, yaw = (lo + hi) / 2, hi - lo, 0.0
+        elif "center" in d:
+            center, size, yaw = rot @ np.asarray(d["center"], float), np.asarray(d["size"], float), float(d.get("yaw", 0))
+        else:
+            raise SceneError(f"object {i} of the object list has neither aabb_min/aabb_max nor center/size")
+        out.append(SceneObject(i, str(d.get("category", "object")), center, size, yaw))
+    return out
+
+
+def _read_geometries(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Read every geometry of a mesh file, placed at its node transform.
+
+    Returns {name: (vertices (V,3) float64, faces (F,3) int64, colour (4,) uint8)}.
+    Raises MeshError naming the file for missing, corrupt, non-mesh, empty or NaN input.
+    """
+    import trimesh
+
+    if not path.is_file():
+        raise MeshError(f"mesh file {path} does not exist")
+    try:
+        loaded = trimesh.load(str(path), force="scene", process=False)
+    except Exception as e:  # trimesh raises many types for bad files
+        raise MeshError(f"{path} could not be read as a mesh ({type(e).__name__}: {e}); "
+                        "supported formats include GLB, GLTF, OBJ and PLY") from e
+    out: dict = {}
+    for node in loaded.graph.nodes_geometry:
+        transform, gname = loaded.graph[node]
+        g = loaded.geometry[gname]
+        if not hasattr(g, "faces") or len(g.faces) == 0:
+            continue  # point clouds and lines carry no surface
+        v = trimesh.transform_points(np.asarray(g.vertices, float), transform)
+        f = np.asarray(g.faces, np.int64)
+        out[_unique(node, out)] = (v, f, _main_color(g))
+    if not out:
+        raise MeshError(f"{path} holds no triangles (an empty mesh or not a mesh at all)")
+    bad = [n for n, (v, _, _) in out.items() if not np.isfinite(v).all()]
+    if bad:
+        raise MeshError(f"{path} has NaN or infinite vertex coordinates in {len(bad)} part(s), "
+                        f"e.g. {bad[0]!r}; repair the mesh before loading it")
+    return out
+
+
+def _main_color(g) -> np.ndarray:
+    try:
+        kind = g.visual.kind
+        if kind == "vertex":
+            return np.asarray(g.visual.vertex_colors[0], np.uint8)
+        if kind == "face":
+            return np.asarray(g.visual.face_colors[0], np.uint8)
+        mat = getattr(g.visual, "material", None)
+        c = getattr(mat, "baseColorFactor", None) if mat is not None else None
+        if c is None and mat is not None:
+            c = getattr(mat, "diffuse", None)
+        if c is not None:
+            c = np.asarray(c, float)
+            return (c * 255 if c.max() <= 1.0 else c).astype(np.uint8)[:4]
+    except Exception:
+        pass
+    return np.array([180, 180, 180, 255], np.uint8)
+
+
+def _unique(name: str, taken: dict) -> str:
+    out, k = name, 1
+    while out in taken:
+        out, k = f"{name}_{k}", k + 1
+    return out
+
