@@ -1,0 +1,113 @@
+"""Pictures of scenes, plans and trajectories (matplotlib, headless-safe).
+
+Every function draws into a given `ax` (or makes one) and returns it, so the
+notebooks and the command line compose them freely. World-frame drawings use
+metres on both axes with x to the right and y up (north up), the same
+orientation as floor-plan images.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .catalogue import ROOM_COLORS, category_color
+
+
+def _axes(ax, figsize=(7, 5), projection=None):
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=figsize)
+    return fig.add_subplot(111, projection=projection)
+
+
+def plot_scene_topdown(scene, level: int = 0, ax=None, labels: bool = True, doors: bool = True):
+    """Rooms coloured by type, walls in black, objects as coloured boxes with their category names."""
+    from matplotlib.patches import Patch, Polygon
+
+    ax = _axes(ax)
+    seen = {}
+    for room in scene.rooms:
+        if room["level"] != level:
+            continue
+        color = ROOM_COLORS.get(room["type"], "#eeeeee")
+        ax.add_patch(Polygon(room["polygon"], closed=True, facecolor=color, edgecolor="none"))
+        seen[room["type"]] = color
+        c = np.mean(room["polygon"], axis=0)
+        if labels:
+            ax.text(c[0], c[1], room["type"], ha="center", va="center", fontsize=8, style="italic",
+                    color="#555555")
+    for wall in scene.walls:
+        if wall["level"] == level:
+            ax.add_patch(Polygon(wall["polygon"], closed=True, facecolor="black", edgecolor="none"))
+    if doors:
+        for d in scene.doors:
+            if d["level"] == level:
+                ax.plot(*d["center"], marker="|" if d["axis"] == "x" else "_", color="#c0392b", ms=9, mew=2)
+    for obj in scene.objects_on_level(level):
+        rgb = category_color(obj.category)[:3] / 255 if _in_catalogue(obj.category) else (0.5, 0.5, 0.5)
+        ax.add_patch(Polygon(obj.footprint(), closed=True, facecolor=rgb, edgecolor="k", lw=0.4,
+                             alpha=0.5 if obj.size[2] < 0.05 else 0.9))
+        if labels and obj.size[2] >= 0.05:
+            ax.text(obj.center[0], obj.center[1], obj.category.replace("_", " "), ha="center", va="center",
+                    fontsize=5.5)
+    if not scene.rooms:  # a bare mesh: show its extent at least
+        b = scene.bounds()
+        ax.set_xlim(b[0, 0], b[1, 0])
+        ax.set_ylim(b[0, 1], b[1, 1])
+    ax.autoscale_view()
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    if seen:
+        ax.legend(handles=[Patch(color=c, label=t) for t, c in seen.items()], fontsize=7,
+                  loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    return ax
+
+
+def render_scene_3d(scene, ax=None, level: int | None = 0, elev: float = 55, azim: float = -60,
+                    hide=("ceiling",), max_faces: int = 60000):
+    """A 3-D view of the mesh (ceiling removed so that rooms are visible), one colour per part.
+
+    level: draw only parts whose lowest point is on this level (None: all).
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    ax = _axes(ax, figsize=(8, 6), projection="3d")
+    tris, cols = [], []
+    levels = list(scene.levels) + [np.inf]
+    for p in scene.parts:
+        if p.kind in hide:
+            continue
+        if level is not None and scene.levels:
+            z = p.vertices[:, 2].min() + 1e-3
+            lo, hi = levels[level] - 0.5, levels[level + 1] if level + 1 < len(levels) else np.inf
+            if not (lo <= z < hi):
+                continue
+        tris.append(p.vertices[p.faces])
+        cols.append(np.repeat(p.color[None, :3] / 255, len(p.faces), axis=0))
+    tris, cols = np.concatenate(tris), np.concatenate(cols)
+    if len(tris) > max_faces:  # thin a huge real mesh evenly for speed
+        keep = np.linspace(0, len(tris) - 1, max_faces).astype(int)
+        tris, cols = tris[keep], cols[keep]
+    # simple Lambert shading from a fixed light so that box faces read as 3-D
+    n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    light = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    shade = 0.55 + 0.45 * np.abs(n @ light)
+    ax.add_collection3d(Poly3DCollection(tris, facecolors=np.clip(cols * shade[:, None], 0, 1),
+                                         edgecolors="none"))
+    lo, hi = tris.reshape(-1, 3).min(0), tris.reshape(-1, 3).max(0)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect((hi - lo) + 1e-6)
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_axis_off()
+    return ax
+
+
+def _in_catalogue(name: str) -> bool:
+    from .catalogue import CATALOGUE
+
+    return name in CATALOGUE
