@@ -91,7 +91,8 @@ def generate_apartment(seed: int, config: ApartmentConfig | None = None, name: s
             "config": asdict(cfg), "footprint": [list(map(float, r)) for r in footprint],
             "area_m2": round(float(area), 3), "shape": "L" if len(footprint) == 2 else "rectangle",
             "exterior_wall": b.t_ext, "interior_wall": b.t_int}
-    return Scene(name or f"apartment_{seed:04d}", b.parts, b.levels, b.rooms, b.doors, b.walls, b.objects, meta)
+    name = name or f"apartment_{seed:04d}" + ("_2storey" if cfg.storeys == 2 else "")
+    return Scene(name, b.parts, b.levels, b.rooms, b.doors, b.walls, b.objects, meta)
 
 
 # ----------------------------------------------------------------------------- 1. footprint

@@ -1,0 +1,37 @@
+"""Where the bundled samples are: `data_samples/` beside the package in a checkout."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .errors import SceneError
+
+SAMPLES_DIR = Path(__file__).resolve().parents[1] / "data_samples"
+SAMPLE_SCENES = SAMPLES_DIR / "scenes"
+SHARED_DIR = Path(__file__).resolve().parents[2] / "shared"      # ../shared beside the checkout, if any
+REAL_HOUSE = SHARED_DIR / "scenes" / "aws_small_house"
+
+
+def sample_scene_names() -> list[str]:
+    """Names of the bundled sample scene folders, sorted."""
+    return sorted(p.name for p in SAMPLE_SCENES.iterdir() if (p / "scene.json").is_file()) \
+        if SAMPLE_SCENES.is_dir() else []
+
+
+def sample_scene_dir(name: str) -> Path:
+    """The folder of a bundled sample scene, e.g. `sample_scene_dir("apartment_0003")`."""
+    p = SAMPLE_SCENES / name
+    if not (p / "scene.json").is_file():
+        raise SceneError(f"no sample scene {name!r} in {SAMPLE_SCENES}; available: {sample_scene_names()}")
+    return p
+
+
+def load_sample_scene(name: str):
+    """Load a bundled sample scene (a `floverse_lite.sceneio.Scene`)."""
+    from .sceneio import load_scene
+
+    return load_scene(sample_scene_dir(name))
+
+
+def real_house_available() -> bool:
+    """True when ../shared/scenes/aws_small_house (the real house) is beside this checkout."""
+    return (REAL_HOUSE / "small_house_visual.glb").is_file()

@@ -1,0 +1,24 @@
+"""Shared test fixtures: generated apartments (cached per session) and the real house (skip when absent)."""
+from pathlib import Path
+
+import pytest
+
+from floverse_lite.scenes import ApartmentConfig, generate_apartment
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+HOUSE = SHARED / "scenes" / "aws_small_house"
+
+
+@pytest.fixture(scope="session")
+def apartments():
+    """Eight one-storey apartments and one two-storey one."""
+    out = [generate_apartment(s) for s in range(8)]
+    out.append(generate_apartment(100, ApartmentConfig(storeys=2)))
+    return out
+
+
+@pytest.fixture(scope="session")
+def house_dir():
+    if not (HOUSE / "small_house_visual.glb").is_file():
+        pytest.skip("the real house (../shared/scenes/aws_small_house) is not available")
+    return HOUSE
