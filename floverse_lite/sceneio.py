@@ -190,7 +190,7 @@ def load_scene(folder: str | os.PathLike) -> Scene:
 
 
 def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike | list | None = None,
-              name: str | None = None) -> Scene:
+              name: str | None = None, recolor: bool | None = None) -> Scene:
     """Load a user's mesh file (GLB, GLTF, OBJ, PLY, ...) as a `Scene`.
 
     up: "z" (default, coordinates used as they are) or "y" (a Y-up file, e.g. a
@@ -199,16 +199,69 @@ def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike
     `category` and either `aabb_min`/`aabb_max` (world boxes, metres, as in
     `../shared/scenes/aws_small_house/small_house_objects.json`) or
     `center`/`size`/`yaw`. Boxes are given in the file's frame and rotated like
-    the mesh. The scene has no `levels`: `floverse_lite.floorplan` estimates them.
+    the mesh. When an entry has `instance` equal to a node name, that part's
+    `object_id` points at it (instance segmentation then reports it).
+    recolor: give each part a colour of its own from its name (walls and floors
+    the kit's colours); None (default) does so when the file is untextured,
+    i.e. its parts share at most two colours.
+    The scene has no `levels`: `floverse_lite.floorplan` estimates them.
     """
     path = Path(path)
     if up not in ("z", "y"):
         raise ValueError(f"up must be 'z' or 'y', not {up!r}")
     geoms = _read_geometries(path)
     rot = np.eye(3) if up == "z" else np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
-    parts = [Part(n, "other", v @ rot.T, f, c) for n, (v, f, c) in geoms.items()]
+    parts = [Part(n, _kind_from_name(n), v @ rot.T, f, c) for n, (v, f, c) in geoms.items()]
     objs = _read_objects(objects, rot) if objects is not None else []
-    return Scene(name or path.stem, parts, objects=objs, meta={"source": path.name, "up": up})
+    by_instance = {o_name: i for i, o_name in enumerate(_instances(objects))} if objects is not None else {}
+    for p in parts:  # tie a part to its object when the list names node instances (segmentation ids)
+        if p.name in by_instance:
+            p.object_id = by_instance[p.name]
+            if p.kind == "other":
+                p.kind = "object"
+    recolored = recolor if recolor is not None else (len(parts) > 4 and len({tuple(p.color) for p in parts}) <= 2)
+    if recolored:  # an untextured mesh: one colour per part name, so that RGB carries semantics
+        for p in parts:
+            p.color = _color_from_name(p.name, p.kind)
+    return Scene(name or path.stem, parts, objects=objs,
+                 meta={"source": path.name, "up": up, "recolored": recolored})
+
+
+def _kind_from_name(name: str) -> str:
+    n = name.lower()
+    for key, kind in (("wall", "wall"), ("floor", "floor"), ("ceiling", "ceiling")):
+        if key in n:
+            return kind
+    return "other"
+
+
+def _color_from_name(name: str, kind: str) -> np.ndarray:
+    """A fixed colour per name stem (trailing _NN numbers dropped): walls and floors get the kit's colours."""
+    import colorsys
+    import re
+    import zlib
+
+    from .catalogue import FLOOR_COLOR, WALL_COLOR
+
+    if kind == "wall":
+        return WALL_COLOR.copy()
+    if kind == "floor":
+        return FLOOR_COLOR.copy()
+    stem = re.sub(r"(_\d+)+$", "", name)
+    h = (zlib.crc32(stem.encode()) % 1000) / 1000
+    r, g, b = colorsys.hsv_to_rgb(h, 0.6, 0.85)
+    return np.array([round(r * 255), round(g * 255), round(b * 255), 255], np.uint8)
+
+
+def _instances(objects) -> list:
+    if not isinstance(objects, list):
+        try:
+            objects = json.loads(Path(objects).read_text())
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+            return []
+        if isinstance(objects, dict):
+            objects = objects.get("objects", [])
+    return [d.get("instance") for d in objects]
 
 
 def _read_objects(objects, rot: np.ndarray) -> list[SceneObject]:
