@@ -41,7 +41,7 @@ height error).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -73,12 +73,16 @@ class FloorPlanConfig:
     pad: float = 0.25                 # m, margin around the level's mesh bounds in the plan frame
     # -- raster (Alg. A1 line 8)
     resolution: float = 0.025         # m per pixel
-    line_width: float = 0.05          # m, thickness the contours are drawn with
+    line_width: float = 0.075         # m, thickness the contours are drawn with (>= median window - 1 px,
+    #                                   so that the first median keeps the lines)
     # -- post-processing (Alg. A1 lines 9-11, supp. A)
     median_size: float = 0.075        # m, window of the first median denoise (odd px)
-    kernel_length: float = 0.075      # m, length k of the k x 1 and 1 x k closing kernels (odd px)
-    dilate_iterations: int = 4        # dilations with both kernels
-    erode_iterations: int = 4         # erosions with both kernels (equal to dilations: a true closing)
+    kernel_length: float = 0.125      # m, length k of the k x 1 and 1 x k closing kernels (odd px); each
+    #                                   iteration grows walls by (k - 1) / 2 px per side
+    dilate_iterations: int = 3        # dilations with both kernels: 3 x 2 px = 0.15 m per side at 2.5 cm,
+    #                                   closing gaps under 0.3 m (hollow wall sections); doors are >= 0.8 m
+    erode_iterations: int = 3         # erosions with both kernels (as many as dilations: a true closing,
+    #                                   so walls end where they were)
     min_wall_area: float = 0.0625     # m^2, wall components smaller than this are removed
     max_hole_area: float = 0.25       # m^2, free holes smaller than this (enclosed by walls) are filled
     final_median_size: float = 0.075  # m, window of the final median denoise (odd px)
@@ -98,11 +102,11 @@ class FloorPlanConfig:
 
     def pixels(self) -> dict:
         """The post-processing sizes converted to pixels at `resolution` (what the code uses)."""
-        return {"line_width": _px(self.line_width, self.resolution), "median": _odd_px(self.median_size, self.resolution),
-                "kernel": _odd_px(self.kernel_length, self.resolution), "dilate": self.dilate_iterations,
-                "erode": self.erode_iterations, "min_wall": _area_px(self.min_wall_area, self.resolution),
-                "max_hole": _area_px(self.max_hole_area, self.resolution),
-                "final_median": _odd_px(self.final_median_size, self.resolution)}
+        r = self.resolution
+        return {"line_width": _px(self.line_width, r), "median": _odd_px(self.median_size, r),
+                "kernel": _odd_px(self.kernel_length, r), "dilate": self.dilate_iterations,
+                "erode": self.erode_iterations, "min_wall": _area_px(self.min_wall_area, r),
+                "max_hole": _area_px(self.max_hole_area, r), "final_median": _odd_px(self.final_median_size, r)}
 
 
 @dataclass(frozen=True)
@@ -219,14 +223,17 @@ def _histogram(z, area, bin_size, edges=None):
 
 
 def _why_no_floor(clusters: list[HeightCluster], cfg: FloorPlanConfig) -> str:
+    roomy = [c for c in clusters if c.free_area >= cfg.min_free_fraction * c.footprint
+             and c.free_area >= cfg.min_level_area]
+    if roomy:
+        best = max(roomy, key=lambda c: c.free_area)
+        return (f"no walls cross z = floor + {cfg.cut_height} m over any horizontal surface with free space "
+                f"above (the largest, at z = {best.height:.2f} m, has {best.wall_length:.2f} m of cut, need "
+                f"{cfg.min_wall_length} m); a plan needs walls at the cut height (FloorPlanConfig.cut_height)")
     best = max(clusters, key=lambda c: c.area)
-    if best.free_area < cfg.min_free_fraction * best.footprint or best.free_area < cfg.min_level_area:
-        return (f"the largest horizontal surface (z = {best.height:.2f} m, {best.area:.1f} m^2) has only "
-                f"{best.free_area:.1f} m^2 with {cfg.headroom} m free above it (need >= "
-                f"{cfg.min_level_area} m^2 and half its footprint)")
-    return (f"no walls cross z = floor + {cfg.cut_height} m above any horizontal surface (largest at "
-            f"z = {best.height:.2f} m has {best.wall_length:.2f} m of cut, need {cfg.min_wall_length} m); "
-            "a plan needs walls at the cut height")
+    return (f"no horizontal surface has {cfg.headroom} m free above most of it (the largest, at z = "
+            f"{best.height:.2f} m with {best.area:.1f} m^2, has {best.free_area:.1f} m^2 free; need >= "
+            f"{cfg.min_level_area} m^2 and {cfg.min_free_fraction:.0%} of its footprint)")
 
 
 class _Coverage:
@@ -319,6 +326,393 @@ def _segment_length_in_box(seg: np.ndarray, box) -> float:
     mid = seg.mean(1)
     inside = (mid[:, 0] >= box[0]) & (mid[:, 0] <= box[2]) & (mid[:, 1] >= box[1]) & (mid[:, 1] <= box[3])
     return float(np.linalg.norm(seg[inside, 1] - seg[inside, 0], axis=1).sum())
+
+
+# ----------------------------------------------------------------------------- 3. contours
+
+
+def trace_contours(segments: np.ndarray, tol: float = 1e-6) -> list[np.ndarray]:
+    """Join segments that share end points into polylines (Alg. A1 line 7).
+
+    segments: (S, 2, 2) world (x, y), m; end points closer than `tol` m are the same point.
+    End points become graph nodes and segments edges; the graph's connected components (the
+    breadth-first search of Alg. A1) are walked into chains that end where the graph branches
+    or stops (degree != 2) or close on themselves.
+    Returns a list of (K, 2) polylines, world (x, y), m; a closed one repeats its first point.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(segments) == 0:
+        return []
+    keys = np.round(segments.reshape(-1, 2) / tol).astype(np.int64)   # (2S, 2) quantised end points
+    uniq, node = np.unique(keys, axis=0, return_inverse=True)
+    node = node.reshape(-1, 2)                                        # (S, 2) node ids per segment
+    node = node[node[:, 0] != node[:, 1]]                             # drop zero-length segments
+    node = np.unique(np.sort(node, axis=1), axis=0)                   # a shared edge of two faces once
+    pts = uniq * tol                                                  # (N, 2) node positions, m
+    n = len(pts)
+    adj = coo_matrix((np.ones(2 * len(node)), (node.ravel(), node[:, ::-1].ravel())), shape=(n, n)).tocsr()
+    n_comp, comp = connected_components(adj, directed=False)         # (N,) component of each node
+    deg = np.diff(adj.indptr)                                         # (N,) segments at each node
+    # Chains start at dead ends and branches; a component with neither is a loop: start anywhere.
+    starts = np.flatnonzero(deg != 2)
+    loop = np.ones(n_comp, bool)
+    loop[comp[starts]] = False
+    first = np.unique(comp, return_index=True)[1]                     # (n_comp,) first node of each
+    starts = np.concatenate([starts, first[loop]])
+    starts = starts[np.argsort(comp[starts], kind="stable")]          # contours grouped by component
+    used: set = set()
+    out = []
+    for s in starts.tolist():
+        for t in adj.indices[adj.indptr[s]:adj.indptr[s + 1]].tolist():
+            if (min(s, t), max(s, t)) not in used:
+                out.append(pts[_walk(adj, deg, used, s, t)])
+    return out
+
+
+def _walk(adj, deg, used: set, s: int, t: int) -> list[int]:
+    """Follow the chain s -> t -> ... until a branch, a dead end or back at s; marks edges used."""
+    chain, prev, cur = [s, t], s, t
+    used.add((min(s, t), max(s, t)))
+    while deg[cur] == 2 and cur != s:
+        nbrs = adj.indices[adj.indptr[cur]:adj.indptr[cur + 1]]
+        nxt = int(nbrs[0] if nbrs[0] != prev else nbrs[1])
+        e = (min(cur, nxt), max(cur, nxt))
+        if e in used:
+            break
+        used.add(e)
+        chain.append(nxt)
+        prev, cur = cur, nxt
+    return chain
+
+
+# ----------------------------------------------------------------------------- 4. raster
+
+
+def level_frame(mesh_or_scene, level: Level, levels: list[Level], config: FloorPlanConfig | None = None) -> GridFrame:
+    """The plan frame of `level`: xy bounds of the faces between its floor and the next floor, plus `pad`."""
+    cfg = config or FloorPlanConfig()
+    geo = _Geometry.of(mesh_or_scene)
+    above = [lv.height for lv in levels if lv.height > level.height]
+    top = min(above) - cfg.cluster_radius if above else np.inf
+    zc = geo.tri[:, :, 2].mean(1)
+    sel = (zc >= level.height - cfg.cluster_radius) & (zc < top)
+    xy = geo.tri[sel][:, :, :2].reshape(-1, 2)
+    return GridFrame.around(xy.min(0), xy.max(0), cfg.resolution, cfg.pad)
+
+
+def rasterize(contours: list[np.ndarray], frame: GridFrame, line_px: int = 1) -> np.ndarray:
+    """Draw polylines (world (x, y), m) on `frame`: (H, W) uint8, lines 0 on 255 (Alg. A1 line 8)."""
+    import cv2
+
+    img = np.full(frame.shape, 255, np.uint8)
+    shift = 4  # cv2 sub-pixel bits: points in 1/16 px
+    # cv2 puts pixel centres at integers, the grid at (r + 0.5, c + 0.5): subtract half a pixel.
+    polys = [np.round((frame.world_to_pixel(c)[:, ::-1] - 0.5) * (1 << shift)).astype(np.int32) for c in contours]
+    if polys:
+        cv2.polylines(img, polys, False, 0, int(line_px), cv2.LINE_8, shift)
+    return img
+
+
+# ----------------------------------------------------------------------------- 5. post-processing
+
+
+def post_process(raw: np.ndarray, config: FloorPlanConfig | None = None) -> dict[str, np.ndarray]:
+    """Supp. A post-processing of a raw plan (H, W) uint8 walls 0; returns every stage, in order.
+
+    Keys: raw, denoised (median), dilated (walls grown `dilate_iterations` times with k x 1 then
+    1 x k kernels), closed (then eroded `erode_iterations` times), cleaned (wall components under
+    `min_wall_area` removed), filled (free holes under `max_hole_area` that do not touch the border
+    become wall), final (median). Every image is (H, W) uint8, walls 0, else 255.
+    """
+    import cv2
+
+    cfg = config or FloorPlanConfig()
+    px = cfg.pixels()
+    st = {"raw": raw, "denoised": cv2.medianBlur(raw, px["median"])}
+    wall = (st["denoised"] == 0).astype(np.uint8)                    # (H, W) 1 = wall, for OpenCV
+    kx, ky = np.ones((1, px["kernel"]), np.uint8), np.ones((px["kernel"], 1), np.uint8)
+    if px["dilate"]:
+        wall = cv2.dilate(cv2.dilate(wall, kx, iterations=px["dilate"]), ky, iterations=px["dilate"])
+    st["dilated"] = _image(wall)
+    if px["erode"]:
+        wall = cv2.erode(cv2.erode(wall, kx, iterations=px["erode"]), ky, iterations=px["erode"])
+    st["closed"] = _image(wall)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(wall, connectivity=8)
+    small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < px["min_wall"])
+    wall[np.isin(lab, small[small > 0])] = 0
+    st["cleaned"] = _image(wall)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(1 - wall, connectivity=4)
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    holes = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < px["max_hole"])
+    holes = holes[(holes > 0) & ~np.isin(holes, border)]
+    wall[np.isin(lab, holes)] = 1
+    st["filled"] = _image(wall)
+    st["final"] = cv2.medianBlur(st["filled"], px["final_median"])
+    return st
+
+
+def _image(wall: np.ndarray) -> np.ndarray:
+    return np.where(wall > 0, 0, 255).astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------- the plan
+
+
+@dataclass(frozen=True, eq=False)
+class FloorPlan:
+    """A floor plan: `image` (H, W) uint8, walls 0, everything else 255, on `frame`.
+
+    frame.resolution: metres per pixel; frame.origin: world (x, y) of the outer corner of pixel
+    row 0, column 0; columns run along +x, rows along -y (north up). level_height: the floor's
+    world z (m); cut_height: metres above it where the mesh was sliced.
+    """
+
+    image: np.ndarray
+    frame: GridFrame
+    level: int
+    level_height: float
+    cut_height: float
+    name: str = ""
+
+    @property
+    def resolution(self) -> float:
+        return self.frame.resolution
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        return self.frame.origin
+
+    @property
+    def walls(self) -> np.ndarray:
+        """(H, W) bool, True on wall pixels."""
+        return self.image == 0
+
+    def world_to_pixel(self, xy) -> np.ndarray:
+        """(..., 2) world (x, y), m -> (..., 2) continuous pixel (row, col); pixel centres at +0.5."""
+        return self.frame.world_to_pixel(xy)
+
+    def pixel_to_world(self, rc) -> np.ndarray:
+        """(..., 2) continuous pixel (row, col) -> (..., 2) world (x, y), m; exact inverse of world_to_pixel."""
+        return self.frame.pixel_to_world(rc)
+
+    def save(self, png: str | os.PathLike) -> Path:
+        """Write `png` and a JSON beside it (resolution, origin, shape, level, level_height, cut_height)."""
+        png = Path(png)
+        save_raster(png, self.image, self.frame, format=FLOOR_PLAN_FORMAT, level=int(self.level),
+                    level_height=float(self.level_height), cut_height=float(self.cut_height), name=self.name)
+        return png
+
+    @staticmethod
+    def load(png: str | os.PathLike) -> "FloorPlan":
+        """Read a plan written by `save`; raises FloorPlanError when the JSON lacks level_height."""
+        img, frame, meta = load_raster(png)
+        if "level_height" not in meta or img.ndim != 2:
+            raise FloorPlanError(f"{png} is not a floor plan: its JSON needs level_height and the PNG one channel")
+        return FloorPlan(img, frame, int(meta.get("level", 0)), float(meta["level_height"]),
+                         float(meta.get("cut_height", np.nan)), str(meta.get("name", "")))
+
+
+@dataclass(eq=False)
+class FloorPlanStages:
+    """Every intermediate result of Algorithm A1 for one level, for teaching.
+
+    histogram: (bin edges (B+1,) m, areas (B,) m^2); clusters: all examined height clusters;
+    levels: the estimated levels; level: the one planned; segments: (S, 2, 2) cut segments, world
+    (x, y), m; contours: list of (K, 2) polylines, world, m; images: post_process stages, each
+    (H, W) uint8 walls 0 (raw ... final); plan: the result.
+    """
+
+    histogram: tuple[np.ndarray, np.ndarray]
+    clusters: list[HeightCluster]
+    levels: list[Level]
+    level: Level
+    segments: np.ndarray
+    contours: list[np.ndarray]
+    images: dict[str, np.ndarray]
+    plan: FloorPlan
+
+
+def floor_plan_stages(scene_or_mesh, level: int = 0, config: FloorPlanConfig | None = None) -> FloorPlanStages:
+    """Run Algorithm A1 for one level (0 the lowest) and keep every stage (see `FloorPlanStages`)."""
+    cfg = config or FloorPlanConfig()
+    geo = _Geometry.of(scene_or_mesh)
+    levels, clusters = _levels(geo, cfg)
+    return _stages(geo, levels, clusters, level, cfg)
+
+
+def floor_plan(scene_or_mesh, level: int = 0, config: FloorPlanConfig | None = None) -> FloorPlan:
+    """The floor plan of one level (0 the lowest) of a `Scene`, trimesh or (vertices, faces)."""
+    return floor_plan_stages(scene_or_mesh, level, config).plan
+
+
+def floor_plans(scene_or_mesh, config: FloorPlanConfig | None = None) -> list[FloorPlan]:
+    """One floor plan per estimated level, lowest first."""
+    cfg = config or FloorPlanConfig()
+    geo = _Geometry.of(scene_or_mesh)
+    levels, clusters = _levels(geo, cfg)
+    return [_stages(geo, levels, clusters, lv.index, cfg).plan for lv in levels]
+
+
+def _stages(geo, levels, clusters, index, cfg) -> FloorPlanStages:
+    if not isinstance(index, (int, np.integer)) or not 0 <= index < len(levels):
+        avail = ", ".join(f"{lv.index} (z = {lv.height:.2f} m)" for lv in levels)
+        raise FloorPlanError(f"mesh {geo.name!r} has no level {index!r}; its levels are {avail}")
+    lv = levels[index]
+    seg = cut_segments(geo, lv.height + cfg.cut_height)              # (S, 2, 2) world, m
+    contours = trace_contours(seg)
+    frame = level_frame(geo, lv, levels, cfg)
+    images = post_process(rasterize(contours, frame, cfg.pixels()["line_width"]), cfg)
+    if not (images["final"] == 0).any():
+        import warnings
+
+        warnings.warn(f"floor plan of {geo.name!r} level {index} has no wall pixels left after post-processing "
+                      f"({len(seg)} cut segments at z = {lv.height + cfg.cut_height:.2f} m)", stacklevel=3)
+    plan = FloorPlan(images["final"], frame, int(index), float(lv.height), float(cfg.cut_height), geo.name)
+    z, area = geo.horizontal(cfg)
+    return FloorPlanStages(_histogram(z, area, cfg.height_bin), clusters, levels, lv, seg, contours, images, plan)
+
+
+# ----------------------------------------------------------------------------- accuracy
+
+
+def plan_accuracy(plan: FloorPlan, scene, tol: float = 0.10) -> dict:
+    """A plan against a generated scene's ground truth (walls, doors, levels, objects).
+
+    The plan's level is matched to the nearest of `scene.levels`. Returns
+    - wall_recall: share of the true wall boundary (polygon outlines sampled every 1 cm) within
+      `tol` m of a plan wall pixel (distance between pixel centres, from a distance transform);
+    - wall_precision: share of plan wall pixels whose centre is within `tol` m of a true wall
+      footprint or of an object footprint that the cut plane crosses (furniture taller than the cut);
+    - doors_open: share of door openings with a 4-connected free path across the wall through the
+      opening (door rectangle: width along the wall, thickness + 0.3 m across); n_doors;
+    - wall_growth: how far plan walls reach beyond the true walls and tall furniture: the 95th
+      percentile of the distance (m) from plan wall pixels to them (about 0 when walls stay put);
+    - floor_height_error: |plan.level_height - true level height|, m.
+    """
+    if not scene.levels or not scene.walls:
+        raise SceneError(f"scene {scene.name!r} has no ground-truth levels/walls; plan_accuracy needs a "
+                         "generated scene (floverse_lite.scenes.generate_apartment)")
+    gt = int(np.argmin(np.abs(np.asarray(scene.levels) - plan.level_height)))
+    walls = [np.asarray(w["polygon"], float) for w in scene.walls if int(w.get("level", 0)) == gt]
+    cut_z = scene.levels[gt] + plan.cut_height
+    tall = [o.footprint() for o in scene.objects if o.level == gt
+            and o.center[2] - o.size[2] / 2 <= cut_z <= o.center[2] + o.size[2] / 2]
+    doors = [d for d in scene.doors if int(d.get("level", 0)) == gt]
+    return {"wall_recall": wall_recall(plan, walls, tol), "wall_precision": wall_precision(plan, walls + tall, tol),
+            "doors_open": doors_open(plan, doors), "n_doors": len(doors),
+            "wall_growth": wall_growth(plan, walls + tall),
+            "floor_height_error": abs(float(plan.level_height) - float(scene.levels[gt]))}
+
+
+def wall_recall(plan: FloorPlan, polygons: list[np.ndarray], tol: float = 0.10, step: float = 0.01) -> float:
+    """Share of the polygons' outlines (world, m, sampled every `step` m) within `tol` m of a plan wall pixel."""
+    from scipy.ndimage import distance_transform_edt
+
+    pts = np.concatenate([_outline_points(p, step) for p in polygons])   # (N, 2) world, m
+    dist = distance_transform_edt(~plan.walls) * plan.resolution       # (H, W) m to the nearest wall pixel
+    rc = plan.frame.world_to_index(pts)
+    ok = plan.frame.contains(rc)
+    d = np.full(len(pts), np.inf)
+    d[ok] = dist[rc[ok, 0], rc[ok, 1]]
+    return float((d <= tol).mean())
+
+
+def wall_precision(plan: FloorPlan, polygons: list[np.ndarray], tol: float = 0.10) -> float:
+    """Share of plan wall pixels whose centre is within `tol` m of one of `polygons` (world, m)."""
+    walls = plan.walls
+    if not walls.any():
+        return 0.0
+    return float(_near_mask(plan.frame, polygons, tol)[walls].mean())
+
+
+def wall_growth(plan: FloorPlan, polygons: list[np.ndarray], q: float = 95.0) -> float:
+    """The `q`-th percentile of the distance (m) from plan wall pixels to `polygons` (world, m).
+
+    Measured on the plan's grid: the polygons are filled (pixel centres inside) and a distance
+    transform gives, for each wall pixel, the distance to the nearest filled pixel centre.
+    """
+    import cv2
+    from scipy.ndimage import distance_transform_edt
+
+    if not plan.walls.any():
+        return float("nan")
+    truth = np.zeros(plan.frame.shape, np.uint8)
+    shift = 4
+    polys = [np.round((plan.world_to_pixel(p)[:, ::-1] - 0.5) * (1 << shift)).astype(np.int32) for p in polygons]
+    cv2.fillPoly(truth, polys, 1, cv2.LINE_8, shift)
+    dist = distance_transform_edt(truth == 0) * plan.resolution      # (H, W) m to the nearest true pixel
+    return float(np.percentile(dist[plan.walls], q))
+
+
+def doors_open(plan: FloorPlan, doors: list[dict], margin: float = 0.15) -> float:
+    """Share of `doors` (scene.doors entries) whose opening the plan leaves passable (nan if none).
+
+    For each door, the pixels whose centres lie in the rectangle of the opening (width along the
+    wall, wall thickness + 2 * `margin` across) are taken; the door is open when one 4-connected
+    free component in it reaches both sides (beyond the wall faces).
+    """
+    from scipy.ndimage import label
+
+    if not doors:
+        return float("nan")
+    free = ~plan.walls
+    n_open = 0
+    for d in doors:
+        c = np.asarray(d["center"], float)
+        along = np.array([1.0, 0.0]) if d["axis"] == "x" else np.array([0.0, 1.0])
+        across = np.array([-along[1], along[0]])
+        half_w, half_t = d["width"] / 2, d["thickness"] / 2 + margin
+        r = np.hypot(half_w, half_t)
+        lo, hi = plan.frame.world_to_index(c + [-r, r]), plan.frame.world_to_index(c + [r, -r])
+        r0, c0 = np.maximum(lo, 0)
+        r1, c1 = np.minimum(hi + 1, plan.frame.shape)
+        if r1 <= r0 or c1 <= c0:
+            continue
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        xy = plan.frame.index_to_world(np.stack([rr, cc], -1)) - c    # (h, w, 2) offsets from the door, m
+        u, v = xy @ along, xy @ across
+        inside = (np.abs(u) <= half_w) & (np.abs(v) <= half_t)
+        lab, _ = label(free[r0:r1, c0:c1] & inside)
+        side_a = np.unique(lab[inside & (v < -d["thickness"] / 2 - margin / 2)])
+        side_b = np.unique(lab[inside & (v > d["thickness"] / 2 + margin / 2)])
+        n_open += bool(np.intersect1d(side_a[side_a > 0], side_b[side_b > 0]).size)
+    return n_open / len(doors)
+
+
+def _outline_points(poly: np.ndarray, step: float) -> np.ndarray:
+    a, b = poly, np.roll(poly, -1, axis=0)
+    out = []
+    for p, q in zip(a, b):
+        n = max(1, int(np.ceil(np.linalg.norm(q - p) / step)))
+        out.append(p + (q - p) * (np.arange(n) / n)[:, None])
+    return np.concatenate(out)
+
+
+def _near_mask(frame: GridFrame, polygons: list[np.ndarray], tol: float) -> np.ndarray:
+    """(H, W) bool: pixel centre within `tol` m of (or inside) one of `polygons` ((K, 2) world, m).
+
+    Exact point-to-polygon distances, computed only in each polygon's window of the grid.
+    """
+    from matplotlib.path import Path as MplPath
+
+    near = np.zeros(frame.shape, bool)
+    for poly in polygons:
+        (r0, c0), (r1, c1) = frame.world_to_index([[poly[:, 0].min() - tol, poly[:, 1].max() + tol],
+                                                    [poly[:, 0].max() + tol, poly[:, 1].min() - tol]])
+        r0, c0 = max(r0, 0), max(c0, 0)
+        r1, c1 = min(r1 + 1, frame.shape[0]), min(c1 + 1, frame.shape[1])
+        if r1 <= r0 or c1 <= c0:
+            continue
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        p = frame.index_to_world(np.stack([rr.ravel(), cc.ravel()], -1))  # (n, 2) pixel centres, m
+        a, ab = poly, np.roll(poly, -1, axis=0) - poly                # (K, 2) edges a -> a + ab
+        t = np.clip(((p[:, None] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0, 1)  # (n, K)
+        d = np.linalg.norm(p[:, None] - (a + t[..., None] * ab), axis=-1).min(1)
+        hit = (d <= tol) | MplPath(poly).contains_points(p)
+        near[r0:r1, c0:c1] |= hit.reshape(rr.shape)
+    return near
 
 
 # ----------------------------------------------------------------------------- mesh input
