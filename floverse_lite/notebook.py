@@ -32,6 +32,7 @@ def setup_notebook(seed: int = 0, threads: int = 1) -> None:
         pass
     import matplotlib
 
+    _inline_plots()
     matplotlib.rcParams.update({
         "figure.figsize": (7.0, 4.5), "figure.dpi": 90, "image.interpolation": "nearest",
         "axes.grid": False, "font.size": 9, "axes.titlesize": 10,
@@ -39,3 +40,15 @@ def setup_notebook(seed: int = 0, threads: int = 1) -> None:
     import numpy
 
     numpy.set_printoptions(precision=3, suppress=True)
+
+
+def _inline_plots() -> None:
+    """In a Jupyter kernel, draw figures inline even when MPLBACKEND names a non-interactive backend:
+    the stored outputs (and nbval) expect every figure as an inline image."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return
+    ip = get_ipython()
+    if ip is not None and getattr(ip, "kernel", None) is not None:
+        ip.run_line_magic("matplotlib", "inline")
