@@ -165,3 +165,9 @@ def category_color(name: str) -> np.ndarray:
     v = 0.55 + 0.4 * ((i * 3) % 4) / 3
     r, g, b = colorsys.hsv_to_rgb(h, s, v)
     return np.array([round(r * 255), round(g * 255), round(b * 255), 255], np.uint8)
+
+# The paper evaluates object goals on categories seen in training and on categories that occur only in its
+# validation list (supp. table "Object categories"). All of the kit's categories are in the paper's training
+# list, so the kit holds out a fixed few of its own instead: they never appear as object goals in the train
+# split, and eval-split episodes record whether their category was seen.
+UNSEEN_CATEGORIES = ("piano", "display cabinet", "shoe_cabinet", "dressing_table", "clothing stand", "side_table")

@@ -1,0 +1,265 @@
+"""Collect the FloVerse-lite dataset: expert episodes with RGB-D at every waypoint (paper §3.3).
+
+`python -m floverse_lite collect --scenes DIR --episodes-per-scene K --out OUT`
+writes, for every scene folder in DIR (a kit scene: `mesh.glb` + `scene.json`):
+
+    OUT/dataset.json                      settings, the split of every scene, categories seen/unseen
+    OUT/scenes/<scene>/floorplan_<L>.png/.json   floor plan of level L (supp. A)
+    OUT/scenes/<scene>/navmap_<L>.png/.json      navigable map of level L (supp. B), + _raw
+    OUT/scenes/<scene>/objects_<L>.json          object goals with viewpoints (supp. C)
+    OUT/scenes/<scene>/episodes/<id>.npz         rgb (N, H, W, 3) uint8, depth (N, H, W) uint16 mm,
+                                                 poses (N, 3) float32 world [x, y, yaw]; goal_rgb (H, W, 3)
+                                                 uint8 for object and image episodes
+    OUT/scenes/<scene>/episodes.jsonl            one `Episode` record per line
+    OUT/scenes/<scene>/report.json               episodes made, and those that could not be, with why
+
+Splits are by scene (a fixed share of the sorted scene list goes to eval), so
+no eval scene is seen in training; categories in
+`floverse_lite.catalogue.UNSEEN_CATEGORIES` are never goals in the train split.
+
+Every file is written atomically and every episode is a pure function of
+(seed, scene, level, index), so a killed run rerun with the same command skips
+what is done and ends with exactly the files an uninterrupted run writes.
+`shard=(i, n)` takes every n-th scene starting at i, for cluster job arrays.
+"""
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .catalogue import UNSEEN_CATEGORIES
+from .episode import GOAL_TYPES, Episode
+from .episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
+from .errors import EpisodeError, FloverseError
+from .fileio import atomic_write, atomic_write_json
+from .sceneio import load_scene
+from .sim import SimConfig, Simulator
+
+DATASET_FORMAT = "floverse-lite-dataset/1"
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """What to collect (image size in pixels, distances in metres)."""
+
+    episodes_per_scene: int = 10
+    goal_types: tuple[str, ...] = GOAL_TYPES       # cycled over the episodes of a scene
+    resolution: int = 96                           # rendered images are resolution x resolution
+    seed: int = 0
+    eval_every: int = 5                            # every 5th scene (sorted by name) goes to eval
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+
+
+def scene_splits(names: list[str], eval_every: int) -> dict[str, str]:
+    """{scene: "train" | "eval"}: every `eval_every`-th scene of the sorted list is eval (at least one of two+)."""
+    names = sorted(names)
+    split = {n: ("eval" if (i % eval_every) == eval_every - 1 else "train") for i, n in enumerate(names)}
+    if len(names) >= 2 and "eval" not in split.values():
+        split[names[-1]] = "eval"
+    return split
+
+
+def find_scenes(scenes_dir: str | Path) -> list[Path]:
+    """Scene folders (those holding a scene.json) directly under `scenes_dir`, sorted by name."""
+    d = Path(scenes_dir)
+    if not d.is_dir():
+        raise EpisodeError(f"scene folder {d} does not exist")
+    found = sorted(p for p in d.iterdir() if (p / "scene.json").is_file())
+    if not found:
+        raise EpisodeError(f"{d} holds no scene folders (folders with a scene.json); make some with "
+                           "`python -m floverse_lite scenes --n 10 --out DIR`")
+    return found
+
+
+def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: int = 1,
+            shard: tuple[int, int] = (0, 1), progress: bool = True) -> dict:
+    """Collect episodes for the scenes of `scenes_dir` into `out_dir` (see the module docstring).
+
+    Returns a summary: {"scenes": n, "episodes": n, "failed": n, "frames": n, "by_type": {...}}.
+    """
+    cfg = config or CollectConfig()
+    i, n = shard
+    if not (n >= 1 and 0 <= i < n):
+        raise ValueError(f"shard must be i/N with 0 <= i < N, got {i}/{n}")
+    bad = [g for g in cfg.goal_types if g not in GOAL_TYPES]
+    if bad:
+        raise ValueError(f"unknown goal types {bad}; choose from {GOAL_TYPES}")
+    scenes = find_scenes(scenes_dir)
+    splits = scene_splits([p.name for p in scenes], cfg.eval_every)
+    out = Path(out_dir)
+    atomic_write_json(out / "dataset.json", {
+        "format": DATASET_FORMAT, "config": _jsonable(asdict(cfg)), "splits": splits,
+        "unseen_categories": list(UNSEEN_CATEGORIES), "margin": cfg.episode.margin,
+        "waypoint_spacing": cfg.episode.waypoint_spacing, "resolution": cfg.resolution})
+    mine = scenes[i::n]
+    jobs = [(str(p), str(out / "scenes" / p.name), splits[p.name], cfg) for p in mine]
+    results = []
+    bar = _progress(len(jobs), progress)
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for r in pool.imap_unordered(_collect_scene_job, jobs):
+                results.append(r)
+                bar.update(1)
+                bar.set_postfix(episodes=sum(x["episodes"] for x in results))
+    else:
+        for job in jobs:
+            results.append(_collect_scene_job(job))
+            bar.update(1)
+            bar.set_postfix(episodes=sum(x["episodes"] for x in results))
+    bar.close()
+    summary = {"scenes": len(results), "episodes": sum(r["episodes"] for r in results),
+               "failed": sum(r["failed"] for r in results), "frames": sum(r["frames"] for r in results),
+               "by_type": {g: sum(r["by_type"].get(g, 0) for r in results) for g in cfg.goal_types},
+               "errors": [r["error"] for r in results if r.get("error")]}
+    return summary
+
+
+def _collect_scene_job(job) -> dict:
+    scene_path, out_dir, split, cfg = job
+    try:
+        return collect_scene(scene_path, out_dir, split, cfg)
+    except FloverseError as e:   # a scene that cannot be used is reported, the run goes on
+        return {"scene": Path(scene_path).name, "episodes": 0, "failed": cfg.episodes_per_scene, "frames": 0,
+                "by_type": {}, "error": f"{Path(scene_path).name}: {e}"}
+
+
+def collect_scene(scene_path, out_dir, split: str, cfg: CollectConfig) -> dict:
+    """Collect one scene's maps and episodes into `out_dir`; resumes where a killed run stopped."""
+    out = Path(out_dir)
+    report_path = out / "report.json"
+    if report_path.is_file():   # this scene was finished before: check, then skip it
+        try:
+            rep = json.loads(report_path.read_text())
+            if rep.get("config") == _jsonable(asdict(cfg)) and all(
+                    (out / "episodes" / f"{e}.npz").is_file() for e in rep["made"]):
+                return rep["summary"]
+        except (json.JSONDecodeError, KeyError):
+            pass   # a damaged report: redo the scene (finished episodes are still skipped below)
+    scene = load_scene(scene_path)
+    n_levels = max(1, len(scene.levels))
+    maps = {}
+    for level in range(n_levels):
+        m = LevelMaps.build(scene, level, cfg.episode, seed=cfg.seed)
+        m.floorplan.save(out / f"floorplan_{level}.png")
+        m.navmap.save(out / f"navmap_{level}.png")
+        atomic_write_json(out / f"objects_{level}.json", {"level": level, "kept": m.goals.to_json(),
+                                                          "counts": m.goals.counts()})
+        maps[level] = m
+    sim_cfg = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
+    sims = {}
+    records, failures, frames = [], [], 0
+    try:
+        for k in range(cfg.episodes_per_scene):
+            level = k % n_levels
+            goal_type = cfg.goal_types[k % len(cfg.goal_types)]
+            eid = f"{scene.name}_L{level}_{k:04d}_{goal_type}"
+            try:
+                ep, poses = sample_episode(maps[level], goal_type, episode_rng(cfg.seed, scene.name, level, k),
+                                           eid, split)
+            except EpisodeError as e:
+                failures.append({"index": k, "episode_id": eid, "goal_type": goal_type, "reason": str(e)})
+                continue
+            npz = out / "episodes" / f"{eid}.npz"
+            if not _valid_npz(npz, ep):
+                if level not in sims:
+                    sims[level] = Simulator(scene, sim_cfg, level=level, level_height=maps[level].navmap.level_height)
+                save_episode_npz(npz, ep, *render_episode(sims[level], ep, poses))
+            records.append(ep)
+            frames += len(poses)
+    finally:
+        for s in sims.values():
+            s.close()
+    lines = "".join(json.dumps(r.to_json()) + "\n" for r in records)
+    atomic_write(out / "episodes.jsonl", lines.encode())
+    by_type = {g: sum(r.goal_type == g for r in records) for g in cfg.goal_types}
+    summary = {"scene": scene.name, "split": split, "episodes": len(records), "failed": len(failures),
+               "frames": frames, "by_type": by_type}
+    atomic_write_json(report_path, {"config": _jsonable(asdict(cfg)), "made": [r.episode_id for r in records],
+                                    "failures": failures, "summary": summary})
+    return summary
+
+
+def render_episode(sim: Simulator, ep: Episode, poses: np.ndarray):
+    """RGB-D at every expert pose, and the goal image for object/image episodes.
+
+    Returns (rgb (N, H, W, 3) uint8, depth_mm (N, H, W) uint16, poses (N, 3) float32, goal_rgb or None).
+    """
+    rgb, depth = [], []
+    for x, y, yaw in poses:
+        o = sim.render(x, y, yaw, segmentation=False)
+        rgb.append(o.rgb)
+        depth.append(o.depth)
+    goal_rgb = None
+    if ep.goal_view is not None:
+        goal_rgb = sim.render(*ep.goal_view, segmentation=False).rgb
+    depth_mm = np.clip(np.rint(np.stack(depth) * 1000.0), 0, 65535).astype(np.uint16)
+    return np.stack(rgb), depth_mm, poses.astype(np.float32), goal_rgb
+
+
+def save_episode_npz(path, episode: Episode, rgb, depth_mm, poses, goal_rgb=None) -> None:
+    """Write one episode's arrays as a compressed .npz, atomically and byte-for-byte reproducibly.
+
+    The episode record is stored too (`episode`: its JSON as uint8 bytes), so a
+    rerun can tell a finished file of this very episode from a stale one.
+    """
+    record = np.frombuffer(json.dumps(episode.to_json(), sort_keys=True).encode(), np.uint8)
+    arrays = {"rgb": rgb, "depth": depth_mm, "poses": poses, "episode": record}
+    if goal_rgb is not None:
+        arrays["goal_rgb"] = goal_rgb
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, a in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))  # fixed time: same bytes
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w") as fh:
+                np.lib.format.write_array(fh, np.ascontiguousarray(a), allow_pickle=False)
+    atomic_write(path, buf.getvalue())
+
+
+def load_episode_npz(path) -> dict[str, np.ndarray]:
+    """Read an episode's arrays; EpisodeError names the file when it is missing, truncated or incomplete."""
+    path = Path(path)
+    if not path.is_file():
+        raise EpisodeError(f"episode file {path} does not exist; rerun `python -m floverse_lite collect` to make it")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            out = {k: z[k] for k in z.files}
+    except Exception as e:   # zipfile.BadZipFile, EOFError, ValueError, ... for damaged files
+        raise EpisodeError(f"episode file {path} is truncated or corrupt ({type(e).__name__}: {e}); delete it "
+                           "and rerun the same collect command to remake it") from e
+    missing = {"rgb", "depth", "poses"} - set(out)
+    if missing:
+        raise EpisodeError(f"episode file {path} lacks {sorted(missing)}")
+    n = len(out["poses"])
+    if out["rgb"].shape[0] != n or out["depth"].shape[0] != n:
+        raise EpisodeError(f"episode file {path}: rgb, depth and poses disagree in length")
+    return out
+
+
+def _valid_npz(path: Path, episode: Episode) -> bool:
+    """True when `path` is a complete file of exactly this episode (same record)."""
+    if not path.is_file():
+        return False
+    try:
+        stored = load_episode_npz(path).get("episode")
+    except EpisodeError:
+        return False
+    want = json.dumps(episode.to_json(), sort_keys=True).encode()
+    return stored is not None and stored.tobytes() == want
+
+
+def _jsonable(d):
+    return json.loads(json.dumps(d, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="scenes", unit="scene", disable=not enabled)

@@ -1,0 +1,105 @@
+"""The episode record: where an agent starts, what its goal is, and how success is judged (§3.3, §4).
+
+An `Episode` is plain data (JSON-able): the simulator's environment runs one,
+the data layer makes them with an A* expert and stores them in
+`episodes.jsonl`. World frame throughout: metres, yaw in radians
+counter-clockwise from +x.
+
+Goal types (§4):
+- "point":  the goal is a world position `goal` (x, y);
+- "object": the goal is a category; success is being within the success
+  distance of *any* instance's viewpoint (`success_xy` holds them all);
+- "image":  the goal is an image rendered at the viewpoint `goal_view`
+  facing the object; success is being within the success distance of it.
+
+Object and image episodes carry every modality (point, category and image),
+as the paper's "IO episodes" do (supp. D).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import EpisodeError
+
+GOAL_TYPES = ("point", "object", "image")
+
+
+@dataclass
+class Episode:
+    """One navigation episode in one level of one scene.
+
+    start: (3,) world [x, y, yaw]. goal: (2,) world [x, y], the expert's end point.
+    goal_view: (3,) world [x, y, yaw] the goal image is rendered from (object/image episodes).
+    success_xy: (K, 2) world positions; success = within `success_distance` of any of them.
+    geodesic_distance: metres, the plain shortest path (no clearance margin) from the start
+        to the nearest success position: the `l` of SPL (§6).
+    expert_length: metres, length of the expert path (with the clearance margin).
+    """
+
+    episode_id: str
+    scene: str
+    level: int
+    goal_type: str
+    start: np.ndarray
+    goal: np.ndarray
+    success_xy: np.ndarray
+    geodesic_distance: float
+    expert_length: float = float("nan")
+    goal_view: np.ndarray | None = None
+    object_id: int = -1
+    category: str = ""
+    category_seen: bool | None = None
+    split: str = "train"
+    margin: float = 0.0
+    n_waypoints: int = 0
+    success_distance: float = 1.0
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.goal_type not in GOAL_TYPES:
+            raise EpisodeError(f"episode {self.episode_id}: goal_type must be one of {GOAL_TYPES}, "
+                               f"not {self.goal_type!r}")
+        self.start = np.asarray(self.start, float).reshape(3)
+        self.goal = np.asarray(self.goal, float).reshape(2)
+        self.success_xy = np.asarray(self.success_xy, float).reshape(-1, 2)
+        if self.goal_view is not None:
+            self.goal_view = np.asarray(self.goal_view, float).reshape(3)
+        if self.goal_type != "point" and (self.goal_view is None or not self.category):
+            raise EpisodeError(f"episode {self.episode_id}: a {self.goal_type} goal needs goal_view and category")
+
+    def distance_to_goal(self, xy) -> float:
+        """Euclidean distance (m) from world (x, y) to the nearest success position."""
+        return float(np.min(np.linalg.norm(self.success_xy - np.asarray(xy, float)[None, :2], axis=1)))
+
+    def is_success(self, xy) -> bool:
+        """Within the success distance of a success position (§4: d = 1 m)."""
+        return self.distance_to_goal(xy) <= self.success_distance
+
+    def to_json(self) -> dict:
+        r = lambda a: [round(float(v), 4) for v in a]  # noqa: E731 - millimetre-level rounding for files
+        d = {"episode_id": self.episode_id, "scene": self.scene, "level": int(self.level),
+             "goal_type": self.goal_type, "start": r(self.start), "goal": r(self.goal),
+             "success_xy": [r(p) for p in self.success_xy],
+             "geodesic_distance": round(float(self.geodesic_distance), 4),
+             "expert_length": round(float(self.expert_length), 4),
+             "goal_view": None if self.goal_view is None else r(self.goal_view),
+             "object_id": int(self.object_id), "category": self.category, "category_seen": self.category_seen,
+             "split": self.split, "margin": float(self.margin), "n_waypoints": int(self.n_waypoints),
+             "success_distance": float(self.success_distance)}
+        if self.extra:
+            d["extra"] = self.extra
+        return d
+
+    @staticmethod
+    def from_json(d: dict) -> "Episode":
+        try:
+            return Episode(d["episode_id"], d["scene"], int(d["level"]), d["goal_type"], d["start"], d["goal"],
+                           d["success_xy"], float(d["geodesic_distance"]), float(d.get("expert_length", "nan")),
+                           d.get("goal_view"), int(d.get("object_id", -1)), d.get("category", ""),
+                           d.get("category_seen"), d.get("split", "train"), float(d.get("margin", 0.0)),
+                           int(d.get("n_waypoints", 0)), float(d.get("success_distance", 1.0)),
+                           d.get("extra", {}))
+        except (KeyError, TypeError, ValueError) as e:
+            raise EpisodeError(f"episode record {d.get('episode_id', '?')!r} is incomplete or malformed ({e})") from e

@@ -1,0 +1,264 @@
+"""Goals, starts and A* expert trajectories for the three goal types (paper §3.3, supp. D).
+
+The paper: "For PointNav, goals are randomly sampled positions on the navigable
+map, whereas for ObjectNav and ImageNav, goals correspond to annotated object
+locations. The start position is randomly chosen from navigable areas at least
+5 m away from the goal. The shortest path between each start-goal pair is
+computed using the A* algorithm and discretized into waypoints at 10 cm
+intervals. At each waypoint, the agent's pose and RGBD observations are
+recorded."
+
+The kit follows it step by step:
+
+1. `LevelMaps.build`: the level's navigable map (supp. B), its object goals
+   with viewpoints (supp. C), its floor plan (supp. A), and a 5 cm planning
+   grid for A*.
+2. `sample_episode`: a goal of the asked type, then a start whose *geodesic*
+   distance to the goal is at least 5 m (a Dijkstra distance field from the goal
+   over the same 8-connected grid A* uses).
+3. `expert_path`: A* from start to goal. A plain shortest path hugs the
+   agent-radius boundary, so a policy imitating it scrapes every door frame;
+   with `margin` > 0 the expert pays extra for cells closer than
+   `agent_radius + margin` to an obstacle (a distance-transform cost), so it
+   keeps that clearance wherever a passage allows and still goes through narrow
+   ones. `margin = 0` is the paper's plain shortest path; the geodesic distance
+   for SPL is always the plain one.
+4. `expert_poses`: waypoints every 10 cm, each with the heading of the path.
+
+Frames: world (x, y) metres, yaw radians counter-clockwise from +x.
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from .astar import MOVE_LENGTHS, MOVES, allowed_moves, downsample_free, plan_path, resample_path
+from .catalogue import UNSEEN_CATEGORIES
+from .episode import GOAL_TYPES, Episode
+from .errors import EpisodeError, PlanningError
+from .floorplan import FloorPlan, floor_plan
+from .grid import GridFrame
+from .navmap import NavMap, NavMapConfig, navigable_map
+from .objectgoals import ObjectGoalSet, object_goals
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """How episodes and expert trajectories are made (metres unless stated)."""
+
+    min_geodesic: float = 5.0          # start at least this far from the goal, geodesically (§3.3)
+    waypoint_spacing: float = 0.10     # expert waypoints every 10 cm (§3.3)
+    plan_cell: float = 0.05            # A* grid cell; a multiple of the navigable map's pixel
+    margin: float = 0.10               # expert clearance beyond the agent radius; 0 = plain shortest path
+    margin_weight: float = 4.0         # extra cost per cell step at zero clearance (scaled linearly to 0 at the margin)
+    success_distance: float = 1.0      # d of §4 / §6
+    max_tries: int = 30                # attempts to sample one episode before giving up
+    navmap: NavMapConfig = NavMapConfig(resolution=0.01)
+
+    @staticmethod
+    def paper() -> "EpisodeConfig":
+        """The paper's expert: the plain A* shortest path (no clearance margin)."""
+        return EpisodeConfig(margin=0.0)
+
+
+@dataclass
+class LevelMaps:
+    """Everything about one level of a scene that episodes need.
+
+    navmap: navigable map (supp. B, kept region: the largest).
+    plan_free: (h, w) bool planning grid at `config.plan_cell`, on `plan_frame`.
+    clearance_cost: (h, w) float extra A* cost per cell for the expert margin.
+    goals: object goals with viewpoints (supp. C). floorplan: the level's plan (supp. A).
+    """
+
+    scene_name: str
+    level: int
+    navmap: NavMap
+    plan_free: np.ndarray
+    plan_frame: GridFrame
+    clearance_cost: np.ndarray
+    goals: ObjectGoalSet
+    floorplan: FloorPlan
+    config: EpisodeConfig
+
+    @staticmethod
+    def build(scene, level: int = 0, config: EpisodeConfig | None = None, seed: int = 0) -> "LevelMaps":
+        """Navigable map, object goals, floor plan and planning grid of `scene`'s level `level`."""
+        cfg = config or EpisodeConfig()
+        nav = navigable_map(scene, level, cfg.navmap)
+        free, frame = downsample_free(nav.free, nav.frame, cfg.plan_cell)
+        # clearance of a coarse cell: the smallest clearance of its fine pixels (conservative)
+        k = int(round(cfg.plan_cell / nav.frame.resolution))
+        clr = np.zeros((free.shape[0] * k, free.shape[1] * k), np.float32)
+        clr[:nav.frame.shape[0], :nav.frame.shape[1]] = nav.clearance
+        clr = clr.reshape(free.shape[0], k, free.shape[1], k).min(axis=(1, 3))
+        cost = clearance_cost(clr, nav.agent_radius, cfg.margin, cfg.margin_weight)
+        goals = object_goals(scene, nav, seed=seed)
+        plan = floor_plan(scene, level)
+        return LevelMaps(scene.name, level, nav, free, frame, cost, goals, plan, cfg)
+
+    @cached_property
+    def graph(self) -> csr_matrix:
+        """A*'s graph over the planning grid (see `grid_graph`), built once per level."""
+        return grid_graph(self.plan_free)
+
+    def cell_of(self, xy) -> tuple[int, int] | None:
+        """Planning-grid (row, col) of a world point, or None when off the grid or not free."""
+        rc = self.plan_frame.world_to_index(np.asarray(xy, float))
+        if not self.plan_frame.contains(rc) or not self.plan_free[rc[0], rc[1]]:
+            return None
+        return int(rc[0]), int(rc[1])
+
+
+def clearance_cost(clearance: np.ndarray, radius: float, margin: float, weight: float) -> np.ndarray:
+    """(h, w) extra cost per cell: `weight` at clearance `radius`, falling linearly to 0 at `radius + margin`.
+
+    clearance: (h, w) metres to the nearest obstacle. margin 0 gives all zeros (plain shortest path).
+    """
+    if margin <= 0:
+        return np.zeros(clearance.shape)
+    return weight * np.clip((radius + margin - clearance) / margin, 0.0, 1.0)
+
+
+# ----------------------------------------------------------------------------- 2. goals and starts
+
+
+def sample_episode(maps: LevelMaps, goal_type: str, rng: np.random.Generator, episode_id: str,
+                   split: str = "train") -> tuple[Episode, np.ndarray]:
+    """Sample one episode of `goal_type` and its expert trajectory.
+
+    Returns (episode, poses) with poses (N, 3) world [x, y, yaw] at every
+    waypoint. Raises EpisodeError naming the reason when no episode could be
+    made in `config.max_tries` attempts (no object goals, no start far enough).
+    The goal image of object and image episodes is rendered by the caller
+    (`floverse_lite.collect`) at `episode.goal_view`.
+    """
+    cfg = maps.config
+    if goal_type not in GOAL_TYPES:
+        raise EpisodeError(f"goal type must be one of {GOAL_TYPES}, not {goal_type!r}")
+    last = "no attempt made"
+    for _ in range(cfg.max_tries):
+        try:
+            goal_spec = _sample_goal(maps, goal_type, rng, split)
+        except EpisodeError as e:
+            raise EpisodeError(f"{episode_id}: {e}") from e
+        targets_rc = [rc for rc in (maps.cell_of(p) for p in goal_spec["success_xy"]) if rc is not None]
+        if not targets_rc:
+            last = "the goal's positions are not on the planning grid"
+            continue
+        field = geodesic_field(maps.graph, maps.plan_free.shape, targets_rc, maps.plan_frame.resolution)  # (h, w) m
+        far = np.argwhere(np.isfinite(field) & (field >= cfg.min_geodesic))
+        if not len(far):
+            last = f"no navigable start {cfg.min_geodesic} m (geodesic) or more from the goal"
+            continue
+        start_rc = far[rng.integers(len(far))]
+        start_xy = maps.plan_frame.index_to_world(start_rc)
+        # the expert ends at the success position nearest the start, geodesically
+        back = geodesic_field(maps.graph, maps.plan_free.shape, [tuple(start_rc)], maps.plan_frame.resolution)
+        dists = [back[rc] for rc in targets_rc]
+        best = int(np.argmin(dists))
+        goal_xy = maps.plan_frame.index_to_world(np.array(targets_rc[best]))
+        try:
+            poses, expert_len, geodesic = expert_poses(maps, start_xy, goal_xy)
+        except PlanningError as e:
+            last = str(e)
+            continue
+        if goal_type == "object":   # keep the viewpoint of the instance the expert reaches
+            goal_spec["goal_view"] = goal_spec["views"][goal_spec["view_index"][best]]
+            goal_spec["object_id"] = int(goal_spec["view_object"][best])
+        else:
+            goal_spec["goal_view"] = goal_spec["views"][0] if goal_spec["views"] is not None else None
+        if goal_spec["goal_view"] is not None:
+            poses[-1, 2] = goal_spec["goal_view"][2]   # finish facing the object
+        ep = Episode(episode_id, maps.scene_name, maps.level, goal_type, poses[0], goal_xy,
+                     goal_xy[None] if goal_type == "point" else goal_spec["success_xy"],
+                     geodesic, expert_len, goal_spec["goal_view"], goal_spec["object_id"],
+                     goal_spec["category"], goal_spec["seen"], split, cfg.margin, len(poses),
+                     cfg.success_distance)
+        return ep, poses
+    raise EpisodeError(f"{episode_id}: could not make a {goal_type} episode in {cfg.max_tries} tries: {last}")
+
+
+def _sample_goal(maps: LevelMaps, goal_type: str, rng, split: str) -> dict:
+    """A goal of the asked type: its success positions (K, 2) and, for object goals, the viewpoints."""
+    none = {"category": "", "object_id": -1, "seen": None, "views": None}
+    if goal_type == "point":
+        xy = maps.navmap.sample_free(rng, 1)[0]
+        rc = maps.cell_of(xy)
+        xy = maps.plan_frame.index_to_world(np.array(rc)) if rc is not None else xy
+        return {**none, "success_xy": xy[None]}
+    goals = [g for g in maps.goals.goals if split != "train" or g.object.category not in UNSEEN_CATEGORIES]
+    if not goals:
+        raise EpisodeError(f"level {maps.level} of {maps.scene_name} has no object goals for the {split} split")
+    if goal_type == "image":   # one instance, one of its viewpoints
+        g = goals[rng.integers(len(goals))]
+        v = g.viewpoints[rng.integers(len(g.viewpoints))]
+        return {"category": g.object.category, "object_id": int(g.object.id),
+                "seen": g.object.category not in UNSEEN_CATEGORIES, "views": v[None], "success_xy": v[None, :2]}
+    # object: a category; every viewpoint of every instance counts
+    cats = sorted({g.object.category for g in goals})
+    cat = cats[rng.integers(len(cats))]
+    inst = [g for g in goals if g.object.category == cat]
+    views = np.concatenate([g.viewpoints for g in inst])
+    owner = np.concatenate([[g.object.id] * len(g.viewpoints) for g in inst])
+    return {"category": cat, "object_id": -1, "seen": cat not in UNSEEN_CATEGORIES, "views": views,
+            "success_xy": views[:, :2], "view_index": np.arange(len(views)), "view_object": owner}
+
+
+def grid_graph(free: np.ndarray) -> csr_matrix:
+    """The graph A* searches, as a sparse matrix over flat cells (i = row * w + col).
+
+    8-connected, no corner cutting, edge lengths 1 and sqrt 2 in cells; so
+    shortest distances on it equal A*'s path lengths between cell centres.
+    """
+    H, W = free.shape
+    bits = allowed_moves(free)
+    rows, cols, lens = [], [], []
+    flat = np.arange(H * W).reshape(H, W)
+    for k, ((dr, dc), length) in enumerate(zip(MOVES, MOVE_LENGTHS)):
+        r, c = np.nonzero((bits >> k) & 1)
+        rows.append(flat[r, c])
+        cols.append(flat[r + dr, c + dc])
+        lens.append(np.full(len(r), length))
+    return csr_matrix((np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))), shape=(H * W, H * W))
+
+
+def geodesic_field(graph: csr_matrix, shape: tuple[int, int], sources_rc, cell: float) -> np.ndarray:
+    """(h, w) geodesic distance in metres from the nearest of `sources_rc` ((row, col) cells); inf if unreachable."""
+    src = [int(r) * shape[1] + int(c) for r, c in sources_rc]
+    return dijkstra(graph, directed=True, indices=src, min_only=True).reshape(shape) * cell
+
+
+# ----------------------------------------------------------------------------- 3-4. the expert
+
+
+def expert_poses(maps: LevelMaps, start_xy, goal_xy) -> tuple[np.ndarray, float, float]:
+    """The expert's trajectory from start to goal (world, metres).
+
+    Returns (poses (N, 3) world [x, y, yaw] every `waypoint_spacing` metres,
+    yaw = heading towards the next waypoint; expert path length in metres;
+    plain shortest-path length in metres, the geodesic distance for SPL).
+    Raises PlanningError when the goal cannot be reached.
+    """
+    cfg = maps.config
+    plain = plan_path(maps.plan_free, start_xy, goal_xy, maps.plan_frame)
+    if not plain.found:
+        raise PlanningError(plain.reason)
+    path = plain
+    if cfg.margin > 0:
+        path = plan_path(maps.plan_free, start_xy, goal_xy, maps.plan_frame, cost=maps.clearance_cost)
+    way = resample_path(path.path_xy, cfg.waypoint_spacing)                 # (N, 2) world
+    step = np.diff(way, axis=0)                                             # (N-1, 2)
+    yaw = np.arctan2(step[:, 1], step[:, 0]) if len(step) else np.zeros(0)
+    yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)                      # (N,) last keeps its heading
+    return np.column_stack([way, yaw]), float(path.length), float(plain.length)
+
+
+def episode_rng(seed: int, scene_name: str, level: int, index: int) -> np.random.Generator:
+    """The generator of one episode: depends only on (seed, scene, level, index), not on order or sharding."""
+    return np.random.default_rng([int(seed), zlib.crc32(scene_name.encode()), int(level), int(index)])
