@@ -32,6 +32,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--storeys", type=int, default=1, choices=(1, 2), help="levels per apartment")
     p.set_defaults(func=_scenes)
 
+    p = sub.add_parser("floorplan", help="floor plans, navigable maps and object goals of a scene or mesh")
+    p.add_argument("path", help="a scene folder (with scene.json) or a mesh file (GLB, OBJ, PLY, ...)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--up", default="z", choices=("z", "y"), help="up axis of a mesh file (default z)")
+    p.add_argument("--objects", default=None, help="object list (JSON) for a mesh file")
+    p.add_argument("--paper", action="store_true", help="use the paper's pixel morphology preset for floor plans")
+    p.set_defaults(func=_floorplan)
+
+    p = sub.add_parser("collect", help="expert episodes with RGB-D for a folder of scenes (the dataset)")
+    p.add_argument("--scenes", required=True, help="folder of scene folders")
+    p.add_argument("--episodes-per-scene", type=int, required=True, help="episodes per scene")
+    p.add_argument("--out", required=True, help="dataset folder to write (rerun the same command to resume)")
+    p.add_argument("--resolution", type=int, default=96, help="image width and height, pixels (default 96)")
+    p.add_argument("--goal-types", default="point,object,image", help="comma-separated, cycled per scene")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes (one scene each)")
+    p.add_argument("--shard", default="0/1", help="i/N: collect every N-th scene starting at i (job arrays)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
+    p.add_argument("--margin", type=float, default=0.10,
+                   help="expert clearance margin beyond the agent radius, m (0 = plain shortest path)")
+    p.set_defaults(func=_collect)
+
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
@@ -90,4 +111,70 @@ def _demo(args) -> int:
     print(f"{scene.name}: {scene.meta['area_m2']:.1f} m2, {len(scene.rooms)} rooms, {len(scene.doors)} doors, "
           f"{len(scene.objects)} objects, {scene.n_faces} triangles")
     print(f"wrote {out / scene.name}/, {out / 'apartment_topdown.png'}, {out / 'apartment_3d.png'}")
+    return 0
+
+
+def _floorplan(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .fileio import atomic_write_json
+    from .floorplan import FloorPlanConfig, estimate_levels, floor_plan
+    from .navmap import navigable_map
+    from .objectgoals import object_goals
+    from .plots import plot_overview
+    from .sceneio import load_mesh, load_scene
+
+    src = Path(args.path)
+    scene = load_scene(src) if src.is_dir() else load_mesh(src, up=args.up, objects=args.objects)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = FloorPlanConfig.paper() if args.paper else FloorPlanConfig()
+    levels = estimate_levels(scene, cfg)
+    for lv in levels:
+        L = lv.index
+        plan = floor_plan(scene, L, cfg)
+        plan.save(out / f"floorplan_{L}.png")
+        nav = navigable_map(scene, L, level_height=plan.level_height)
+        nav.save(out / f"navmap_{L}.png")
+        goals = object_goals(scene, nav)
+        atomic_write_json(out / f"objects_{L}.json", {"level": L, "kept": goals.to_json(),
+                                                       "counts": goals.counts()})
+        fig, ax = plt.subplots(figsize=(9, 7))
+        plot_overview(plan, nav, goals, ax=ax)
+        c = goals.counts()
+        ax.set_title(f"{scene.name} level {L} (floor z = {plan.level_height:.2f} m): "
+                     f"{nav.free_area:.0f} m2 navigable, {c['kept']} object goals")
+        fig.savefig(out / f"overview_{L}.png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        dropped = ", ".join(f"{k} {v}" for k, v in c.items() if k != "kept" and v)
+        print(f"level {L}: floor z = {plan.level_height:.2f} m, plan {plan.image.shape[1]}x{plan.image.shape[0]} px "
+              f"at {plan.resolution * 100:g} cm, navigable {nav.free_area:.1f} m2, "
+              f"{c['kept']} object goals kept" + (f" (dropped: {dropped})" if dropped else ""))
+    print(f"wrote {len(levels)} level(s) to {out}")
+    return 0
+
+
+def _collect(args) -> int:
+    from dataclasses import replace
+
+    from .collect import CollectConfig, collect
+    from .episodes import EpisodeConfig
+
+    try:
+        i, n = (int(v) for v in args.shard.split("/"))
+    except ValueError:
+        raise SystemExit(f"--shard must look like i/N (e.g. 0/4), not {args.shard!r}")
+    cfg = CollectConfig(episodes_per_scene=args.episodes_per_scene,
+                        goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
+                        resolution=args.resolution, seed=args.seed,
+                        episode=replace(EpisodeConfig(), margin=args.margin))
+    summary = collect(args.scenes, args.out, cfg, workers=args.workers, shard=(i, n))
+    by = ", ".join(f"{k} {v}" for k, v in summary["by_type"].items())
+    print(f"{summary['scenes']} scenes, {summary['episodes']} episodes ({by}), {summary['frames']} frames; "
+          f"{summary['failed']} episodes could not be made (see report.json in each scene folder)")
+    for e in summary["errors"]:
+        print(f"skipped scene {e}")
     return 0

@@ -111,3 +111,28 @@ def _in_catalogue(name: str) -> bool:
     from .catalogue import CATALOGUE
 
     return name in CATALOGUE
+
+
+def plot_overview(plan, navmap=None, goals=None, ax=None, viewpoints: bool = True):
+    """Floor plan (walls black), navigable space (green) and object goals (boxes, viewpoint dots), world metres.
+
+    plan: a FloorPlan; navmap: a NavMap (any frame); goals: an ObjectGoalSet.
+    """
+    from matplotlib.patches import Polygon
+
+    ax = _axes(ax)
+    ax.imshow(plan.image, cmap="gray", vmin=0, vmax=255, extent=plan.frame.extent(), zorder=0)
+    if navmap is not None:
+        rgba = np.zeros(navmap.free.shape + (4,))
+        rgba[navmap.free] = (0.2, 0.7, 0.3, 0.45)
+        ax.imshow(rgba, extent=navmap.frame.extent(), zorder=1)
+    if goals is not None:
+        for g in goals.goals:
+            ax.add_patch(Polygon(g.object.footprint(), closed=True, fill=False, edgecolor="#1f5fbf", lw=0.8,
+                                 zorder=2))
+            if viewpoints and len(g.viewpoints):
+                ax.plot(g.viewpoints[:, 0], g.viewpoints[:, 1], ".", ms=2, color="#e67e22", zorder=3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    return ax
