@@ -124,7 +124,9 @@ class HeightCluster:
 
     area: m^2 of face area; footprint: m^2 covered on the coverage raster; free_area: m^2 of the
     footprint with nothing horizontal within `headroom` above; wall_length: m of cut segments at
-    height + cut_height over the footprint's box; is_floor: all floor tests passed.
+    height + cut_height over the footprint's box (only measured when free_area > 0, else 0); floor_like: passed both floor tests (free above,
+    walls at the cut); `estimate_levels` keeps the best supported of these at least `min_level_gap`
+    apart (so a table top can be floor-like without becoming a level).
     """
 
     height: float
@@ -132,7 +134,7 @@ class HeightCluster:
     footprint: float
     free_area: float
     wall_length: float
-    is_floor: bool
+    floor_like: bool
 
 
 # ----------------------------------------------------------------------------- 1. floor heights
@@ -166,7 +168,7 @@ def height_histogram(mesh_or_scene, config: FloorPlanConfig | None = None) -> tu
 
 def _levels(geo: "_Geometry", cfg: FloorPlanConfig) -> tuple[list[Level], list[HeightCluster]]:
     clusters = _clusters(geo, cfg)
-    floors = sorted((c for c in clusters if c.is_floor), key=lambda c: -c.free_area)
+    floors = sorted((c for c in clusters if c.floor_like), key=lambda c: -c.free_area)
     if not floors:
         raise FloorPlanError(f"no floor found in mesh {geo.name!r}: {_why_no_floor(clusters, cfg)}")
     kept: list[HeightCluster] = []
@@ -207,9 +209,9 @@ def _clusters(geo: "_Geometry", cfg: FloorPlanConfig) -> list[HeightCluster]:
     for h, idx in groups:
         footprint, free_area, box = cov.free_above(idx, h)
         wall = _segment_length_in_box(cut_segments(geo, h + cfg.cut_height), box) if free_area > 0 else 0.0
-        is_floor = (free_area >= cfg.min_free_fraction * footprint and free_area >= cfg.min_level_area
+        floor_like = (free_area >= cfg.min_free_fraction * footprint and free_area >= cfg.min_level_area
                     and wall >= cfg.min_wall_length)
-        out.append(HeightCluster(round(h, 6), float(area[idx].sum()), footprint, free_area, wall, bool(is_floor)))
+        out.append(HeightCluster(round(h, 6), float(area[idx].sum()), footprint, free_area, wall, bool(floor_like)))
     return out
 
 
@@ -577,14 +579,15 @@ def _stages(geo, levels, clusters, index, cfg) -> FloorPlanStages:
 # ----------------------------------------------------------------------------- accuracy
 
 
-def plan_accuracy(plan: FloorPlan, scene, tol: float = 0.10) -> dict:
+def plan_accuracy(plan: FloorPlan, scene, tol: float = 0.10, furniture: bool = True) -> dict:
     """A plan against a generated scene's ground truth (walls, doors, levels, objects).
 
     The plan's level is matched to the nearest of `scene.levels`. Returns
     - wall_recall: share of the true wall boundary (polygon outlines sampled every 1 cm) within
       `tol` m of a plan wall pixel (distance between pixel centres, from a distance transform);
     - wall_precision: share of plan wall pixels whose centre is within `tol` m of a true wall
-      footprint or of an object footprint that the cut plane crosses (furniture taller than the cut);
+      footprint or (when `furniture`) of an object footprint that the cut plane crosses (furniture
+      taller than the cut is rightly in the plan); with furniture=False, furniture counts as noise;
     - doors_open: share of door openings with a 4-connected free path across the wall through the
       opening (door rectangle: width along the wall, thickness + 0.3 m across); n_doors;
     - wall_growth: how far plan walls reach beyond the true walls and tall furniture: the 95th
@@ -597,7 +600,7 @@ def plan_accuracy(plan: FloorPlan, scene, tol: float = 0.10) -> dict:
     gt = int(np.argmin(np.abs(np.asarray(scene.levels) - plan.level_height)))
     walls = [np.asarray(w["polygon"], float) for w in scene.walls if int(w.get("level", 0)) == gt]
     cut_z = scene.levels[gt] + plan.cut_height
-    tall = [o.footprint() for o in scene.objects if o.level == gt
+    tall = [o.footprint() for o in scene.objects if furniture and o.level == gt
             and o.center[2] - o.size[2] / 2 <= cut_z <= o.center[2] + o.size[2] / 2]
     doors = [d for d in scene.doors if int(d.get("level", 0)) == gt]
     return {"wall_recall": wall_recall(plan, walls, tol), "wall_precision": wall_precision(plan, walls + tall, tol),

@@ -156,7 +156,7 @@ def test_stages_are_all_there(room):
     assert (st.images["dilated"] == 0).sum() > (st.images["closed"] == 0).sum()
     edges, areas = st.histogram
     assert len(edges) == len(areas) + 1 and areas.sum() > 0
-    assert any(c.is_floor for c in st.clusters) and not all(c.is_floor for c in st.clusters)
+    assert any(c.floor_like for c in st.clusters) and not all(c.floor_like for c in st.clusters)
 
 
 def test_paper_preset_pixel_numbers():

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-HOUSE = Path(__file__).resolve().parents[2].parent / "shared" / "scenes" / "aws_small_house"
+from floverse_lite.samples import REAL_HOUSE
+
 
 
 def main(argv=None) -> int:
@@ -24,7 +25,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=50, help="single-storey apartments (seeds seed..seed+n-1)")
     ap.add_argument("--two-storey", type=int, default=10, help="two-storey apartments for level estimation")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--house", type=Path, default=HOUSE, help="folder with small_house_visual.glb")
+    ap.add_argument("--house", type=Path, default=REAL_HOUSE, help="folder with small_house_visual.glb")
     args = ap.parse_args(argv)
     from floverse_lite.floorplan import FloorPlanConfig, floor_plan, floor_plans, plan_accuracy
     from floverse_lite.scenes import ApartmentConfig, generate_apartment
