@@ -1,0 +1,94 @@
+"""Benchmark: RGB-D (+ segmentation) frames per second of `floverse_lite.sim` at 96 x 96 (paper §3.3).
+
+Target: >= 150 frames/s per process on a generated apartment. Prints, for
+generated apartments (`floverse_lite.scenes.generate_apartment`) and the real
+house (visual mesh, 146k faces), the time per frame from random free poses
+with and without the segmentation image and with frustum culling off (the
+plain TinyRenderer cost) and on (the simulator's default).
+
+Run: python -m floverse_lite.bench render [--frames 100] [--seeds 0 1 2] [--size 96]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..sim import SimConfig, Simulator
+
+HOUSE = Path(__file__).resolve().parents[2].parent / "shared" / "scenes" / "aws_small_house"
+
+
+def free_poses(sim: Simulator, n: int, rng: np.random.Generator) -> list[tuple[float, float, float]]:
+    """n random (x, y, yaw) inside the scene's bounds where the agent does not collide (world, m, rad)."""
+    lo, hi = sim.scene.bounds()
+    out = []
+    for _ in range(200 * n):
+        x, y = rng.uniform(lo[0], hi[0]), rng.uniform(lo[1], hi[1])
+        if not sim.collides(x, y):
+            out.append((x, y, rng.uniform(-np.pi, np.pi)))
+            if len(out) == n:
+                break
+    return out
+
+
+def frame_ms(sim: Simulator, poses, segmentation: bool) -> float:
+    sim.render(*poses[0], segmentation=segmentation)   # warm-up
+    t0 = time.perf_counter()
+    for pose in poses:
+        sim.render(*pose, segmentation=segmentation)
+    return (time.perf_counter() - t0) / len(poses) * 1e3
+
+
+def report(name: str, scene, size: int, frames: int, level_height=None) -> float:
+    """Print one scene's figures; return frames/s with segmentation, culling on."""
+    rng = np.random.default_rng(0)
+    best = 0.0
+    print(f"{name}: {scene.n_faces} faces, {len(scene.parts)} parts")
+    for cull in (False, True):
+        cfg = SimConfig(width=size, height=size, cull=cull, chunk_size=2.0 if cull else 0.0)
+        with Simulator(scene, cfg, level_height=level_height) as sim:
+            poses = free_poses(sim, frames, rng)
+            for seg in (True, False):
+                ms = frame_ms(sim, poses, seg)
+                print(f"  culling {'on ' if cull else 'off'} ({sim.n_chunks:3d} chunks), segmentation "
+                      f"{'on ' if seg else 'off'}: {ms:6.2f} ms/frame = {1e3 / ms:6.0f} frames/s")
+                if cull and seg:
+                    best = 1e3 / ms
+    return best
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(prog="floverse_lite.bench render", description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=100, help="frames per setting (random free poses)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="apartment seeds")
+    ap.add_argument("--size", type=int, default=96, help="image width = height, pixels")
+    args = ap.parse_args(argv)
+    print(f"{args.size}x{args.size} RGB-D frames, TinyRenderer (CPU), one process")
+
+    try:
+        from ..scenes import ApartmentConfig, generate_apartment
+    except ImportError:
+        generate_apartment = None
+    if generate_apartment is not None:
+        fps = [report(f"apartment seed {s}", generate_apartment(s), args.size, args.frames) for s in args.seeds]
+        two = generate_apartment(args.seeds[0], ApartmentConfig(storeys=2))
+        report(f"two-storey apartment seed {args.seeds[0]} (level 0)", two, args.size, args.frames)
+        print(f"apartments, segmentation on: {min(fps):.0f}-{max(fps):.0f} frames/s "
+              f"(target >= 150: {'PASS' if min(fps) >= 150 else 'FAIL'})")
+    else:
+        print("floverse_lite.scenes is not available: no generated apartments measured")
+
+    from ..sceneio import load_mesh
+
+    for fname in ("small_house_collision.glb", "small_house_visual.glb"):
+        if (HOUSE / fname).is_file():
+            report(f"real house {fname}", load_mesh(HOUSE / fname), args.size, args.frames, level_height=0.0)
+        else:
+            print(f"real house {fname} not found beside the project; skipped")
+
+
+if __name__ == "__main__":
+    main()
