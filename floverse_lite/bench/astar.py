@@ -18,42 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from ..astar import PLANNING_CELL, downsample_free, plan_path
-from ..grid import GridFrame
 
 HOUSE = Path(__file__).resolve().parents[2].parent / "shared" / "scenes" / "aws_small_house"
-
-
-def house_free_map(scene, resolution: float = 0.05, band=(0.3, 2.0)):
-    """(free (H, W) bool, GridFrame, where it came from): the house's navigable map, from navmap.py when present.
-
-    Fallback (until floverse_lite.navmap exists): faces whose height range meets
-    `band` (metres above the floor at z = 0, supp. B) are projected and filled
-    as obstacles at `resolution`; free = the largest 4-connected free region.
-    """
-    try:
-        from ..navmap import navigable_map
-    except ImportError:
-        navigable_map = None
-    if navigable_map is not None:
-        nav = navigable_map(scene, level=0)
-        return np.asarray(nav.free, bool), nav.frame, "floverse_lite.navmap.navigable_map"
-    import cv2
-    from scipy import ndimage
-
-    mesh = scene.mesh()
-    lo, hi = scene.bounds()
-    frame = GridFrame.around(lo[:2], hi[:2], resolution, pad=0.1)
-    tri = mesh.vertices[mesh.faces]                      # (F, 3, 3) world
-    z = tri[:, :, 2]
-    keep = (z.max(1) >= band[0]) & (z.min(1) <= band[1])
-    rc = frame.world_to_pixel(tri[keep, :, :2])          # (F', 3, 2) continuous row, col
-    pts = np.round(rc[..., ::-1] * 16).astype(np.int32)  # (F', 3, 2) col, row with 4 fractional bits
-    occ = np.zeros(frame.shape, np.uint8)
-    cv2.fillPoly(occ, list(pts), 1, lineType=cv2.LINE_8, shift=4)
-    labels, n = ndimage.label(occ == 0)
-    sizes = np.bincount(labels.ravel())
-    sizes[0] = 0
-    return labels == sizes.argmax(), frame, f"built here from mesh faces in {band} m at {resolution} m"
 
 
 def main(argv=None) -> None:
@@ -64,17 +30,17 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
+    from ..navmap import navigable_map
     from ..sceneio import load_mesh
 
     glb = HOUSE / "small_house_visual.glb"
     if not glb.is_file():
         print(f"real house not found ({HOUSE.name} beside the project); nothing to benchmark")
         return
-    scene = load_mesh(glb, objects=HOUSE / "small_house_objects.json")
-    fine, fine_frame, source = house_free_map(scene, resolution=min(args.cell, 0.05))
-    free, frame = downsample_free(fine, fine_frame, args.cell) if args.cell != fine_frame.resolution \
-        else (fine, fine_frame)
-    print(f"navigable map: {source}; {fine.shape[0]}x{fine.shape[1]} px at {fine_frame.resolution:g} m")
+    nav = navigable_map(load_mesh(glb, objects=HOUSE / "small_house_objects.json"), level=0)
+    free, frame = downsample_free(nav.free, nav.frame, args.cell)
+    print(f"navigable map (floverse_lite.navmap, eroded by {nav.agent_radius:g} m): "
+          f"{nav.free.shape[0]}x{nav.free.shape[1]} px at {nav.frame.resolution:g} m")
     print(f"planning grid: {free.shape[0]}x{free.shape[1]} cells at {frame.resolution:g} m, "
           f"{int(free.sum())} free ({free.sum() * frame.resolution ** 2:.1f} m^2)")
 
