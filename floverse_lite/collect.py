@@ -142,6 +142,8 @@ def collect_scene(scene_path, out_dir, split: str, cfg: CollectConfig) -> dict:
                 return rep["summary"]
         except (json.JSONDecodeError, KeyError):
             pass   # a damaged report: redo the scene (finished episodes are still skipped below)
+    for stale in out.glob("**/.*.tmp"):   # temporary files of a killed run: never part of the result
+        stale.unlink()
     scene = load_scene(scene_path)
     n_levels = max(1, len(scene.levels))
     maps = {}

@@ -22,3 +22,20 @@ def house_dir():
     if not (HOUSE / "small_house_visual.glb").is_file():
         pytest.skip("the real house (../shared/scenes/aws_small_house) is not available")
     return HOUSE
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory):
+    """Two sample scenes collected with 3 episodes each (one per goal type) at 32 x 32 pixels."""
+    import shutil
+
+    from floverse_lite.collect import CollectConfig, collect
+    from floverse_lite.samples import sample_scene_dir
+
+    root = tmp_path_factory.mktemp("dataset")
+    scenes = root / "scenes_in"
+    for name in ("apartment_0003", "apartment_0000"):
+        shutil.copytree(sample_scene_dir(name), scenes / name)
+    out = root / "ds"
+    summary = collect(scenes, out, CollectConfig(episodes_per_scene=3, resolution=32), progress=False)
+    return scenes, out, summary
