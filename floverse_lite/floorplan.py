@@ -50,6 +50,9 @@ from .errors import FloorPlanError, MeshError, SceneError
 from .grid import GridFrame, load_raster, save_raster
 
 FLOOR_PLAN_FORMAT = "floverse-lite-floorplan/1"
+MAX_PLAN_PIXELS = 50_000_000      # a larger plan is refused (a mesh in centimetres, or a city block)
+MAX_COVERAGE_CELLS = 1_000_000    # the free-above raster coarsens its cells to keep its grid and its
+#                                   (face, cell) pairs under this many
 
 
 @dataclass(frozen=True)
@@ -244,8 +247,12 @@ class _Coverage:
     def __init__(self, geo: "_Geometry", cfg: FloorPlanConfig):
         tri = geo.tri[geo.horizontal_mask(cfg)]                      # (H, 3, 3) world, m
         self.z = tri[:, :, 2].mean(1)                                # (H,) centroid heights, m
-        self.cell, self.headroom, self.eps = cfg.coverage_cell, cfg.headroom, cfg.cluster_radius
-        self.frame = GridFrame.around(geo.vertices[:, :2].min(0), geo.vertices[:, :2].max(0), self.cell, self.cell)
+        lo, hi = geo.vertices[:, :2].min(0), geo.vertices[:, :2].max(0)
+        boxes = np.prod(tri[:, :, :2].max(1) - tri[:, :, :2].min(1), axis=1).sum()  # m^2, all face boxes
+        # coarser cells for huge meshes, so that the grid and the (face, cell) pairs stay small
+        self.cell = max(cfg.coverage_cell, float(np.sqrt(max(np.prod(hi - lo), boxes) / MAX_COVERAGE_CELLS)))
+        self.headroom, self.eps = cfg.headroom, cfg.cluster_radius
+        self.frame = GridFrame.around(lo, hi, self.cell, self.cell)
         self.face, self.flat = _triangle_cells(tri[:, :, :2], self.frame)  # (P,) face index, (P,) flat cell
 
     def free_above(self, idx: np.ndarray, h: float) -> tuple[float, float, tuple]:
@@ -401,7 +408,13 @@ def level_frame(mesh_or_scene, level: Level, levels: list[Level], config: FloorP
     zc = geo.tri[:, :, 2].mean(1)
     sel = (zc >= level.height - cfg.cluster_radius) & (zc < top)
     xy = geo.tri[sel][:, :, :2].reshape(-1, 2)
-    return GridFrame.around(xy.min(0), xy.max(0), cfg.resolution, cfg.pad)
+    frame = GridFrame.around(xy.min(0), xy.max(0), cfg.resolution, cfg.pad)
+    if frame.shape[0] * frame.shape[1] > MAX_PLAN_PIXELS:
+        w, h = xy.max(0) - xy.min(0)
+        raise FloorPlanError(f"level {level.index} of mesh {geo.name!r} spans {w:.0f} x {h:.0f} m: a plan of "
+                             f"{frame.shape[0]} x {frame.shape[1]} px at {cfg.resolution} m/px is too large; is the "
+                             "mesh in metres? (else set a coarser FloorPlanConfig.resolution)")
+    return frame
 
 
 def rasterize(contours: list[np.ndarray], frame: GridFrame, line_px: int = 1) -> np.ndarray:

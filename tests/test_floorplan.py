@@ -258,6 +258,11 @@ def test_level_index_that_does_not_exist(room):
         floor_plan(room, level=-1)
 
 
+def test_mesh_in_centimetres_is_refused_with_a_hint(room):
+    with pytest.raises(FloorPlanError, match="is the mesh in metres"):
+        floor_plan((room.vertices * 100, room.faces))
+
+
 def test_not_a_mesh():
     with pytest.raises(MeshError, match="expected a Scene"):
         estimate_levels("room.obj")
