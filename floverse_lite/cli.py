@@ -12,6 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .errors import FloverseError
 
 
@@ -84,17 +86,21 @@ def _scenes(args) -> int:
 
 
 def _demo(args) -> int:
+    """The main job, on a sample apartment: scene, floor plan, navigable map, object goals, expert episodes."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plots import plot_scene_topdown, render_scene_3d
+    from .episodes import LevelMaps, episode_rng, sample_episode
+    from .plots import plot_overview, plot_scene_topdown, render_scene_3d
     from .sceneio import save_scene
     from .scenes import generate_apartment
+    from .sim import SimConfig, Simulator
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    # 1. a procedural apartment (paper §3: the kit's stand-in for HM3D / Gibson scenes)
     scene = generate_apartment(args.seed)
     save_scene(scene, out / scene.name)
     fig, ax = plt.subplots(figsize=(9, 6))
@@ -110,11 +116,58 @@ def _demo(args) -> int:
     plt.close(fig)
     print(f"{scene.name}: {scene.meta['area_m2']:.1f} m2, {len(scene.rooms)} rooms, {len(scene.doors)} doors, "
           f"{len(scene.objects)} objects, {scene.n_faces} triangles")
-    print(f"wrote {out / scene.name}/, {out / 'apartment_topdown.png'}, {out / 'apartment_3d.png'}")
+    # 2. floor plan, navigable map and object goals of every level (§3.1-3.2, supp. A-C)
+    write_level_maps(scene, out)
+    # 3. one A* expert episode per goal type with RGB-D along it (§3.3)
+    maps = LevelMaps.build(scene, 0)
+    fig, axes = plt.subplots(3, 7, figsize=(16, 7.5), gridspec_kw={"width_ratios": [3, 1, 1, 1, 1, 1, 1]})
+    with Simulator(scene, SimConfig(segmentation=False)) as sim:
+        for row, goal_type in enumerate(("point", "object", "image")):
+            ep, poses = sample_episode(maps, goal_type, episode_rng(args.seed, scene.name, 0, row), goal_type)
+            ax = axes[row, 0]
+            plot_overview(maps.floorplan, maps.navmap, ax=ax)
+            ax.plot(poses[:, 0], poses[:, 1], "-", color="#c0392b", lw=1.5)
+            ax.plot(*poses[0, :2], "o", color="#c0392b")
+            ax.plot(ep.success_xy[:, 0], ep.success_xy[:, 1], "*", color="#8e44ad", ms=6)
+            what = ep.category if goal_type == "object" else "a point" if goal_type == "point" else "an image"
+            ax.set_title(f"{goal_type}: to {what}, {ep.geodesic_distance:.1f} m geodesic", fontsize=8)
+            ax.set_xlabel("")
+            ax.set_ylabel("")
+            picks = np.linspace(0, len(poses) - 1, 3).round().astype(int)
+            for k, i in enumerate(picks):
+                o = sim.render(*poses[i])
+                axes[row, 1 + 2 * k].imshow(o.rgb)
+                axes[row, 2 + 2 * k].imshow(o.depth, cmap="viridis", vmin=0, vmax=6)
+                axes[row, 1 + 2 * k].set_title(f"RGB, waypoint {i}", fontsize=7)
+                axes[row, 2 + 2 * k].set_title("depth (0-6 m)", fontsize=7)
+            print(f"{goal_type:>6} episode: {len(poses)} waypoints, geodesic {ep.geodesic_distance:.2f} m, "
+                  f"expert {ep.expert_length:.2f} m" + (f", goal {ep.category}" if ep.category else ""))
+    for ax in axes[:, 1:].ravel():
+        ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(out / "expert_episodes.png", dpi=110)
+    plt.close(fig)
+    print(f"wrote {out / scene.name}/, apartment_topdown.png, apartment_3d.png, floorplan_0.png, navmap_0.png, "
+          f"objects_0.json, overview_0.png, expert_episodes.png in {out}")
     return 0
 
 
 def _floorplan(args) -> int:
+    from .floorplan import FloorPlanConfig
+    from .sceneio import load_mesh, load_scene
+
+    src = Path(args.path)
+    scene = load_scene(src) if src.is_dir() else load_mesh(src, up=args.up, objects=args.objects)
+    levels = write_level_maps(scene, Path(args.out), FloorPlanConfig.paper() if args.paper else None)
+    print(f"wrote {len(levels)} level(s) to {args.out}")
+    return 0
+
+
+def write_level_maps(scene, out: Path, plan_config=None, verbose: bool = True) -> list:
+    """Per level L: floorplan_L, navmap_L (PNG + JSON), objects_L.json and overview_L.png in `out`.
+
+    Returns [(plan, navmap, goals), ...] for the levels, lowest first.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -125,15 +178,11 @@ def _floorplan(args) -> int:
     from .navmap import navigable_map
     from .objectgoals import object_goals
     from .plots import plot_overview
-    from .sceneio import load_mesh, load_scene
 
-    src = Path(args.path)
-    scene = load_scene(src) if src.is_dir() else load_mesh(src, up=args.up, objects=args.objects)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = FloorPlanConfig.paper() if args.paper else FloorPlanConfig()
-    levels = estimate_levels(scene, cfg)
-    for lv in levels:
+    cfg = plan_config or FloorPlanConfig()
+    result = []
+    for lv in estimate_levels(scene, cfg):
         L = lv.index
         plan = floor_plan(scene, L, cfg)
         plan.save(out / f"floorplan_{L}.png")
@@ -149,12 +198,13 @@ def _floorplan(args) -> int:
                      f"{nav.free_area:.0f} m2 navigable, {c['kept']} object goals")
         fig.savefig(out / f"overview_{L}.png", dpi=110, bbox_inches="tight")
         plt.close(fig)
-        dropped = ", ".join(f"{k} {v}" for k, v in c.items() if k != "kept" and v)
-        print(f"level {L}: floor z = {plan.level_height:.2f} m, plan {plan.image.shape[1]}x{plan.image.shape[0]} px "
-              f"at {plan.resolution * 100:g} cm, navigable {nav.free_area:.1f} m2, "
-              f"{c['kept']} object goals kept" + (f" (dropped: {dropped})" if dropped else ""))
-    print(f"wrote {len(levels)} level(s) to {out}")
-    return 0
+        if verbose:
+            dropped = ", ".join(f"{k} {v}" for k, v in c.items() if k != "kept" and v)
+            print(f"level {L}: floor z = {plan.level_height:.2f} m, plan {plan.image.shape[1]}x{plan.image.shape[0]} px"
+                  f" at {plan.resolution * 100:g} cm, navigable {nav.free_area:.1f} m2, "
+                  f"{c['kept']} object goals kept" + (f" (dropped: {dropped})" if dropped else ""))
+        result.append((plan, nav, goals))
+    return result
 
 
 def _collect(args) -> int:
