@@ -1,0 +1,48 @@
+"""The command line, as the README uses it."""
+import json
+
+import pytest
+
+from floverse_lite.cli import main
+from floverse_lite.sceneio import load_scene
+
+
+def test_scenes_command(tmp_path, capsys):
+    assert main(["scenes", "--n", "2", "--seed", "5", "--out", str(tmp_path)]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["apartment_0005", "apartment_0006"]
+    assert len(load_scene(tmp_path / "apartment_0006").rooms) >= 4
+    assert "wrote 2 scenes" in capsys.readouterr().out
+
+
+def test_floorplan_command_on_a_two_storey_scene(tmp_path):
+    from floverse_lite.samples import sample_scene_dir
+
+    assert main(["floorplan", str(sample_scene_dir("apartment_0002_2storey")), "--out", str(tmp_path)]) == 0
+    for level in (0, 1):
+        for name in ("floorplan", "navmap"):
+            meta = json.loads((tmp_path / f"{name}_{level}.json").read_text())
+            assert {"resolution", "origin"} <= set(meta) and "level_height" in meta
+        assert (tmp_path / f"overview_{level}.png").stat().st_size > 1000
+        assert json.loads((tmp_path / f"objects_{level}.json").read_text())["kept"]
+    assert not (tmp_path / "floorplan_2.png").exists()
+
+
+def test_floorplan_command_names_a_bad_mesh(tmp_path, capsys):
+    bad = tmp_path / "junk.glb"
+    bad.write_text("not a mesh")
+    assert main(["floorplan", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "junk.glb could not be read" in capsys.readouterr().err
+
+
+def test_demo_writes_its_pictures(tmp_path):
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    for f in ("apartment_topdown.png", "apartment_3d.png", "floorplan_0.png", "navmap_0.png", "objects_0.json",
+              "overview_0.png", "expert_episodes.png", "apartment_0000/scene.json"):
+        assert (tmp_path / f).is_file(), f
+
+
+def test_collect_command_rejects_a_bad_shard(tmp_path):
+    with pytest.raises(SystemExit, match="i/N"):
+        main(["collect", "--scenes", str(tmp_path), "--episodes-per-scene", "1", "--out", str(tmp_path / "o"),
+              "--shard", "first"])
