@@ -136,3 +136,52 @@ def plot_overview(plan, navmap=None, goals=None, ax=None, viewpoints: bool = Tru
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     return ax
+
+
+def plot_trajectory(poses, ax=None, color="tab:red", label=None, arrows_every: int = 10, marks=None,
+                    lw: float = 1.5):
+    """An expert or agent trajectory on a world-frame plot (metres): line, start (o), end (*), headings.
+
+    poses: (N, 3) world [x, y, yaw] or (N, 2) world [x, y]. arrows_every: a heading arrow every
+    this many poses (0: none; needs yaw). marks: pose indices to label with their number
+    (e.g. where an RGB-D strip shows frames). Draw a plan first (`plot_overview`) to see it on the floor.
+    """
+    p = np.asarray(poses, float)
+    ax = _axes(ax)
+    ax.plot(p[:, 0], p[:, 1], "-", color=color, lw=lw, label=label, zorder=4)
+    ax.plot(*p[0, :2], "o", color=color, mec="k", ms=7, zorder=5)
+    ax.plot(*p[-1, :2], "*", color=color, mec="k", ms=12, zorder=5)
+    if arrows_every and p.shape[1] >= 3:
+        a = p[::arrows_every]
+        ax.quiver(a[:, 0], a[:, 1], np.cos(a[:, 2]), np.sin(a[:, 2]), color=color, scale=30, width=0.004,
+                  zorder=5)
+    for i in marks if marks is not None else ():
+        ax.annotate(str(int(i)), p[int(i), :2], xytext=(4, 4), textcoords="offset points", fontsize=8,
+                    color="k", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=color, lw=0.8), zorder=6)
+        ax.plot(*p[int(i), :2], "s", color=color, mec="k", ms=5, zorder=6)
+    ax.set_aspect("equal")
+    return ax
+
+
+def plot_rgbd_strip(rgb, depth, indices, axes=None, max_depth: float = 5.0):
+    """RGB frames (top row) and depth frames (bottom row) at the chosen waypoints of one episode.
+
+    rgb: (N, H, W, 3) uint8; depth: (N, H, W) metres (divide a dataset's uint16 millimetres by 1000);
+    indices: the waypoint numbers to show; axes: a (2, len(indices)) array of axes, or None to make
+    them. Depth is drawn from 0 (dark) to `max_depth` metres (bright). Returns the axes.
+    """
+    import matplotlib.pyplot as plt
+
+    idx = [int(i) for i in indices]
+    if axes is None:
+        _, axes = plt.subplots(2, len(idx), figsize=(1.8 * len(idx), 3.8), squeeze=False)
+    for j, i in enumerate(idx):
+        axes[0, j].imshow(rgb[i])
+        axes[1, j].imshow(depth[i], cmap="viridis", vmin=0.0, vmax=max_depth)
+        axes[0, j].set_title(f"waypoint {i}", fontsize=8)
+        for a in axes[:, j]:
+            a.set_xticks([])
+            a.set_yticks([])
+    axes[0, 0].set_ylabel("RGB")
+    axes[1, 0].set_ylabel(f"depth 0-{max_depth:g} m")
+    return axes
