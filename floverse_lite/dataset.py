@@ -44,6 +44,7 @@ from torch.utils.data import Dataset
 from .collect import DATASET_FORMAT, load_episode_npz
 from .episode import GOAL_TYPES, Episode
 from .errors import EpisodeError
+from .frames import to_agent_frame
 
 
 class FloVerseDataset(Dataset):
@@ -156,12 +157,3 @@ class FloVerseDataset(Dataset):
             "index": torch.tensor([e, t], dtype=torch.int64),
         }
 
-
-def to_agent_frame(poses_world: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """(K, 3) world [x, y, yaw] -> (K, 3) in the agent frame of `pose` (x forward, y left, yaw relative)."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    d = poses_world[:, :2] - pose[:2]
-    x = c * d[:, 0] + s * d[:, 1]
-    y = -s * d[:, 0] + c * d[:, 1]
-    yaw = np.arctan2(np.sin(poses_world[:, 2] - pose[2]), np.cos(poses_world[:, 2] - pose[2]))
-    return np.stack([x, y, yaw], axis=1)

@@ -65,6 +65,7 @@ from gymnasium import spaces
 
 from .astar import PLANNING_CELL, downsample_free, plan_path
 from .episode import GOAL_TYPES, Episode
+from .frames import to_agent_frame, to_world_frame, wrap_angle  # noqa: F401 - to_agent_frame re-exported
 from .errors import EpisodeError, FloorPlanError
 from .floorplan import FloorPlan
 from .floorplan import floor_plan as build_floor_plan
@@ -76,43 +77,6 @@ SUCCESS_REWARD = 10.0      # added on the step that reaches the goal
 COLLISION_REWARD = -1.0    # added on a step that ends in a collision
 MIN_RANDOM_DISTANCE = 3.0  # m, straight-line start-goal distance of random PointNav episodes (when possible)
 GOAL_CHARSET = string.ascii_letters + string.digits + string.punctuation + " "   # object labels' characters
-
-
-# ----------------------------------------------------------------------------- frames
-
-
-def to_agent_frame(world: np.ndarray, pose) -> np.ndarray:
-    """World points (..., 2) [x, y] or poses (..., 3) [x, y, yaw] -> the agent frame of `pose`.
-
-    pose: (3,) world [x, y, yaw] of the agent. The agent frame has its origin
-    at (x, y), x forward along yaw, y to the left, metres; a pose's yaw becomes
-    relative to the agent's, wrapped to [-pi, pi]. Returns the same shape, float64.
-    """
-    world = np.asarray(world, float)
-    x0, y0, yaw0 = (float(v) for v in np.asarray(pose, float).reshape(3))
-    c, s = math.cos(yaw0), math.sin(yaw0)
-    dx, dy = world[..., 0] - x0, world[..., 1] - y0
-    out = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)            # (..., 2)
-    if world.shape[-1] == 3:
-        out = np.concatenate([out, _wrap(world[..., 2:3] - yaw0)], axis=-1)  # (..., 3)
-    return out
-
-
-def to_world_frame(local: np.ndarray, pose) -> np.ndarray:
-    """The inverse of `to_agent_frame`: agent-frame (..., 2) points or (..., 3) poses -> world."""
-    local = np.asarray(local, float)
-    x0, y0, yaw0 = (float(v) for v in np.asarray(pose, float).reshape(3))
-    c, s = math.cos(yaw0), math.sin(yaw0)
-    out = np.stack([x0 + c * local[..., 0] - s * local[..., 1], y0 + s * local[..., 0] + c * local[..., 1]],
-                   axis=-1)                                                   # (..., 2)
-    if local.shape[-1] == 3:
-        out = np.concatenate([out, _wrap(local[..., 2:3] + yaw0)], axis=-1)
-    return out
-
-
-def _wrap(a):
-    """Angles (radians) wrapped to [-pi, pi]."""
-    return np.arctan2(np.sin(a), np.cos(a))
 
 
 # ----------------------------------------------------------------------------- the environment
@@ -236,7 +200,7 @@ class FloVerseEnv(gym.Env):
             ep = self._random_episode()
         self._check_episode(ep)
         self.episode = ep
-        self.pose = np.array([ep.start[0], ep.start[1], float(_wrap(ep.start[2]))])
+        self.pose = np.array([ep.start[0], ep.start[1], float(wrap_angle(ep.start[2]))])
         self.path_xy = self.pose[None, :2].copy()
         self.collisions, self.steps, self.path_length = 0, 0, 0.0
         self._done, self._success = False, False

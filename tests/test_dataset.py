@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from floverse_lite.dataset import FloVerseDataset, to_agent_frame
+from floverse_lite.dataset import FloVerseDataset
+from floverse_lite.frames import to_agent_frame
 from floverse_lite.errors import EpisodeError
 
 

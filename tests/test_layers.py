@@ -7,7 +7,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "floverse_lite"
 LAYERS = {
     0: {"errors", "fileio", "grid", "sceneio", "catalogue", "scenes", "floorplan", "navmap", "objectgoals",
-        "astar", "plots", "samples", "notebook"},
+        "astar", "plots", "samples", "notebook", "frames"},
     1: {"sim", "episode", "env"},
     2: {"episodes", "collect", "dataset"},
     3: {"models"}, 4: {"train"}, 5: {"evaluate"},

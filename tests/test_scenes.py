@@ -8,7 +8,7 @@ from scipy import ndimage
 from floverse_lite.catalogue import CATALOGUE, FLOOR_COLOR, WALL_COLOR, category_color
 from floverse_lite.errors import MeshError, SceneError
 from floverse_lite.sceneio import load_mesh, load_scene, save_scene
-from floverse_lite.scenes import ApartmentConfig, _aabb, generate_apartment
+from floverse_lite.scenes import _aabb, generate_apartment
 
 
 def _summary(scene):
