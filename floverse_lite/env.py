@@ -40,9 +40,10 @@ after `max_steps` (T_max = 500) steps. There is no stop action: reaching the
 goal ends the episode.
 
 SPL (Anderson et al. 2018, "On Evaluation of Embodied Navigation Agents";
-paper §6): S * l / max(p, l), S = 1 on success else 0, l = the episode's
-geodesic (plain A* shortest path) distance to the nearest success position,
-p = the path the agent walked. `info["spl"]` is given on the last step.
+paper §6): S * l / max(p, l), S = 1 on success else 0, l = the plain A*
+shortest path from the start to the goal (for ObjectNav: to the instance the
+agent reached, `Episode.spl_reference`), p = the path the agent walked.
+`info["spl"]` is given on the last step.
 
 Reward (the paper trains by imitation; this is for one's own RL experiments):
 the decrease of the Euclidean distance to the nearest success position during
@@ -356,7 +357,7 @@ class FloVerseEnv(gym.Env):
     def spl(self) -> float:
         """Success weighted by path length, S * l / max(p, l) (Anderson et al. 2018; §6), so far."""
         s, p = float(self._success), self.path_length
-        l = float(self.episode.geodesic_distance)
+        l = self.episode.spl_reference(self.pose[:2])   # ObjectNav: the path to the instance reached
         return s if max(p, l) <= 0 else s * l / max(p, l)
 
     def _observation(self) -> dict:

@@ -33,8 +33,12 @@ class Episode:
     start: (3,) world [x, y, yaw]. goal: (2,) world [x, y], the expert's end point.
     goal_view: (3,) world [x, y, yaw] the goal image is rendered from (object/image episodes).
     success_xy: (K, 2) world positions; success = within `success_distance` of any of them.
+    success_ids: (K,) object id each success position belongs to (-1 for a point goal).
+    success_geodesic: (K,) metres, plain shortest path from the start to each success
+        position (inf where unreachable).
     geodesic_distance: metres, the plain shortest path (no clearance margin) from the start
-        to the nearest success position: the `l` of SPL (§6).
+        to the nearest success position: the `l` of SPL (§6) for point and image goals;
+        for object goals SPL uses the instance reached (`spl_reference`).
     expert_length: metres, length of the expert path (with the clearance margin).
     """
 
@@ -55,6 +59,8 @@ class Episode:
     margin: float = 0.0
     n_waypoints: int = 0
     success_distance: float = 1.0
+    success_ids: np.ndarray | None = None
+    success_geodesic: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -64,6 +70,12 @@ class Episode:
         self.start = np.asarray(self.start, float).reshape(3)
         self.goal = np.asarray(self.goal, float).reshape(2)
         self.success_xy = np.asarray(self.success_xy, float).reshape(-1, 2)
+        k = len(self.success_xy)
+        self.success_ids = (np.full(k, self.object_id, np.int64) if self.success_ids is None
+                            else np.asarray(self.success_ids, np.int64).reshape(k))
+        self.success_geodesic = (np.full(k, self.geodesic_distance) if self.success_geodesic is None else
+                                 np.array([np.inf if v is None else v for v in np.ravel(self.success_geodesic)],
+                                          float).reshape(k))
         if self.goal_view is not None:
             self.goal_view = np.asarray(self.goal_view, float).reshape(3)
         if self.goal_type != "point" and (self.goal_view is None or not self.category):
@@ -77,6 +89,20 @@ class Episode:
         """Within the success distance of a success position (§4: d = 1 m)."""
         return self.distance_to_goal(xy) <= self.success_distance
 
+    def spl_reference(self, xy) -> float:
+        """The `l` of SPL for an agent that ended at world `xy` (§6).
+
+        For an object goal, the shortest path to the instance reached: the
+        instance of the success position nearest `xy`. Otherwise (and when that
+        is unknown) `geodesic_distance`.
+        """
+        d = np.linalg.norm(self.success_xy - np.asarray(xy, float)[None, :2], axis=1)
+        if self.goal_type != "object":
+            return float(self.geodesic_distance)
+        inst = self.success_ids[int(np.argmin(d))]
+        best = float(np.min(self.success_geodesic[self.success_ids == inst]))
+        return best if np.isfinite(best) else float(self.geodesic_distance)
+
     def to_json(self) -> dict:
         r = lambda a: [round(float(v), 4) for v in a]  # noqa: E731 - millimetre-level rounding for files
         d = {"episode_id": self.episode_id, "scene": self.scene, "level": int(self.level),
@@ -87,7 +113,9 @@ class Episode:
              "goal_view": None if self.goal_view is None else r(self.goal_view),
              "object_id": int(self.object_id), "category": self.category, "category_seen": self.category_seen,
              "split": self.split, "margin": float(self.margin), "n_waypoints": int(self.n_waypoints),
-             "success_distance": float(self.success_distance)}
+             "success_distance": float(self.success_distance),
+             "success_ids": [int(v) for v in self.success_ids],
+             "success_geodesic": [round(float(v), 4) if np.isfinite(v) else None for v in self.success_geodesic]}
         if self.extra:
             d["extra"] = self.extra
         return d
@@ -100,6 +128,6 @@ class Episode:
                            d.get("goal_view"), int(d.get("object_id", -1)), d.get("category", ""),
                            d.get("category_seen"), d.get("split", "train"), float(d.get("margin", 0.0)),
                            int(d.get("n_waypoints", 0)), float(d.get("success_distance", 1.0)),
-                           d.get("extra", {}))
+                           d.get("success_ids"), d.get("success_geodesic"), d.get("extra", {}))
         except (KeyError, TypeError, ValueError) as e:
             raise EpisodeError(f"episode record {d.get('episode_id', '?')!r} is incomplete or malformed ({e})") from e

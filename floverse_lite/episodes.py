@@ -175,11 +175,14 @@ def sample_episode(maps: LevelMaps, goal_type: str, rng: np.random.Generator, ep
             goal_spec["goal_view"] = goal_spec["views"][0] if goal_spec["views"] is not None else None
         if goal_spec["goal_view"] is not None:
             poses[-1, 2] = goal_spec["goal_view"][2]   # finish facing the object
-        ep = Episode(episode_id, maps.scene_name, maps.level, goal_type, poses[0], goal_xy,
-                     goal_xy[None] if goal_type == "point" else goal_spec["success_xy"],
+        success = goal_xy[None] if goal_type == "point" else goal_spec["success_xy"]   # (K, 2) world
+        cells = [maps.cell_of(p) for p in success]
+        success_geo = np.array([back[rc] if rc is not None else np.inf for rc in cells])  # (K,) m
+        ids = goal_spec["view_object"] if goal_type == "object" else np.full(len(success), goal_spec["object_id"])
+        ep = Episode(episode_id, maps.scene_name, maps.level, goal_type, poses[0], goal_xy, success,
                      geodesic, expert_len, goal_spec["goal_view"], goal_spec["object_id"],
                      goal_spec["category"], goal_spec["seen"], split, cfg.margin, len(poses),
-                     cfg.success_distance)
+                     cfg.success_distance, ids, success_geo)
         return ep, poses
     raise EpisodeError(f"{episode_id}: could not make a {goal_type} episode in {cfg.max_tries} tries: {last}")
 

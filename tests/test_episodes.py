@@ -85,3 +85,22 @@ def test_bad_inputs(maps):
         sample_episode(empty, "object", np.random.default_rng(0), "none")
     with pytest.raises(EpisodeError, match="goal type"):
         sample_episode(maps, "teleport", np.random.default_rng(0), "x")
+
+
+def test_object_goal_spl_uses_the_instance_reached(maps):
+    for k in range(40):
+        ep, _ = sample_episode(maps, "object", episode_rng(0, "spl", 0, k), "spl")
+        if len(set(ep.success_ids.tolist())) > 1:
+            break
+    else:
+        pytest.skip("no multi-instance object goal sampled")
+    assert ep.success_geodesic.min() == pytest.approx(ep.geodesic_distance)
+    far_id = ep.success_ids[np.argmax(np.where(np.isfinite(ep.success_geodesic), ep.success_geodesic, -1))]
+    far = ep.success_xy[ep.success_ids == far_id][0]
+    near = ep.success_xy[np.argmin(ep.success_geodesic)]
+    assert ep.spl_reference(near) == pytest.approx(ep.geodesic_distance)
+    assert ep.spl_reference(far) > ep.geodesic_distance           # farther instance, longer reference path
+    assert ep.spl_reference(far) == pytest.approx(ep.success_geodesic[ep.success_ids == far_id].min())
+    back = type(ep).from_json(ep.to_json())
+    np.testing.assert_array_equal(back.success_ids, ep.success_ids)
+    np.testing.assert_allclose(back.success_geodesic, ep.success_geodesic, atol=1e-4)
