@@ -87,8 +87,9 @@ def render_scene_3d(scene, ax=None, level: int | None = 0, elev: float = 55, azi
         tris.append(p.vertices[p.faces])
         cols.append(np.repeat(p.color[None, :3] / 255, len(p.faces), axis=0))
     tris, cols = np.concatenate(tris), np.concatenate(cols)
-    if len(tris) > max_faces:  # thin a huge real mesh evenly for speed
-        keep = np.linspace(0, len(tris) - 1, max_faces).astype(int)
+    if len(tris) > max_faces:  # a huge real mesh: draw its largest faces only, for speed
+        area = np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1)
+        keep = np.sort(np.argsort(-area, kind="stable")[:max_faces])
         tris, cols = tris[keep], cols[keep]
     # simple Lambert shading from a fixed light so that box faces read as 3-D
     n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
