@@ -529,10 +529,10 @@ class _Builder:
     def _occupancy(self, level):
         if level not in self._occ:
             res = self.cfg.check_resolution
-            xs = [v for r in self.rooms if r["level"] == level for p in r["polygon"] for v in (p[0],)]
-            ys = [p[1] for r in self.rooms if r["level"] == level for p in r["polygon"]]
-            frame = (min(xs) - 0.5, max(ys) + 0.5, res)  # (x of column 0, y of row 0, m/px)
-            shape = (int((max(ys) - min(ys) + 1.0) / res) + 1, int((max(xs) - min(xs) + 1.0) / res) + 1)
+            corners = np.array([p for r in self.rooms if r["level"] == level for p in r["polygon"]])  # (K, 2)
+            (x0, y0), (x1, y1) = corners.min(0), corners.max(0)
+            frame = (x0 - 0.5, y1 + 0.5, res)  # (x of column 0, y of row 0, m/px), 0.5 m margin
+            shape = (int((y1 - y0 + 1.0) / res) + 1, int((x1 - x0 + 1.0) / res) + 1)
             occ = np.ones(shape, bool)
             for room in self.rooms:   # free inside rooms, then walls drawn back in
                 if room["level"] == level:
