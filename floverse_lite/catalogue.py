@@ -71,7 +71,7 @@ class Category:
     name: str
     size_min: tuple[float, float, float]   # (width, depth, height), metres
     size_max: tuple[float, float, float]
-    placement: str                          # "wall", "corner", "center", "on:<category>", "front:<category>", "around:<category>"
+    placement: str   # "wall", "corner", "center", or relative to an item placed before: "on:X", "front:X", "beside:X", "around:X"
     rooms: tuple[str, ...]
     boxes: tuple = _BLOCK
 
