@@ -104,3 +104,14 @@ def test_object_goal_spl_uses_the_instance_reached(maps):
     back = type(ep).from_json(ep.to_json())
     np.testing.assert_array_equal(back.success_ids, ep.success_ids)
     np.testing.assert_allclose(back.success_geodesic, ep.success_geodesic, atol=1e-4)
+
+
+def test_episodes_on_the_real_house(house_dir):
+    from floverse_lite.sceneio import load_mesh
+
+    house = load_mesh(house_dir / "small_house_visual.glb", objects=house_dir / "small_house_objects.json")
+    maps = LevelMaps.build(house, 0)
+    for k, goal_type in enumerate(("point", "object", "image")):
+        ep, poses = sample_episode(maps, goal_type, episode_rng(0, "house", 0, k), f"h{k}")
+        assert ep.geodesic_distance >= 5.0 and maps.navmap.is_free(poses[:, :2]).all()
+        assert ep.is_success(poses[-1, :2])
