@@ -129,8 +129,7 @@ class Simulator:
 
     def __init__(self, scene: Scene, config: SimConfig | None = None, level: int = 0,
                  level_height: float | None = None):
-        import pybullet
-
+        pybullet = import_pybullet()
         self.config = cfg = config or SimConfig()
         if cfg.agent_top <= cfg.agent_bottom or cfg.agent_bottom <= 0:
             raise ValueError(f"agent cylinder needs 0 < agent_bottom < agent_top, got "
@@ -328,6 +327,28 @@ class Simulator:
             rgba = self._colors[k] if visible[k] else [0.0, 0.0, 0.0, 0.0]
             p.changeVisualShape(self._chunk_ids[k], -1, rgbaColor=rgba, physicsClientId=self._cid)
         self._shown = visible.copy()
+
+
+def import_pybullet():
+    """Import pybullet without the build-time banner its C code prints to stderr on first import."""
+    import sys
+
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    import ctypes
+    import os
+
+    sys.stderr.flush()
+    saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        import pybullet
+        ctypes.CDLL(None).fflush(None)   # flush C's buffers while stderr still points at /dev/null
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+    return pybullet
 
 
 def _chunks(tri: np.ndarray, size: float):
