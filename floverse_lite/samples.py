@@ -35,3 +35,16 @@ def load_sample_scene(name: str):
 def real_house_available() -> bool:
     """True when ../shared/scenes/aws_small_house (the real house) is beside this checkout."""
     return (REAL_HOUSE / "small_house_visual.glb").is_file()
+
+
+def load_real_house(visual: bool = True):
+    """The real house as a Scene (with its object list), or None when it is not beside this checkout.
+
+    visual: the 145,844-face visual mesh (True) or the 4,131-face collision mesh (False).
+    """
+    glb = REAL_HOUSE / ("small_house_visual.glb" if visual else "small_house_collision.glb")
+    if not glb.is_file():
+        return None
+    from .sceneio import load_mesh
+
+    return load_mesh(glb, objects=REAL_HOUSE / "small_house_objects.json")

@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 
 from ..astar import PLANNING_CELL, downsample_free, plan_path
 
-HOUSE = Path(__file__).resolve().parents[2].parent / "shared" / "scenes" / "aws_small_house"
 
 
 def main(argv=None) -> None:
@@ -31,13 +29,13 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
 
     from ..navmap import navigable_map
-    from ..sceneio import load_mesh
+    from ..samples import REAL_HOUSE, load_real_house
 
-    glb = HOUSE / "small_house_visual.glb"
-    if not glb.is_file():
-        print(f"real house not found ({HOUSE.name} beside the project); nothing to benchmark")
+    house = load_real_house()
+    if house is None:
+        print(f"real house not found ({REAL_HOUSE.name} beside the project); nothing to benchmark")
         return
-    nav = navigable_map(load_mesh(glb, objects=HOUSE / "small_house_objects.json"), level=0)
+    nav = navigable_map(house, level=0)
     free, frame = downsample_free(nav.free, nav.frame, args.cell)
     print(f"navigable map (floverse_lite.navmap, eroded by {nav.agent_radius:g} m): "
           f"{nav.free.shape[0]}x{nav.free.shape[1]} px at {nav.frame.resolution:g} m")

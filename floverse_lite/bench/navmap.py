@@ -13,18 +13,16 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 
-HOUSE = Path(__file__).resolve().parents[2].parent / "shared" / "scenes" / "aws_small_house"
 
 
 def main(argv=None) -> None:
     from ..floorplan import estimate_levels
     from ..navmap import NavMapConfig, navigable_map
     from ..objectgoals import object_goals
-    from ..sceneio import load_mesh
+    from ..samples import REAL_HOUSE, load_real_house, real_house_available
 
     default = NavMapConfig()
     ap = argparse.ArgumentParser(prog="floverse_lite.bench navmap", description=__doc__.splitlines()[0])
@@ -32,13 +30,12 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)
 
-    glb = HOUSE / "small_house_visual.glb"
-    if not glb.is_file():
-        print(f"real house not found ({HOUSE.name} beside the project); nothing to benchmark")
+    if not real_house_available():
+        print(f"real house not found ({REAL_HOUSE.name} beside the project); nothing to benchmark")
         return
     t = time.perf_counter()
-    house = load_mesh(glb, objects=HOUSE / "small_house_objects.json")
-    print(f"loaded {glb.name}: {house.n_faces} faces, {len(house.objects)} objects "
+    house = load_real_house()
+    print(f"loaded small_house_visual.glb: {house.n_faces} faces, {len(house.objects)} objects "
           f"in {time.perf_counter() - t:.2f} s")
     t = time.perf_counter()
     height = estimate_levels(house)[0].height

@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 
+from ..samples import REAL_HOUSE as HOUSE
 from ..sim import SimConfig, Simulator
-
-HOUSE = Path(__file__).resolve().parents[2].parent / "shared" / "scenes" / "aws_small_house"
 
 
 def free_poses(sim: Simulator, n: int, rng: np.random.Generator) -> list[tuple[float, float, float]]:
