@@ -759,12 +759,7 @@ class _Geometry:
             name = getattr(x, "name", name)
             if not x.parts:
                 raise MeshError(f"scene {name!r} has no parts (an empty mesh); nothing to make a plan of")
-            verts, faces, off = [], [], 0
-            for p in x.parts:
-                verts.append(np.asarray(p.vertices, float))
-                faces.append(np.asarray(p.faces, np.int64) + off)
-                off += len(p.vertices)
-            v, f = np.concatenate(verts), np.concatenate(faces)
+            v, f = x.arrays()
         elif hasattr(x, "vertices") and hasattr(x, "faces"):
             v, f = np.asarray(x.vertices, float), np.asarray(x.faces, np.int64)
         elif isinstance(x, (tuple, list)) and len(x) == 2:

@@ -248,9 +248,8 @@ def mesh_triangles(scene_or_mesh) -> np.ndarray:
     """
     name = getattr(scene_or_mesh, "name", None) or type(scene_or_mesh).__name__
     if hasattr(scene_or_mesh, "parts"):                                 # sceneio.Scene
-        chunks = [np.asarray(p.vertices, float)[np.asarray(p.faces, np.int64)]
-                  for p in scene_or_mesh.parts if len(p.faces)]
-        tri = np.concatenate(chunks) if chunks else np.zeros((0, 3, 3))
+        v, f = scene_or_mesh.arrays() if scene_or_mesh.parts else (np.zeros((0, 3)), np.zeros((0, 3), np.int64))
+        tri = v[f]
     elif hasattr(scene_or_mesh, "dump") and not hasattr(scene_or_mesh, "faces"):  # trimesh.Scene
         geoms = [g for g in scene_or_mesh.dump() if hasattr(g, "faces")]
         tri = np.concatenate([np.asarray(g.triangles, float) for g in geoms]) if geoms else np.zeros((0, 3, 3))

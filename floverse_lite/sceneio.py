@@ -103,20 +103,25 @@ class Scene:
     objects: list[SceneObject] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """All parts merged: vertices (V, 3) float64, world frame, metres, and faces (F, 3) int64.
+
+        Raises MeshError when the scene has no geometry.
+        """
+        if not self.parts:
+            raise MeshError(f"scene {self.name!r} has no parts (an empty mesh)")
+        offsets = np.cumsum([0] + [len(p.vertices) for p in self.parts[:-1]])
+        v = np.concatenate([np.asarray(p.vertices, float) for p in self.parts])
+        f = np.concatenate([np.asarray(p.faces, np.int64) + o for p, o in zip(self.parts, offsets)])
+        return v, f
+
     def mesh(self):
         """All parts merged into one `trimesh.Trimesh` (world frame), face colours kept."""
         import trimesh
 
-        verts, faces, colors, off = [], [], [], 0
-        for p in self.parts:
-            verts.append(p.vertices)
-            faces.append(p.faces + off)
-            colors.append(np.repeat(p.color[None], len(p.faces), axis=0))
-            off += len(p.vertices)
-        if not verts:
-            raise MeshError(f"scene {self.name!r} has no geometry")
-        return trimesh.Trimesh(np.concatenate(verts), np.concatenate(faces),
-                               face_colors=np.concatenate(colors), process=False)
+        v, f = self.arrays()
+        colors = np.concatenate([np.repeat(p.color[None], len(p.faces), axis=0) for p in self.parts])
+        return trimesh.Trimesh(v, f, face_colors=colors, process=False)
 
     @property
     def n_faces(self) -> int:
