@@ -87,10 +87,14 @@ class LevelMaps:
     config: EpisodeConfig
 
     @staticmethod
-    def build(scene, level: int = 0, config: EpisodeConfig | None = None, seed: int = 0) -> "LevelMaps":
-        """Navigable map, object goals, floor plan and planning grid of `scene`'s level `level`."""
+    def build(scene, level: int = 0, config: EpisodeConfig | None = None, seed: int = 0,
+              navmap: NavMap | None = None, plan: FloorPlan | None = None) -> "LevelMaps":
+        """Navigable map, object goals, floor plan and planning grid of `scene`'s level `level`.
+
+        navmap, plan: maps already built for this level (built here when not given).
+        """
         cfg = config or EpisodeConfig()
-        nav = navigable_map(scene, level, cfg.navmap)
+        nav = navmap if navmap is not None else navigable_map(scene, level, cfg.navmap)
         free, frame = downsample_free(nav.free, nav.frame, cfg.plan_cell)
         # clearance of a coarse cell: the smallest clearance of its fine pixels (conservative)
         k = int(round(cfg.plan_cell / nav.frame.resolution))
@@ -99,7 +103,7 @@ class LevelMaps:
         clr = clr.reshape(free.shape[0], k, free.shape[1], k).min(axis=(1, 3))
         cost = clearance_cost(clr, nav.agent_radius, cfg.margin, cfg.margin_weight)
         goals = object_goals(scene, nav, seed=seed)
-        plan = floor_plan(scene, level)
+        plan = plan if plan is not None else floor_plan(scene, level)
         return LevelMaps(scene.name, level, nav, free, frame, cost, goals, plan, cfg)
 
     @cached_property
