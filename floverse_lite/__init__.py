@@ -2,20 +2,32 @@
 
 Start with `setup_notebook()`, then e.g. `generate_apartment(seed)` or
 `load_mesh(path)`, `floor_plan(scene)`, `navigable_map(scene)`; each module's
-docstring says which paper section it follows. The simulator
-(`floverse_lite.sim`, `floverse_lite.env`) and the dataset
-(`floverse_lite.collect`, `floverse_lite.dataset`) are imported from their
-modules, so that `import floverse_lite` stays light.
+docstring says which paper section it follows.
+
+The package is in layers, one sub-package each, in import order; a module
+imports only from its own layer or earlier ones:
+
+- `errors`, `fileio`: the kit's exceptions and atomic file writing;
+- `geometry`: scenes, floor plans, navigable maps, object goals, A* (§3);
+- `sim`: the pybullet simulator, the episode record, the Gymnasium env (§4);
+- `data`: expert episodes, dataset collection, training samples (§3.3);
+- `models`, `train`, `evaluation`: ThreeDiff and its evaluation (§5-§6);
+- `plots`, `samples`, `notebook`, `cli`, `bench`: pictures, the bundled
+  samples, notebook setup, the command line and benchmarks.
+
+The simulator and the dataset are imported from their modules
+(`floverse_lite.sim.env`, `floverse_lite.data.dataset`), so that
+`import floverse_lite` stays light.
 """
-from .astar import plan_path, resample_path
-from .episode import Episode
 from .errors import EpisodeError, FloorPlanError, FloverseError, MeshError, PlanningError, SceneError
-from .floorplan import FloorPlan, FloorPlanConfig, estimate_levels, floor_plan, floor_plans
-from .navmap import NavMap, NavMapConfig, navigable_map
+from .geometry.astar import plan_path, resample_path
+from .geometry.floorplan import FloorPlan, FloorPlanConfig, estimate_levels, floor_plan, floor_plans
+from .geometry.navmap import NavMap, NavMapConfig, navigable_map
+from .geometry.objectgoals import ObjectGoalConfig, object_goals
+from .geometry.sceneio import Part, Scene, SceneObject, load_mesh, load_scene, save_scene
+from .geometry.scenes import ApartmentConfig, generate_apartment
 from .notebook import setup_notebook
-from .objectgoals import ObjectGoalConfig, object_goals
-from .sceneio import Part, Scene, SceneObject, load_mesh, load_scene, save_scene
-from .scenes import ApartmentConfig, generate_apartment
+from .sim.episode import Episode
 
 __version__ = "0.1.0"
 __all__ = ["ApartmentConfig", "Episode", "EpisodeError", "FloorPlan", "FloorPlanConfig", "FloorPlanError",

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .catalogue import ROOM_COLORS, category_color
+from .geometry.catalogue import ROOM_COLORS, category_color
 
 
 def _axes(ax, figsize=(7, 5), projection=None):
@@ -109,7 +109,7 @@ def render_scene_3d(scene, ax=None, level: int | None = 0, elev: float = 55, azi
 
 
 def _in_catalogue(name: str) -> bool:
-    from .catalogue import CATALOGUE
+    from .geometry.catalogue import CATALOGUE
 
     return name in CATALOGUE
 

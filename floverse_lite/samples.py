@@ -26,8 +26,8 @@ def sample_scene_dir(name: str) -> Path:
 
 
 def load_sample_scene(name: str):
-    """Load a bundled sample scene (a `floverse_lite.sceneio.Scene`)."""
-    from .sceneio import load_scene
+    """Load a bundled sample scene (a `floverse_lite.geometry.sceneio.Scene`)."""
+    from .geometry.sceneio import load_scene
 
     return load_scene(sample_scene_dir(name))
 
@@ -45,6 +45,6 @@ def load_real_house(visual: bool = True):
     glb = REAL_HOUSE / ("small_house_visual.glb" if visual else "small_house_collision.glb")
     if not glb.is_file():
         return None
-    from .sceneio import load_mesh
+    from .geometry.sceneio import load_mesh
 
     return load_mesh(glb, objects=REAL_HOUSE / "small_house_objects.json")

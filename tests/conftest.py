@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from floverse_lite.scenes import ApartmentConfig, generate_apartment
+from floverse_lite.geometry.scenes import ApartmentConfig, generate_apartment
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 HOUSE = SHARED / "scenes" / "aws_small_house"
@@ -29,7 +29,7 @@ def small_dataset(tmp_path_factory):
     """Two sample scenes collected with 3 episodes each (one per goal type) at 32 x 32 pixels."""
     import shutil
 
-    from floverse_lite.collect import CollectConfig, collect
+    from floverse_lite.data.collect import CollectConfig, collect
     from floverse_lite.samples import sample_scene_dir
 
     root = tmp_path_factory.mktemp("dataset")

@@ -6,10 +6,17 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from floverse_lite.astar import (MOVES, PlanResult, allowed_moves, astar_grid, downsample_free, plan_path,
-                                 resample_path)
 from floverse_lite.errors import PlanningError
-from floverse_lite.grid import GridFrame
+from floverse_lite.geometry.astar import (
+    MOVES,
+    PlanResult,
+    allowed_moves,
+    astar_grid,
+    downsample_free,
+    plan_path,
+    resample_path,
+)
+from floverse_lite.geometry.grid import GridFrame
 
 
 def random_map(seed: int, shape=(40, 50), density=0.3) -> np.ndarray:
@@ -125,7 +132,7 @@ def test_start_or_goal_in_obstacle_or_off_map_raises_naming_which():
 
 
 def test_plan_path_world_coordinates_and_navmap_like_input():
-    class Nav:  # what floverse_lite.navmap returns: .frame and .free
+    class Nav:  # what floverse_lite.geometry.navmap returns: .frame and .free
         frame = GridFrame(0.05, (-1.0, 1.0), (40, 40))   # x -1..1, y -1..1
         free = np.ones((40, 40), bool)
 

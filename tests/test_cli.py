@@ -4,7 +4,7 @@ import json
 import pytest
 
 from floverse_lite.cli import main
-from floverse_lite.sceneio import load_scene
+from floverse_lite.geometry.sceneio import load_scene
 
 
 def test_scenes_command(tmp_path, capsys):

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from floverse_lite.collect import CollectConfig, collect, load_episode_npz
-from floverse_lite.episode import Episode
-from floverse_lite.episodes import EpisodeConfig
+from floverse_lite.data.collect import CollectConfig, collect, load_episode_npz
+from floverse_lite.data.episodes import EpisodeConfig
 from floverse_lite.errors import EpisodeError
+from floverse_lite.sim.episode import Episode
 
 
 def _files(root: Path) -> dict[str, str]:

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import torch
 
-from floverse_lite.dataset import FloVerseDataset
-from floverse_lite.frames import to_agent_frame
+from floverse_lite.data.dataset import FloVerseDataset
 from floverse_lite.errors import EpisodeError
+from floverse_lite.geometry.frames import to_agent_frame
 
 
 def test_agent_frame():

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from floverse_lite.collect import load_episode_npz
-from floverse_lite.env import FloVerseEnv, to_agent_frame, to_world_frame
-from floverse_lite.episode import Episode
+from floverse_lite.data.collect import load_episode_npz
 from floverse_lite.errors import EpisodeError
-from floverse_lite.floorplan import FloorPlan
-from floverse_lite.navmap import NavMap
-from floverse_lite.sim import SimConfig
+from floverse_lite.geometry.floorplan import FloorPlan
+from floverse_lite.geometry.navmap import NavMap
+from floverse_lite.sim.env import FloVerseEnv, to_agent_frame, to_world_frame
+from floverse_lite.sim.episode import Episode
+from floverse_lite.sim.simulator import SimConfig
 
 ROOT = Path(__file__).resolve().parents[1] / "data_samples"
 SMALL = SimConfig(width=32, height=32, segmentation=False)

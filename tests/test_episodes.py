@@ -4,10 +4,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from floverse_lite.catalogue import UNSEEN_CATEGORIES
-from floverse_lite.episodes import (EpisodeConfig, LevelMaps, expert_poses, geodesic_field, episode_rng,
-                                    sample_episode)
+from floverse_lite.data.episodes import (
+    EpisodeConfig,
+    LevelMaps,
+    episode_rng,
+    expert_poses,
+    geodesic_field,
+    sample_episode,
+)
 from floverse_lite.errors import EpisodeError, PlanningError
+from floverse_lite.geometry.catalogue import UNSEEN_CATEGORIES
 from floverse_lite.samples import load_sample_scene
 
 
@@ -107,7 +113,7 @@ def test_object_goal_spl_uses_the_instance_reached(maps):
 
 
 def test_episodes_on_the_real_house(house_dir):
-    from floverse_lite.sceneio import load_mesh
+    from floverse_lite.geometry.sceneio import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb", objects=house_dir / "small_house_objects.json")
     maps = LevelMaps.build(house, 0)

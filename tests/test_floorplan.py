@@ -1,4 +1,4 @@
-"""Algorithm A1 (floverse_lite.floorplan): levels, slicing, contours, plan frame, accuracy, bad input."""
+"""Algorithm A1 (floverse_lite.geometry.floorplan): levels, slicing, contours, plan frame, accuracy, bad input."""
 from pathlib import Path
 
 import numpy as np
@@ -6,8 +6,17 @@ import pytest
 import trimesh
 
 from floverse_lite.errors import FloorPlanError, MeshError
-from floverse_lite.floorplan import (FloorPlan, FloorPlanConfig, cut_segments, doors_open, estimate_levels,
-                                     floor_plan, floor_plan_stages, floor_plans, plan_accuracy, trace_contours)
+from floverse_lite.geometry.floorplan import (
+    FloorPlan,
+    FloorPlanConfig,
+    cut_segments,
+    estimate_levels,
+    floor_plan,
+    floor_plan_stages,
+    floor_plans,
+    trace_contours,
+)
+from floverse_lite.geometry.plan_accuracy import doors_open, plan_accuracy
 
 HOUSE = Path(__file__).resolve().parents[1].parent / "shared" / "scenes" / "aws_small_house"
 
@@ -172,7 +181,7 @@ def test_paper_preset_pixel_numbers():
 
 @pytest.mark.parametrize("seed", [0, 7])
 def test_accuracy_on_generated_apartments(seed):
-    from floverse_lite.scenes import generate_apartment
+    from floverse_lite.geometry.scenes import generate_apartment
 
     scene = generate_apartment(seed)
     plan = floor_plan(scene)
@@ -186,7 +195,7 @@ def test_accuracy_on_generated_apartments(seed):
 
 
 def test_two_storey_apartment_gives_two_plans():
-    from floverse_lite.scenes import ApartmentConfig, generate_apartment
+    from floverse_lite.geometry.scenes import ApartmentConfig, generate_apartment
 
     scene = generate_apartment(3, ApartmentConfig(storeys=2))
     plans = floor_plans(scene)
@@ -204,7 +213,7 @@ def test_real_house_plan():
     glb = HOUSE / "small_house_visual.glb"
     if not glb.is_file():
         pytest.skip(f"real house not present at {HOUSE}")
-    from floverse_lite.sceneio import load_mesh
+    from floverse_lite.geometry.sceneio import load_mesh
 
     house = load_mesh(glb)
     st = floor_plan_stages(house)
@@ -245,7 +254,7 @@ def test_nan_vertices(room):
 def test_empty_mesh():
     with pytest.raises(MeshError, match="empty"):
         estimate_levels((np.zeros((0, 3)), np.zeros((0, 3), int)))
-    from floverse_lite.sceneio import Scene
+    from floverse_lite.geometry.sceneio import Scene
 
     with pytest.raises(MeshError, match="no parts"):
         floor_plan(Scene("nothing", []))

@@ -1,71 +1,115 @@
-"""The library's layers: a module imports only from its own layer or earlier ones, and never in a cycle."""
+"""The library's layers, read off the tree: a module imports only from its own layer or earlier ones,
+and no module imports another in a cycle.
+
+A module's layer is its folder under `floverse_lite/` (or, for the few modules at the top, its name).
+"""
 import ast
 from pathlib import Path
 
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "floverse_lite"
-LAYERS = {
-    0: {"errors", "fileio", "grid", "sceneio", "catalogue", "scenes", "floorplan", "navmap", "objectgoals",
-        "astar", "plots", "samples", "notebook", "frames"},
-    1: {"sim", "episode", "env"},
-    2: {"episodes", "collect", "dataset"},
-    3: {"models"}, 4: {"train"}, 5: {"evaluate"},
-    6: {"cli", "__main__", "bench"},
-}
-LAYER_OF = {m: k for k, ms in LAYERS.items() for m in ms}
+LAYERS = [  # in import order
+    {"errors", "fileio"},
+    {"geometry"},
+    {"sim"},
+    {"data"},
+    {"models"},
+    {"train"},
+    {"evaluation"},
+    {"plots", "samples", "notebook", "cli", "bench", "__main__"},
+]
+LAYER_OF = {name: k for k, names in enumerate(LAYERS) for name in names}
 
 
-def _imports(path: Path) -> set[str]:
-    """Kit modules imported by a file (relative or absolute imports), first component only."""
-    tree = ast.parse(path.read_text())
+def _module_name(path: Path) -> str:
+    """Dotted name under floverse_lite: geometry/astar.py -> 'geometry.astar', cli/__init__.py -> 'cli'."""
+    parts = list(path.relative_to(PKG).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in sorted(PKG.rglob("*.py"))
+            if p != PKG / "__init__.py" and "__pycache__" not in p.parts}
+
+
+MODULES = _modules()
+
+
+def _resolve(name: str, path: Path, node: ast.ImportFrom) -> list[str]:
+    """Kit modules (dotted, under floverse_lite) that one `from ... import ...` names."""
+    if node.level:
+        package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        base = package[:len(package) - (node.level - 1)] if node.level > 1 else package
+        target = base + (node.module.split(".") if node.module else [])
+    elif node.module and node.module.split(".")[0] == "floverse_lite":
+        target = node.module.split(".")[1:]
+    else:
+        return []
+    dotted = ".".join(target)
+    out = [dotted] if dotted else []
+    for alias in node.names:  # `from . import collect` names a module
+        sub = ".".join(target + [alias.name])
+        if sub in MODULES:
+            out.append(sub)
+    return [m for m in out if m]
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    """Kit modules (dotted) imported by a file, at the top or inside functions."""
     out = set()
-    in_bench = path.parent.name == "bench"
-    for node in ast.walk(tree):
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom):
-            if node.level and not in_bench and node.module:
-                out.add(node.module.split(".")[0])
-            elif node.level and not in_bench:
-                out.update(a.name for a in node.names)
-            elif node.module and node.module.startswith("floverse_lite."):
-                out.add(node.module.split(".")[1])
+            out.update(_resolve(name, path, node))
         elif isinstance(node, ast.Import):
-            out.update(a.name.split(".")[1] for a in node.names if a.name.startswith("floverse_lite."))
+            out.update(a.name.split(".", 1)[1] for a in node.names if a.name.startswith("floverse_lite."))
     return out
 
 
-def _modules():
-    for p in sorted(PKG.glob("*.py")):
-        if p.stem != "__init__":
-            yield p.stem, p
-    for p in sorted((PKG / "bench").glob("*.py")):
-        yield "bench", p
+def _layer(dotted: str) -> int:
+    return LAYER_OF[dotted.split(".")[0]]
 
 
-def test_every_module_has_a_layer():
-    missing = sorted({name for name, _ in _modules()} - set(LAYER_OF))
-    assert not missing, f"put these modules in a layer in tests/test_layers.py: {missing}"
+def test_every_module_is_in_a_layer():
+    missing = sorted({m.split(".")[0] for m in MODULES} - set(LAYER_OF))
+    assert not missing, f"put these folders or modules in a layer in tests/test_layers.py: {missing}"
 
 
-@pytest.mark.parametrize("name,path", list(_modules()), ids=lambda v: str(v) if isinstance(v, str) else v.name)
-def test_imports_respect_layers(name, path):
-    for dep in _imports(path):
-        if dep in LAYER_OF:
-            assert LAYER_OF[dep] <= LAYER_OF[name], f"{path.name} ({name}) imports {dep} from a later layer"
+def test_layer_folders_are_packages():
+    for names in LAYERS:
+        for n in names:
+            if (PKG / n).is_dir():
+                assert (PKG / n / "__init__.py").is_file(), f"floverse_lite/{n}/ has no __init__.py"
+
+
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_imports_respect_layers(name):
+    for dep in _imports(name, MODULES[name]):
+        assert _layer(dep) <= _layer(name), f"{name} (layer {_layer(name)}) imports {dep} from layer {_layer(dep)}"
 
 
 def test_no_import_cycles():
-    graph = {name: _imports(path) & set(LAYER_OF) - {name} for name, path in _modules() if name != "bench"}
+    graph = {n: {d for d in _imports(n, p) if d in MODULES and d != n} for n, p in MODULES.items()}
     state = {}
 
     def visit(n, stack):
         state[n] = "active"
-        for d in graph.get(n, ()):
+        for d in sorted(graph[n]):
             assert state.get(d) != "active", f"import cycle: {' -> '.join(stack + [n, d])}"
             if d not in state:
                 visit(d, stack + [n])
         state[n] = "done"
 
-    for n in graph:
+    for n in sorted(graph):
         if n not in state:
             visit(n, [])
+
+
+def test_the_checker_sees_a_later_layer_import(tmp_path):
+    """The rule can fail: a geometry module importing the simulator is caught."""
+    bad = PKG / "geometry" / "astar.py"
+    node = ast.parse("from ..sim.simulator import Simulator").body[0]
+    deps = _resolve("geometry.astar", bad, node)
+    assert deps == ["sim.simulator"] and _layer(deps[0]) > _layer("geometry.astar")

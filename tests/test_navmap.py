@@ -6,9 +6,9 @@ import trimesh
 from scipy import ndimage
 
 from floverse_lite.errors import FloorPlanError, MeshError
-from floverse_lite.grid import GridFrame
-from floverse_lite.navmap import NavMap, NavMapConfig, clip_to_slab, navigable_map, rasterize_triangles
-from floverse_lite.sceneio import Part, Scene
+from floverse_lite.geometry.grid import GridFrame
+from floverse_lite.geometry.navmap import NavMap, NavMapConfig, clip_to_slab, navigable_map, rasterize_triangles
+from floverse_lite.geometry.sceneio import Part, Scene
 
 GREY = np.array([150, 150, 150, 255], np.uint8)
 
@@ -186,7 +186,7 @@ def test_generated_apartment_doors_are_navigable(apartments):
 
 
 def test_real_house(house_dir):
-    from floverse_lite.sceneio import load_mesh
+    from floverse_lite.geometry.sceneio import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb")
     # README: faces in the 0.3-2.0 m band at 5 cm leave ~157 m^2 free, 150 m^2 in one region

@@ -6,10 +6,16 @@ import numpy as np
 import pytest
 import trimesh
 
-from floverse_lite.navmap import NavMapConfig, navigable_map
-from floverse_lite.objectgoals import (REASONS, ObjectGoal, ObjectGoalConfig, category_head, find_viewpoints,
-                                       object_goals)
-from floverse_lite.sceneio import Part, Scene, SceneObject
+from floverse_lite.geometry.navmap import NavMapConfig, navigable_map
+from floverse_lite.geometry.objectgoals import (
+    REASONS,
+    ObjectGoal,
+    ObjectGoalConfig,
+    category_head,
+    find_viewpoints,
+    object_goals,
+)
+from floverse_lite.geometry.sceneio import Part, Scene, SceneObject
 
 GREY = np.array([150, 150, 150, 255], np.uint8)
 
@@ -130,7 +136,7 @@ def test_generated_apartment_goals(apartments):
 
 
 def test_real_house_goals(house_dir):
-    from floverse_lite.sceneio import load_mesh
+    from floverse_lite.geometry.sceneio import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb", objects=house_dir / "small_house_objects.json")
     nav = navigable_map(house, config=NavMapConfig(resolution=0.02))

@@ -7,8 +7,8 @@ import pytest
 import trimesh
 
 from floverse_lite.errors import SceneError
-from floverse_lite.sceneio import Part, Scene, load_mesh
-from floverse_lite.sim import SimConfig, Simulator
+from floverse_lite.geometry.sceneio import Part, Scene, load_mesh
+from floverse_lite.sim.simulator import SimConfig, Simulator
 
 HOUSE = Path(__file__).resolve().parents[1].parent / "shared" / "scenes" / "aws_small_house"
 GREY, RED, GREEN = (200, 200, 200, 255), (220, 40, 40, 255), (40, 200, 60, 255)

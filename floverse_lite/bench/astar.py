@@ -4,7 +4,7 @@ Target: one start-to-goal query across the house (the two free cells farthest
 apart along x) in under 50 ms on a laptop CPU. Prints the planning grid, the
 query time (best and median of repeats) and, for context, the time of random
 queries at least 5 m apart (the paper's minimum start-goal distance). The
-navigable map comes from `floverse_lite.navmap.navigable_map` (1 cm/px, eroded
+navigable map comes from `floverse_lite.geometry.navmap.navigable_map` (1 cm/px, eroded
 by the agent radius) and is downsampled to the planning cell (5 cm).
 
 Run: python -m floverse_lite.bench astar [--cell 0.05] [--repeats 5] [--queries 100]
@@ -16,8 +16,7 @@ import time
 
 import numpy as np
 
-from ..astar import PLANNING_CELL, downsample_free, plan_path
-
+from ..geometry.astar import PLANNING_CELL, downsample_free, plan_path
 
 
 def main(argv=None) -> None:
@@ -28,7 +27,7 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
-    from ..navmap import navigable_map
+    from ..geometry.navmap import navigable_map
     from ..samples import REAL_HOUSE, load_real_house
 
     house = load_real_house()
@@ -37,7 +36,7 @@ def main(argv=None) -> None:
         return
     nav = navigable_map(house, level=0)
     free, frame = downsample_free(nav.free, nav.frame, args.cell)
-    print(f"navigable map (floverse_lite.navmap, eroded by {nav.agent_radius:g} m): "
+    print(f"navigable map (floverse_lite.geometry.navmap, eroded by {nav.agent_radius:g} m): "
           f"{nav.free.shape[0]}x{nav.free.shape[1]} px at {nav.frame.resolution:g} m")
     print(f"planning grid: {free.shape[0]}x{free.shape[1]} cells at {frame.resolution:g} m, "
           f"{int(free.sum())} free ({free.sum() * frame.resolution ** 2:.1f} m^2)")

@@ -20,11 +20,11 @@ def main(argv=None) -> int:
     ap.add_argument("--resolution", type=int, default=96)
     args = ap.parse_args(argv)
 
-    from floverse_lite.collect import CollectConfig, collect
-    from floverse_lite.episodes import LevelMaps, episode_rng, sample_episode
-    from floverse_lite.sceneio import save_scene
-    from floverse_lite.scenes import generate_apartment
-    from floverse_lite.sim import SimConfig, Simulator
+    from floverse_lite.data.collect import CollectConfig, collect
+    from floverse_lite.data.episodes import LevelMaps, episode_rng, sample_episode
+    from floverse_lite.geometry.sceneio import save_scene
+    from floverse_lite.geometry.scenes import generate_apartment
+    from floverse_lite.sim.simulator import SimConfig, Simulator
 
     with tempfile.TemporaryDirectory() as tmp:
         scenes = [generate_apartment(1000 + i) for i in range(args.scenes)]

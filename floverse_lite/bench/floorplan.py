@@ -1,4 +1,4 @@
-"""Accuracy and speed of Algorithm A1 (`floverse_lite.floorplan`, §3.1, supp. A).
+"""Accuracy and speed of Algorithm A1 (`floverse_lite.geometry.floorplan`, §3.1, supp. A).
 
 On N generated apartments (`generate_apartment(seed)`) it prints, for the kit's defaults and
 for the paper's post-processing numbers (at the kit's pixel size and at 1 cm per pixel): wall
@@ -19,7 +19,6 @@ import numpy as np
 from floverse_lite.samples import REAL_HOUSE
 
 
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench floorplan")
     ap.add_argument("--n", type=int, default=50, help="single-storey apartments (seeds seed..seed+n-1)")
@@ -27,8 +26,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--house", type=Path, default=REAL_HOUSE, help="folder with small_house_visual.glb")
     args = ap.parse_args(argv)
-    from floverse_lite.floorplan import FloorPlanConfig, floor_plan, floor_plans, plan_accuracy
-    from floverse_lite.scenes import ApartmentConfig, generate_apartment
+    from floverse_lite.geometry.floorplan import FloorPlanConfig, floor_plan, floor_plans
+    from floverse_lite.geometry.plan_accuracy import plan_accuracy
+    from floverse_lite.geometry.scenes import ApartmentConfig, generate_apartment
 
     kit = FloorPlanConfig()
     configs = {f"kit defaults ({kit.resolution * 100:g} cm/px)": kit,
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
 
     glb = args.house / "small_house_visual.glb"
     if glb.is_file():
-        from floverse_lite.sceneio import load_mesh
+        from floverse_lite.geometry.sceneio import load_mesh
 
         t0 = time.perf_counter()
         house = load_mesh(glb)

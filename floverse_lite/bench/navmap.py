@@ -17,11 +17,10 @@ import time
 import numpy as np
 
 
-
 def main(argv=None) -> None:
-    from ..floorplan import estimate_levels
-    from ..navmap import NavMapConfig, navigable_map
-    from ..objectgoals import object_goals
+    from ..geometry.floorplan import estimate_levels
+    from ..geometry.navmap import NavMapConfig, navigable_map
+    from ..geometry.objectgoals import object_goals
     from ..samples import REAL_HOUSE, load_real_house, real_house_available
 
     default = NavMapConfig()

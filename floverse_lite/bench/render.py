@@ -1,7 +1,7 @@
-"""Benchmark: RGB-D (+ segmentation) frames per second of `floverse_lite.sim` at 96 x 96 (paper §3.3).
+"""Benchmark: RGB-D (+ segmentation) frames per second of `floverse_lite.sim.simulator` at 96 x 96 (paper §3.3).
 
 Target: >= 150 frames/s per process on a generated apartment. Prints, for
-generated apartments (`floverse_lite.scenes.generate_apartment`) and the real
+generated apartments (`floverse_lite.geometry.scenes.generate_apartment`) and the real
 house (visual mesh, 146k faces), the time per frame from random free poses
 with and without the segmentation image and with frustum culling off (the
 plain TinyRenderer cost) and on (the simulator's default).
@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from ..samples import REAL_HOUSE as HOUSE
-from ..sim import SimConfig, Simulator
+from ..sim.simulator import SimConfig, Simulator
 
 
 def free_poses(sim: Simulator, n: int, rng: np.random.Generator) -> list[tuple[float, float, float]]:
@@ -67,7 +67,7 @@ def main(argv=None) -> None:
     print(f"{args.size}x{args.size} RGB-D frames, TinyRenderer (CPU), one process")
 
     try:
-        from ..scenes import ApartmentConfig, generate_apartment
+        from ..geometry.scenes import ApartmentConfig, generate_apartment
     except ImportError:
         generate_apartment = None
     if generate_apartment is not None:
@@ -77,9 +77,9 @@ def main(argv=None) -> None:
         print(f"apartments, segmentation on: {min(fps):.0f}-{max(fps):.0f} frames/s "
               f"(target >= 150: {'PASS' if min(fps) >= 150 else 'FAIL'})")
     else:
-        print("floverse_lite.scenes is not available: no generated apartments measured")
+        print("floverse_lite.geometry.scenes is not available: no generated apartments measured")
 
-    from ..sceneio import load_mesh
+    from ..geometry.sceneio import load_mesh
 
     for fname in ("small_house_collision.glb", "small_house_visual.glb"):
         if (HOUSE / fname).is_file():

@@ -13,8 +13,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    from floverse_lite.sceneio import save_scene
-    from floverse_lite.scenes import generate_apartment
+    from floverse_lite.geometry.sceneio import save_scene
+    from floverse_lite.geometry.scenes import generate_apartment
 
     areas, rooms, objects, faces = [], [], [], []
     t_gen = t_save = 0.0

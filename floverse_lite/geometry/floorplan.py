@@ -34,9 +34,8 @@ erosions as dilations) that closes gaps up to 0.3 m, and keep door openings
 (0.8 m and wider) open; `FloorPlanConfig.paper()` holds the paper's pixel
 numbers at a stated resolution, one argument away.
 
-`plan_accuracy` measures a plan against a generated scene's ground-truth
-walls and doors (wall recall and precision within 10 cm, doors open, floor
-height error).
+`floverse_lite.geometry.plan_accuracy` measures a plan against a generated
+scene's ground-truth walls and doors.
 """
 from __future__ import annotations
 
@@ -46,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import FloorPlanError, MeshError, SceneError
+from ..errors import FloorPlanError, MeshError
 from .grid import GridFrame, load_raster, save_raster
 
 FLOOR_PLAN_FORMAT = "floverse-lite-floorplan/1"
@@ -587,148 +586,6 @@ def _stages(geo, levels, clusters, index, cfg) -> FloorPlanStages:
     plan = FloorPlan(images["final"], frame, int(index), float(lv.height), float(cfg.cut_height), geo.name)
     z, area = geo.horizontal(cfg)
     return FloorPlanStages(_histogram(z, area, cfg.height_bin), clusters, levels, lv, seg, contours, images, plan)
-
-
-# ----------------------------------------------------------------------------- accuracy
-
-
-def plan_accuracy(plan: FloorPlan, scene, tol: float = 0.10, furniture: bool = True) -> dict:
-    """A plan against a generated scene's ground truth (walls, doors, levels, objects).
-
-    The plan's level is matched to the nearest of `scene.levels`. Returns
-    - wall_recall: share of the true wall boundary (polygon outlines sampled every 1 cm) within
-      `tol` m of a plan wall pixel (distance between pixel centres, from a distance transform);
-    - wall_precision: share of plan wall pixels whose centre is within `tol` m of a true wall
-      footprint or (when `furniture`) of an object footprint that the cut plane crosses (furniture
-      taller than the cut is rightly in the plan); with furniture=False, furniture counts as noise;
-    - doors_open: share of door openings with a 4-connected free path across the wall through the
-      opening (door rectangle: width along the wall, thickness + 0.3 m across); n_doors;
-    - wall_growth: how far plan walls reach beyond the true walls and tall furniture: the 95th
-      percentile of the distance (m) from plan wall pixels to them (about 0 when walls stay put);
-    - floor_height_error: |plan.level_height - true level height|, m.
-    """
-    if not scene.levels or not scene.walls:
-        raise SceneError(f"scene {scene.name!r} has no ground-truth levels/walls; plan_accuracy needs a "
-                         "generated scene (floverse_lite.scenes.generate_apartment)")
-    gt = int(np.argmin(np.abs(np.asarray(scene.levels) - plan.level_height)))
-    walls = [np.asarray(w["polygon"], float) for w in scene.walls if int(w.get("level", 0)) == gt]
-    cut_z = scene.levels[gt] + plan.cut_height
-    tall = [o.footprint() for o in scene.objects if furniture and o.level == gt
-            and o.center[2] - o.size[2] / 2 <= cut_z <= o.center[2] + o.size[2] / 2]
-    doors = [d for d in scene.doors if int(d.get("level", 0)) == gt]
-    return {"wall_recall": wall_recall(plan, walls, tol), "wall_precision": wall_precision(plan, walls + tall, tol),
-            "doors_open": doors_open(plan, doors), "n_doors": len(doors),
-            "wall_growth": wall_growth(plan, walls + tall),
-            "floor_height_error": abs(float(plan.level_height) - float(scene.levels[gt]))}
-
-
-def wall_recall(plan: FloorPlan, polygons: list[np.ndarray], tol: float = 0.10, step: float = 0.01) -> float:
-    """Share of the polygons' outlines (world, m, sampled every `step` m) within `tol` m of a plan wall pixel."""
-    from scipy.ndimage import distance_transform_edt
-
-    pts = np.concatenate([_outline_points(p, step) for p in polygons])   # (N, 2) world, m
-    dist = distance_transform_edt(~plan.walls) * plan.resolution       # (H, W) m to the nearest wall pixel
-    rc = plan.frame.world_to_index(pts)
-    ok = plan.frame.contains(rc)
-    d = np.full(len(pts), np.inf)
-    d[ok] = dist[rc[ok, 0], rc[ok, 1]]
-    return float((d <= tol).mean())
-
-
-def wall_precision(plan: FloorPlan, polygons: list[np.ndarray], tol: float = 0.10) -> float:
-    """Share of plan wall pixels whose centre is within `tol` m of one of `polygons` (world, m)."""
-    walls = plan.walls
-    if not walls.any():
-        return 0.0
-    return float(_near_mask(plan.frame, polygons, tol)[walls].mean())
-
-
-def wall_growth(plan: FloorPlan, polygons: list[np.ndarray], q: float = 95.0) -> float:
-    """The `q`-th percentile of the distance (m) from plan wall pixels to `polygons` (world, m).
-
-    Measured on the plan's grid: the polygons are filled (pixel centres inside) and a distance
-    transform gives, for each wall pixel, the distance to the nearest filled pixel centre.
-    """
-    import cv2
-    from scipy.ndimage import distance_transform_edt
-
-    if not plan.walls.any():
-        return float("nan")
-    truth = np.zeros(plan.frame.shape, np.uint8)
-    shift = 4
-    polys = [np.round((plan.world_to_pixel(p)[:, ::-1] - 0.5) * (1 << shift)).astype(np.int32) for p in polygons]
-    cv2.fillPoly(truth, polys, 1, cv2.LINE_8, shift)
-    dist = distance_transform_edt(truth == 0) * plan.resolution      # (H, W) m to the nearest true pixel
-    return float(np.percentile(dist[plan.walls], q))
-
-
-def doors_open(plan: FloorPlan, doors: list[dict], margin: float = 0.15) -> float:
-    """Share of `doors` (scene.doors entries) whose opening the plan leaves passable (nan if none).
-
-    For each door, the pixels whose centres lie in the rectangle of the opening (width along the
-    wall, wall thickness + 2 * `margin` across) are taken; the door is open when one 4-connected
-    free component in it reaches both sides (beyond the wall faces).
-    """
-    from scipy.ndimage import label
-
-    if not doors:
-        return float("nan")
-    free = ~plan.walls
-    n_open = 0
-    for d in doors:
-        c = np.asarray(d["center"], float)
-        along = np.array([1.0, 0.0]) if d["axis"] == "x" else np.array([0.0, 1.0])
-        across = np.array([-along[1], along[0]])
-        half_w, half_t = d["width"] / 2, d["thickness"] / 2 + margin
-        r = np.hypot(half_w, half_t)
-        lo, hi = plan.frame.world_to_index(c + [-r, r]), plan.frame.world_to_index(c + [r, -r])
-        r0, c0 = np.maximum(lo, 0)
-        r1, c1 = np.minimum(hi + 1, plan.frame.shape)
-        if r1 <= r0 or c1 <= c0:
-            continue
-        rr, cc = np.mgrid[r0:r1, c0:c1]
-        xy = plan.frame.index_to_world(np.stack([rr, cc], -1)) - c    # (h, w, 2) offsets from the door, m
-        u, v = xy @ along, xy @ across
-        inside = (np.abs(u) <= half_w) & (np.abs(v) <= half_t)
-        lab, _ = label(free[r0:r1, c0:c1] & inside)
-        side_a = np.unique(lab[inside & (v < -d["thickness"] / 2 - margin / 2)])
-        side_b = np.unique(lab[inside & (v > d["thickness"] / 2 + margin / 2)])
-        n_open += bool(np.intersect1d(side_a[side_a > 0], side_b[side_b > 0]).size)
-    return n_open / len(doors)
-
-
-def _outline_points(poly: np.ndarray, step: float) -> np.ndarray:
-    a, b = poly, np.roll(poly, -1, axis=0)
-    out = []
-    for p, q in zip(a, b):
-        n = max(1, int(np.ceil(np.linalg.norm(q - p) / step)))
-        out.append(p + (q - p) * (np.arange(n) / n)[:, None])
-    return np.concatenate(out)
-
-
-def _near_mask(frame: GridFrame, polygons: list[np.ndarray], tol: float) -> np.ndarray:
-    """(H, W) bool: pixel centre within `tol` m of (or inside) one of `polygons` ((K, 2) world, m).
-
-    Exact point-to-polygon distances, computed only in each polygon's window of the grid.
-    """
-    from matplotlib.path import Path as MplPath
-
-    near = np.zeros(frame.shape, bool)
-    for poly in polygons:
-        (r0, c0), (r1, c1) = frame.world_to_index([[poly[:, 0].min() - tol, poly[:, 1].max() + tol],
-                                                    [poly[:, 0].max() + tol, poly[:, 1].min() - tol]])
-        r0, c0 = max(r0, 0), max(c0, 0)
-        r1, c1 = min(r1 + 1, frame.shape[0]), min(c1 + 1, frame.shape[1])
-        if r1 <= r0 or c1 <= c0:
-            continue
-        rr, cc = np.mgrid[r0:r1, c0:c1]
-        p = frame.index_to_world(np.stack([rr.ravel(), cc.ravel()], -1))  # (n, 2) pixel centres, m
-        a, ab = poly, np.roll(poly, -1, axis=0) - poly                # (K, 2) edges a -> a + ab
-        t = np.clip(((p[:, None] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0, 1)  # (n, K)
-        d = np.linalg.norm(p[:, None] - (a + t[..., None] * ab), axis=-1).min(1)
-        hit = (d <= tol) | MplPath(poly).contains_points(p)
-        near[r0:r1, c0:c1] |= hit.reshape(rr.shape)
-    return near
 
 
 # ----------------------------------------------------------------------------- mesh input

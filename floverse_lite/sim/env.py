@@ -18,7 +18,7 @@ One step of this environment:
    deltas); repeat the last waypoint to stop early;
 2. the agent moves in a straight line to each waypoint in turn, each motion
    checked by `Simulator.motion_collides` (the agent is an upright cylinder,
-   see `floverse_lite.sim`);
+   see `floverse_lite.sim.simulator`);
 3. on a collision the agent stops at the last collision-free pose before the
    obstacle, the collision counter goes up by one and the rest of the action
    is dropped. (The paper's evaluator adds a "safety mechanism": after a
@@ -64,15 +64,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .astar import PLANNING_CELL, downsample_free, plan_path
+from ..errors import EpisodeError, FloorPlanError
+from ..geometry.astar import PLANNING_CELL, downsample_free, plan_path
+from ..geometry.floorplan import FloorPlan
+from ..geometry.floorplan import floor_plan as build_floor_plan
+from ..geometry.frames import to_agent_frame, to_world_frame, wrap_angle  # noqa: F401 - to_agent_frame re-exported
+from ..geometry.navmap import NavMap, NavMapConfig, navigable_map
+from ..geometry.sceneio import Scene, load_scene
 from .episode import GOAL_TYPES, Episode
-from .frames import to_agent_frame, to_world_frame, wrap_angle  # noqa: F401 - to_agent_frame re-exported
-from .errors import EpisodeError, FloorPlanError
-from .floorplan import FloorPlan
-from .floorplan import floor_plan as build_floor_plan
-from .navmap import NavMap, NavMapConfig, navigable_map
-from .sceneio import Scene, load_scene
-from .sim import SimConfig, Simulator
+from .simulator import SimConfig, Simulator
 
 SUCCESS_REWARD = 10.0      # added on the step that reaches the goal
 COLLISION_REWARD = -1.0    # added on a step that ends in a collision

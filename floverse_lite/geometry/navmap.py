@@ -23,7 +23,7 @@ five steps a student can follow:
 5. **Connected regions** (8-connected): keep the largest, all, or the one
    containing a given world point.
 
-Frames: rasters use `floverse_lite.grid.GridFrame` (pixel (r, c) covers world
+Frames: rasters use `floverse_lite.geometry.grid.GridFrame` (pixel (r, c) covers world
 x in [ox + c*res, ...), rows along -y); masks are (H, W) bool arrays; world
 positions are (x, y) in metres; heights are world z in metres.
 """
@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import FloorPlanError, MeshError
+from ..errors import FloorPlanError, MeshError
 from .grid import GridFrame, load_raster, save_raster
 
 RAW_OCCUPIED, RAW_NO_FLOOR, RAW_WALKABLE = 0, 128, 255  # pixel values of the saved un-eroded map
@@ -192,7 +192,7 @@ def navigable_map(scene_or_mesh, level: int = 0, config: NavMapConfig | None = N
                   frame: GridFrame | None = None) -> NavMap:
     """Build the navigable map of one level of a scene or mesh (supp. B).
 
-    scene_or_mesh: a `floverse_lite.sceneio.Scene` or a `trimesh.Trimesh`/`trimesh.Scene`,
+    scene_or_mesh: a `floverse_lite.geometry.sceneio.Scene` or a `trimesh.Trimesh`/`trimesh.Scene`,
         world frame, metres, Z up.
     level: level index into `scene.levels` (or into `floorplan.estimate_levels` for a bare
         mesh); ignored for the height when `level_height` (floor z, metres) is given.

@@ -3,7 +3,7 @@
 The paper records "the agent's pose and RGBD observations" at every expert
 waypoint (§3.3) and counts collisions during evaluation (§4, §6). This module
 does both for any kit `Scene` (generated apartments or a real mesh loaded with
-`floverse_lite.sceneio.load_mesh`) with pybullet in DIRECT mode, rendering
+`floverse_lite.geometry.sceneio.load_mesh`) with pybullet in DIRECT mode, rendering
 on the CPU with its TinyRenderer:
 
 - `Simulator.render(x, y, yaw)` -> `Observation(rgb, depth, seg)` from a
@@ -49,8 +49,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SceneError
-from .sceneio import Scene
+from ..errors import SceneError
+from ..geometry.sceneio import Scene
 
 
 @dataclass(frozen=True)
@@ -122,7 +122,7 @@ class Simulator:
 
     scene: any kit Scene (world frame, metres, Z up). level: which floor the
     agent is on; its floor height is `level_height` when given, else
-    `scene.levels[level]`, else estimated by `floverse_lite.floorplan.estimate_levels`.
+    `scene.levels[level]`, else estimated by `floverse_lite.geometry.floorplan.estimate_levels`.
     Each Simulator owns one pybullet DIRECT client, so several can coexist;
     call `close()` or use it as a context manager.
     """
@@ -371,7 +371,7 @@ def _level_height(scene: Scene, level: int) -> float:
         if not 0 <= level < len(scene.levels):
             raise SceneError(f"scene {scene.name!r} has levels {scene.levels}; level {level} does not exist")
         return float(scene.levels[level])
-    from .floorplan import estimate_levels
+    from ..geometry.floorplan import estimate_levels
 
     levels = estimate_levels(scene)
     if not 0 <= level < len(levels):

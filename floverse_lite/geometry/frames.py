@@ -12,7 +12,6 @@ import math
 import numpy as np
 
 
-
 def to_agent_frame(world: np.ndarray, pose) -> np.ndarray:
     """World points (..., 2) [x, y] or poses (..., 3) [x, y, yaw] -> the agent frame of `pose`.
 

@@ -19,7 +19,7 @@ intervals". This module does exactly that, in four steps a student can follow:
    length, keeping the start and the goal.
 
 Frames: grids are boolean (rows, cols) arrays, True = free, placed in the world
-by a `floverse_lite.grid.GridFrame` (columns along +x, rows along -y). Grid
+by a `floverse_lite.geometry.grid.GridFrame` (columns along +x, rows along -y). Grid
 positions are integer (row, col); world positions are (x, y) in metres.
 
 Optional extras: a per-cell cost map (extra cost >= 0 for entering a cell,
@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import PlanningError
+from ..errors import PlanningError
 from .grid import GridFrame
 
 SQRT2 = math.sqrt(2.0)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import EpisodeError
+from ..errors import EpisodeError
 
 GOAL_TYPES = ("point", "object", "image")
 

@@ -3,10 +3,10 @@
 A `Scene` is a list of mesh `Part`s in the **world frame** (metres, Z up, yaw
 counter-clockwise from +x) plus the annotations the rest of the kit reads:
 floor heights (`levels`), typed `rooms`, `doors`, ground-truth `walls` and
-`objects`. Generated apartments (`floverse_lite.scenes`) fill all of them; a
+`objects`. Generated apartments (`floverse_lite.geometry.scenes`) fill all of them; a
 real mesh loaded with `load_mesh` has parts, objects when an object list is
 given, and nothing else (floor heights are then estimated from the mesh by
-`floverse_lite.floorplan`).
+`floverse_lite.geometry.floorplan`).
 
 A scene folder holds
 - `mesh.glb`: one glTF node per part, node name = part name, vertex colours,
@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshError, SceneError
-from .fileio import atomic_write as _atomic_write
+from ..errors import MeshError, SceneError
+from ..fileio import atomic_write as _atomic_write
 
 SCENE_FORMAT = "floverse-lite-scene/1"
 PART_KINDS = ("floor", "ceiling", "wall", "lintel", "object", "other")
@@ -209,7 +209,7 @@ def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike
     recolor: give each part a colour of its own from its name (walls and floors
     the kit's colours); None (default) does so when the file is untextured,
     i.e. its parts share at most two colours.
-    The scene has no `levels`: `floverse_lite.floorplan` estimates them.
+    The scene has no `levels`: `floverse_lite.geometry.floorplan` estimates them.
     """
     path = Path(path)
     if up not in ("z", "y"):

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import FloorPlanError
-from .fileio import atomic_save_png, atomic_write_json
+from ..errors import FloorPlanError
+from ..fileio import atomic_save_png, atomic_write_json
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@
 The paper removes "objects whose centers lie within navigable regions" and
 objects "in overly confined or cluttered regions, where their placement
 prevents feasible observation viewpoints". The kit makes both tests exact on a
-`floverse_lite.navmap.NavMap`:
+`floverse_lite.geometry.navmap.NavMap`:
 
 - an object is kept when its centre is **not** navigable and it has at least
   one **viewpoint**: a navigable position within the success distance (1 m,

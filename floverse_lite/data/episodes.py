@@ -37,14 +37,14 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .astar import MOVE_LENGTHS, MOVES, allowed_moves, downsample_free, plan_path, resample_path
-from .catalogue import UNSEEN_CATEGORIES
-from .episode import GOAL_TYPES, Episode
-from .errors import EpisodeError, PlanningError
-from .floorplan import FloorPlan, floor_plan
-from .grid import GridFrame
-from .navmap import NavMap, NavMapConfig, navigable_map
-from .objectgoals import ObjectGoalSet, object_goals
+from ..errors import EpisodeError, PlanningError
+from ..geometry.astar import MOVE_LENGTHS, MOVES, allowed_moves, downsample_free, plan_path, resample_path
+from ..geometry.catalogue import UNSEEN_CATEGORIES
+from ..geometry.floorplan import FloorPlan, floor_plan
+from ..geometry.grid import GridFrame
+from ..geometry.navmap import NavMap, NavMapConfig, navigable_map
+from ..geometry.objectgoals import ObjectGoalSet, object_goals
+from ..sim.episode import GOAL_TYPES, Episode
 
 
 @dataclass(frozen=True)
@@ -140,7 +140,7 @@ def sample_episode(maps: LevelMaps, goal_type: str, rng: np.random.Generator, ep
     waypoint. Raises EpisodeError naming the reason when no episode could be
     made in `config.max_tries` attempts (no object goals, no start far enough).
     The goal image of object and image episodes is rendered by the caller
-    (`floverse_lite.collect`) at `episode.goal_view`.
+    (`floverse_lite.data.collect`) at `episode.goal_view`.
     """
     cfg = maps.config
     if goal_type not in GOAL_TYPES:

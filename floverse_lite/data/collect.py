@@ -15,7 +15,7 @@ writes, for every scene folder in DIR (a kit scene: `mesh.glb` + `scene.json`):
 
 Splits are by scene (a fixed share of the sorted scene list goes to eval), so
 no eval scene is seen in training; categories in
-`floverse_lite.catalogue.UNSEEN_CATEGORIES` are never goals in the train split.
+`floverse_lite.geometry.catalogue.UNSEEN_CATEGORIES` are never goals in the train split.
 
 Every file is written atomically and every episode is a pure function of
 (seed, scene, level, index), so a killed run rerun with the same command skips
@@ -32,13 +32,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .catalogue import UNSEEN_CATEGORIES
-from .episode import GOAL_TYPES, Episode
+from ..errors import EpisodeError, FloverseError
+from ..fileio import atomic_write, atomic_write_json
+from ..geometry.catalogue import UNSEEN_CATEGORIES
+from ..geometry.sceneio import load_scene
+from ..sim.episode import GOAL_TYPES, Episode
+from ..sim.simulator import SimConfig, Simulator
 from .episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
-from .errors import EpisodeError, FloverseError
-from .fileio import atomic_write, atomic_write_json
-from .sceneio import load_scene
-from .sim import SimConfig, Simulator
 
 DATASET_FORMAT = "floverse-lite-dataset/1"
 

@@ -41,14 +41,14 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from ..errors import EpisodeError
+from ..geometry.frames import to_agent_frame
+from ..sim.episode import GOAL_TYPES, Episode
 from .collect import DATASET_FORMAT, load_episode_npz
-from .episode import GOAL_TYPES, Episode
-from .errors import EpisodeError
-from .frames import to_agent_frame
 
 
 class FloVerseDataset(Dataset):
-    """Samples of supp. D from a dataset written by `floverse_lite.collect` (loaded lazily).
+    """Samples of supp. D from a dataset written by `floverse_lite.data.collect` (loaded lazily).
 
     root: the collect output folder (holding dataset.json). split: "train", "eval" or None (all).
     goal_types: keep only episodes of these goal types (None: all).
@@ -110,7 +110,7 @@ class FloVerseDataset(Dataset):
         if key not in self._plans:
             import cv2
 
-            from .grid import load_raster
+            from ..geometry.grid import load_raster
 
             img, frame, _ = load_raster(self.root / "scenes" / scene / f"floorplan_{level}.png")
             small = cv2.resize(img, (self.plan_size, self.plan_size), interpolation=cv2.INTER_AREA)

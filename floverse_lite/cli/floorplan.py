@@ -1,0 +1,69 @@
+"""`floorplan`: floor plans, navigable maps and object goals of a scene folder or a mesh file."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("floorplan", help="floor plans, navigable maps and object goals of a scene or mesh")
+    p.add_argument("path", help="a scene folder (with scene.json) or a mesh file (GLB, OBJ, PLY, ...)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--up", default="z", choices=("z", "y"), help="up axis of a mesh file (default z)")
+    p.add_argument("--objects", default=None, help="object list (JSON) for a mesh file")
+    p.add_argument("--paper", action="store_true", help="use the paper's pixel morphology preset for floor plans")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..geometry.floorplan import FloorPlanConfig
+    from ..geometry.sceneio import load_mesh, load_scene
+
+    src = Path(args.path)
+    scene = load_scene(src) if src.is_dir() else load_mesh(src, up=args.up, objects=args.objects)
+    levels = write_level_maps(scene, Path(args.out), FloorPlanConfig.paper() if args.paper else None)
+    print(f"wrote {len(levels)} level(s) to {args.out}")
+    return 0
+
+
+def write_level_maps(scene, out: Path, plan_config=None, verbose: bool = True) -> list:
+    """Per level L: floorplan_L, navmap_L (PNG + JSON), objects_L.json and overview_L.png in `out`.
+
+    Returns [(plan, navmap, goals), ...] for the levels, lowest first.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..fileio import atomic_write_json
+    from ..geometry.floorplan import FloorPlanConfig, estimate_levels, floor_plan
+    from ..geometry.navmap import navigable_map
+    from ..geometry.objectgoals import object_goals
+    from ..plots import plot_overview
+
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = plan_config or FloorPlanConfig()
+    result = []
+    for lv in estimate_levels(scene, cfg):
+        L = lv.index
+        plan = floor_plan(scene, L, cfg)
+        plan.save(out / f"floorplan_{L}.png")
+        nav = navigable_map(scene, L, level_height=plan.level_height)
+        nav.save(out / f"navmap_{L}.png")
+        goals = object_goals(scene, nav)
+        atomic_write_json(out / f"objects_{L}.json", {"level": L, "kept": goals.to_json(),
+                                                       "counts": goals.counts()})
+        fig, ax = plt.subplots(figsize=(9, 7))
+        plot_overview(plan, nav, goals, ax=ax)
+        c = goals.counts()
+        ax.set_title(f"{scene.name} level {L} (floor z = {plan.level_height:.2f} m): "
+                     f"{nav.free_area:.0f} m2 navigable, {c['kept']} object goals")
+        fig.savefig(out / f"overview_{L}.png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        if verbose:
+            dropped = ", ".join(f"{k} {v}" for k, v in c.items() if k != "kept" and v)
+            print(f"level {L}: floor z = {plan.level_height:.2f} m, plan {plan.image.shape[1]}x{plan.image.shape[0]} px"
+                  f" at {plan.resolution * 100:g} cm, navigable {nav.free_area:.1f} m2, "
+                  f"{c['kept']} object goals kept" + (f" (dropped: {dropped})" if dropped else ""))
+        result.append((plan, nav, goals))
+    return result

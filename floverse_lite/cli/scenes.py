@@ -1,0 +1,35 @@
+"""`scenes`: generate procedural apartments as scene folders."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("scenes", help="generate N procedural apartments")
+    p.add_argument("--n", type=int, required=True, help="number of apartments")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first apartment; the i-th gets seed+i")
+    p.add_argument("--out", required=True, help="folder to write scene folders into")
+    p.add_argument("--storeys", type=int, default=1, choices=(1, 2), help="levels per apartment")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from ..geometry.sceneio import save_scene
+    from ..geometry.scenes import ApartmentConfig, generate_apartment
+
+    if args.n < 1:
+        raise SystemExit("--n must be at least 1")
+    out = Path(args.out)
+    cfg = ApartmentConfig(storeys=args.storeys)
+    areas, rooms = [], []
+    for i in tqdm(range(args.n), desc="apartments", unit="scene"):
+        seed = args.seed + i
+        scene = generate_apartment(seed, cfg)
+        save_scene(scene, out / scene.name)
+        areas.append(scene.meta["area_m2"])
+        rooms.append(len(scene.rooms))
+    print(f"wrote {args.n} scenes to {out}: mean area {sum(areas) / len(areas):.1f} m2, "
+          f"mean rooms {sum(rooms) / len(rooms):.2f}")
+    return 0

@@ -1,0 +1,15 @@
+"""Layer 1, geometry: scenes and the maps made from them (paper §3.1-§3.3, supp. A-D).
+
+Nothing here knows of the simulator or of torch. In reading order:
+
+- `grid`: `GridFrame`, the pixel <-> world correspondence of every top-down raster;
+- `frames`: the agent frame (x forward, y left) and back;
+- `sceneio`: the `Scene` type, scene folders, loading a mesh you bring;
+- `catalogue`: furniture categories, sizes and colours; which rooms hold what;
+- `rooms`, `walls`, `furniture`, `scenes`: procedural apartments (footprint and
+  rooms, doors and walls, furniture placement, the whole apartment);
+- `floorplan`: floor plans from meshes (Algorithm A1); `plan_accuracy`: a plan
+  against a generated scene's ground truth;
+- `navmap`: navigable maps (supp. B); `objectgoals`: object goals and their
+  viewpoints (§3.2, supp. C); `astar`: A* on occupancy grids (§3.3).
+"""
