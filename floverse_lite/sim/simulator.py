@@ -175,22 +175,8 @@ class Simulator:
         return Observation(rgb, depth, ids, (float(x), float(y), float(yaw)))
 
     def pixel_rays(self) -> np.ndarray:
-        """(H, W, 3) float64 direction of each pixel per metre of depth, agent frame (x forward, y left, z up).
-
-        A pixel with depth d sees the point camera + d * pixel_rays()[r, c]
-        (x component 1: depth is z-depth). These are the rays TinyRenderer really
-        samples: column c at c pixels from the left image edge and row r at r + 1
-        pixels from the top (measured here; not the pixel centres c + 0.5, r + 0.5).
-        """
-        cfg = self.config
-        th = math.tan(math.radians(cfg.hfov_deg) / 2)
-        tv = math.tan(math.radians(cfg.vfov_deg) / 2)
-        left = (1.0 - np.arange(cfg.width) / (cfg.width / 2)) * th           # (W,)
-        up = (1.0 - (np.arange(cfg.height) + 1.0) / (cfg.height / 2)) * tv   # (H,)
-        rays = np.ones((cfg.height, cfg.width, 3))
-        rays[..., 1] = left[None, :]
-        rays[..., 2] = up[:, None]
-        return rays
+        """(H, W, 3) float64 direction of each pixel per metre of depth, agent frame (see `pixel_rays`)."""
+        return pixel_rays(self.config)
 
     # ------------------------------------------------------------------------- collisions
 
@@ -327,6 +313,26 @@ class Simulator:
             rgba = self._colors[k] if visible[k] else [0.0, 0.0, 0.0, 0.0]
             p.changeVisualShape(self._chunk_ids[k], -1, rgbaColor=rgba, physicsClientId=self._cid)
         self._shown = visible.copy()
+
+
+def pixel_rays(config: SimConfig) -> np.ndarray:
+    """(H, W, 3) float64 direction of each pixel per metre of depth, agent frame (x forward, y left, z up).
+
+    A pixel with depth d sees the point camera + d * pixel_rays(config)[r, c]
+    (x component 1: depth is z-depth). These are the rays TinyRenderer really
+    samples: column c at c pixels from the left image edge and row r at r + 1
+    pixels from the top (measured here; not the pixel centres c + 0.5, r + 0.5).
+    A function of the camera alone (no pybullet), so models can back-project depth.
+    """
+    cfg = config
+    th = math.tan(math.radians(cfg.hfov_deg) / 2)
+    tv = math.tan(math.radians(cfg.vfov_deg) / 2)
+    left = (1.0 - np.arange(cfg.width) / (cfg.width / 2)) * th           # (W,)
+    up = (1.0 - (np.arange(cfg.height) + 1.0) / (cfg.height / 2)) * tv   # (H,)
+    rays = np.ones((cfg.height, cfg.width, 3))
+    rays[..., 1] = left[None, :]
+    rays[..., 2] = up[:, None]
+    return rays
 
 
 def import_pybullet():
