@@ -1,0 +1,109 @@
+"""DDPM over trajectories (paper §5.1, §5.3; REFERENCE §5), and the one place actions are normalised.
+
+The planner is a denoising diffusion probabilistic model (Ho et al. 2020) over
+the trajectory x0, a (T, 2) sequence of T = 16 waypoints. Training noises x0 to
+
+    x_k = sqrt(abar_k) x0 + sqrt(1 - abar_k) eps,      eps ~ N(0, I), k in {0, ..., K-1}
+
+and the network learns eps (epsilon prediction, MSE loss). Sampling starts from
+x_K ~ N(0, I) and runs the K = 10 reverse steps of `diffusers.DDPMScheduler`
+with the `squaredcos_cap_v2` (cosine) noise schedule, clipping the clean
+estimate to [-1, 1] at every step (`clip_sample`), as the authors' code does.
+
+Action normalisation (the only place it is defined)
+---------------------------------------------------
+A trajectory is given to the kit as T cumulative positions in the agent frame
+(x forward, y left, metres; waypoint 0 is the first future position, ~10 cm
+ahead for the expert), which is what `FloVerseEnv` takes as its action. The
+network sees the **per-step displacements** instead, d_i = p_i - p_{i-1}
+(p_{-1} = the agent, 0), divided by `step_scale` (metres) and clipped to [-1, 1]:
+
+    normalize_actions(p)  = clip(diff(p, prepend=0) / step_scale, -1, 1)
+    unnormalize_actions(a) = cumsum(a * step_scale)
+
+Expert waypoints are 0.10 m apart, so with the default step_scale = 0.125 m
+every expert displacement lies inside [-0.8, 0.8] and the clip of samples to
+[-1, 1] bounds one step of a sampled trajectory to 0.125 m per axis. (The
+released code min-max normalises the deltas by dataset statistics; a fixed
+physical scale is the same for every dataset and can be read in metres.)
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+
+STEP_SCALE = 0.125   # metres per unit of a normalised displacement (see the module docstring)
+
+
+def normalize_actions(positions: torch.Tensor, step_scale: float = STEP_SCALE) -> torch.Tensor:
+    """(..., T, 2) cumulative agent-frame positions (m) -> (..., T, 2) normalised displacements in [-1, 1]."""
+    deltas = torch.diff(positions, dim=-2, prepend=torch.zeros_like(positions[..., :1, :]))
+    return (deltas / step_scale).clamp(-1.0, 1.0)
+
+
+def unnormalize_actions(actions: torch.Tensor, step_scale: float = STEP_SCALE) -> torch.Tensor:
+    """(..., T, 2) normalised displacements -> (..., T, 2) cumulative agent-frame positions (m)."""
+    return torch.cumsum(actions * step_scale, dim=-2)
+
+
+class TrajectoryDiffusion:
+    """A thin wrapper on `diffusers.DDPMScheduler`: noising for training, batched sampling for inference.
+
+    num_steps: K, the diffusion steps (10 in the paper's code); horizon: T; action_dim: 2.
+    """
+
+    def __init__(self, num_steps: int = 10, horizon: int = 16, action_dim: int = 2):
+        from diffusers import DDPMScheduler
+
+        if num_steps < 1 or horizon < 1:
+            raise ValueError(f"num_steps and horizon must be >= 1, got {num_steps}, {horizon}")
+        self.num_steps, self.horizon, self.action_dim = int(num_steps), int(horizon), int(action_dim)
+        self.scheduler = DDPMScheduler(num_train_timesteps=self.num_steps, beta_schedule="squaredcos_cap_v2",
+                                       clip_sample=True, clip_sample_range=1.0, prediction_type="epsilon")
+        self.alphas_cumprod = self.scheduler.alphas_cumprod.clone()      # (K,) abar_k, float32
+
+    def random_timesteps(self, n: int, generator: torch.Generator | None = None, device="cpu") -> torch.Tensor:
+        """(n,) long steps drawn uniformly from [0, K)."""
+        return torch.randint(0, self.num_steps, (n,), generator=generator).to(device)
+
+    def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """x_t = sqrt(abar_t) x0 + sqrt(1 - abar_t) noise. x0, noise (B, T, D); t (B,) long -> (B, T, D)."""
+        abar = self.alphas_cumprod.to(x0.device)[t].view(-1, *([1] * (x0.dim() - 1)))
+        return abar.sqrt() * x0 + (1 - abar).sqrt() * noise
+
+    def x0_from_eps(self, x_t: torch.Tensor, eps: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """The one-step clean estimate x0 = (x_t - sqrt(1 - abar_t) eps) / sqrt(abar_t), differentiable.
+
+        x_t, eps (B, T, D); t (B,) long -> (B, T, D), not clipped (the refiner's collision loss reads it).
+        """
+        abar = self.alphas_cumprod.to(x_t.device)[t].view(-1, *([1] * (x_t.dim() - 1)))
+        return (x_t - (1 - abar).sqrt() * eps) / abar.sqrt()
+
+    @torch.no_grad()
+    def sample(self, model_fn: Callable, cond: torch.Tensor, n: int,
+               generator: torch.Generator | None = None, return_steps: bool = False):
+        """Draw n trajectories in one batch by the K reverse steps.
+
+        model_fn(x_t (B, T, D), t (B,) long, cond (B, C)) -> eps (B, T, D).
+        cond: (C,) or (1, C), repeated n times, or (n, C). generator: a CPU torch.Generator for
+        the initial noise and every step's noise (the result is then reproducible).
+        Returns (n, T, D) normalised actions in [-1, 1]; with return_steps also the list of
+        the K + 1 intermediate x_t, from pure noise to the result.
+        """
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        cond = cond.reshape(1, -1).expand(n, -1) if cond.dim() == 1 or cond.shape[0] == 1 else cond
+        if cond.shape[0] != n:
+            raise ValueError(f"cond must have 1 or n={n} rows, got {cond.shape[0]}")
+        device = cond.device
+        sched = self.scheduler
+        sched.set_timesteps(self.num_steps)
+        x = torch.randn((n, self.horizon, self.action_dim), generator=generator).to(device)
+        steps = [x]
+        for k in sched.timesteps:
+            t = torch.full((n,), int(k), dtype=torch.long, device=device)
+            eps = model_fn(x, t, cond)
+            x = sched.step(eps, int(k), x, generator=generator).prev_sample
+            steps.append(x)
+        return (x, steps) if return_steps else x

@@ -1,0 +1,135 @@
+"""The conditional 1-D U-Net that predicts the noise of a trajectory (paper §5.1; REFERENCE §5).
+
+ThreeDiff's planner denoises a trajectory of T = 16 waypoints, a (T, 2) sequence,
+with a 1-D U-Net over the time axis (Chi et al., "Diffusion Policy", 2023). The
+condition (goal, floor plan and observation features, one vector of C numbers)
+and the diffusion step enter every residual block through FiLM: the block's
+features h (B, ch, T) become scale * h + bias, with (scale, bias) a linear
+function of [step embedding, condition].
+
+Shapes (B batch, T waypoints, D = input_dim = 2, C = global_cond_dim):
+    sample      (B, T, D) the noisy trajectory (normalised, see `diffusion.normalize_actions`)
+    timestep    (B,) long, or a scalar: the diffusion step k in [0, num_train_timesteps)
+    global_cond (B, C)
+    output      (B, T, D) the predicted noise epsilon
+
+With down_dims = (64, 128, 256) the time axis goes 16 -> 8 -> 4 at the bottom
+and back up; T must be divisible by 2 ** (len(down_dims) - 1).
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+class SinusoidalPosEmb(nn.Module):
+    """(B,) diffusion steps -> (B, dim) sinusoidal features (Vaswani et al. 2017)."""
+
+    def __init__(self, dim: int):
+        super().__init__()
+        self.dim = dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        half = self.dim // 2
+        freq = torch.exp(torch.arange(half, device=x.device) * (-math.log(10000.0) / (half - 1)))
+        arg = x.float()[:, None] * freq[None]                                      # (B, half)
+        return torch.cat([arg.sin(), arg.cos()], dim=-1)                           # (B, dim)
+
+
+class Conv1dBlock(nn.Module):
+    """Conv1d -> GroupNorm -> Mish: (B, c_in, T) -> (B, c_out, T)."""
+
+    def __init__(self, c_in: int, c_out: int, kernel_size: int, n_groups: int):
+        super().__init__()
+        self.block = nn.Sequential(nn.Conv1d(c_in, c_out, kernel_size, padding=kernel_size // 2),
+                                   nn.GroupNorm(n_groups, c_out), nn.Mish())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.block(x)
+
+
+class ConditionalResidualBlock1D(nn.Module):
+    """Two Conv1dBlocks with FiLM between them and a residual connection.
+
+    x (B, c_in, T), cond (B, cond_dim) -> (B, c_out, T). FiLM: the first block's output
+    h becomes scale * h + bias, (scale, bias) = Linear(Mish(cond)), one pair per channel.
+    """
+
+    def __init__(self, c_in: int, c_out: int, cond_dim: int, kernel_size: int = 3, n_groups: int = 8):
+        super().__init__()
+        self.blocks = nn.ModuleList([Conv1dBlock(c_in, c_out, kernel_size, n_groups),
+                                     Conv1dBlock(c_out, c_out, kernel_size, n_groups)])
+        self.c_out = c_out
+        self.cond_encoder = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * c_out))
+        self.residual = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        h = self.blocks[0](x)                                                       # (B, c_out, T)
+        film = self.cond_encoder(cond).view(-1, 2, self.c_out, 1)                   # (B, 2, c_out, 1)
+        h = film[:, 0] * h + film[:, 1]                                             # FiLM
+        h = self.blocks[1](h)
+        return h + self.residual(x)
+
+
+class ConditionalUnet1D(nn.Module):
+    """eps_theta(x_k, k, c): the noise in a noisy trajectory, given the step k and the condition c.
+
+    input_dim: D, numbers per waypoint (2: x, y). global_cond_dim: C.
+    down_dims: channels per level (the paper's (64, 128, 256)). kernel_size, n_groups: of the convolutions.
+    diffusion_step_embed_dim: size of the step's sinusoidal embedding.
+    """
+
+    def __init__(self, input_dim: int = 2, global_cond_dim: int = 256, down_dims=(64, 128, 256),
+                 kernel_size: int = 3, n_groups: int = 8, diffusion_step_embed_dim: int = 64):
+        super().__init__()
+        if not down_dims:
+            raise ValueError("down_dims must name at least one level")
+        for d in down_dims:
+            if d % n_groups:
+                raise ValueError(f"every entry of down_dims must be divisible by n_groups={n_groups}; got {down_dims}")
+        self.input_dim, self.global_cond_dim, self.down_dims = input_dim, global_cond_dim, tuple(down_dims)
+        e = diffusion_step_embed_dim
+        self.step_encoder = nn.Sequential(SinusoidalPosEmb(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e))
+        cond_dim = e + global_cond_dim
+        dims = [input_dim, *down_dims]
+        pairs = list(zip(dims[:-1], dims[1:]))                    # [(2, 64), (64, 128), (128, 256)]
+        block = lambda a, b: ConditionalResidualBlock1D(a, b, cond_dim, kernel_size, n_groups)  # noqa: E731
+        self.down = nn.ModuleList()
+        for i, (a, b) in enumerate(pairs):
+            last = i == len(pairs) - 1
+            self.down.append(nn.ModuleList([block(a, b), block(b, b),
+                                             nn.Conv1d(b, b, 3, 2, 1) if not last else nn.Identity()]))
+        mid = down_dims[-1]
+        self.mid = nn.ModuleList([block(mid, mid), block(mid, mid)])
+        self.up = nn.ModuleList()
+        for i, (a, b) in enumerate(reversed(pairs[1:])):          # [(128, 256), (64, 128)]
+            self.up.append(nn.ModuleList([block(2 * b, a), block(a, a), nn.ConvTranspose1d(a, a, 4, 2, 1)]))
+        self.final = nn.Sequential(Conv1dBlock(down_dims[0], down_dims[0], kernel_size, n_groups),
+                                   nn.Conv1d(down_dims[0], input_dim, 1))
+
+    def forward(self, sample: torch.Tensor, timestep, global_cond: torch.Tensor) -> torch.Tensor:
+        """sample (B, T, D), timestep (B,) or scalar, global_cond (B, C) -> predicted noise (B, T, D)."""
+        if sample.dim() != 3 or sample.shape[-1] != self.input_dim:
+            raise ValueError(f"sample must be (B, T, {self.input_dim}), got {tuple(sample.shape)}")
+        B, T = sample.shape[:2]
+        if T % (2 ** (len(self.down_dims) - 1)):
+            raise ValueError(f"T = {T} waypoints must be divisible by {2 ** (len(self.down_dims) - 1)}")
+        if global_cond.shape != (B, self.global_cond_dim):
+            raise ValueError(f"global_cond must be ({B}, {self.global_cond_dim}), got {tuple(global_cond.shape)}")
+        t = torch.as_tensor(timestep, device=sample.device)
+        t = t.expand(B) if t.dim() == 0 else t                                      # (B,)
+        cond = torch.cat([self.step_encoder(t), global_cond], dim=-1)               # (B, e + C)
+        x = sample.transpose(1, 2)                                                  # (B, D, T)
+        skips = []
+        for res1, res2, downsample in self.down:                                    # T -> T/2 -> T/4
+            x = res2(res1(x, cond), cond)
+            skips.append(x)
+            x = downsample(x)
+        for res in self.mid:
+            x = res(x, cond)
+        for res1, res2, upsample in self.up:                                        # T/4 -> T/2 -> T
+            x = torch.cat([x, skips.pop()], dim=1)
+            x = upsample(res2(res1(x, cond), cond))
+        return self.final(x).transpose(1, 2)                                        # (B, T, D)
