@@ -1,0 +1,165 @@
+"""The depth-based trajectory refiner: a second conditional diffusion model P(refined | coarse, f_SDF) (§5.2).
+
+"we address this limitation by training a second diffusion model for safer
+trajectory prediction using the geometric information from depth ... The
+resulting embedding f_SDF is combined with the predicted trajectory â_t and
+fed into the second diffusion model, which outputs the refined trajectory ǎ_t.
+The diffusion process aims to fit P_phi(ǎ_t | â_t, f_SDF)." (§5.2)
+
+Pipeline per inference step (shapes: n samples, T = 16 waypoints, R x C the BEV grid):
+
+    depth (H, W) m --bev.occupancy--> occ (1, R, C) --sdf.signed_distance--> sdf (1, R, C) m
+    coarse (n, T, 2) m, the planner's samples  ----+
+    sdf -> SDFEncoder -> f_SDF (n, E)  ------------+--> condition (n, E + 5T) --> DDPM (10 steps) --> refined (n, T, 2) m
+
+Trajectories are cumulative agent-frame positions (x forward, y left, metres;
+waypoint 0 the first future position), normalised for the network by
+`floverse_lite.models.diffusion.normalize_actions` exactly as the planner's.
+
+Condition. f_SDF, the coarse trajectory (normalised, flattened, 2T numbers)
+and, as the released code does (REFERENCE §5), what the SDF says at each
+coarse waypoint: tanh(rho_i) and the SDF's gradient there (central
+differences of the bilinear read-out over half a cell; 3T numbers), so the
+network is told directly which waypoints are close to what, and which way is away.
+
+Loss (§5.2). L2 = MSE(eps_pred, eps) + alpha * mean_i exp(-lambda * rho_i),
+alpha = 0.1, lambda = 1. rho_i is the SDF (bilinear read-out, border value
+outside the map: `models/sdf.py`) at the waypoints of the **one-step clean
+estimate** x0_hat = (x_t - sqrt(1 - abar_t) eps_pred) / sqrt(abar_t)
+(`TrajectoryDiffusion.x0_from_eps`, unclipped, then unnormalised to metres),
+at the same random step t as the noise loss. The collision gradient reaches
+the network through eps_pred. The denoising target is the expert trajectory.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from ..sim.simulator import SimConfig
+from .bev import BEVGrid, occupancy
+from .diffusion import TrajectoryDiffusion, normalize_actions, unnormalize_actions
+from .sdf import SDFEncoder, collision_loss, read_sdf, signed_distance
+from .unet import ConditionalUnet1D
+
+
+@dataclass(frozen=True)
+class RefinerConfig:
+    """Hyper-parameters of the refiner (paper values where it gives them)."""
+
+    rows: int = 20                    # BEV grid rows (forward), the paper's 20 x 50 at 0.1 m
+    cols: int = 50                    # BEV grid columns (left to right)
+    cell: float = 0.1                 # m per cell
+    embed_dim: int = 128              # f_SDF size (not given in the paper)
+    down_dims: tuple = (32, 64, 128)  # U-Net channels: half the planner's, for speed (not given in the paper)
+    num_steps: int = 10               # DDPM steps, as the planner
+    horizon: int = 16                 # T waypoints
+    alpha: float = 0.1                # weight of the collision term (paper)
+    lam: float = 1.0                  # lambda in exp(-lambda rho) (paper)
+    camera: dict = field(default_factory=lambda: asdict(SimConfig()))  # the depth camera (SimConfig fields)
+
+    @property
+    def grid(self) -> BEVGrid:
+        return BEVGrid(self.rows, self.cols, self.cell)
+
+    @property
+    def sim_config(self) -> SimConfig:
+        cam = dict(self.camera)
+        if "light_direction" in cam:
+            cam["light_direction"] = tuple(cam["light_direction"])
+        return SimConfig(**cam)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["down_dims"] = list(self.down_dims)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RefinerConfig":
+        d = dict(d)
+        d["down_dims"] = tuple(d.get("down_dims", cls.down_dims))
+        return cls(**d)
+
+
+class TrajectoryRefiner(nn.Module):
+    """P(refined | coarse, f_SDF): SDF encoder + conditional 1-D U-Net + DDPM (see the module docstring)."""
+
+    def __init__(self, config: RefinerConfig | None = None):
+        super().__init__()
+        self.config = cfg = config or RefinerConfig()
+        self.grid = cfg.grid
+        self.camera = cfg.sim_config
+        self.sdf_encoder = SDFEncoder(cfg.embed_dim)
+        self.cond_dim = cfg.embed_dim + 5 * cfg.horizon
+        self.unet = ConditionalUnet1D(2, self.cond_dim, cfg.down_dims)
+        self.diffusion = TrajectoryDiffusion(cfg.num_steps, cfg.horizon)
+
+    # ------------------------------------------------------------------ the local map
+
+    def sdf_from_depth(self, depth) -> torch.Tensor:
+        """Depth (H, W) / (B, H, W) / (B, 1, H, W) metres -> SDF (B, rows, cols) metres (bev + sdf modules)."""
+        return signed_distance(occupancy(depth, self.grid, self.camera), self.grid)
+
+    def clearance(self, sdf: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
+        """SDF read at agent-frame points xy (B, ..., 2) -> (B, ...) metres (distance to the nearest obstacle)."""
+        return read_sdf(sdf, xy, self.grid)
+
+    def _probe(self, sdf: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
+        """(B, T, 3): tanh(rho) and the SDF gradient (d/dx, d/dy, unitless) at waypoints xy (B, T, 2)."""
+        h = self.grid.cell / 2
+        dx = xy.new_tensor([h, 0.0])
+        dy = xy.new_tensor([0.0, h])
+        pts = torch.stack([xy, xy + dx, xy - dx, xy + dy, xy - dy], dim=1)          # (B, 5, T, 2)
+        v = read_sdf(sdf, pts, self.grid)                                           # (B, 5, T)
+        gx, gy = (v[:, 1] - v[:, 2]) / (2 * h), (v[:, 3] - v[:, 4]) / (2 * h)
+        return torch.stack([torch.tanh(v[:, 0]), gx, gy], dim=-1)                   # (B, T, 3)
+
+    def condition(self, coarse: torch.Tensor, sdf: torch.Tensor) -> torch.Tensor:
+        """coarse (B, T, 2) metres, sdf (B or 1, rows, cols) metres -> the U-Net's global condition (B, cond_dim)."""
+        B = coarse.shape[0]
+        if sdf.shape[0] not in (1, B):
+            raise ValueError(f"sdf batch {sdf.shape[0]} must be 1 or the trajectories' {B}")
+        f = self.sdf_encoder(sdf).expand(B, -1)                                      # (B, E); one map encoded once
+        probe = self._probe(sdf, coarse)                                              # (B, T, 3)
+        return torch.cat([f, normalize_actions(coarse).flatten(1), probe.flatten(1)], dim=-1)
+
+    # ------------------------------------------------------------------ training (§5.2 loss)
+
+    def loss(self, target: torch.Tensor, coarse: torch.Tensor, sdf: torch.Tensor,
+             generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """L2 for a batch: target, coarse (B, T, 2) metres (expert, planner's), sdf (B, rows, cols) metres.
+
+        Returns {"loss": noise + alpha * collision, "noise": MSE(eps), "collision": mean_i exp(-lam rho_i)}
+        (scalars; the collision term read at the one-step clean estimate, module docstring).
+        """
+        cfg = self.config
+        if target.shape != coarse.shape or target.shape[1:] != (cfg.horizon, 2):
+            raise ValueError(f"target and coarse must both be (B, {cfg.horizon}, 2), got "
+                             f"{tuple(target.shape)} and {tuple(coarse.shape)}")
+        B = target.shape[0]
+        x0 = normalize_actions(target)                                                # (B, T, 2)
+        noise = torch.randn(x0.shape, generator=generator).to(x0.device)
+        t = self.diffusion.random_timesteps(B, generator, x0.device)
+        x_t = self.diffusion.add_noise(x0, noise, t)
+        cond = self.condition(coarse.detach(), sdf)
+        eps = self.unet(x_t, t, cond)
+        noise_loss = F.mse_loss(eps, noise)
+        x0_hat = unnormalize_actions(self.diffusion.x0_from_eps(x_t, eps, t))        # (B, T, 2) metres
+        rho = read_sdf(sdf, x0_hat, self.grid)                                        # (B, T)
+        coll = collision_loss(rho, cfg.lam).mean()
+        return {"loss": noise_loss + cfg.alpha * coll, "noise": noise_loss.detach(), "collision": coll.detach()}
+
+    # ------------------------------------------------------------------ inference
+
+    @torch.no_grad()
+    def refine(self, coarse: torch.Tensor, sdf: torch.Tensor,
+               generator: torch.Generator | None = None) -> torch.Tensor:
+        """Refined trajectories (n, T, 2) metres from coarse ones (n, T, 2) and the SDF (1 or n, rows, cols).
+
+        One DDPM sample per coarse trajectory (10 reverse steps, all n in one batch).
+        """
+        cond = self.condition(coarse.float(), sdf.float())
+        x = self.diffusion.sample(self.unet, cond, coarse.shape[0], generator)
+        return unnormalize_actions(x)
