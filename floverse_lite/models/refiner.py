@@ -80,6 +80,11 @@ class RefinerConfig:
     def from_dict(cls, d: dict) -> "RefinerConfig":
         d = dict(d)
         d["down_dims"] = tuple(d.get("down_dims", cls.down_dims))
+        if "camera" in d:
+            cam = dict(d["camera"])
+            if "light_direction" in cam:
+                cam["light_direction"] = tuple(cam["light_direction"])
+            d["camera"] = cam
         return cls(**d)
 
 

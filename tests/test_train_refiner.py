@@ -1,0 +1,47 @@
+"""Training the refiner (§5.3): perturbed coarse plans head into obstacles, training logs both terms and resumes."""
+import math
+
+import numpy as np
+import torch
+
+from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner
+from floverse_lite.models.sdf import read_sdf, signed_distance
+from floverse_lite.train.refiner import clearance_report, load_refiner, perturb_towards_obstacles, train_refiner
+
+SMALL = RefinerConfig(down_dims=(16, 32), embed_dim=32)
+
+
+def test_perturbation_heads_into_the_nearby_obstacle_and_keeps_step_lengths():
+    r = TrajectoryRefiner(SMALL)
+    occ = np.ones((8, 20, 50), np.float32)
+    occ[:, 12:15, 17:21] = 0                       # a box ahead and to the left (y ~ +0.45 .. +0.8 m)
+    sdf = signed_distance(occ, r.grid)
+    x = 0.1 * torch.arange(1, 17, dtype=torch.float32)
+    target = torch.stack([x, torch.zeros(16)], -1).expand(8, 16, 2).clone()
+    coarse = perturb_towards_obstacles(target, sdf, r, torch.Generator().manual_seed(0), p_towards=1.0, noise_m=0.0)
+    assert (coarse[:, -1, 1] > 0.2).all()          # turned left, into the box
+    assert (read_sdf(sdf, coarse, r.grid).amin(-1) < read_sdf(sdf, target, r.grid).amin(-1)).all()
+    steps = torch.diff(coarse, dim=1).norm(dim=-1)
+    torch.testing.assert_close(steps, torch.full_like(steps, 0.1))
+    # no obstacle near: only small random turns
+    free = signed_distance(np.ones((8, 20, 50), np.float32), r.grid)
+    c2 = perturb_towards_obstacles(target, free, r, torch.Generator().manual_seed(0), p_towards=1.0, noise_m=0.0)
+    ang = torch.atan2(c2[:, -1, 1], c2[:, -1, 0]).abs()
+    assert ang.max() < math.radians(30)
+
+
+def test_train_refiner_logs_both_terms_and_resumes(small_dataset, tmp_path):
+    _, root, _ = small_dataset
+    out = tmp_path / "refiner.pt"
+    msgs = []
+    train_refiner(root, out, steps=4, batch_size=8, config=SMALL, save_every=2, log_every=2, progress=msgs.append)
+    r, ckpt = load_refiner(out)
+    assert ckpt["step"] == 4 and [e["step"] for e in ckpt["log"]] == [2, 4]
+    assert all(e["noise"] > 0 and 0 < e["collision"] <= 1 for e in ckpt["log"])
+    train_refiner(root, out, steps=6, batch_size=8, config=SMALL, save_every=2, log_every=2, progress=msgs.append)
+    r2, ckpt2 = load_refiner(out)
+    assert ckpt2["step"] == 6 and [e["step"] for e in ckpt2["log"]] == [2, 4, 6]
+    assert any("resuming" in m for m in msgs)
+    sdf = signed_distance(np.ones((2, 20, 50), np.float32), r2.grid)
+    rep = clearance_report(r2, sdf, torch.zeros(2, 16, 2), torch.Generator().manual_seed(0))
+    assert rep["refined"].shape == (2, 16, 2) and rep["hit_before"] == 0.0
