@@ -186,3 +186,35 @@ def plot_rgbd_strip(rgb, depth, indices, axes=None, max_depth: float = 5.0):
     axes[0, 0].set_ylabel("RGB")
     axes[1, 0].set_ylabel(f"depth 0-{max_depth:g} m")
     return axes
+
+
+def plot_local_map(image, grid, ax=None, cmap="gray", vmin=None, vmax=None, trajectories=(), colors=None,
+                   labels=None, title=None, colorbar: bool = False):
+    """A BEV map of the refiner (occupancy, SDF, a loss landscape) in the agent frame, with trajectories.
+
+    image: (rows, cols) on `grid` (a `floverse_lite.models.bev.BEVGrid`; row 0 nearest the agent,
+    column 0 the leftmost). Drawn forward up and the agent's left on the left: the horizontal axis
+    is -y, the vertical x, metres (`grid.extent`, `grid.plot_xy`). trajectories: (T, 2) agent-frame
+    positions each, drawn from the agent (a triangle at the origin). Returns the axes.
+    """
+    ax = _axes(ax, figsize=(6, 3))
+    im = ax.imshow(np.asarray(image), origin="lower", extent=grid.extent, cmap=cmap, vmin=vmin, vmax=vmax,
+                   interpolation="nearest")
+    if colorbar:
+        ax.figure.colorbar(im, ax=ax, fraction=0.025, pad=0.02)
+    for k, tr in enumerate(trajectories):
+        tr = np.concatenate([np.zeros((1, 2)), np.asarray(tr, float)])
+        u, v = grid.plot_xy(tr)
+        ax.plot(u, v, ".-", color=(colors[k] if colors else None), lw=1.5, ms=4,
+                label=(labels[k] if labels else None))
+    ax.plot([0], [grid.x0], "^", color="tab:blue", mec="k", ms=9, zorder=5)
+    ax.set_xlabel("right (-y), m")
+    ax.set_ylabel("forward (x), m")
+    ax.set_xlim(grid.extent[0], grid.extent[1])
+    ax.set_ylim(grid.extent[2], grid.extent[3])
+    ax.set_aspect("equal")
+    if title:
+        ax.set_title(title, fontsize=9)
+    if labels:
+        ax.legend(fontsize=7, loc="upper right")
+    return ax
