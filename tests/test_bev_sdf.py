@@ -192,3 +192,18 @@ def test_real_render_obstacle_cells_are_where_the_simulator_collides():
         here = torch.tensor([[[0.5, 0.0]]])
         true_clear = math.hypot(1.2 - (0.3 + 0.5 * math.cos(0.2)), 0)  # lower bound of x gap
         assert read_sdf(sdf, here, g).item() >= true_clear - 0.15
+
+
+def test_local_sdf_reads_like_read_sdf():
+    from floverse_lite.models.sdf import LocalSDF
+
+    depth = with_post(floor_depth(), 1.05, 0.35)
+    loc = LocalSDF.from_depth(depth)
+    trajs = np.zeros((3, 16, 2))
+    trajs[..., 0] = 0.15 + 0.1 * np.arange(16)      # passes x = 1.05 at waypoint 9
+    trajs[1, :, 1] = 0.35                          # straight through the post
+    c = loc.clearance(trajs)
+    assert c.shape == (3, 16) and c.dtype == np.float64
+    assert c[1].min() == pytest.approx(0.0, abs=1e-6) and c[0].min() == pytest.approx(0.35, abs=0.06)
+    with pytest.raises(ValueError):
+        LocalSDF(np.zeros((3, 3)), BEVGrid())

@@ -131,3 +131,32 @@ class SDFEncoder(nn.Module):
 
     def forward(self, sdf: torch.Tensor) -> torch.Tensor:
         return self.net(sdf_input(sdf, self.scale))
+
+
+class LocalSDF:
+    """The SDF of one depth frame on its grid, with a read-out: what `PlannerPolicy.sdf()` returns.
+
+    values: (rows, cols) float32 metres on `grid` (agent frame of the pose the frame was taken at).
+    `clearance(xy)` reads it at agent-frame points (..., 2) -> (...) metres (bilinear, border outside),
+    e.g. for choosing the safest of N sampled trajectories (the one with the largest minimum clearance).
+    """
+
+    def __init__(self, values, grid: BEVGrid):
+        v = torch.as_tensor(np.asarray(values) if not torch.is_tensor(values) else values).float()
+        if tuple(v.shape) != grid.shape:
+            raise ValueError(f"values must be {grid.shape} for this grid, got {tuple(v.shape)}")
+        self.values, self.grid = v, grid
+
+    @classmethod
+    def from_depth(cls, depth, grid: BEVGrid | None = None, camera=None) -> "LocalSDF":
+        """The SDF of a depth image (H, W) metres from the simulator's camera (`bev.occupancy`)."""
+        from .bev import occupancy
+
+        grid = grid or BEVGrid()
+        return cls(signed_distance(occupancy(depth, grid, camera), grid)[0], grid)
+
+    def clearance(self, xy) -> np.ndarray:
+        """Distance (m) to the nearest obstacle seen at agent-frame points xy (..., 2); float64 array (...)."""
+        p = torch.as_tensor(np.asarray(xy, np.float32))
+        flat = p.reshape(1, -1, 2)
+        return read_sdf(self.values[None], flat, self.grid).reshape(p.shape[:-1]).double().numpy()
