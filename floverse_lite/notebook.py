@@ -40,6 +40,10 @@ def setup_notebook(seed: int = 0, threads: int = 1) -> None:
     import numpy
 
     numpy.set_printoptions(precision=3, suppress=True)
+    import warnings
+
+    # diffusers imports tqdm.auto, which warns in a kernel without ipywidgets; the kit shows no progress bars.
+    warnings.filterwarnings("ignore", message="IProgress not found")
 
 
 def _inline_plots() -> None:

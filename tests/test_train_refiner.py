@@ -6,7 +6,8 @@ import torch
 
 from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner
 from floverse_lite.models.sdf import read_sdf, signed_distance
-from floverse_lite.train.refiner import clearance_report, load_refiner, perturb_towards_obstacles, train_refiner
+from floverse_lite.train.refiner import (clearance_report, export_refiner, load_refiner, perturb_towards_obstacles,
+                                        train_refiner)
 
 SMALL = RefinerConfig(down_dims=(16, 32), embed_dim=32)
 
@@ -45,3 +46,25 @@ def test_train_refiner_logs_both_terms_and_resumes(small_dataset, tmp_path):
     sdf = signed_distance(np.ones((2, 20, 50), np.float32), r2.grid)
     rep = clearance_report(r2, sdf, torch.zeros(2, 16, 2), torch.Generator().manual_seed(0))
     assert rep["refined"].shape == (2, 16, 2) and rep["hit_before"] == 0.0
+
+    # the shipped form: weights only; it loads, refines the same, and refuses to resume
+    exp = export_refiner(out, tmp_path / "weights.pt")
+    r3, ckpt3 = load_refiner(exp)
+    assert ckpt3["optimizer"] is None and ckpt3["step"] == 6
+    assert exp.stat().st_size < out.stat().st_size / 2
+    a = r2.refine(torch.zeros(2, 16, 2), sdf, torch.Generator().manual_seed(5))
+    b = r3.refine(torch.zeros(2, 16, 2), sdf, torch.Generator().manual_seed(5))
+    assert torch.equal(a, b)
+    import pytest
+    with pytest.raises(ValueError, match="weights only"):
+        train_refiner(root, exp, steps=8, batch_size=8, config=SMALL, progress=msgs.append)
+
+
+def test_load_refiner_rejects_other_files(tmp_path):
+    import pytest
+
+    from floverse_lite.errors import FloverseError
+    p = tmp_path / "x.pt"
+    torch.save({"state_dict": {}}, p)
+    with pytest.raises(FloverseError, match="not a refiner checkpoint"):
+        load_refiner(p)

@@ -96,6 +96,12 @@ def save_checkpoint(path, refiner: TrajectoryRefiner, optimizer, scheduler, step
     return atomic_write(path, buf.getvalue())
 
 
+def export_refiner(src, dst) -> Path:
+    """Write the weights, config, step and log of checkpoint `src` to `dst`, without the optimiser (to ship)."""
+    refiner, ckpt = load_refiner(src)
+    return save_checkpoint(dst, refiner, None, None, ckpt["step"], ckpt["log"])
+
+
 def load_refiner(path, device="cpu") -> tuple[TrajectoryRefiner, dict]:
     """A refiner from a checkpoint written by `save_checkpoint` (weights_only) and the checkpoint dict."""
     ckpt = torch.load(path, map_location=device, weights_only=True)
@@ -108,7 +114,7 @@ def load_refiner(path, device="cpu") -> tuple[TrajectoryRefiner, dict]:
     return refiner.to(device).eval(), ckpt
 
 
-def train_refiner(root, out, steps: int = 3000, batch_size: int = 64, lr: float = 1e-4, seed: int = 0,
+def train_refiner(root, out, steps: int = 600, batch_size: int = 64, lr: float = 1e-3, seed: int = 0,
                   config: RefinerConfig | None = None, save_every: int = 250, log_every: int = 50,
                   progress=print) -> Path:
     """Train the refiner alone on perturbed expert trajectories (module docstring); resumes from `out`.
@@ -125,6 +131,8 @@ def train_refiner(root, out, steps: int = 3000, batch_size: int = 64, lr: float 
     step, log = 0, []
     if out.is_file():
         r, ckpt = load_refiner(out)
+        if ckpt["optimizer"] is None:
+            raise ValueError(f"{out} holds weights only (an export); training cannot resume from it")
         if RefinerConfig.from_dict(ckpt["config"]) != refiner.config:
             raise ValueError(f"{out} was trained with another refiner config; remove it or pass the same config")
         refiner.load_state_dict(ckpt["state_dict"])
