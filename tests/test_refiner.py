@@ -81,3 +81,15 @@ def test_sdf_from_depth_of_an_empty_floor_has_no_obstacle():
     depth = np.where(up < -1e-9, cam.camera_height / np.maximum(-up, 1e-9), cam.far).clip(max=cam.far)
     sdf = r.sdf_from_depth(depth.astype(np.float32))
     assert sdf.shape == (1, 20, 50) and torch.all(sdf == sdf.max())
+
+
+def test_refine_frame_returns_numpy_and_the_frames_sdf():
+    from floverse_lite.sim.simulator import pixel_rays
+    torch.manual_seed(0)
+    r = TrajectoryRefiner(RefinerConfig(down_dims=(16, 32), embed_dim=32)).eval()
+    cam = r.camera
+    up = pixel_rays(cam)[..., 2]
+    depth = np.where(up < -1e-9, cam.camera_height / np.maximum(-up, 1e-9), cam.far).clip(max=cam.far)
+    out, loc = r.refine_frame(straight(3).numpy(), depth.astype(np.float32), torch.Generator().manual_seed(0))
+    assert out.shape == (3, 16, 2) and out.dtype == np.float64
+    assert loc.values.shape == (20, 50) and loc.clearance(out).shape == (3, 16)

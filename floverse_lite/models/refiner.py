@@ -168,3 +168,17 @@ class TrajectoryRefiner(nn.Module):
         cond = self.condition(coarse.float(), sdf.float())
         x = self.diffusion.sample(self.unet, cond, coarse.shape[0], generator)
         return unnormalize_actions(x)
+
+    @torch.no_grad()
+    def refine_frame(self, coarse, depth, generator: torch.Generator | None = None):
+        """One inference step of §5.2 for a policy: (refined (n, T, 2) float64 numpy, the frame's `LocalSDF`).
+
+        coarse: (n, T, 2) agent-frame positions (numpy or torch), the planner's samples; depth: (H, W)
+        metres, the current frame. The same map is shared by all n samples.
+        """
+        from .sdf import LocalSDF
+
+        sdf = self.sdf_from_depth(depth)                                              # (1, rows, cols)
+        c = torch.as_tensor(coarse).float()
+        refined = self.refine(c, sdf, generator)
+        return refined.double().numpy(), LocalSDF(sdf[0], self.grid)
