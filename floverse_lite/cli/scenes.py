@@ -10,6 +10,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the first apartment; the i-th gets seed+i")
     p.add_argument("--out", required=True, help="folder to write scene folders into")
     p.add_argument("--storeys", type=int, default=1, choices=(1, 2), help="levels per apartment")
+    p.add_argument("--appearance", default="flat", choices=("flat", "varied"),
+                   help="flat: one colour per category (default); varied: colours, textures and light drawn "
+                        "per instance and apartment, geometry unchanged")
     p.set_defaults(func=run)
 
 
@@ -22,7 +25,7 @@ def run(args) -> int:
     if args.n < 1:
         raise SystemExit("--n must be at least 1")
     out = Path(args.out)
-    cfg = ApartmentConfig(storeys=args.storeys)
+    cfg = ApartmentConfig(storeys=args.storeys, appearance=args.appearance)
     areas, rooms = [], []
     for i in tqdm(range(args.n), desc="apartments", unit="scene"):
         seed = args.seed + i

@@ -18,7 +18,9 @@ A scene folder holds
   [a, b], `thickness`), `walls` (`level`, `polygon`: ground-truth wall
   footprints as counter-clockwise rectangles), `objects` (`id`, `category`,
   `room`, `center` [x, y, z] of the box, `size` [sx, sy, sz] before yaw, `yaw`,
-  `level`), `parts` (`name`, `kind`, `object_id`), and `meta`.
+  `level`), `parts` (`name`, `kind`, `object_id`, and for a textured part
+  `texture`, an index into `textures`, and `texture_scale`, m), `meta`, and,
+  only when some part is textured, `textures` (base64 PNG images).
 """
 from __future__ import annotations
 
@@ -44,6 +46,9 @@ class Part:
     faces: (F, 3) int64 vertex indices, counter-clockwise seen from outside.
     color: (4,) uint8 RGBA.
     kind: one of PART_KINDS; object_id: index into `Scene.objects` or -1.
+    texture: None, or an (S, S, 3) uint8 image multiplied with `color`, tiled over the part by a box
+        projection of world coordinates, one image per `texture_scale` metres (varied apartments,
+        `floverse_lite.geometry.appearance`; parts may share one image).
     """
 
     name: str
@@ -52,6 +57,8 @@ class Part:
     faces: np.ndarray
     color: np.ndarray
     object_id: int = -1
+    texture: np.ndarray | None = None
+    texture_scale: float = 1.0
 
 
 @dataclass
@@ -158,6 +165,7 @@ def save_scene(scene: Scene, folder: str | os.PathLike) -> Path:
         "parts": [{"name": p.name, "kind": p.kind, "object_id": int(p.object_id)} for p in scene.parts],
         "meta": scene.meta,
     }
+    _write_textures(scene.parts, doc)
     _atomic_write(folder / "scene.json", json.dumps(doc, indent=1).encode())
     return folder
 
@@ -189,9 +197,50 @@ def load_scene(folder: str | os.PathLike) -> Scene:
         parts.append(Part(name, d["kind"], v, f, c, int(d["object_id"])))
     order = {d["name"]: i for i, d in enumerate(doc["parts"])}
     parts.sort(key=lambda p: order.get(p.name, len(order)))
+    _read_textures(parts, kinds, doc, jpath)
     return Scene(doc.get("name", folder.name), parts, [float(h) for h in doc["levels"]],
                  doc.get("rooms", []), doc.get("doors", []), doc.get("walls", []),
                  [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}))
+
+
+def _write_textures(parts: list[Part], doc: dict) -> None:
+    """Put textured parts' images in doc["textures"] (each image once) and their index and scale in doc["parts"]."""
+    from .textures import encode_png
+
+    index: dict[int, int] = {}
+    images = []
+    for p, entry in zip(parts, doc["parts"]):
+        if p.texture is not None:
+            if id(p.texture) not in index:
+                index[id(p.texture)] = len(images)
+                images.append(encode_png(p.texture))
+            entry["texture"] = index[id(p.texture)]
+            entry["texture_scale"] = float(p.texture_scale)
+    if images:   # untextured scenes keep the format they always had
+        doc["textures"] = images
+
+
+def _read_textures(parts: list[Part], entries: dict, doc: dict, jpath: Path) -> None:
+    """Give parts the textures scene.json names (one shared array per image); SceneError for bad ones."""
+    from .textures import decode_png
+
+    images = doc.get("textures", [])
+    if not isinstance(images, list):
+        raise SceneError(f"{jpath}: 'textures' must be a list of base64 PNG images")
+    decoded: dict[int, np.ndarray] = {}
+    for p in parts:
+        k = entries.get(p.name, {}).get("texture")
+        if k is None:
+            continue
+        if not isinstance(k, int) or not 0 <= k < len(images):
+            raise SceneError(f"{jpath}: part {p.name!r} names texture {k!r}, but the file has "
+                             f"{len(images)} texture(s)")
+        if k not in decoded:
+            decoded[k] = decode_png(images[k], f"{jpath} texture {k}")
+        p.texture = decoded[k]
+        p.texture_scale = float(entries[p.name].get("texture_scale", 1.0))
+        if not p.texture_scale > 0:
+            raise SceneError(f"{jpath}: part {p.name!r} has texture_scale {p.texture_scale}; it must be > 0 m")
 
 
 def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike | list | None = None,

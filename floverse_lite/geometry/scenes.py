@@ -9,7 +9,10 @@ apartment is built in the order an architect would sketch it:
    graph, so every room is reachable, and
 4. walls with the door openings cut out, lintels and slabs (`walls`);
 5. furniture by room type, never overlapping, never in front of a door, and
-   never cutting a room off (`furniture`).
+   never cutting a room off (`furniture`);
+6. with `appearance="varied"`, colours, textures and light drawn per
+   instance and per apartment from a generator of their own (`appearance`);
+   the geometry is that of the flat apartment of the same seed.
 
 This module holds the parameters (`ApartmentConfig`), the draft the steps
 fill in (`ApartmentDraft`) and the order of the steps (`generate_apartment`).
@@ -25,6 +28,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import furniture, walls
+from .appearance import APPEARANCES, vary
 from .rooms import room_area, sample_footprint, split_rooms
 from .sceneio import Part, Scene, SceneObject
 
@@ -52,6 +56,7 @@ class ApartmentConfig:
     furniture_gap: float = 0.05                          # least gap between furniture footprints, m
     agent_radius: float = 0.18                           # rooms must stay reachable for this radius, m
     check_resolution: float = 0.05                       # raster of the reachability check, m/px
+    appearance: str = "flat"                             # "flat" (one colour per category) or "varied"
 
 
 def generate_apartment(seed: int, config: ApartmentConfig | None = None, name: str | None = None) -> Scene:
@@ -60,10 +65,14 @@ def generate_apartment(seed: int, config: ApartmentConfig | None = None, name: s
     Returns a Scene in the world frame (metres, Z up) with `levels`, `rooms`,
     `doors`, `walls`, `objects` and one mesh part per wall, lintel, slab and
     piece of furniture (see `floverse_lite.geometry.sceneio` for the fields).
+    `config.appearance` "varied" changes only colours, textures and light
+    (`floverse_lite.geometry.appearance`).
     """
     cfg = config or ApartmentConfig()
     if cfg.storeys not in (1, 2):
         raise ValueError(f"storeys must be 1 or 2, not {cfg.storeys}")
+    if cfg.appearance not in APPEARANCES:
+        raise ValueError(f"appearance must be one of {APPEARANCES}, not {cfg.appearance!r}")
     rng = np.random.default_rng(seed)                    # every step draws from it, in this order
     footprint = sample_footprint(rng, cfg)               # 1.
     b = ApartmentDraft.start(cfg, rng)
@@ -82,12 +91,18 @@ def generate_apartment(seed: int, config: ApartmentConfig | None = None, name: s
         walls.slab_part(b, footprint, z, z + cfg.slab, kind, f"L{level}_ceiling")
         z += cfg.slab
     area = sum((r[2] - r[0]) * (r[3] - r[1]) for r in footprint)
+    config = asdict(cfg)
+    if cfg.appearance == "flat":   # the default leaves no trace: flat scene files stay as they always were
+        del config["appearance"]
     meta = {"generator": "floverse_lite.geometry.scenes.generate_apartment", "seed": int(seed),
-            "config": asdict(cfg), "footprint": [list(map(float, r)) for r in footprint],
+            "config": config, "footprint": [list(map(float, r)) for r in footprint],
             "area_m2": round(float(area), 3), "shape": "L" if len(footprint) == 2 else "rectangle",
             "exterior_wall": b.t_ext, "interior_wall": b.t_int}
     name = name or f"apartment_{seed:04d}" + ("_2storey" if cfg.storeys == 2 else "")
-    return Scene(name, b.parts, b.levels, b.rooms, b.doors, b.walls, b.objects, meta)
+    scene = Scene(name, b.parts, b.levels, b.rooms, b.doors, b.walls, b.objects, meta)
+    if cfg.appearance == "varied":                                        # 6.
+        vary(scene, seed)
+    return scene
 
 
 @dataclass

@@ -26,6 +26,12 @@ an object list links whatever that list names, structural nodes included.
 `Simulator.pixel_rays()` gives each pixel's viewing ray (TinyRenderer samples
 pixel corners, not centres), to turn depth back into 3-D points exactly.
 
+Appearance. A part is drawn in its colour, multiplied by its texture when it
+has one (`Part.texture`, varied apartments; texture coordinates are a box
+projection of world metres, `texture_scale` metres per image), and lit by the
+scene's own light (`scene.meta["lighting"]`) when it has one, else by the
+config's fixed light. Textures change only RGB, never depth or segmentation.
+
 The agent's cylinder spans `agent_bottom` to `agent_top` above the floor. Its
 bottom is kept 0.10 m *above* the floor so that the floor itself (and thin
 rugs or sills) never counts as a collision; its top (1.5 m) stays below door
@@ -75,6 +81,8 @@ class SimConfig:
     light_direction: tuple[float, float, float] = (0.3, 0.4, 1.0)  # towards the light, world frame (fixed)
     ambient: float = 0.6             # TinyRenderer's ambient coefficient
     diffuse: float = 0.4             # diffuse coefficient (no specular: colours stay flat and predictable)
+    scene_lighting: bool = True      # a scene's own light (meta["lighting"], varied apartments) replaces
+                                     # the three above
     chunk_size: float = 2.0          # parts larger than this (m, in x or y) are split for culling; 0 = never
     cull: bool = True                # hide chunks outside the view frustum before rendering
     double_sided: bool = False       # also draw triangles from behind (for meshes with open or mis-wound
@@ -139,6 +147,7 @@ class Simulator:
         self.scene = scene
         self.level = level
         self.floor_z = float(level_height) if level_height is not None else _level_height(scene, level)
+        self._light = _lighting(scene, cfg)
         self._p = pybullet
         self._cid = pybullet.connect(pybullet.DIRECT)
         self._closed = False
@@ -162,8 +171,7 @@ class Simulator:
         flags = 0 if seg_on else p.ER_NO_SEGMENTATION_MASK
         _, _, rgba, zbuf, seg = p.getCameraImage(
             cfg.width, cfg.height, view, self._proj, renderer=p.ER_TINY_RENDERER, flags=flags, shadow=0,
-            lightDirection=list(cfg.light_direction), lightColor=[1, 1, 1], lightAmbientCoeff=cfg.ambient,
-            lightDiffuseCoeff=cfg.diffuse, lightSpecularCoeff=0.0, physicsClientId=self._cid)
+            lightSpecularCoeff=0.0, physicsClientId=self._cid, **self._light)
         rgb = np.asarray(rgba, np.uint8).reshape(cfg.height, cfg.width, 4)[..., :3].copy()  # (H, W, 3)
         d = np.asarray(zbuf, np.float32).reshape(cfg.height, cfg.width)                    # (H, W) in [0, 1]
         depth = cfg.far * cfg.near / (cfg.far - (cfg.far - cfg.near) * d)                  # (H, W) metres
@@ -257,6 +265,7 @@ class Simulator:
         self._proj = p.computeProjectionMatrixFOV(cfg.vfov_deg, cfg.width / cfg.height, cfg.near, cfg.far,
                                                   physicsClientId=cid)
         chunk_ids, corners, colors, lut = [], [], [], {}
+        textures = _load_textures(p, self.scene.parts, cid)   # id(image) -> pybullet texture id
         for part in self.scene.parts:
             if len(part.faces) == 0:
                 continue
@@ -278,13 +287,16 @@ class Simulator:
                 tri, nrm = tri[keep], nrm[keep] / length[keep]                # (n, 3, 3), (n, 3)
                 if cfg.double_sided:   # a reversed copy of every triangle faces the other way
                     tri, nrm = np.concatenate([tri, tri[:, ::-1]]), np.concatenate([nrm, -nrm])
+                textured = {} if part.texture is None else {"uvs": _box_uvs(tri, nrm, part.texture_scale)}
                 nrm = np.repeat(nrm, 3, axis=0)                               # (n*3, 3) per vertex
                 vis = p.createVisualShape(p.GEOM_MESH, vertices=tri.reshape(-1, 3).tolist(),
                                           indices=list(range(3 * len(tri))), normals=nrm.tolist(),
-                                          rgbaColor=rgba, physicsClientId=cid)
+                                          rgbaColor=rgba, physicsClientId=cid, **textured)
                 if vis < 0:
                     raise SceneError(f"pybullet could not build a visual mesh for part {part.name!r}")
                 uid = p.createMultiBody(0, -1, vis, physicsClientId=cid)
+                if textured:
+                    p.changeVisualShape(uid, -1, textureUniqueId=textures[id(part.texture)], physicsClientId=cid)
                 chunk_ids.append(uid)
                 lo, hi = tri.reshape(-1, 3).min(0), tri.reshape(-1, 3).max(0)
                 corners.append(np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
@@ -363,6 +375,60 @@ def _chunks(tri: np.ndarray, size: float):
     bounds = np.flatnonzero(np.diff(key[order])) + 1
     for idx in np.split(order, bounds):
         yield tri[idx]
+
+
+def _lighting(scene: Scene, cfg: SimConfig) -> dict:
+    """getCameraImage's light arguments: the scene's `meta["lighting"]` when it has one and
+    `cfg.scene_lighting`, else the config's fixed light (white)."""
+    light = scene.meta.get("lighting") if cfg.scene_lighting else None
+    if light is None:
+        return {"lightDirection": list(cfg.light_direction), "lightColor": [1.0, 1.0, 1.0],
+                "lightAmbientCoeff": cfg.ambient, "lightDiffuseCoeff": cfg.diffuse}
+    try:
+        out = {"lightDirection": [float(v) for v in light["direction"]],
+               "lightColor": [float(v) for v in light.get("color", (1.0, 1.0, 1.0))],
+               "lightAmbientCoeff": float(light["ambient"]), "lightDiffuseCoeff": float(light["diffuse"])}
+    except (KeyError, TypeError, ValueError) as e:
+        raise SceneError(f"scene {scene.name!r} has a malformed meta['lighting'] {light!r} ({e}); it needs "
+                         "direction [x, y, z], ambient, diffuse and optionally color [r, g, b]") from e
+    if len(out["lightDirection"]) != 3 or len(out["lightColor"]) != 3:
+        raise SceneError(f"scene {scene.name!r}: meta['lighting'] direction and color need 3 numbers each")
+    return out
+
+
+def _load_textures(p, parts, cid) -> dict[int, int]:
+    """Load each distinct part texture into pybullet once (it reads images from files); {id(image): texture id}."""
+    import os
+    import tempfile
+
+    import cv2
+
+    out: dict[int, int] = {}
+    with tempfile.TemporaryDirectory(prefix="floverse_tex_") as tmp:
+        for part in parts:
+            if part.texture is None or id(part.texture) in out:
+                continue
+            path = os.path.join(tmp, f"{len(out)}.png")
+            if not cv2.imwrite(path, np.ascontiguousarray(np.asarray(part.texture, np.uint8)[..., 2::-1])):
+                raise SceneError(f"the texture of part {part.name!r} could not be written as an image")
+            tex = p.loadTexture(path, physicsClientId=cid)
+            if tex < 0:
+                raise SceneError(f"pybullet could not load the texture of part {part.name!r}")
+            out[id(part.texture)] = tex
+    return out
+
+
+def _box_uvs(tri: np.ndarray, nrm: np.ndarray, scale: float) -> list:
+    """Texture coordinates of (n, 3, 3) world triangles with unit normals (n, 3): a box projection.
+
+    Each triangle is projected along the world axis nearest its normal (floors and ceilings
+    onto x, y; walls onto their horizontal axis and z), in units of `scale` metres per image;
+    returns (n*3) [u, v] pairs.
+    """
+    axis = np.abs(nrm).argmax(1)                                     # (n,) 0: x, 1: y, 2: z
+    plane = np.array([[1, 2], [0, 2], [0, 1]])[axis]                 # (n, 2) the two axes kept
+    uv = np.take_along_axis(tri, np.repeat(plane[:, None, :], 3, axis=1), axis=2) / scale   # (n, 3, 2)
+    return uv.reshape(-1, 2).tolist()
 
 
 def _level_height(scene: Scene, level: int) -> float:
