@@ -13,6 +13,8 @@ def register(sub) -> None:
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--lr", type=float, default=1e-3, help="AdamW learning rate, cosine-annealed (default 1e-3)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch threads (default torch's; 1 is fastest on a busy machine)")
     p.add_argument("--export", default=None, help="also write the weights alone (no optimiser) to this path")
     p.set_defaults(func=run)
 
@@ -20,6 +22,10 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..train.refiner import export_refiner, train_refiner
 
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     out = train_refiner(args.data, args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                         seed=args.seed)
     if args.export:

@@ -53,7 +53,7 @@ class RefinerConfig:
     cols: int = 50                    # BEV grid columns (left to right)
     cell: float = 0.1                 # m per cell
     embed_dim: int = 128              # f_SDF size (not given in the paper)
-    down_dims: tuple = (32, 64, 128)  # U-Net channels: half the planner's, for speed (not given in the paper)
+    down_dims: tuple = (16, 32, 64)   # U-Net channels: the lite planner's, for speed (the paper does not say)
     num_steps: int = 10               # DDPM steps, as the planner
     horizon: int = 16                 # T waypoints
     alpha: float = 0.1                # weight of the collision term (paper)
