@@ -1,0 +1,39 @@
+"""`train`: train the ThreeDiff planner on a collected dataset (paper §5.3; see `floverse_lite.train.trainer`)."""
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train", help="train the ThreeDiff planner on a collected dataset (rerun to resume)")
+    p.add_argument("--data", required=True, help="dataset folder written by `collect`")
+    p.add_argument("--out", required=True, help="run folder: checkpoint.pt and log.csv (rerun to resume)")
+    p.add_argument("--config", default="lite", choices=("lite", "paper"), help="model sizes (default lite)")
+    p.add_argument("--plan-view", default=None, choices=("global", "egocentric", "route", "none"),
+                   help="floor-plan view (default: lite route, paper global)")
+    p.add_argument("--modalities", default="point,object,image",
+                   help="goal modalities trained, comma-separated (one for a single-modality planner)")
+    p.add_argument("--steps", type=int, default=2000, help="optimiser steps")
+    p.add_argument("--batch-size", type=int, default=64, help="samples per step (over all processes)")
+    p.add_argument("--lr", type=float, default=1e-4, help="AdamW learning rate (cosine-annealed)")
+    p.add_argument("--eval-every", type=int, default=100, help="steps between log rows and checkpoints")
+    p.add_argument("--max-episodes", type=int, default=None, help="use at most this many training episodes")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..models.planner import PlannerConfig
+    from ..train.trainer import TrainConfig, train
+
+    kw = {"modalities": tuple(m.strip() for m in args.modalities.split(",") if m.strip())}
+    if args.plan_view:
+        kw["plan_view"] = args.plan_view
+    config = PlannerConfig.named(args.config, **kw)
+    tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
+                     max_episodes=args.max_episodes, seed=args.seed, threads=args.threads)
+    r = train(args.data, args.out, config, tc)
+    if r.get("rank", 0) == 0:
+        print(f"{r['step']} steps on {r['train_samples']} samples ({r['heldout_samples']} held out) in "
+              f"{r['seconds']:.0f} s (+{r['prepare_seconds']:.0f} s preparing samples); wrote {r['checkpoint']} "
+              f"and {r['log']}")
+    return 0

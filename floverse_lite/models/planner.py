@@ -1,0 +1,234 @@
+"""The ThreeDiff planner (paper §5.1): observation, goal and floor-plan conditions, then trajectory diffusion.
+
+    C_O = mean-pool(TransformerEncoder([token(rgb_k, depth_k, pose_k) + pos_k for k in history]))
+    C_G = GoalCondition(point / image / object, mask m)                       (`goals`)
+    C_F = the floor-plan view's features                                       (`planviews`)
+    c   = Linear(C_O ⊕ C_G ⊕ C_F)             (B, cond_dim)
+    eps = ConditionalUnet1D(x_k, k, c)        (B, T, 2)                        (`unet`, `diffusion`)
+
+Two configurations (`PlannerConfig.lite()` the kit's default, `PlannerConfig.paper()`):
+
+| | paper (REFERENCE §5) | lite (kit) |
+|---|---|---|
+| encoders | EfficientNet-B0, GroupNorm, random init, one per input | 4-layer CNN, width 16, one per input |
+| images | 96 x 96 | 48 x 48 |
+| history | 8 frames, 1 waypoint (10 cm) apart, RGB + depth + pose each | 2 frames, 8 waypoints (0.8 m, about one env step) apart |
+| attention | 4 heads x 4 layers, d 512 | 2 heads x 2 layers, d 128 |
+| U-Net | 64 / 128 / 256 | 32 / 64 / 128 |
+| floor plan | the whole plan, 96 x 96 (`global`) | chosen by `plan_view` (default `route`) |
+
+The lite history keeps the paper's structure (tokens of RGB, depth and pose, self-attention,
+mean pooling) with fewer, sparser frames; at inference the policy's history is its own past
+steps, which lie about one env step (8 waypoints) apart, so the lite spacing matches training.
+
+Batch layout (B samples, L = history, S = image_size, P = plan_size):
+    rgb (B, L, 3, S, S) in [0, 1]; depth (B, L, 1, S, S) metres; hist_pose (B, L, 3) agent frame [x, y, yaw];
+    hist_mask (B, L) bool; goal_point (B, 2) agent frame; goal_image (B, 3, S, S); goal_label (B, 384);
+    goal_mask (B, 3) float one-hot; plan (B, 1, P, P) for global/egocentric; route (B, 3) [x, y, flag];
+    target (B, T, 2) agent-frame positions p_{t+1} .. p_{t+T} (metres).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+
+import torch
+from torch import nn
+
+from ..sim.episode import GOAL_TYPES
+from .diffusion import STEP_SCALE, TrajectoryDiffusion, normalize_actions, unnormalize_actions
+from .encoders import DEPTH_SCALE, make_encoder
+from .goals import GoalCondition
+from .labels import EMBED_DIM
+from .planviews import PLAN_VIEWS, ROUTE_LOOKAHEAD, check_plan_view
+from .unet import ConditionalUnet1D
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Everything that fixes the planner's architecture and inputs (stored in checkpoints)."""
+
+    name: str = "lite"
+    encoder: str = "small"              # "small" (SmallCNN) or "efficientnet" (B0 + GroupNorm)
+    width: int = 16                     # SmallCNN base width
+    feat_dim: int = 128                 # per-encoder feature size
+    image_size: int = 48                # RGB, depth and goal images are resized to this (pixels)
+    history: int = 2                    # frames of observation history L (the current one included)
+    history_stride: int = 8             # waypoints between history frames in training (10 cm each)
+    d_model: int = 128                  # attention width
+    attn_heads: int = 2
+    attn_layers: int = 2
+    plan_view: str = "route"            # one of PLAN_VIEWS
+    plan_size: int = 64                 # global / egocentric plan image size (pixels)
+    ego_resolution: float = 0.10        # m per pixel of the egocentric crop
+    route_lookahead: float = ROUTE_LOOKAHEAD
+    modalities: tuple = GOAL_TYPES      # goal types trained (single-modality planners for the ablation)
+    label_dim: int = EMBED_DIM
+    cond_dim: int = 256
+    down_dims: tuple = (32, 64, 128)    # U-Net channels (the paper's 64 / 128 / 256 costs 2.5x on a CPU)
+    horizon: int = 16                   # T waypoints
+    diffusion_steps: int = 10
+    step_scale: float = STEP_SCALE
+
+    def __post_init__(self):
+        check_plan_view(self.plan_view)
+        bad = [m for m in self.modalities if m not in GOAL_TYPES]
+        if bad or not self.modalities:
+            raise ValueError(f"modalities must be a non-empty subset of {GOAL_TYPES}, got {self.modalities}")
+        if self.history < 1 or self.history_stride < 1:
+            raise ValueError("history and history_stride must be >= 1")
+
+    @staticmethod
+    def lite(**kw) -> "PlannerConfig":
+        return replace(PlannerConfig(), **kw)
+
+    @staticmethod
+    def paper(**kw) -> "PlannerConfig":
+        """The paper's sizes (REFERENCE §5): EfficientNet-B0 at 96 x 96, 8-frame history, attention 4 x 4, global plan."""
+        base = PlannerConfig(name="paper", encoder="efficientnet", feat_dim=256, image_size=96, history=8,
+                             history_stride=1, d_model=512, attn_heads=4, attn_layers=4, plan_view="global",
+                             plan_size=96, down_dims=(64, 128, 256))
+        return replace(base, **kw)
+
+    @staticmethod
+    def named(name: str, **kw) -> "PlannerConfig":
+        if name not in ("lite", "paper"):
+            raise ValueError(f"config must be 'lite' or 'paper', not {name!r}")
+        return PlannerConfig.lite(**kw) if name == "lite" else PlannerConfig.paper(**kw)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["modalities"], d["down_dims"] = list(self.modalities), list(self.down_dims)
+        return d
+
+    @staticmethod
+    def from_dict(d: dict) -> "PlannerConfig":
+        known = {f.name for f in fields(PlannerConfig)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown planner config keys {sorted(unknown)}")
+        d = dict(d)
+        for k in ("modalities", "down_dims"):
+            if k in d:
+                d[k] = tuple(d[k])
+        return PlannerConfig(**d)
+
+
+class ThreeDiffPlanner(nn.Module):
+    """The planner network; see the module docstring. `loss(batch)` trains it, `sample_actions` samples."""
+
+    def __init__(self, config: PlannerConfig):
+        super().__init__()
+        self.config = c = config
+        F = c.feat_dim
+        self.rgb_encoder = make_encoder(c.encoder, 3, F, c.width)
+        self.depth_encoder = make_encoder(c.encoder, 1, F, c.width)
+        self.goal_image_encoder = make_encoder(c.encoder, 3, F, c.width)
+        self.pose_proj = nn.Linear(4, 32)
+        self.token = nn.Linear(2 * F + 32, c.d_model)
+        self.pos = nn.Parameter(torch.zeros(c.history, c.d_model))
+        layer = nn.TransformerEncoderLayer(c.d_model, c.attn_heads, 2 * c.d_model, dropout=0.0, batch_first=True,
+                                           norm_first=True)
+        self.attention = nn.TransformerEncoder(layer, c.attn_layers, enable_nested_tensor=False)
+        self.goal = GoalCondition(F, c.label_dim, F)
+        plan_dim = 0
+        if c.plan_view in ("global", "egocentric"):
+            self.plan_encoder = make_encoder(c.encoder, 1, F, c.width)
+            plan_dim = F
+        elif c.plan_view == "route":
+            self.route = nn.Sequential(nn.Linear(4, 64), nn.SiLU(), nn.Linear(64, F))
+            plan_dim = F
+        self.cond = nn.Sequential(nn.Linear(c.d_model + F + plan_dim, c.cond_dim), nn.SiLU(),
+                                  nn.Linear(c.cond_dim, c.cond_dim))
+        self.unet = ConditionalUnet1D(2, c.cond_dim, c.down_dims)
+        self.diffusion = TrajectoryDiffusion(c.diffusion_steps, c.horizon)
+
+    # -- per-frame features (cached by the policy: each frame is encoded once)
+    def encode_frames(self, rgb: torch.Tensor, depth: torch.Tensor) -> dict:
+        """rgb (N, 3, S, S) in [0, 1], depth (N, 1, S, S) metres -> {"rgb", "depth"}: (N, F) each."""
+        return {"rgb": self.rgb_encoder(rgb), "depth": self.depth_encoder(depth / DEPTH_SCALE)}
+
+    def encode_goal_view(self, rgb: torch.Tensor) -> torch.Tensor:
+        """(N, 3, S, S) current views -> (N, F): E(I_t), the goal-image encoder on the view (image goals only)."""
+        return self.goal_image_encoder(rgb)
+
+    def encode_goal_image(self, goal_image: torch.Tensor) -> torch.Tensor:
+        """(B, 3, S, S) -> (B, F): E(g_image)."""
+        return self.goal_image_encoder(goal_image)
+
+    def encode_plan(self, plan: torch.Tensor) -> torch.Tensor:
+        """(B, 1, P, P) global or egocentric plan image -> (B, F)."""
+        return self.plan_encoder(plan)
+
+    def condition(self, frames: dict, hist_pose, hist_mask, goal_point, goal_image_feat, goal_label, goal_mask,
+                  plan_feat=None, route=None) -> torch.Tensor:
+        """The global condition c (B, cond_dim).
+
+        frames: {"rgb", "depth"} each (B, L, F), the last entry the current frame.
+        hist_pose (B, L, 3) agent frame; hist_mask (B, L) bool; goal_point (B, 2);
+        goal_image_feat (B, 2F): [E(I_t), E(g_image)] (zeros where the image goal is masked);
+        goal_label (B, 384); goal_mask (B, 3); plan_feat (B, F) for global/egocentric; route (B, 3).
+        """
+        c = self.config
+        pose = torch.cat([hist_pose[..., :2], hist_pose[..., 2:3].cos(), hist_pose[..., 2:3].sin()], -1)
+        tok = self.token(torch.cat([frames["rgb"], frames["depth"], self.pose_proj(pose)], -1))   # (B, L, d)
+        tok = tok + self.pos[None, -tok.shape[1]:]
+        pad = ~hist_mask.bool()
+        h = self.attention(tok, src_key_padding_mask=pad if pad.any() else None)                # (B, L, d)
+        w = hist_mask.float().unsqueeze(-1)
+        obs = (h * w).sum(1) / w.sum(1).clamp(min=1.0)                                           # (B, d)
+        F = self.config.feat_dim
+        goal = self.goal(goal_point, goal_image_feat[:, :F], goal_image_feat[:, F:], frames["rgb"][:, -1],
+                         goal_label, goal_mask)
+        parts = [obs, goal]
+        if c.plan_view in ("global", "egocentric"):
+            parts.append(plan_feat)
+        elif c.plan_view == "route":
+            r = route[:, :2]
+            parts.append(self.route(torch.cat([r / 2.0, r.norm(dim=-1, keepdim=True) / 2.0, route[:, 2:3]], -1)
+                                    * route[:, 2:3]))
+        return self.cond(torch.cat(parts, -1))
+
+    def condition_from_batch(self, b: dict) -> torch.Tensor:
+        """c (B, cond_dim) from a training batch (see the module docstring for its keys)."""
+        B, L = b["rgb"].shape[:2]
+        S = b["rgb"].shape[-1]
+        f = self.encode_frames(b["rgb"].reshape(B * L, 3, S, S), b["depth"].reshape(B * L, 1, S, S))
+        frames = {k: v.reshape(B, L, -1) for k, v in f.items()}
+        # E(I_t) and E(g_image) only where the image goal is the drawn modality (the others are masked anyway)
+        has_image = (b["goal_mask"][:, 2] > 0).nonzero()[:, 0]
+        gfeat = torch.zeros(B, 2 * self.config.feat_dim, device=b["rgb"].device)
+        if len(has_image):
+            both = torch.cat([self.encode_goal_view(b["rgb"][has_image, -1]),
+                              self.encode_goal_image(b["goal_image"][has_image])], -1)
+            gfeat = gfeat.index_put((has_image,), both)
+        plan_feat = self.encode_plan(b["plan"]) if self.config.plan_view in ("global", "egocentric") else None
+        return self.condition(frames, b["hist_pose"], b["hist_mask"], b["goal_point"], gfeat, b["goal_label"],
+                              b["goal_mask"], plan_feat, b.get("route"))
+
+    def forward(self, b: dict, generator: torch.Generator | None = None) -> torch.Tensor:
+        """The training loss (so that DistributedDataParallel wraps `loss`)."""
+        return self.loss(b, generator)
+
+    def loss(self, b: dict, generator: torch.Generator | None = None) -> torch.Tensor:
+        """The epsilon-prediction MSE of §5.1 on a batch (scalar)."""
+        cond = self.condition_from_batch(b)
+        x0 = normalize_actions(b["target"], self.config.step_scale)                             # (B, T, 2)
+        noise = torch.randn(x0.shape, generator=generator).to(x0.device)
+        t = self.diffusion.random_timesteps(x0.shape[0], generator, x0.device)
+        eps = self.unet(self.diffusion.add_noise(x0, noise, t), t, cond)
+        return torch.nn.functional.mse_loss(eps, noise)
+
+    @torch.no_grad()
+    def sample_actions(self, cond: torch.Tensor, n: int, generator: torch.Generator | None = None,
+                       return_steps: bool = False):
+        """n trajectories for one condition (1, C) or (n, C): (n, T, 2) agent-frame positions, metres."""
+        out = self.diffusion.sample(self.unet, cond, n, generator, return_steps=return_steps)
+        if return_steps:
+            x, steps = out
+            return unnormalize_actions(x, self.config.step_scale), steps
+        return unnormalize_actions(out, self.config.step_scale)
+
+
+def count_parameters(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())

@@ -1,0 +1,197 @@
+"""What the planner is given of the floor plan (paper §5.1 "floor plan features C_F"): four views, one option.
+
+`plan_view` chooses exactly what the network receives of the floor plan F:
+
+- ``global`` (the released code, REFERENCE §5): the whole plan image resized to
+  S x S (one channel, 1 free / 0 wall). The agent's place on it is *not* given:
+  poses and goals are in the agent frame, so the network must guess where it is.
+- ``egocentric``: an S x S crop of the plan around the agent's pose, rotated so
+  that the agent's heading points up (image row 0 is `S/2 * resolution` metres
+  ahead), `ego_resolution` metres per pixel (default 0.1 m: a 6.4 m square at
+  S = 64), the agent at the centre; outside the plan reads as wall (0).
+- ``route`` (the kit's own): a sub-goal `route_lookahead` metres (default 1.5 m)
+  down the geodesic distance field of the goal, computed on the floor plan alone
+  (walls only, no navigable map, no furniture), given as (x, y) in the agent
+  frame (metres) with a flag saying it is there. The field needs the goal's
+  position: always for point goals; for image and object goals only when the
+  evaluator gives the goal position (labelled "goal position given"); without it
+  the flag is 0 and the sub-goal zeros.
+- ``none``: no floor plan (the paper's "w/o F" ablation).
+
+The route field (`RouteField`): the plan is pooled to `cell` metres (a cell is
+a wall if any plan pixel in it is a wall), every free cell costs
+1 + 3 * max(0, 1 - clearance / 0.4 m) per metre travelled (so the route keeps
+off walls as the kit's margin expert does), and Dijkstra over 8-connected cells
+from the goal gives the distance field. The sub-goal follows the steepest
+descent of the field from the agent's cell for `route_lookahead` metres.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..geometry.floorplan import FloorPlan
+from ..geometry.frames import to_agent_frame
+
+PLAN_VIEWS = ("global", "egocentric", "route", "none")
+ROUTE_CELL = 0.10          # m, cell of the route field
+ROUTE_CLEARANCE = 0.40     # m, clearance below which a cell costs more
+ROUTE_LOOKAHEAD = 1.5      # m, how far down the field the sub-goal lies
+_NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+
+
+def check_plan_view(view: str) -> str:
+    if view not in PLAN_VIEWS:
+        raise ValueError(f"plan_view must be one of {PLAN_VIEWS}, not {view!r}")
+    return view
+
+
+def plan_free(plan: FloorPlan) -> np.ndarray:
+    """(H, W) float32, 1 free, 0 wall."""
+    return (plan.image > 0).astype(np.float32)
+
+
+def global_view(plan: FloorPlan, size: int) -> np.ndarray:
+    """(size, size) float32: the whole plan resized (INTER_AREA), 1 free / 0 wall; the agent is not marked."""
+    import cv2
+
+    return cv2.resize(plan_free(plan), (size, size), interpolation=cv2.INTER_AREA)
+
+
+class EgocentricView:
+    """Crops of one plan around poses: `crop(pose)` -> (size, size) float32, heading up, agent at the centre.
+
+    The plan is first pooled (INTER_AREA) to `resolution` metres per pixel, then warped per pose.
+    Output pixel (r, c) shows the agent-frame point x = (size/2 - r - 0.5) * res (forward),
+    y = (size/2 - c - 0.5) * res (left).
+    """
+
+    def __init__(self, plan: FloorPlan, size: int = 64, resolution: float = 0.10):
+        import cv2
+
+        self.size, self.res = int(size), float(resolution)
+        f = plan.frame
+        scale = f.resolution / self.res
+        h, w = max(1, round(f.shape[0] * scale)), max(1, round(f.shape[1] * scale))
+        self.small = cv2.resize(plan_free(plan), (w, h), interpolation=cv2.INTER_AREA)
+        self.sx, self.sy = f.shape[1] * f.resolution / w, f.shape[0] * f.resolution / h   # m per small pixel
+        self.origin = f.origin
+
+    def crop(self, pose) -> np.ndarray:
+        import cv2
+
+        x0, y0, yaw = (float(v) for v in pose)
+        c, s, n, r = math.cos(yaw), math.sin(yaw), self.size, self.res
+        # output (col u, row v) -> agent (fx, ly) = ((n/2 - v - .5) r, (n/2 - u - .5) r) -> world -> small pixel
+        # world x = x0 + c fx - s ly ; world y = y0 + s fx + c ly
+        # small col = (x - ox) / sx ; small row = (oy - y) / sy
+        ox, oy = self.origin
+        # fx = a0 - r v, ly = a0 - r u with a0 = (n/2 - .5) r
+        a0 = (n / 2 - 0.5) * r
+        # x = x0 + c (a0 - r v) - s (a0 - r u) = (x0 + (c - s) a0) + s r u - c r v
+        # y = y0 + s (a0 - r v) + c (a0 - r u) = (y0 + (s + c) a0) - c r u - s r v
+        xc, yc = x0 + (c - s) * a0, y0 + (s + c) * a0
+        M = np.array([[s * r / self.sx, -c * r / self.sx, (xc - ox) / self.sx - 0.5],
+                      [c * r / self.sy, s * r / self.sy, (oy - yc) / self.sy - 0.5]], np.float64)
+        return cv2.warpAffine(self.small, M, (n, n), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+
+class RouteField:
+    """The geodesic distance field of a goal on the floor plan alone, and sub-goals down it.
+
+    plan: the level's FloorPlan; goal_xy: (2,) world metres. `distance` (h, w) float64 metres-with-cost
+    on cells of `cell` metres (inf where unreachable), `frame` its (origin, cell).
+    """
+
+    def __init__(self, plan: FloorPlan, goal_xy, cell: float = ROUTE_CELL):
+        from scipy import ndimage
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        f = plan.frame
+        k = max(1, int(round(cell / f.resolution)))
+        self.cell = k * f.resolution
+        H, W = f.shape
+        h, w = -(-H // k), -(-W // k)
+        wall = np.ones((h * k, w * k), bool)                     # padding outside the plan is wall
+        wall[:H, :W] = plan.image == 0
+        blocked = wall.reshape(h, k, w, k).any(axis=(1, 3))      # (h, w) a cell with any wall pixel
+        free = ~blocked
+        clearance = ndimage.distance_transform_edt(free) * self.cell
+        cost = 1.0 + 3.0 * np.clip(1.0 - clearance / ROUTE_CLEARANCE, 0.0, 1.0)   # (h, w) per metre
+        self.origin, self.shape, self.free = f.origin, (h, w), free
+        idx = np.arange(h * w).reshape(h, w)
+        rows, cols, wts = [], [], []
+        for dr, dc in _NEIGHBOURS:
+            a = free[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)]
+            b = free[max(0, dr):h - max(0, -dr) or None, max(0, dc):w - max(0, -dc) or None]
+            ia = idx[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)]
+            ib = idx[max(0, dr):h + min(0, dr) or None, max(0, dc):w + min(0, dc) or None]
+            ca = cost[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)]
+            cb = cost[max(0, dr):h + min(0, dr) or None, max(0, dc):w + min(0, dc) or None]
+            ok = a & b
+            if dr and dc:   # no corner cutting: both side cells free
+                s1 = free[max(0, -dr) + dr:h - max(0, dr) + dr or None, max(0, -dc):w - max(0, dc)]
+                s2 = free[max(0, -dr):h - max(0, dr), max(0, -dc) + dc:w - max(0, dc) + dc or None]
+                ok &= s1 & s2
+            rows.append(ia[ok])
+            cols.append(ib[ok])
+            wts.append(0.5 * (ca[ok] + cb[ok]) * self.cell * math.hypot(dr, dc))
+        g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w))
+        self.goal_xy = np.asarray(goal_xy, float).reshape(2)
+        src = self._nearest_free(self._cell_of(self.goal_xy))
+        self.distance = dijkstra(g.tocsr(), indices=int(idx[src]), directed=True).reshape(h, w)
+
+    def _cell_of(self, xy) -> tuple[int, int]:
+        r = int(math.floor((self.origin[1] - xy[1]) / self.cell))
+        c = int(math.floor((xy[0] - self.origin[0]) / self.cell))
+        return min(max(r, 0), self.shape[0] - 1), min(max(c, 0), self.shape[1] - 1)
+
+    def _centre(self, rc) -> np.ndarray:
+        return np.array([self.origin[0] + (rc[1] + 0.5) * self.cell, self.origin[1] - (rc[0] + 0.5) * self.cell])
+
+    def _nearest_free(self, rc, mask=None) -> tuple[int, int]:
+        mask = self.free if mask is None else mask
+        if mask[rc]:
+            return rc
+        rr, cc = np.nonzero(mask)
+        if len(rr) == 0:
+            return rc
+        i = int(np.argmin((rr - rc[0]) ** 2 + (cc - rc[1]) ** 2))
+        return int(rr[i]), int(cc[i])
+
+    def path(self, xy, lookahead: float = ROUTE_LOOKAHEAD) -> np.ndarray:
+        """(M, 2) world points of the steepest-descent walk from `xy` for `lookahead` metres (or to the goal)."""
+        rc = self._nearest_free(self._cell_of(xy), np.isfinite(self.distance))
+        pts = [self._centre(rc)]
+        walked = 0.0
+        h, w = self.shape
+        while walked < lookahead:
+            best, best_d = None, self.distance[rc]
+            for dr, dc in _NEIGHBOURS:
+                r, c = rc[0] + dr, rc[1] + dc
+                if 0 <= r < h and 0 <= c < w and self.distance[r, c] < best_d:
+                    best, best_d = (r, c), self.distance[r, c]
+            if best is None:      # the goal's cell
+                break
+            walked += self.cell * math.hypot(best[0] - rc[0], best[1] - rc[1])
+            rc = best
+            pts.append(self._centre(rc))
+        return np.array(pts)
+
+    def subgoal(self, pose, lookahead: float = ROUTE_LOOKAHEAD) -> np.ndarray:
+        """(2,) agent-frame (x forward, y left, m) sub-goal `lookahead` metres down the field from `pose`.
+
+        Within `lookahead` of the goal along the field it is the goal itself.
+        """
+        p = self.path(pose[:2], lookahead)
+        end = p[-1]
+        if np.isclose(self.distance[self._cell_of(end)], np.nanmin(self.distance)):
+            end = self.goal_xy
+        return to_agent_frame(end[None], pose)[0]
+
+    def geodesic(self, xy) -> float:
+        """The field's value (cost-weighted metres) at the cell of `xy` (inf when cut off)."""
+        return float(self.distance[self._cell_of(xy)])

@@ -1,0 +1,188 @@
+"""Training samples for the planner, prepared once from a collected dataset and held in memory.
+
+One sample is (episode, t) for t = 0, 4, 8, ... (supp. D, as `data.dataset.FloVerseDataset`),
+with what `ThreeDiffPlanner` reads (see `models.planner` for the batch layout):
+
+- the frames t, t - s, ..., t - (L-1) s (s = `history_stride`; before the episode start
+  the history is masked), RGB and depth resized to the config's image size (INTER_AREA),
+  their poses in the agent frame at t;
+- the target: the next T = 16 positions p_{t+1} .. p_{t+16} in the agent frame at t
+  (past the end of the episode the goal repeats, so the planner learns to stop);
+- the goal point (agent frame), the goal image (object and image episodes), the label
+  embedding of the category (object episodes), which modalities the episode has;
+- the floor-plan view: the route sub-goal (always computed: object and image samples
+  get it only in half of the batches, as "goal position given"), the egocentric crop
+  or the scene's global plan.
+
+Only every 4th waypoint's frame is kept (history strides are multiples of 4), as uint8
+RGB and float16 depth, so a few thousand episodes fit in memory.
+`held_out_scenes` picks every 10th train scene (sorted) for the held-out loss: eval-split
+scenes are never read here.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..data.collect import load_episode_npz
+from ..errors import EpisodeError
+from ..geometry.floorplan import FloorPlan
+from ..geometry.frames import to_agent_frame
+from ..models.labels import EMBED_DIM, LabelEmbeddings
+from ..models.planner import PlannerConfig
+from ..models.planviews import EgocentricView, RouteField, global_view
+from ..sim.episode import Episode
+
+STRIDE = 4   # waypoints between samples (supp. D)
+
+
+def train_scenes(root) -> list[str]:
+    """The train-split scenes of a dataset that have episodes, sorted."""
+    root = Path(root)
+    meta_path = root / "dataset.json"
+    if not meta_path.is_file():
+        raise EpisodeError(f"{root} is not a FloVerse-lite dataset (no dataset.json); make one with "
+                           "`python -m floverse_lite collect --scenes DIR --episodes-per-scene K --out DIR`")
+    meta = json.loads(meta_path.read_text())
+    return sorted(s for s, sp in meta["splits"].items()
+                  if sp == "train" and (root / "scenes" / s / "episodes.jsonl").is_file())
+
+
+def held_out_scenes(scenes: list[str], every: int = 10) -> list[str]:
+    """Every `every`-th scene of the sorted train scenes (at least one when there are two or more)."""
+    s = sorted(scenes)
+    out = [n for i, n in enumerate(s) if i % every == every - 1]
+    return out or (s[-1:] if len(s) >= 2 else [])
+
+
+def _resize(img: np.ndarray, size: int) -> np.ndarray:
+    import cv2
+
+    if img.shape[0] == size and img.shape[1] == size:
+        return img
+    return cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
+
+
+class PlannerSamples:
+    """The samples of the given scenes of a dataset, as arrays (see the module docstring).
+
+    root: a collected dataset; scenes: scene names (from `train_scenes`); config: the PlannerConfig.
+    max_episodes: use at most this many episodes (None: all). progress: a tqdm bar.
+    """
+
+    def __init__(self, root, scenes, config: PlannerConfig, max_episodes: int | None = None, progress=False):
+        from tqdm import tqdm
+
+        self.config = c = config
+        root = Path(root)
+        S, L, s = c.image_size, c.history, c.history_stride
+        if s % STRIDE:
+            raise ValueError(f"history_stride must be a multiple of {STRIDE}, got {s}")
+        labels = LabelEmbeddings()
+        episodes: list[Episode] = []
+        for scene in scenes:
+            path = root / "scenes" / scene / "episodes.jsonl"
+            episodes += [Episode.from_json(json.loads(line)) for line in path.read_text().splitlines()]
+        if max_episodes is not None:
+            episodes = episodes[:max_episodes]
+        if not episodes:
+            raise EpisodeError(f"no episodes in scenes {list(scenes)[:5]}... of {root}")
+        rgb, depth, plans, goal_images = [], [], [], [np.zeros((S, S, 3), np.uint8)]
+        plan_index: dict = {}
+        cols = {k: [] for k in ("frames", "hist_pose", "hist_mask", "target", "goal_point", "route", "ego",
+                                "plan", "episode")}
+        ep_avail, ep_label, ep_goal_image = [], [], []
+        for e, ep in enumerate(tqdm(episodes, desc="samples", unit="ep", disable=not progress)):
+            a = load_episode_npz(root / "scenes" / ep.scene / "episodes" / f"{ep.episode_id}.npz")
+            poses = a["poses"].astype(np.float64)
+            n = len(poses)
+            keep = np.arange(0, n, STRIDE)                                  # waypoints whose frames are kept
+            first = len(rgb)
+            for i in keep:
+                rgb.append(_resize(a["rgb"][i], S))
+                depth.append(_resize(a["depth"][i].astype(np.float32) / 1000.0, S).astype(np.float16))
+            key = (ep.scene, ep.level)
+            if key not in plan_index:
+                plan = FloorPlan.load(root / "scenes" / ep.scene / f"floorplan_{ep.level}.png")
+                plan_index[key] = (len(plans), plan)
+                plans.append((global_view(plan, c.plan_size) * 255).astype(np.uint8) if c.plan_view == "global"
+                             else None)
+            pi, plan = plan_index[key]
+            route = RouteField(plan, ep.goal[:2]) if c.plan_view == "route" else None
+            ego = EgocentricView(plan, c.plan_size, c.ego_resolution) if c.plan_view == "egocentric" else None
+            has_img = "goal_rgb" in a
+            if has_img:
+                goal_images.append(_resize(a["goal_rgb"], S))
+            ep_goal_image.append(len(goal_images) - 1 if has_img else 0)
+            ep_avail.append([True, bool(ep.category), has_img])
+            ep_label.append(labels.vector(ep.category) if ep.category else np.zeros(EMBED_DIM, np.float32))
+            for t in range(0, max(n - 1, 1), STRIDE):
+                here = poses[t]
+                hist = t - s * np.arange(L - 1, -1, -1)                     # (L,) oldest first
+                mask = hist >= 0
+                hist = np.clip(hist, 0, n - 1)
+                cols["frames"].append(first + hist // STRIDE)
+                cols["hist_mask"].append(mask)
+                cols["hist_pose"].append(to_agent_frame(poses[hist], here))
+                fut = np.clip(np.arange(t + 1, t + 1 + c.horizon), 0, n - 1)
+                cols["target"].append(to_agent_frame(poses[fut, :2], here))
+                cols["goal_point"].append(to_agent_frame(np.asarray(ep.goal[:2])[None], here)[0])
+                cols["route"].append(np.append(route.subgoal(here, c.route_lookahead), 1.0) if route
+                                     else np.zeros(3))
+                if ego is not None:
+                    cols["ego"].append((ego.crop(here) * 255).astype(np.uint8))
+                cols["plan"].append(pi)
+                cols["episode"].append(e)
+        self.episodes = episodes
+        self.rgb, self.depth = np.stack(rgb), np.stack(depth)               # (Nf, S, S, 3) u8, (Nf, S, S) f16
+        self.goal_images = np.stack(goal_images)                            # (Ng, S, S, 3) u8
+        self.global_plans = np.stack(plans) if c.plan_view == "global" else None
+        self.ego = np.stack(cols.pop("ego")) if c.plan_view == "egocentric" else None
+        cols.pop("ego", None)
+        self.frames = np.stack(cols["frames"]).astype(np.int64)            # (N, L)
+        self.hist_mask = np.stack(cols["hist_mask"])                        # (N, L) bool
+        self.hist_pose = np.stack(cols["hist_pose"]).astype(np.float32)    # (N, L, 3)
+        self.target = np.stack(cols["target"]).astype(np.float32)          # (N, T, 2)
+        self.goal_point = np.stack(cols["goal_point"]).astype(np.float32)  # (N, 2)
+        self.route = np.stack(cols["route"]).astype(np.float32)            # (N, 3)
+        self.plan_idx = np.asarray(cols["plan"], np.int64)
+        self.episode = np.asarray(cols["episode"], np.int64)
+        self.available = np.asarray(ep_avail, bool)[self.episode]          # (N, 3)
+        self.label = np.asarray(ep_label, np.float32)                       # (E, 384)
+        self.goal_image_idx = np.asarray(ep_goal_image, np.int64)          # (E,)
+
+    def __len__(self) -> int:
+        return len(self.target)
+
+    def batch(self, idx: np.ndarray, goal_mask: torch.Tensor, route_given: torch.Tensor | None = None,
+              device="cpu") -> dict:
+        """The batch of samples `idx` (see `models.planner` for the keys).
+
+        goal_mask (B, 3) float one-hot: the modality drawn per sample (`models.goals.draw_modality`).
+        route_given (B,) bool: which samples get the route sub-goal (None: all).
+        """
+        f = self.frames[idx]                                                # (B, L)
+        rgb = torch.from_numpy(self.rgb[f]).permute(0, 1, 4, 2, 3).float() / 255.0
+        depth = torch.from_numpy(self.depth[f].astype(np.float32))[:, :, None]
+        ep = self.episode[idx]
+        gm = goal_mask.float()
+        b = {"rgb": rgb, "depth": depth, "hist_pose": torch.from_numpy(self.hist_pose[idx]),
+             "hist_mask": torch.from_numpy(self.hist_mask[idx]), "target": torch.from_numpy(self.target[idx]),
+             "goal_point": torch.from_numpy(self.goal_point[idx]) * gm[:, :1],
+             "goal_label": torch.from_numpy(self.label[ep]) * gm[:, 1:2],
+             "goal_image": torch.from_numpy(self.goal_images[self.goal_image_idx[ep]]).permute(0, 3, 1, 2).float()
+             / 255.0, "goal_mask": gm}
+        c = self.config
+        if c.plan_view == "route":
+            r = torch.from_numpy(self.route[idx])
+            if route_given is not None:
+                r = r * route_given.float()[:, None]
+            b["route"] = r
+        elif c.plan_view == "global":
+            b["plan"] = torch.from_numpy(self.global_plans[self.plan_idx[idx]]).float()[:, None] / 255.0
+        elif c.plan_view == "egocentric":
+            b["plan"] = torch.from_numpy(self.ego[idx]).float()[:, None] / 255.0
+        return {k: v.to(device) for k, v in b.items()}
