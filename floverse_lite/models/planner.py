@@ -14,7 +14,7 @@ Two configurations (`PlannerConfig.lite()` the kit's default, `PlannerConfig.pap
 | images | 96 x 96 | 48 x 48 |
 | history | 8 frames, 1 waypoint (10 cm) apart, RGB + depth + pose each | 2 frames, 8 waypoints (0.8 m, about one env step) apart |
 | attention | 4 heads x 4 layers, d 512 | 2 heads x 2 layers, d 128 |
-| U-Net | 64 / 128 / 256 | 32 / 64 / 128 |
+| U-Net | 64 / 128 / 256 | 16 / 32 / 64 |
 | floor plan | the whole plan, 96 x 96 (`global`) | chosen by `plan_view` (default `route`) |
 
 The lite history keeps the paper's structure (tokens of RGB, depth and pose, self-attention,
@@ -65,7 +65,7 @@ class PlannerConfig:
     modalities: tuple = GOAL_TYPES      # goal types trained (single-modality planners for the ablation)
     label_dim: int = EMBED_DIM
     cond_dim: int = 256
-    down_dims: tuple = (32, 64, 128)    # U-Net channels (the paper's 64 / 128 / 256 costs 2.5x on a CPU)
+    down_dims: tuple = (16, 32, 64)     # U-Net channels (the paper's 64 / 128 / 256 costs ~4x on a CPU)
     horizon: int = 16                   # T waypoints
     diffusion_steps: int = 10
     step_scale: float = STEP_SCALE

@@ -150,7 +150,7 @@ def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = Tr
     fit_names = [s for s in scenes if s not in held_names]
     t0 = time.time()
     fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=progress and rank == 0)
-    held = PlannerSamples(data, held_names, config) if held_names else None
+    held = PlannerSamples(data, held_names, config, tc.max_episodes) if held_names else None
     prep_s = time.time() - t0
 
     torch.manual_seed(tc.seed)
