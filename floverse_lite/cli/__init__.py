@@ -5,6 +5,7 @@ Commands, one module each in this package:
 - scenes      generate procedural apartments as scene folders
 - floorplan   floor plans, navigable maps and object goals of a scene or mesh
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
+- train       train the ThreeDiff planner on a collected dataset
 - train-refiner  the depth-based refiner alone, on stand-in coarse plans
 
 A command module has `register(subparsers)`, which adds its parser and sets
@@ -16,9 +17,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, floorplan, scenes, train_refiner
+from . import collect, demo, floorplan, scenes, train, train_refiner
 
-COMMANDS = (demo, scenes, floorplan, collect, train_refiner)
+COMMANDS = (demo, scenes, floorplan, collect, train, train_refiner)
 
 
 def main(argv: list[str] | None = None) -> int:

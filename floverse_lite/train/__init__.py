@@ -1,1 +1,1 @@
-"""Training (paper §5.3): the planner, then planner and refiner jointly; checkpoints that resume."""
+"""Training (paper §5.3): samples for the planner, the planner's training loop (DDP), the refiner's training."""
