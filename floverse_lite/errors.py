@@ -26,3 +26,7 @@ class PlanningError(FloverseError):
 
 class EpisodeError(FloverseError):
     """An episode or a dataset file is missing, corrupt or cannot be made."""
+
+
+class OutputError(FloverseError):
+    """An output path cannot be written (it is a file, or not writable)."""

@@ -34,7 +34,7 @@ def small_dataset(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("dataset")
     scenes = root / "scenes_in"
-    for name in ("apartment_0003", "apartment_0000"):
+    for name in ("apartment_0003", "apartment_0012"):   # 0012 is eval by its name (collect.scene_split)
         shutil.copytree(sample_scene_dir(name), scenes / name)
     out = root / "ds"
     summary = collect(scenes, out, CollectConfig(episodes_per_scene=3, resolution=32), progress=False)

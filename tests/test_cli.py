@@ -1,8 +1,6 @@
 """The command line, as the README uses it."""
 import json
 
-import pytest
-
 from floverse_lite.cli import main
 from floverse_lite.geometry.sceneio import load_scene
 
@@ -42,7 +40,7 @@ def test_demo_writes_its_pictures(tmp_path):
         assert (tmp_path / f).is_file(), f
 
 
-def test_collect_command_rejects_a_bad_shard(tmp_path):
-    with pytest.raises(SystemExit, match="i/N"):
-        main(["collect", "--scenes", str(tmp_path), "--episodes-per-scene", "1", "--out", str(tmp_path / "o"),
-              "--shard", "first"])
+def test_collect_command_rejects_a_bad_shard(tmp_path, capsys):
+    assert main(["collect", "--scenes", str(tmp_path), "--episodes-per-scene", "1", "--out", str(tmp_path / "o"),
+                 "--shard", "first"]) == 2
+    assert "error: --shard must look like i/N" in capsys.readouterr().err

@@ -29,7 +29,7 @@ def test_layout_and_contents(small_dataset):
     assert summary["by_type"] == {"point": 2, "object": 2, "image": 2}
     meta = json.loads((out / "dataset.json").read_text())
     assert set(meta["splits"].values()) == {"train", "eval"} and meta["margin"] == pytest.approx(0.10)
-    for name in ("apartment_0000", "apartment_0003"):
+    for name in ("apartment_0003", "apartment_0012"):
         d = out / "scenes" / name
         for f in ("floorplan_0.png", "floorplan_0.json", "navmap_0.png", "navmap_0.json", "objects_0.json",
                   "episodes.jsonl", "report.json"):

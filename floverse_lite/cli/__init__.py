@@ -8,6 +8,11 @@ Commands, one module each in this package:
 
 A command module has `register(subparsers)`, which adds its parser and sets
 `func` to the function that runs it.
+
+Errors: every expected failure (a kit error, a bad argument, a file that
+cannot be read or written, Ctrl-C) ends the command with one `error: ...`
+line on stderr and exit status 2 (130 for Ctrl-C), never a traceback;
+`--debug` (anywhere on the line) shows the traceback instead.
 """
 from __future__ import annotations
 
@@ -23,12 +28,41 @@ COMMANDS = (demo, scenes, floorplan, collect)
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m floverse_lite", description=__doc__.split("\n\nA command")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.register(sub)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv        # accepted after the command too: `collect ... --debug`
+    argv = [a for a in argv if a != "--debug"]
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except FloverseError as e:
-        print(f"error: {e}", file=sys.stderr)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"error: interrupted (Ctrl-C); files written so far are complete, rerun the same command to "
+              f"go on", file=sys.stderr)
+        return 130
+    except (FloverseError, ValueError, OSError, MemoryError) as e:
+        if debug:
+            raise
+        print(f"error: {error_line(e)}", file=sys.stderr)
         return 2
+    except Exception as e:   # a fault of the kit, not of the input: still one line, with how to report it
+        if debug:
+            raise
+        print(f"error: internal error ({type(e).__name__}: {' '.join(str(e).split())}); rerun with --debug "
+              "and report the traceback", file=sys.stderr)
+        return 3
+
+
+def error_line(e: BaseException) -> str:
+    """One line for the user: the kit's own message, or what failed with which file for an OSError."""
+    if isinstance(e, OSError) and not isinstance(e, FloverseError):
+        where = f" {e.filename}" if e.filename else ""
+        what = e.strerror or str(e)
+        return f"cannot use{where}: {what} ({type(e).__name__}); check the path and its permissions"
+    if isinstance(e, MemoryError):
+        return "out of memory; is the mesh in metres? try a coarser resolution or a smaller input"
+    return " ".join(str(e).split()) or type(e).__name__

@@ -20,15 +20,26 @@ def register(sub) -> None:
 def run(args) -> int:
     from dataclasses import replace
 
+    from .. import validate
     from ..data.collect import CollectConfig, collect
     from ..data.episodes import EpisodeConfig
+    from ..sim.episode import GOAL_TYPES
 
     try:
         i, n = (int(v) for v in args.shard.split("/"))
     except ValueError:
-        raise SystemExit(f"--shard must look like i/N (e.g. 0/4), not {args.shard!r}")
-    cfg = CollectConfig(episodes_per_scene=args.episodes_per_scene,
-                        goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
+        raise ValueError(f"--shard must look like i/N (e.g. 0/4), not {args.shard!r}") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise ValueError(f"--shard i/N needs N >= 1 and 0 <= i < N, not {args.shard!r}")
+    # every number is checked here under its flag's name (the library checks them again, by field name)
+    validate.positive_int("--episodes-per-scene", args.episodes_per_scene)
+    validate.image_size("--resolution", args.resolution)
+    validate.positive_int("--workers", args.workers)
+    validate.seed("--seed", args.seed)
+    validate.finite("--margin", args.margin, minimum=0.0)
+    goal_types = validate.choices("--goal-types", tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
+                                  GOAL_TYPES)
+    cfg = CollectConfig(episodes_per_scene=args.episodes_per_scene, goal_types=goal_types,
                         resolution=args.resolution, seed=args.seed,
                         episode=replace(EpisodeConfig(), margin=args.margin))
     summary = collect(args.scenes, args.out, cfg, workers=args.workers, shard=(i, n))
@@ -37,4 +48,6 @@ def run(args) -> int:
           f"{summary['failed']} episodes could not be made (see report.json in each scene folder)")
     for e in summary["errors"]:
         print(f"skipped scene {e}")
+    for note in summary.get("notes", []):
+        print(note)
     return 0

@@ -1,8 +1,6 @@
 """`demo`: the main job on a sample apartment (scene, floor plan, navigable map, object goals, experts)."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from .floorplan import write_level_maps
@@ -28,8 +26,10 @@ def run(args) -> int:
     from ..plots import plot_overview, plot_scene_topdown, render_scene_3d
     from ..sim.simulator import SimConfig, Simulator
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from .. import validate
+
+    validate.seed("--seed", args.seed)
+    out = validate.writable_dir(args.out)
     # 1. a procedural apartment (paper §3: the kit's stand-in for HM3D / Gibson scenes)
     scene = generate_apartment(args.seed)
     save_scene(scene, out / scene.name)

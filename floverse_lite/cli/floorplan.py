@@ -8,19 +8,26 @@ def register(sub) -> None:
     p = sub.add_parser("floorplan", help="floor plans, navigable maps and object goals of a scene or mesh")
     p.add_argument("path", help="a scene folder (with scene.json) or a mesh file (GLB, OBJ, PLY, ...)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--up", default="z", choices=("z", "y"), help="up axis of a mesh file (default z)")
+    p.add_argument("--up", default="auto", choices=("auto", "z", "y", "x"),
+                   help="up axis of a mesh file: auto (default: found from the geometry), z, y (glTF) or x")
     p.add_argument("--objects", default=None, help="object list (JSON) for a mesh file")
     p.add_argument("--paper", action="store_true", help="use the paper's pixel morphology preset for floor plans")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from .. import validate
     from ..geometry.floorplan import FloorPlanConfig
     from ..geometry.sceneio import load_mesh, load_scene
 
     src = Path(args.path)
-    scene = load_scene(src) if src.is_dir() else load_mesh(src, up=args.up, objects=args.objects)
-    levels = write_level_maps(scene, Path(args.out), FloorPlanConfig.paper() if args.paper else None)
+    out = validate.writable_dir(args.out)
+    if src.is_dir():
+        scene = load_scene(src)
+    else:
+        scene = load_mesh(src, up=args.up, objects=args.objects)
+        print(f"up axis: {scene.meta['up']} ({scene.meta['up_reason']})")
+    levels = write_level_maps(scene, out, FloorPlanConfig.paper() if args.paper else None)
     print(f"wrote {len(levels)} level(s) to {args.out}")
     return 0
 

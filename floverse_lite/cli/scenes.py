@@ -16,12 +16,13 @@ def register(sub) -> None:
 def run(args) -> int:
     from tqdm import tqdm
 
+    from .. import validate
     from ..geometry.sceneio import save_scene
     from ..geometry.scenes import ApartmentConfig, generate_apartment
 
-    if args.n < 1:
-        raise SystemExit("--n must be at least 1")
-    out = Path(args.out)
+    validate.positive_int("--n", args.n)
+    validate.seed("--seed", args.seed)
+    out = validate.writable_dir(args.out)
     cfg = ApartmentConfig(storeys=args.storeys)
     areas, rooms = [], []
     for i in tqdm(range(args.n), desc="apartments", unit="scene"):

@@ -13,13 +13,27 @@ writes, for every scene folder in DIR (a kit scene: `mesh.glb` + `scene.json`):
     OUT/scenes/<scene>/episodes.jsonl            one `Episode` record per line
     OUT/scenes/<scene>/report.json               episodes made, and those that could not be, with why
 
-Splits are by scene (a fixed share of the sorted scene list goes to eval), so
-no eval scene is seen in training; categories in
+Splits are by scene, so no eval scene is seen in training; categories in
 `floverse_lite.geometry.catalogue.UNSEEN_CATEGORIES` are never goals in the train split.
+A scene's split is decided by its name alone (`scene_split`: eval when
+crc32(name) mod `eval_every` is `eval_every - 1`, about one scene in
+`eval_every`), never by which other scenes are in the folder, and once
+`dataset.json` records it, it is kept: adding scenes and rerunning never moves
+an eval scene into training.
 
 Every file is written atomically and every episode is a pure function of
 (seed, scene, level, index), so a killed run rerun with the same command skips
 what is done and ends with exactly the files an uninterrupted run writes.
+A rerun into an existing dataset folder
+- refuses (EpisodeError, nothing touched) when the settings differ from those
+  in its `dataset.json`, except `episodes_per_scene`, which may grow or shrink:
+  scenes are then redone, reusing every episode file that is still valid;
+- skips a finished scene only when its report was made with the same settings
+  and each of its episode files reads back complete, of this very episode and
+  of the right image size; a corrupt or stale file is remade;
+- retries scenes that failed before.
+A scene that cannot be used (a bad scene folder, a simulator error, whatever
+the cause) gets a `report.json` with `error` and is skipped; the run goes on.
 `shard=(i, n)` takes every n-th scene starting at i, for cluster job arrays.
 """
 from __future__ import annotations
@@ -27,12 +41,14 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import EpisodeError, FloverseError
+from .. import validate
 from ..fileio import atomic_write, atomic_write_json
 from ..geometry.catalogue import UNSEEN_CATEGORIES
 from ..geometry.sceneio import load_scene
@@ -51,17 +67,40 @@ class CollectConfig:
     goal_types: tuple[str, ...] = GOAL_TYPES       # cycled over the episodes of a scene
     resolution: int = 96                           # rendered images are resolution x resolution
     seed: int = 0
-    eval_every: int = 5                            # every 5th scene (sorted by name) goes to eval
+    eval_every: int = 5                            # about one scene in 5 goes to eval (see scene_split)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
 
+    def __post_init__(self):
+        validate.positive_int("episodes_per_scene", self.episodes_per_scene)
+        object.__setattr__(self, "goal_types", validate.choices("goal_types", self.goal_types, GOAL_TYPES))
+        validate.image_size("resolution", self.resolution)
+        validate.seed("seed", self.seed)
+        validate.positive_int("eval_every", self.eval_every)
+        if not isinstance(self.episode, EpisodeConfig):
+            raise ValueError(f"episode must be an EpisodeConfig, not {type(self.episode).__name__}")
 
-def scene_splits(names: list[str], eval_every: int) -> dict[str, str]:
-    """{scene: "train" | "eval"}: every `eval_every`-th scene of the sorted list is eval (at least one of two+)."""
-    names = sorted(names)
-    split = {n: ("eval" if (i % eval_every) == eval_every - 1 else "train") for i, n in enumerate(names)}
-    if len(names) >= 2 and "eval" not in split.values():
-        split[names[-1]] = "eval"
-    return split
+
+def scene_split(name: str, eval_every: int) -> str:
+    """"eval" when crc32(name) mod `eval_every` == `eval_every` - 1, else "train".
+
+    A function of the scene's name alone, so a scene's split never depends on
+    which other scenes are collected with it (the sample scenes: apartment_0012
+    is eval, the other four train).
+    """
+    eval_every = validate.positive_int("eval_every", eval_every)
+    return "eval" if zlib.crc32(name.encode()) % eval_every == eval_every - 1 else "train"
+
+
+def scene_splits(names: list[str], eval_every: int, recorded: dict | None = None) -> dict[str, str]:
+    """{scene: "train" | "eval"}: the `recorded` split where there is one, else `scene_split`.
+
+    Scenes in `recorded` but not in `names` keep their entry, so a split once written is never lost.
+    """
+    out = dict(recorded or {})
+    for n in sorted(names):
+        if out.get(n) not in ("train", "eval"):
+            out[n] = scene_split(n, eval_every)
+    return dict(sorted(out.items()))
 
 
 def find_scenes(scenes_dir: str | Path) -> list[Path]:
@@ -83,19 +122,27 @@ def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: i
     Returns a summary: {"scenes": n, "episodes": n, "failed": n, "frames": n, "by_type": {...}}.
     """
     cfg = config or CollectConfig()
-    i, n = shard
+    if not isinstance(cfg, CollectConfig):
+        raise ValueError(f"config must be a CollectConfig, not {type(cfg).__name__}")
+    workers = validate.positive_int("workers", workers)
+    try:
+        i, n = (int(v) for v in shard)
+    except (TypeError, ValueError):
+        raise ValueError(f"shard must be a pair (i, N) of whole numbers, not {shard!r}") from None
     if not (n >= 1 and 0 <= i < n):
         raise ValueError(f"shard must be i/N with 0 <= i < N, got {i}/{n}")
-    bad = [g for g in cfg.goal_types if g not in GOAL_TYPES]
-    if bad:
-        raise ValueError(f"unknown goal types {bad}; choose from {GOAL_TYPES}")
     scenes = find_scenes(scenes_dir)
-    splits = scene_splits([p.name for p in scenes], cfg.eval_every)
-    out = Path(out_dir)
+    out = validate.writable_dir(out_dir, "dataset folder")
+    recorded = _check_existing(out / "dataset.json", cfg)
+    splits = scene_splits([p.name for p in scenes], cfg.eval_every, recorded)
     atomic_write_json(out / "dataset.json", {
         "format": DATASET_FORMAT, "config": _jsonable(asdict(cfg)), "splits": splits,
         "unseen_categories": list(UNSEEN_CATEGORIES), "margin": cfg.episode.margin,
         "waypoint_spacing": cfg.episode.waypoint_spacing, "resolution": cfg.resolution})
+    notes = []
+    if "eval" not in splits.values():
+        notes.append(f"note: none of the {len(splits)} scenes is in the eval split (a scene is eval when "
+                     f"crc32(name) mod {cfg.eval_every} == {cfg.eval_every - 1}); add scenes for an eval split")
     mine = scenes[i::n]
     jobs = [(str(p), str(out / "scenes" / p.name), splits[p.name], cfg) for p in mine]
     results = []
@@ -117,31 +164,65 @@ def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: i
     summary = {"scenes": len(results), "episodes": sum(r["episodes"] for r in results),
                "failed": sum(r["failed"] for r in results), "frames": sum(r["frames"] for r in results),
                "by_type": {g: sum(r["by_type"].get(g, 0) for r in results) for g in cfg.goal_types},
-               "errors": [r["error"] for r in results if r.get("error")]}
+               "errors": [r["error"] for r in results if r.get("error")], "notes": notes}
     return summary
+
+
+# settings that may differ between runs into one dataset folder (the rest must match dataset.json)
+RESUMABLE_SETTINGS = ("episodes_per_scene",)
+
+
+def _check_existing(meta_path: Path, cfg: CollectConfig) -> dict:
+    """The splits recorded in an existing dataset.json ({} when there is none).
+
+    Raises EpisodeError, before anything is written, when the file is not a
+    dataset's or was written with other settings (see RESUMABLE_SETTINGS).
+    """
+    if not meta_path.exists():
+        return {}
+    where = meta_path.parent
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise EpisodeError(f"{meta_path} is not valid JSON ({e}); delete it to recollect {where}, or give "
+                           "another --out") from e
+    if not isinstance(meta, dict) or meta.get("format") != DATASET_FORMAT:
+        raise EpisodeError(f"{meta_path} is not a FloVerse-lite dataset's (format "
+                           f"{meta.get('format') if isinstance(meta, dict) else None!r}); give another --out")
+    old, new = meta.get("config", {}), _jsonable(asdict(cfg))
+    diff = [f"{k} {old.get(k)!r} (now {new[k]!r})" for k in new
+            if k not in RESUMABLE_SETTINGS and old.get(k) != new[k]]
+    if diff:
+        raise EpisodeError(f"{where} was collected with other settings: {'; '.join(diff)}. Its episode files "
+                           "would be stale, so nothing was changed: rerun with the settings of its dataset.json, "
+                           "or give another --out for a new dataset")
+    splits = meta.get("splits", {})
+    return {k: v for k, v in splits.items() if v in ("train", "eval")} if isinstance(splits, dict) else {}
 
 
 def _collect_scene_job(job) -> dict:
     scene_path, out_dir, split, cfg = job
+    name = Path(scene_path).name
     try:
         return collect_scene(scene_path, out_dir, split, cfg)
-    except FloverseError as e:   # a scene that cannot be used is reported, the run goes on
-        return {"scene": Path(scene_path).name, "episodes": 0, "failed": cfg.episodes_per_scene, "frames": 0,
-                "by_type": {}, "error": f"{Path(scene_path).name}: {e}"}
+    except Exception as e:   # a scene that cannot be used is reported in its report.json, the run goes on
+        why = str(e) if isinstance(e, FloverseError) else f"{type(e).__name__}: {e}"
+        summary = {"scene": name, "split": split, "episodes": 0, "failed": cfg.episodes_per_scene, "frames": 0,
+                   "by_type": {}, "error": f"{name}: {' '.join(why.split())}"}
+        try:
+            atomic_write_json(Path(out_dir) / "report.json", {"config": _jsonable(asdict(cfg)),
+                                                              "error": summary["error"], "summary": summary})
+        except OSError:
+            pass   # the output folder itself is the problem: the summary still names the scene
+        return summary
 
 
 def collect_scene(scene_path, out_dir, split: str, cfg: CollectConfig) -> dict:
     """Collect one scene's maps and episodes into `out_dir`; resumes where a killed run stopped."""
     out = Path(out_dir)
     report_path = out / "report.json"
-    if report_path.is_file():   # this scene was finished before: check, then skip it
-        try:
-            rep = json.loads(report_path.read_text())
-            if rep.get("config") == _jsonable(asdict(cfg)) and all(
-                    (out / "episodes" / f"{e}.npz").is_file() for e in rep["made"]):
-                return rep["summary"]
-        except (json.JSONDecodeError, KeyError):
-            pass   # a damaged report: redo the scene (finished episodes are still skipped below)
+    if report_path.is_file() and _finished(out, cfg, split):   # finished before, and checked: skip it
+        return json.loads(report_path.read_text())["summary"]
     for stale in out.glob("**/.*.tmp"):   # temporary files of a killed run: never part of the result
         stale.unlink()
     scene = load_scene(scene_path)
@@ -169,7 +250,7 @@ def collect_scene(scene_path, out_dir, split: str, cfg: CollectConfig) -> dict:
                 failures.append({"index": k, "episode_id": eid, "goal_type": goal_type, "reason": str(e)})
                 continue
             npz = out / "episodes" / f"{eid}.npz"
-            if not _valid_npz(npz, ep):
+            if not _valid_npz(npz, ep, cfg.resolution):
                 if level not in sims:
                     sims[level] = Simulator(scene, sim_cfg, level=level, level_height=maps[level].navmap.level_height)
                 save_episode_npz(npz, ep, *render_episode(sims[level], ep, poses))
@@ -245,16 +326,40 @@ def load_episode_npz(path) -> dict[str, np.ndarray]:
     return out
 
 
-def _valid_npz(path: Path, episode: Episode) -> bool:
-    """True when `path` is a complete file of exactly this episode (same record)."""
+def _finished(out: Path, cfg: CollectConfig, split: str) -> bool:
+    """True when the scene in `out` was finished with these settings and every episode file checks out."""
+    try:
+        rep = json.loads((out / "report.json").read_text())
+        if rep.get("error") or rep.get("config") != _jsonable(asdict(cfg)) or rep["summary"]["split"] != split:
+            return False
+        lines = (out / "episodes.jsonl").read_text().splitlines()
+        records = [Episode.from_json(json.loads(line)) for line in lines]
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError):
+        return False   # a damaged report or record list: redo the scene (valid episode files are kept)
+    if [r.episode_id for r in records] != rep.get("made"):
+        return False
+    return all(_valid_npz(out / "episodes" / f"{r.episode_id}.npz", r, cfg.resolution) for r in records)
+
+
+def _valid_npz(path: Path, episode: Episode, resolution: int | None = None) -> bool:
+    """True when `path` is a complete file of exactly this episode (same record) at `resolution` px."""
     if not path.is_file():
         return False
     try:
-        stored = load_episode_npz(path).get("episode")
+        a = load_episode_npz(path)
     except EpisodeError:
         return False
+    stored = a.get("episode")
     want = json.dumps(episode.to_json(), sort_keys=True).encode()
-    return stored is not None and stored.tobytes() == want
+    if stored is None or stored.tobytes() != want or len(a["poses"]) != episode.n_waypoints:
+        return False
+    if resolution is not None:
+        n, r = episode.n_waypoints, resolution
+        if a["rgb"].shape != (n, r, r, 3) or a["depth"].shape != (n, r, r):
+            return False
+        if (episode.goal_view is not None) != ("goal_rgb" in a):
+            return False
+    return True
 
 
 def _jsonable(d):

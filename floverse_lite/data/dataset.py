@@ -41,6 +41,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from .. import validate
 from ..errors import EpisodeError
 from ..geometry.frames import to_agent_frame
 from ..sim.episode import GOAL_TYPES, Episode
@@ -56,6 +57,13 @@ class FloVerseDataset(Dataset):
 
     def __init__(self, root, split: str | None = "train", goal_types=None, history: int = 8,
                  horizon: int = 16, stride: int = 4, plan_size: int = 96, cache_episodes: int = 16):
+        if split not in (None, "train", "eval"):
+            raise ValueError(f"split must be 'train', 'eval' or None (all), not {split!r}")
+        if goal_types is not None:
+            goal_types = validate.choices("goal_types", goal_types, GOAL_TYPES)
+        history, horizon = validate.positive_int("history", history), validate.positive_int("horizon", horizon)
+        stride, plan_size = validate.positive_int("stride", stride), validate.image_size("plan_size", plan_size)
+        cache_episodes = validate.positive_int("cache_episodes", cache_episodes, minimum=0)
         self.root = Path(root)
         meta_path = self.root / "dataset.json"
         if not meta_path.is_file():
@@ -65,8 +73,12 @@ class FloVerseDataset(Dataset):
             self.meta = json.loads(meta_path.read_text())
         except json.JSONDecodeError as e:
             raise EpisodeError(f"{meta_path} is not valid JSON ({e})") from e
-        if self.meta.get("format") != DATASET_FORMAT:
-            raise EpisodeError(f"{meta_path} has format {self.meta.get('format')!r}, expected {DATASET_FORMAT!r}")
+        if not isinstance(self.meta, dict) or self.meta.get("format") != DATASET_FORMAT:
+            raise EpisodeError(f"{meta_path} has format "
+                               f"{self.meta.get('format') if isinstance(self.meta, dict) else None!r}, "
+                               f"expected {DATASET_FORMAT!r}")
+        if not isinstance(self.meta.get("splits"), dict):
+            raise EpisodeError(f"{meta_path} has no 'splits' of its scenes; recollect the dataset")
         self.history, self.horizon, self.stride, self.plan_size = history, horizon, stride, plan_size
         self.episodes: list[Episode] = []
         for scene, sp in sorted(self.meta["splits"].items()):
@@ -75,8 +87,12 @@ class FloVerseDataset(Dataset):
             path = self.root / "scenes" / scene / "episodes.jsonl"
             if not path.is_file():
                 continue   # not collected (yet), e.g. another shard's scene
-            for line in path.read_text().splitlines():
-                ep = Episode.from_json(json.loads(line))
+            for k, line in enumerate(path.read_text().splitlines()):
+                try:
+                    ep = Episode.from_json(json.loads(line))
+                except (json.JSONDecodeError, AttributeError, EpisodeError) as e:
+                    raise EpisodeError(f"{path} line {k + 1} is not an episode record ({type(e).__name__}: {e});"
+                                       " rerun the collect command to remake it") from e
                 if goal_types is None or ep.goal_type in goal_types:
                     self.episodes.append(ep)
         # (episode number, t) for t = 0, stride, 2 * stride, ... before the last waypoint

@@ -37,6 +37,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from .. import validate
 from ..errors import EpisodeError, PlanningError
 from ..geometry.astar import MOVE_LENGTHS, MOVES, allowed_moves, downsample_free, plan_path, resample_path
 from ..geometry.catalogue import UNSEEN_CATEGORIES
@@ -59,6 +60,21 @@ class EpisodeConfig:
     success_distance: float = 1.0      # d of §4 / §6
     max_tries: int = 30                # attempts to sample one episode before giving up
     navmap: NavMapConfig = NavMapConfig(resolution=0.01)
+
+    def __post_init__(self):
+        validate.finite("min_geodesic", self.min_geodesic, minimum=0.0)
+        validate.finite("waypoint_spacing", self.waypoint_spacing, above=0.0)
+        validate.finite("plan_cell", self.plan_cell, above=0.0)
+        validate.finite("margin", self.margin, minimum=0.0)
+        validate.finite("margin_weight", self.margin_weight, minimum=0.0)
+        validate.finite("success_distance", self.success_distance, above=0.0)
+        validate.positive_int("max_tries", self.max_tries)
+        if not isinstance(self.navmap, NavMapConfig):
+            raise ValueError(f"navmap must be a NavMapConfig, not {type(self.navmap).__name__}")
+        k = self.plan_cell / self.navmap.resolution
+        if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6:
+            raise ValueError(f"plan_cell ({self.plan_cell} m) must be a whole multiple of the navigable map's "
+                             f"pixel ({self.navmap.resolution} m)")
 
     @staticmethod
     def paper() -> "EpisodeConfig":

@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import validate
 from ..errors import FloorPlanError, MeshError
 from .grid import GridFrame, load_raster, save_raster
 
@@ -88,6 +89,19 @@ class FloorPlanConfig:
     min_wall_area: float = 0.0625     # m^2, wall components smaller than this are removed
     max_hole_area: float = 0.25       # m^2, free holes smaller than this (enclosed by walls) are filled
     final_median_size: float = 0.075  # m, window of the final median denoise (odd px)
+
+    def __post_init__(self):
+        validate.finite("horizontal_tol_deg", self.horizontal_tol_deg, minimum=0.0, maximum=90.0)
+        for name in ("height_bin", "cluster_radius", "coverage_cell", "resolution", "line_width"):
+            validate.finite(name, getattr(self, name), above=0.0)
+        for name in ("headroom", "min_level_area", "min_level_gap", "min_wall_length", "cut_height", "pad",
+                     "median_size", "kernel_length", "min_wall_area", "max_hole_area", "final_median_size"):
+            validate.finite(name, getattr(self, name), minimum=0.0)
+        for name in ("min_free_fraction", "min_level_fraction"):
+            validate.finite(name, getattr(self, name), minimum=0.0, maximum=1.0)
+        validate.positive_int("max_clusters", self.max_clusters)
+        for name in ("dilate_iterations", "erode_iterations"):
+            validate.positive_int(name, getattr(self, name), minimum=0)
 
     @staticmethod
     def paper(resolution: float = 0.025) -> "FloorPlanConfig":

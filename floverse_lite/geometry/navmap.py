@@ -36,10 +36,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import validate
 from ..errors import FloorPlanError, MeshError
 from .grid import GridFrame, load_raster, save_raster
 
 RAW_OCCUPIED, RAW_NO_FLOOR, RAW_WALKABLE = 0, 128, 255  # pixel values of the saved un-eroded map
+
+
+MAX_NAVMAP_PIXELS = 50_000_000    # a larger map is refused, as a floor plan is (a mesh in centimetres)
+
+
+def _name(scene_or_mesh) -> str:
+    return str(getattr(scene_or_mesh, "name", None) or type(scene_or_mesh).__name__)
 
 
 @dataclass(frozen=True)
@@ -57,6 +65,10 @@ class NavMapConfig:
     pad: float = 0.05              # m of margin around the mesh's xy bounds in the raster
 
     def __post_init__(self):
+        for name in ("band_low", "band_high", "resolution", "agent_radius", "floor_below", "floor_min_normal_z",
+                     "pad"):
+            validate.finite(name, getattr(self, name))
+        validate.finite("pad", self.pad, minimum=0.0)
         if not (self.band_low < self.band_high and self.resolution > 0 and self.agent_radius >= 0):
             raise ValueError(f"NavMapConfig needs band_low < band_high, resolution > 0 and agent_radius >= 0; "
                              f"got band {self.band_low}-{self.band_high} m, resolution {self.resolution} m, "
@@ -207,6 +219,11 @@ def navigable_map(scene_or_mesh, level: int = 0, config: NavMapConfig | None = N
     if frame is None:
         xy = tri[..., :2].reshape(-1, 2)
         frame = GridFrame.around(xy.min(0), xy.max(0), cfg.resolution, pad=cfg.pad)
+    if frame.shape[0] * frame.shape[1] > MAX_NAVMAP_PIXELS:   # the same guard as the floor plan's
+        x0, x1, y0, y1 = frame.extent()
+        raise FloorPlanError(f"the navigable map of mesh {_name(scene_or_mesh)!r} would span {x1 - x0:.0f} x "
+                             f"{y1 - y0:.0f} m: {frame.shape[0]} x {frame.shape[1]} px at {frame.resolution} m/px "
+                             "is too large; is the mesh in metres? (else set a coarser NavMapConfig.resolution)")
 
     # 1-2. faces meeting the open band, clipped to it, projected one triangle at a time
     lo, hi = h + cfg.band_low, h + cfg.band_high

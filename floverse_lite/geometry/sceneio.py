@@ -175,10 +175,7 @@ def load_scene(folder: str | os.PathLike) -> Scene:
         doc = json.loads(jpath.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise SceneError(f"{jpath} is not valid JSON ({e}); regenerate the scene") from e
-    for key in ("levels", "objects", "parts"):
-        if key not in doc:
-            raise SceneError(f"{jpath} has no {key!r} field; regenerate it with "
-                             "`python -m floverse_lite scenes`")
+    validate_scene_doc(doc, jpath)
     if not mpath.is_file():
         raise SceneError(f"{folder} has scene.json but no mesh.glb")
     geoms = _read_geometries(mpath)
@@ -194,12 +191,149 @@ def load_scene(folder: str | os.PathLike) -> Scene:
                  [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}))
 
 
-def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike | list | None = None,
+def validate_scene_doc(doc, where) -> None:
+    """Check a scene.json document; SceneError names the file and the field that is missing or wrong."""
+    fix = "fix that field or regenerate the scene with `python -m floverse_lite scenes`"
+
+    def bad(field_, what):
+        raise SceneError(f"{where}: {field_} {what}; {fix}")
+
+    def numbers(field_, v, n, nonneg=False):
+        try:
+            a = np.asarray(v, float)
+        except (TypeError, ValueError):
+            bad(field_, f"must be {n} numbers, not {v!r}")
+        if a.shape != (n,) or not np.isfinite(a).all() or (nonneg and (a < 0).any()):
+            bad(field_, f"must be {n} finite{' non-negative' if nonneg else ''} numbers, not {v!r}")
+
+    def number(field_, v, kind=float):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) \
+                or (kind is int and v != int(v)):
+            bad(field_, f"must be {'a whole number' if kind is int else 'a finite number'}, not {v!r}")
+
+    if not isinstance(doc, dict):
+        raise SceneError(f"{where} must hold a JSON object, not {type(doc).__name__}; {fix}")
+    if "format" in doc and doc["format"] != SCENE_FORMAT:
+        bad("format", f"is {doc['format']!r}, this kit reads {SCENE_FORMAT!r}")
+    for key in ("levels", "objects", "parts"):
+        if key not in doc:
+            raise SceneError(f"{where} has no {key!r} field; regenerate it with `python -m floverse_lite scenes`")
+        if not isinstance(doc[key], list):
+            bad(key, f"must be a list, not {type(doc[key]).__name__}")
+    for key in ("rooms", "doors", "walls"):
+        if not isinstance(doc.get(key, []), list):
+            bad(key, f"must be a list, not {type(doc[key]).__name__}")
+    if not isinstance(doc.get("meta", {}), dict):
+        bad("meta", "must be a JSON object")
+    if "name" in doc and not isinstance(doc["name"], str):
+        bad("name", f"must be a string, not {doc['name']!r}")
+    for i, h in enumerate(doc["levels"]):
+        number(f"levels[{i}]", h)
+    if sorted(doc["levels"]) != list(doc["levels"]):
+        bad("levels", f"must be floor heights from the lowest up, not {doc['levels']}")
+    n_levels = max(1, len(doc["levels"]))
+    for i, o in enumerate(doc["objects"]):
+        f = f"objects[{i}]"
+        if not isinstance(o, dict):
+            bad(f, "must be a JSON object")
+        for key in ("id", "category", "center", "size"):
+            if key not in o:
+                bad(f, f"has no {key!r} (an object needs id, category, center [x, y, z], size [sx, sy, sz])")
+        number(f"{f}.id", o["id"], int)
+        if not isinstance(o["category"], str) or not o["category"]:
+            bad(f"{f}.category", f"must be a non-empty string, not {o['category']!r}")
+        numbers(f"{f}.center", o["center"], 3)
+        numbers(f"{f}.size", o["size"], 3, nonneg=True)
+        number(f"{f}.yaw", o.get("yaw", 0.0))
+        number(f"{f}.room", o.get("room", -1), int)
+        number(f"{f}.level", o.get("level", 0), int)
+        if not 0 <= o.get("level", 0) < n_levels:
+            bad(f"{f}.level", f"is {o['level']}, but the scene has {n_levels} level(s)")
+    for i, d in enumerate(doc["parts"]):
+        f = f"parts[{i}]"
+        if not isinstance(d, dict) or not isinstance(d.get("name"), str):
+            bad(f, "must be an object with a 'name' string")
+        if d.get("kind", "other") not in PART_KINDS:
+            bad(f"{f}.kind", f"is {d.get('kind')!r}; one of {', '.join(PART_KINDS)}")
+        number(f"{f}.object_id", d.get("object_id", -1), int)
+        if not -1 <= d.get("object_id", -1) < len(doc["objects"]):
+            bad(f"{f}.object_id", f"is {d['object_id']}, but there are {len(doc['objects'])} objects")
+    for key, need in (("rooms", "polygon"), ("walls", "polygon"), ("doors", "center")):
+        for i, d in enumerate(doc.get(key, [])):
+            if not isinstance(d, dict) or need not in d:
+                bad(f"{key}[{i}]", f"has no {need!r}")
+            if need == "polygon":
+                try:
+                    poly = np.asarray(d["polygon"], float)
+                except (TypeError, ValueError):
+                    poly = np.zeros(0)
+                if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
+                    bad(f"{key}[{i}].polygon", "must be 3 or more finite [x, y] points")
+            else:
+                numbers(f"{key}[{i}].center", d["center"], 2)
+
+
+# up axis of a user's mesh -> the rotation that turns it into world Z-up
+UP_AXES = ("auto", "z", "y", "x")
+_UP_ROTATIONS = {"z": np.eye(3),
+                 "y": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),     # (x, y, z) -> (x, -z, y): +y becomes +z
+                 "x": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])}     # (x, y, z) -> (-z, y, x): +x becomes +z
+UP_MARGIN = 1.5   # the best axis must score this many times the second best to be chosen
+
+
+def detect_up(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh") -> tuple[str, str]:
+    """Find the up axis of a mesh from its geometry: ("z" | "y" | "x", a sentence saying why).
+
+    A building's floors and ceilings are large flat faces perpendicular to the
+    up axis, and a floor is one plane across every room at one height, whereas
+    the walls perpendicular to a horizontal axis are spread over many planes
+    (one per wall). So for each axis a the score is (area of the faces within
+    10 degrees of perpendicular to a) x (area of the largest single plane among
+    them, 2 cm bins along a), both as shares of the total area; the best axis
+    must score UP_MARGIN times the second. Raises MeshError suggesting `--up`
+    (`up=` of `load_mesh`) when no axis does (a cube, a sphere, a lone wall).
+    vertices: (V, 3) in the file's frame; faces: (F, 3). The sign is not
+    decided: a mesh must not be upside down.
+    """
+    tri = np.asarray(vertices, float)[np.asarray(faces, np.int64)]              # (F, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area2 = np.linalg.norm(n, axis=1)                                           # twice the face areas
+    total = area2.sum()
+    scores = {}
+    if total > 0:
+        unit = n / np.maximum(area2, 1e-300)[:, None]
+        for a, axis in enumerate("xyz"):
+            perp = np.abs(unit[:, a]) >= np.cos(np.radians(10.0))
+            if not perp.any():
+                scores[axis] = 0.0
+                continue
+            c = tri[perp][:, :, a].mean(1)
+            bins = np.floor((c - c.min()) / 0.02).astype(np.int64)
+            largest = np.bincount(bins, weights=area2[perp]).max()
+            scores[axis] = float(area2[perp].sum() / total) * float(largest / total)
+    ranked = sorted(scores, key=scores.get, reverse=True)
+    shown = ", ".join(f"{k} {scores[k]:.3f}" for k in ranked)
+    if not ranked or scores[ranked[0]] <= 0 or scores[ranked[0]] < UP_MARGIN * scores[ranked[1]]:
+        raise MeshError(f"the up axis of {name} cannot be told from its geometry (no axis has clearly the "
+                        f"largest floor-like planes: {shown or 'no faces with area'}); give it with --up z, "
+                        "--up y (glTF, most Blender exports and HM3D) or --up x (up= in load_mesh)")
+    best = ranked[0]
+    return best, (f"found from the geometry: the largest flat planes are perpendicular to {best} "
+                  f"(score {scores[best]:.3f}, next {ranked[1]} {scores[ranked[1]]:.3f}); give --up to override")
+
+
+def load_mesh(path: str | os.PathLike, up: str = "auto", objects: str | os.PathLike | list | None = None,
               name: str | None = None, recolor: bool | None = None) -> Scene:
     """Load a user's mesh file (GLB, GLTF, OBJ, PLY, ...) as a `Scene`.
 
-    up: "z" (default, coordinates used as they are) or "y" (a Y-up file, e.g. a
-    standard glTF: rotated +90 degrees about x so that its +y becomes world +z).
+    up: "auto" (default): found from the geometry by `detect_up` (MeshError
+    when it cannot be told); "z" (coordinates used as they are), "y" (a Y-up
+    file, e.g. a standard glTF: rotated +90 degrees about x so that its +y
+    becomes world +z) or "x". Trimesh reads glTF coordinates as stored, without
+    the specification's Y-up conversion, so a GLB written Z-up (the real house
+    in `../shared/scenes/aws_small_house/`, the kit's own scene folders) is
+    Z-up here and a standard Y-up glTF is Y-up; "auto" tells them apart.
+    `meta["up"]` is the axis used, `meta["up_reason"]` says why.
     objects: an optional object list (a JSON file or a list of dicts), each with
     `category` and either `aabb_min`/`aabb_max` (world boxes, metres, as in
     `../shared/scenes/aws_small_house/small_house_objects.json`) or
@@ -212,10 +346,16 @@ def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike
     The scene has no `levels`: `floverse_lite.geometry.floorplan` estimates them.
     """
     path = Path(path)
-    if up not in ("z", "y"):
-        raise ValueError(f"up must be 'z' or 'y', not {up!r}")
+    if up not in UP_AXES:
+        raise ValueError(f"up must be one of {', '.join(map(repr, UP_AXES))}, not {up!r}")
     geoms = _read_geometries(path)
-    rot = np.eye(3) if up == "z" else np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    if up == "auto":
+        offsets = np.cumsum([0] + [len(v) for v, _, _ in geoms.values()][:-1])
+        up, reason = detect_up(np.concatenate([v for v, _, _ in geoms.values()]),
+                               np.concatenate([f + o for (_, f, _), o in zip(geoms.values(), offsets)]), str(path))
+    else:
+        reason = "given"
+    rot = _UP_ROTATIONS[up]
     parts = [Part(n, _kind_from_name(n), v @ rot.T, f, c) for n, (v, f, c) in geoms.items()]
     objs = _read_objects(objects, rot) if objects is not None else []
     by_instance = {o_name: i for i, o_name in enumerate(_instances(objects))} if objects is not None else {}
@@ -229,7 +369,7 @@ def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike
         for p in parts:
             p.color = _color_from_name(p.name, p.kind)
     return Scene(name or path.stem, parts, objects=objs,
-                 meta={"source": path.name, "up": up, "recolored": recolored})
+                 meta={"source": path.name, "up": up, "up_reason": reason, "recolored": recolored})
 
 
 def _kind_from_name(name: str) -> str:

@@ -80,6 +80,45 @@ MIN_RANDOM_DISTANCE = 3.0  # m, straight-line start-goal distance of random Poin
 GOAL_CHARSET = string.ascii_letters + string.digits + string.punctuation + " "   # object labels' characters
 
 
+# ----------------------------------------------------------------------------- maps of this scene?
+
+MAP_FIT_TOLERANCE = 0.5   # m: a map's box may miss the level's geometry, or pass the scene's, by this much
+MAP_HEIGHT_TOLERANCE = 0.1  # m: a map's floor height may differ from the level's by this much
+
+
+def check_maps_fit(scene: Scene, level: int, level_height: float, maps: dict) -> None:
+    """Raise FloorPlanError naming the map when one of `maps` ({name: FloorPlan | NavMap}) is not of this level.
+
+    A map of this scene and level covers the xy box of the level's geometry
+    (faces from its floor up to the next floor) and stays inside the scene's
+    box, each within MAP_FIT_TOLERANCE, and its floor height is the level's
+    (within MAP_HEIGHT_TOLERANCE, when the scene records floor heights).
+    Maps of another apartment or another storey fail one of these.
+    """
+    v, f = scene.arrays()
+    tri = v[f]                                                              # (F, 3, 3) world, m
+    zc = tri[:, :, 2].mean(1)
+    above = [h for h in scene.levels if h > level_height + MAP_HEIGHT_TOLERANCE]
+    sel = (zc >= level_height - 0.05) & (zc < (min(above) - 0.05 if above else np.inf))
+    lv = tri[sel][:, :, :2].reshape(-1, 2) if sel.any() else tri[:, :, :2].reshape(-1, 2)
+    need_lo, need_hi = lv.min(0) + MAP_FIT_TOLERANCE, lv.max(0) - MAP_FIT_TOLERANCE    # must be covered
+    allxy = tri[:, :, :2].reshape(-1, 2)
+    may_lo, may_hi = allxy.min(0) - MAP_FIT_TOLERANCE - 0.25, allxy.max(0) + MAP_FIT_TOLERANCE + 0.25  # + plan pad
+    for name, m in maps.items():
+        x0, x1, y0, y1 = m.frame.extent()
+        lo, hi = np.array([x0, y0]), np.array([x1, y1])
+        if (lo > need_lo).any() or (hi < need_hi).any() or (lo < may_lo).any() or (hi > may_hi).any():
+            raise FloorPlanError(
+                f"the {name} given does not belong to scene {scene.name!r} level {level}: it covers x "
+                f"{x0:.1f}..{x1:.1f} m, y {y0:.1f}..{y1:.1f} m, the level's geometry spans x {lv[:, 0].min():.1f}.."
+                f"{lv[:, 0].max():.1f} m, y {lv[:, 1].min():.1f}..{lv[:, 1].max():.1f} m; pass the maps of this "
+                "scene and level (or none, to build them)")
+        if scene.levels and abs(m.level_height - level_height) > MAP_HEIGHT_TOLERANCE:
+            raise FloorPlanError(f"the {name} given is of a floor at z = {m.level_height:.2f} m, but level {level} "
+                                 f"of scene {scene.name!r} is at z = {level_height:.2f} m; pass the maps of this "
+                                 "scene and level (or none, to build them)")
+
+
 # ----------------------------------------------------------------------------- the environment
 
 
@@ -155,6 +194,7 @@ class FloVerseEnv(gym.Env):
         for name, m in (("floor_plan", self.plan), ("navmap", self.navmap)):
             if m.level != self.level:
                 raise FloorPlanError(f"the {name} given is of level {m.level}, not of level {self.level}")
+        check_maps_fit(self.scene, self.level, height, {"floor_plan": self.plan, "navmap": self.navmap})
         self.sim = Simulator(self.scene, cfg, level=self.level, level_height=height)
 
         # The mapped area (world box): the agent may not leave it.

@@ -80,6 +80,18 @@ class SimConfig:
     double_sided: bool = False       # also draw triangles from behind (for meshes with open or mis-wound
                                      # surfaces; TinyRenderer culls back faces; doubles the triangles)
 
+    def __post_init__(self):
+        from .. import validate
+
+        validate.image_size("width", self.width)
+        validate.image_size("height", self.height)
+        validate.finite("hfov_deg", self.hfov_deg, above=0.0, maximum=179.0)
+        validate.finite("near", self.near, above=0.0)
+        validate.finite("far", self.far, above=self.near)
+        for name in ("camera_height", "agent_radius", "agent_bottom", "agent_top", "ambient", "diffuse",
+                     "chunk_size"):
+            validate.finite(name, getattr(self, name), minimum=0.0)
+
     @property
     def vfov_deg(self) -> float:
         """Vertical field of view, degrees, from the horizontal one and the aspect W/H."""

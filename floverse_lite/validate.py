@@ -1,0 +1,99 @@
+"""Checks of arguments where they enter the kit (base layer: the CLI and the library's constructors share them).
+
+Each check returns the value (converted) or raises `ValueError` naming the
+argument, the value given and what is allowed, so that a wrong number never
+travels on to a ZeroDivisionError, a C++ abort or a silently empty result.
+`writable_dir` raises `OutputError` (a `FloverseError`) for an output folder
+that cannot be made or written.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+from .errors import OutputError
+
+MAX_IMAGE_SIZE = 4096   # pixels; larger renders exhaust memory long before they are useful
+
+
+def positive_int(name: str, value, minimum: int = 1, maximum: int | None = None) -> int:
+    """`value` as an int in [minimum, maximum]; bools and non-integral numbers are refused."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
+            or (isinstance(value, float) and not math.isfinite(value)):
+        raise ValueError(f"{name} must be a whole number, not {value!r}")
+    v = int(value)
+    if v < minimum or (maximum is not None and v > maximum):
+        allowed = f"at least {minimum}" if maximum is None else f"between {minimum} and {maximum}"
+        raise ValueError(f"{name} must be {allowed}, not {v}")
+    return v
+
+
+def seed(name: str, value) -> int:
+    """A random seed: a whole number >= 0 (numpy refuses negative seeds)."""
+    return positive_int(name, value, minimum=0)
+
+
+def image_size(name: str, value) -> int:
+    """An image width or height in pixels: 1 .. MAX_IMAGE_SIZE."""
+    return positive_int(name, value, minimum=1, maximum=MAX_IMAGE_SIZE)
+
+
+def finite(name: str, value, minimum: float | None = None, above: float | None = None,
+           maximum: float | None = None) -> float:
+    """`value` as a finite float with `value >= minimum`, `value > above` and `value <= maximum` where given."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, not {value!r}")
+    v = float(value)
+    if minimum is not None and v < minimum:
+        raise ValueError(f"{name} must be at least {minimum:g}, not {v:g}")
+    if above is not None and v <= above:
+        raise ValueError(f"{name} must be greater than {above:g}, not {v:g}")
+    if maximum is not None and v > maximum:
+        raise ValueError(f"{name} must be at most {maximum:g}, not {v:g}")
+    return v
+
+
+def choice(name: str, value, allowed) -> object:
+    """`value` when it is one of `allowed`."""
+    if value not in tuple(allowed):
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}; not {value!r}")
+    return value
+
+
+def choices(name: str, values, allowed) -> tuple:
+    """A non-empty tuple of members of `allowed` (a single string is one value, not its letters)."""
+    if isinstance(values, str):
+        values = (values,)
+    try:
+        values = tuple(values)
+    except TypeError:
+        raise ValueError(f"{name} must be a list of {', '.join(map(repr, allowed))}, not {values!r}") from None
+    if not values:
+        raise ValueError(f"{name} is empty; give at least one of {', '.join(map(repr, allowed))}")
+    bad = [v for v in values if v not in tuple(allowed)]
+    if bad:
+        raise ValueError(f"{name}: unknown {', '.join(map(repr, bad))}; choose from {', '.join(map(repr, allowed))}")
+    return values
+
+
+def writable_dir(path, what: str = "output folder") -> Path:
+    """Make folder `path` (and its parents) and check that files can be written in it.
+
+    Raises OutputError naming the path when it is a file, lies under a file, or is not writable.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputError(f"{what} {p} is a file, not a folder; give another path with --out (or move the file)")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"{what} {p} lies under {parent}, which is a file; give another path")
+            break
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{what} {p} cannot be made ({e.strerror or e}); give a path you can write to") from e
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise OutputError(f"{what} {p} is not writable; give a path you can write to or fix its permissions")
+    return p
