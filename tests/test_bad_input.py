@@ -107,6 +107,17 @@ CASES = [
      SceneError, "cannot be read"),
     ("objects: entry without a box", lambda w: call(load_mesh, w / "z_up.glb", objects=w / "objects_nobox.json"),
      SceneError, "neither aabb_min/aabb_max nor center/size"),
+    ("objects: entry with aabb_min only", lambda w: call(load_mesh, w / "z_up.glb",
+                                                          objects=[{"category": "bed", "aabb_min": [0, 0, 0]}]),
+     SceneError, "object 0 has aabb_min but no aabb_max"),
+    ("objects: center of two numbers", lambda w: call(load_mesh, w / "z_up.glb",
+                                                      objects=[{"center": [1, 2], "size": [1, 1, 1]}]),
+     SceneError, "center must be 3 finite numbers"),
+    ("objects: not a list", lambda w: call(load_mesh, w / "z_up.glb", objects=w / "other.json"),
+     SceneError, "must be a JSON list"),
+    ("cli: --objects given for a scene folder", lambda w: cli("floorplan", w / "scenes" / SMALL, "--out", w / "o0",
+                                                              "--objects", w / "objects_nobox.json"), None,
+     "apply to a mesh file only"),
     # --- scene folders
     ("scene: folder missing", lambda w: call(load_scene, w / "nowhere"), SceneError, "does not exist"),
     ("scene: no scene.json", lambda w: call(load_scene, w / "broken" / "no_json"), SceneError, "no scene.json"),
@@ -394,3 +405,36 @@ def test_env_refuses_maps_of_another_scene_or_level():
     nav1.level = 0   # a level-1 map passed as level 0
     with pytest.raises(FloorPlanError, match="is of a floor at z ="):
         FloVerseEnv(two, level=0, floor_plan=floor_plan(two, 0), navmap=nav1)
+
+
+def test_ctrl_c_during_a_parallel_collection_is_one_line_and_resumable(tmp_path):
+    """A real SIGINT to the process group (as Ctrl-C in a terminal): one error line, status 130, no worker tracebacks."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scenes = tmp_path / "scenes"
+    for name in (SMALL, "apartment_0012"):
+        shutil.copytree(sample_scene_dir(name), scenes / name)
+    out = tmp_path / "ds"
+    cmd = [sys.executable, "-m", "floverse_lite", "collect", "--scenes", str(scenes), "--episodes-per-scene", "2",
+           "--out", str(out), "--resolution", "16", "--workers", "2"]
+
+    def default_sigint():   # a shell's background job would inherit SIGINT ignored
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.setpgrp()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=default_sigint)
+    deadline = time.time() + 90
+    while time.time() < deadline and not list(out.glob("scenes/*/episodes/*.npz")):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=90)
+    lines = [line for line in err.decode().replace("\r", "\n").splitlines()
+             if line.strip() and not line.startswith("scenes:")]
+    assert proc.returncode == 130, err
+    assert lines == ["error: interrupted (Ctrl-C); files written so far are complete, rerun the same command to "
+                     "go on"], err
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    assert len(FloVerseDataset(out, split=None).episodes) == 4

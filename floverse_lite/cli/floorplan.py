@@ -23,6 +23,9 @@ def run(args) -> int:
     src = Path(args.path)
     out = validate.writable_dir(args.out)
     if src.is_dir():
+        if args.objects is not None or args.up != "auto":
+            raise ValueError(f"{src} is a scene folder (Z-up, objects in its scene.json): --up and --objects "
+                             "apply to a mesh file only; leave them out")
         scene = load_scene(src)
     else:
         scene = load_mesh(src, up=args.up, objects=args.objects)

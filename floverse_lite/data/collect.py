@@ -147,20 +147,23 @@ def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: i
     jobs = [(str(p), str(out / "scenes" / p.name), splits[p.name], cfg) for p in mine]
     results = []
     bar = _progress(len(jobs), progress)
-    if workers > 1 and len(jobs) > 1:
-        import multiprocessing as mp
+    try:
+        if workers > 1 and len(jobs) > 1:
+            import multiprocessing as mp
 
-        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-            for r in pool.imap_unordered(_collect_scene_job, jobs):
-                results.append(r)
+            # workers ignore Ctrl-C: the main process alone gets it, stops them, and the user sees one line
+            with mp.get_context("spawn").Pool(min(workers, len(jobs)), initializer=_ignore_sigint) as pool:
+                for r in pool.imap_unordered(_collect_scene_job, jobs):
+                    results.append(r)
+                    bar.update(1)
+                    bar.set_postfix(episodes=sum(x["episodes"] for x in results))
+        else:
+            for job in jobs:
+                results.append(_collect_scene_job(job))
                 bar.update(1)
                 bar.set_postfix(episodes=sum(x["episodes"] for x in results))
-    else:
-        for job in jobs:
-            results.append(_collect_scene_job(job))
-            bar.update(1)
-            bar.set_postfix(episodes=sum(x["episodes"] for x in results))
-    bar.close()
+    finally:   # close the bar before an error (Ctrl-C) is printed, so that it gets a line of its own
+        bar.close()
     summary = {"scenes": len(results), "episodes": sum(r["episodes"] for r in results),
                "failed": sum(r["failed"] for r in results), "frames": sum(r["frames"] for r in results),
                "by_type": {g: sum(r["by_type"].get(g, 0) for r in results) for g in cfg.goal_types},
@@ -198,6 +201,12 @@ def _check_existing(meta_path: Path, cfg: CollectConfig) -> dict:
                            "or give another --out for a new dataset")
     splits = meta.get("splits", {})
     return {k: v for k, v in splits.items() if v in ("train", "eval")} if isinstance(splits, dict) else {}
+
+
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _collect_scene_job(job) -> dict:

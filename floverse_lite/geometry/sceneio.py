@@ -406,20 +406,55 @@ def _instances(objects) -> list:
             return []
         if isinstance(objects, dict):
             objects = objects.get("objects", [])
-    return [d.get("instance") for d in objects]
+    return [d.get("instance") for d in objects if isinstance(d, dict)] if isinstance(objects, list) else []
+
+
+def _check_object_entry(d, i: int, where: str) -> None:
+    """SceneError naming the list and the entry when entry `i` of a user's object list is unusable."""
+    def bad(what):
+        raise SceneError(f"{where}: object {i} {what}; each entry needs category and either aabb_min/aabb_max "
+                         "or center/size (3 numbers each, metres)")
+
+    if not isinstance(d, dict):
+        bad(f"is a {type(d).__name__}, not a JSON object")
+    keys = ("aabb_min", "aabb_max") if "aabb_min" in d else ("center", "size") if "center" in d else None
+    if keys is None:
+        bad("has neither aabb_min/aabb_max nor center/size")
+    for k in keys:
+        if k not in d:
+            bad(f"has {keys[0]} but no {k}")
+        try:
+            a = np.asarray(d[k], float)
+        except (TypeError, ValueError):
+            a = np.zeros(0)
+        if a.shape != (3,) or not np.isfinite(a).all():
+            bad(f"{k} must be 3 finite numbers, not {d[k]!r}")
+    if keys[0] == "aabb_min" and (np.asarray(d["aabb_max"], float) < np.asarray(d["aabb_min"], float)).any():
+        bad(f"has aabb_max {d['aabb_max']} below aabb_min {d['aabb_min']}")
+    if keys[0] == "center" and (np.asarray(d["size"], float) < 0).any():
+        bad(f"has a negative size {d['size']}")
+    yaw = d.get("yaw", 0.0)
+    if isinstance(yaw, bool) or not isinstance(yaw, (int, float)) or not np.isfinite(yaw):
+        bad(f"yaw must be a finite number (radians), not {yaw!r}")
 
 
 def _read_objects(objects, rot: np.ndarray) -> list[SceneObject]:
+    objects_path = None
     if not isinstance(objects, list):
-        p = Path(objects)
+        p = objects_path = Path(objects)
         try:
             objects = json.loads(p.read_text())
         except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
             raise SceneError(f"object list {p} cannot be read as JSON ({e})") from e
         if isinstance(objects, dict):
-            objects = objects.get("objects", [])
+            objects = objects.get("objects")
+    where = f"object list {objects_path}" if objects_path else "the object list"
+    if not isinstance(objects, list):
+        raise SceneError(f"{where} must be a JSON list of objects (or {{\"objects\": [...]}}), "
+                         f"not {type(objects).__name__}")
     out = []
     for i, d in enumerate(objects):
+        _check_object_entry(d, i, where)
         if "aabb_min" in d:
             lo, hi = np.asarray(d["aabb_min"], float), np.asarray(d["aabb_max"], float)
             corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
@@ -428,8 +463,6 @@ def _read_objects(objects, rot: np.ndarray) -> list[SceneObject]:
             center, size, yaw = (lo + hi) / 2, hi - lo, 0.0
         elif "center" in d:
             center, size, yaw = rot @ np.asarray(d["center"], float), np.asarray(d["size"], float), float(d.get("yaw", 0))
-        else:
-            raise SceneError(f"object {i} of the object list has neither aabb_min/aabb_max nor center/size")
         out.append(SceneObject(i, str(d.get("category", "object")), center, size, yaw))
     return out
 
