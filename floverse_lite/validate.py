@@ -9,6 +9,7 @@ that cannot be made or written.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from pathlib import Path
 
@@ -19,8 +20,8 @@ MAX_IMAGE_SIZE = 4096   # pixels; larger renders exhaust memory long before they
 
 def positive_int(name: str, value, minimum: int = 1, maximum: int | None = None) -> int:
     """`value` as an int in [minimum, maximum]; bools and non-integral numbers are refused."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
-            or (isinstance(value, float) and not math.isfinite(value)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+            or value != int(value):
         raise ValueError(f"{name} must be a whole number, not {value!r}")
     v = int(value)
     if v < minimum or (maximum is not None and v > maximum):
@@ -42,7 +43,7 @@ def image_size(name: str, value) -> int:
 def finite(name: str, value, minimum: float | None = None, above: float | None = None,
            maximum: float | None = None) -> float:
     """`value` as a finite float with `value >= minimum`, `value > above` and `value <= maximum` where given."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, not {value!r}")
     v = float(value)
     if minimum is not None and v < minimum:

@@ -41,8 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         if debug:
             raise
-        print(f"error: interrupted (Ctrl-C); files written so far are complete, rerun the same command to "
-              f"go on", file=sys.stderr)
+        print("error: interrupted (Ctrl-C); files written so far are complete, rerun the same command to "
+              "go on", file=sys.stderr)
         return 130
     except (FloverseError, ValueError, OSError, MemoryError) as e:
         if debug:

@@ -1,8 +1,6 @@
 """`scenes`: generate procedural apartments as scene folders."""
 from __future__ import annotations
 
-from pathlib import Path
-
 
 def register(sub) -> None:
     p = sub.add_parser("scenes", help="generate N procedural apartments")

@@ -161,6 +161,7 @@ def sample_episode(maps: LevelMaps, goal_type: str, rng: np.random.Generator, ep
     cfg = maps.config
     if goal_type not in GOAL_TYPES:
         raise EpisodeError(f"goal type must be one of {GOAL_TYPES}, not {goal_type!r}")
+    validate.choice("split", split, ("train", "eval"))
     last = "no attempt made"
     for _ in range(cfg.max_tries):
         try:
@@ -284,4 +285,5 @@ def expert_poses(maps: LevelMaps, start_xy, goal_xy) -> tuple[np.ndarray, float,
 
 def episode_rng(seed: int, scene_name: str, level: int, index: int) -> np.random.Generator:
     """The generator of one episode: depends only on (seed, scene, level, index), not on order or sharding."""
+    validate.seed("seed", seed)
     return np.random.default_rng([int(seed), zlib.crc32(scene_name.encode()), int(level), int(index)])

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import validate
 from .navmap import NavMap
 from .sceneio import SceneObject
 
@@ -103,6 +104,7 @@ def object_goals(objects, navmap: NavMap, config: ObjectGoalConfig | None = None
     seed: the viewpoint subsample of each object is drawn from
         `numpy.random.default_rng((seed, object.id))`, so it does not depend on the other objects.
     """
+    seed = validate.seed("seed", seed)
     cfg = config or ObjectGoalConfig()
     objs = list(getattr(objects, "objects", objects))
     out = ObjectGoalSet([], {r: [] for r in REASONS}, navmap.level)

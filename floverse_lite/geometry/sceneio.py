@@ -23,6 +23,7 @@ A scene folder holds
 from __future__ import annotations
 
 import json
+import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -198,7 +199,7 @@ def validate_scene_doc(doc, where) -> None:
     def bad(field_, what):
         raise SceneError(f"{where}: {field_} {what}; {fix}")
 
-    def numbers(field_, v, n, nonneg=False):
+    def vector(field_, v, n, nonneg=False):
         try:
             a = np.asarray(v, float)
         except (TypeError, ValueError):
@@ -207,7 +208,7 @@ def validate_scene_doc(doc, where) -> None:
             bad(field_, f"must be {n} finite{' non-negative' if nonneg else ''} numbers, not {v!r}")
 
     def number(field_, v, kind=float):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) \
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v) \
                 or (kind is int and v != int(v)):
             bad(field_, f"must be {'a whole number' if kind is int else 'a finite number'}, not {v!r}")
 
@@ -242,8 +243,8 @@ def validate_scene_doc(doc, where) -> None:
         number(f"{f}.id", o["id"], int)
         if not isinstance(o["category"], str) or not o["category"]:
             bad(f"{f}.category", f"must be a non-empty string, not {o['category']!r}")
-        numbers(f"{f}.center", o["center"], 3)
-        numbers(f"{f}.size", o["size"], 3, nonneg=True)
+        vector(f"{f}.center", o["center"], 3)
+        vector(f"{f}.size", o["size"], 3, nonneg=True)
         number(f"{f}.yaw", o.get("yaw", 0.0))
         number(f"{f}.room", o.get("room", -1), int)
         number(f"{f}.level", o.get("level", 0), int)
@@ -270,7 +271,7 @@ def validate_scene_doc(doc, where) -> None:
                 if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
                     bad(f"{key}[{i}].polygon", "must be 3 or more finite [x, y] points")
             else:
-                numbers(f"{key}[{i}].center", d["center"], 2)
+                vector(f"{key}[{i}].center", d["center"], 2)
 
 
 # up axis of a user's mesh -> the rotation that turns it into world Z-up
@@ -434,7 +435,7 @@ def _check_object_entry(d, i: int, where: str) -> None:
     if keys[0] == "center" and (np.asarray(d["size"], float) < 0).any():
         bad(f"has a negative size {d['size']}")
     yaw = d.get("yaw", 0.0)
-    if isinstance(yaw, bool) or not isinstance(yaw, (int, float)) or not np.isfinite(yaw):
+    if isinstance(yaw, bool) or not isinstance(yaw, numbers.Real) or not np.isfinite(yaw):
         bad(f"yaw must be a finite number (radians), not {yaw!r}")
 
 

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .. import validate
 from . import furniture, walls
 from .rooms import room_area, sample_footprint, split_rooms
 from .sceneio import Part, Scene, SceneObject
@@ -61,6 +62,7 @@ def generate_apartment(seed: int, config: ApartmentConfig | None = None, name: s
     `doors`, `walls`, `objects` and one mesh part per wall, lintel, slab and
     piece of furniture (see `floverse_lite.geometry.sceneio` for the fields).
     """
+    seed = validate.seed("seed", seed)
     cfg = config or ApartmentConfig()
     if cfg.storeys not in (1, 2):
         raise ValueError(f"storeys must be 1 or 2, not {cfg.storeys}")
