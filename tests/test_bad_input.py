@@ -438,3 +438,14 @@ def test_ctrl_c_during_a_parallel_collection_is_one_line_and_resumable(tmp_path)
                      "go on"], err
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     assert len(FloVerseDataset(out, split=None).episodes) == 4
+
+
+def test_a_lost_dataset_json_does_not_lose_the_splits(work, tiny_dataset):
+    out = work / "lost"
+    shutil.copytree(tiny_dataset, out)
+    rep = json.loads((out / "scenes" / SMALL / "report.json").read_text())
+    rep["summary"]["split"] = "eval"                               # as if it had been collected as eval
+    (out / "scenes" / SMALL / "report.json").write_text(json.dumps(rep))
+    (out / "dataset.json").unlink()
+    collect(work / "scenes", out, CollectConfig(**TINY), progress=False)
+    assert json.loads((out / "dataset.json").read_text())["splits"] == {SMALL: "eval"}

@@ -134,6 +134,11 @@ def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: i
     scenes = find_scenes(scenes_dir)
     out = validate.writable_dir(out_dir, "dataset folder")
     recorded = _check_existing(out / "dataset.json", cfg)
+    for p in scenes:   # a scene finished before whose split dataset.json lacks (e.g. it was deleted): keep it
+        if p.name not in recorded:
+            old = _recorded_split(out / "scenes" / p.name / "report.json")
+            if old:
+                recorded[p.name] = old
     splits = scene_splits([p.name for p in scenes], cfg.eval_every, recorded)
     atomic_write_json(out / "dataset.json", {
         "format": DATASET_FORMAT, "config": _jsonable(asdict(cfg)), "splits": splits,
@@ -201,6 +206,15 @@ def _check_existing(meta_path: Path, cfg: CollectConfig) -> dict:
                            "or give another --out for a new dataset")
     splits = meta.get("splits", {})
     return {k: v for k, v in splits.items() if v in ("train", "eval")} if isinstance(splits, dict) else {}
+
+
+def _recorded_split(report_path: Path) -> str | None:
+    """The split a scene's report.json records, or None."""
+    try:
+        split = json.loads(report_path.read_text())["summary"]["split"]
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
+        return None
+    return split if split in ("train", "eval") else None
 
 
 def _ignore_sigint() -> None:
