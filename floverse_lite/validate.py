@@ -78,9 +78,11 @@ def choices(name: str, values, allowed) -> tuple:
     return values
 
 
-def writable_dir(path, what: str = "output folder") -> Path:
+def writable_dir(path, what: str = "output folder", create: bool = True) -> Path:
     """Make folder `path` (and its parents) and check that files can be written in it.
 
+    create=False only checks, making nothing (the nearest existing folder must be writable), so that a
+    command can refuse a bad output path before its real work and still write nothing when its input fails.
     Raises OutputError naming the path when it is a file, lies under a file, or is not writable.
     """
     p = Path(path)
@@ -91,6 +93,11 @@ def writable_dir(path, what: str = "output folder") -> Path:
             if not parent.is_dir():
                 raise OutputError(f"{what} {p} lies under {parent}, which is a file; give another path")
             break
+    if not create:
+        here = next((q for q in (p, *p.parents) if q.exists()), Path("."))
+        if not os.access(here, os.W_OK | os.X_OK):
+            raise OutputError(f"{what} {p} cannot be made: {here} is not writable; give a path you can write to")
+        return p
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -276,7 +276,11 @@ def test_up_axis_is_found_for_z_up_y_up_and_the_real_house(work, house_dir, caps
     assert z.meta["up"] == "z" and y.meta["up"] == "y" and "found from the geometry" in y.meta["up_reason"]
     assert np.allclose(y.bounds(), z.bounds(), atol=1e-4)   # turned upright again, not a side view
     # the real house: a GLB, but written Z-up (trimesh reads glTF coordinates as stored)
-    assert load_mesh(house_dir / "small_house_visual.glb").meta["up"] == "z"
+    for name in ("small_house_visual.glb", "small_house_collision.glb"):
+        house = load_mesh(house_dir / name)
+        assert house.meta["up"] == "z", name
+        v, f = house.arrays()
+        assert detect_up(v @ _UP_ROTATIONS["y"], f)[0] == "y"          # the same house written as a standard glTF
     # the Y-up mesh through the command line: one level at the floor, as for the Z-up file (it used to give two
     # "levels" at -7 m and -4 m: a side view of the walls)
     for name in ("y_up", "z_up"):

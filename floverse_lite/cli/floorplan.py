@@ -21,7 +21,7 @@ def run(args) -> int:
     from ..geometry.sceneio import load_mesh, load_scene
 
     src = Path(args.path)
-    out = validate.writable_dir(args.out)
+    out = validate.writable_dir(args.out, create=False)   # made once the input has loaded
     if src.is_dir():
         if args.objects is not None or args.up != "auto":
             raise ValueError(f"{src} is a scene folder (Z-up, objects in its scene.json): --up and --objects "
@@ -30,7 +30,7 @@ def run(args) -> int:
     else:
         scene = load_mesh(src, up=args.up, objects=args.objects)
         print(f"up axis: {scene.meta['up']} ({scene.meta['up_reason']})")
-    levels = write_level_maps(scene, out, FloorPlanConfig.paper() if args.paper else None)
+    levels = write_level_maps(scene, validate.writable_dir(out), FloorPlanConfig.paper() if args.paper else None)
     print(f"wrote {len(levels)} level(s) to {args.out}")
     return 0
 
