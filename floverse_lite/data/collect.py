@@ -47,8 +47,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import EpisodeError, FloverseError
 from .. import validate
+from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write, atomic_write_json
 from ..geometry.catalogue import UNSEEN_CATEGORIES
 from ..geometry.sceneio import load_scene
