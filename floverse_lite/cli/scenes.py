@@ -1,8 +1,6 @@
 """`scenes`: generate procedural apartments as scene folders."""
 from __future__ import annotations
 
-from pathlib import Path
-
 
 def register(sub) -> None:
     p = sub.add_parser("scenes", help="generate N procedural apartments")
@@ -19,12 +17,13 @@ def register(sub) -> None:
 def run(args) -> int:
     from tqdm import tqdm
 
+    from .. import validate
     from ..geometry.sceneio import save_scene
     from ..geometry.scenes import ApartmentConfig, generate_apartment
 
-    if args.n < 1:
-        raise SystemExit("--n must be at least 1")
-    out = Path(args.out)
+    validate.positive_int("--n", args.n)
+    validate.seed("--seed", args.seed)
+    out = validate.writable_dir(args.out)
     cfg = ApartmentConfig(storeys=args.storeys, appearance=args.appearance)
     areas, rooms = [], []
     for i in tqdm(range(args.n), desc="apartments", unit="scene"):

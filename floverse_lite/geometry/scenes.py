@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .. import validate
 from . import furniture, walls
 from .appearance import APPEARANCES, vary
 from .rooms import room_area, sample_footprint, split_rooms
@@ -68,6 +69,7 @@ def generate_apartment(seed: int, config: ApartmentConfig | None = None, name: s
     `config.appearance` "varied" changes only colours, textures and light
     (`floverse_lite.geometry.appearance`).
     """
+    seed = validate.seed("seed", seed)
     cfg = config or ApartmentConfig()
     if cfg.storeys not in (1, 2):
         raise ValueError(f"storeys must be 1 or 2, not {cfg.storeys}")
