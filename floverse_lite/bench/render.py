@@ -1,10 +1,13 @@
 """Benchmark: RGB-D (+ segmentation) frames per second of `floverse_lite.sim.simulator` at 96 x 96 (paper §3.3).
 
-Target: >= 150 frames/s per process on a generated apartment. Prints, for
-generated apartments (`floverse_lite.geometry.scenes.generate_apartment`) and the real
-house (visual mesh, 146k faces), the time per frame from random free poses
-with and without the segmentation image and with frustum culling off (the
-plain TinyRenderer cost) and on (the simulator's default).
+Targets: >= 150 frames/s per process on a generated apartment, and varied
+apartments (textures, per-scene light: `ApartmentConfig(appearance="varied")`)
+within 20 % of flat ones. Prints, for generated apartments
+(`floverse_lite.geometry.scenes.generate_apartment`), flat and varied, and the
+real house (visual mesh, 146k faces), the time per frame from random free
+poses with and without the segmentation image and with frustum culling off
+(the plain TinyRenderer cost) and on (the simulator's default). A seed's flat
+and varied apartments share their geometry, so they are timed on the same poses.
 
 Run: python -m floverse_lite.bench render [--frames 100] [--seeds 0 1 2] [--size 96]
 """
@@ -71,11 +74,19 @@ def main(argv=None) -> None:
     except ImportError:
         generate_apartment = None
     if generate_apartment is not None:
-        fps = [report(f"apartment seed {s}", generate_apartment(s), args.size, args.frames) for s in args.seeds]
+        fps = {"flat": [], "varied": []}
+        for s in args.seeds:
+            for look in fps:
+                scene = generate_apartment(s, ApartmentConfig(appearance=look))
+                fps[look].append(report(f"apartment seed {s}, {look}", scene, args.size, args.frames))
         two = generate_apartment(args.seeds[0], ApartmentConfig(storeys=2))
         report(f"two-storey apartment seed {args.seeds[0]} (level 0)", two, args.size, args.frames)
-        print(f"apartments, segmentation on: {min(fps):.0f}-{max(fps):.0f} frames/s "
-              f"(target >= 150: {'PASS' if min(fps) >= 150 else 'FAIL'})")
+        for look, f in fps.items():
+            print(f"apartments, {look}, segmentation on: {min(f):.0f}-{max(f):.0f} frames/s "
+                  f"(target >= 150: {'PASS' if min(f) >= 150 else 'FAIL'})")
+        ratio = float(np.mean(np.array(fps["varied"]) / np.array(fps["flat"])))
+        print(f"varied / flat frames/s, mean over seeds: {ratio:.2f} "
+              f"(target >= 0.80: {'PASS' if ratio >= 0.8 else 'FAIL'})")
     else:
         print("floverse_lite.geometry.scenes is not available: no generated apartments measured")
 
