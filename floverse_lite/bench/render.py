@@ -61,6 +61,27 @@ def report(name: str, scene, size: int, frames: int, level_height=None) -> float
     return best
 
 
+def flat_vs_varied(generate, config, seed: int, size: int, frames: int, rounds: int = 3) -> tuple[float, float]:
+    """Frames/s of a seed's flat and varied apartment (same geometry, same poses), one frame of each in turn,
+    so that a change in the machine's load hits both alike; prints and returns (flat, varied)."""
+    cfg = SimConfig(width=size, height=size)
+    with Simulator(generate(seed, config(appearance="flat")), cfg) as flat, \
+            Simulator(generate(seed, config(appearance="varied")), cfg) as varied:
+        poses = free_poses(flat, frames, np.random.default_rng(seed))
+        flat.render(*poses[0]), varied.render(*poses[0])                          # warm-up
+        spent = np.zeros(2)
+        for _ in range(rounds):
+            for pose in poses:
+                for k, sim in enumerate((flat, varied)):
+                    t0 = time.perf_counter()
+                    sim.render(*pose)
+                    spent[k] += time.perf_counter() - t0
+    fps = rounds * len(poses) / spent
+    print(f"  apartment seed {seed}: flat {fps[0]:6.0f} frames/s, varied {fps[1]:6.0f} frames/s "
+          f"({fps[1] / fps[0]:.2f})")
+    return float(fps[0]), float(fps[1])
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="floverse_lite.bench render", description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=100, help="frames per setting (random free poses)")
@@ -74,18 +95,17 @@ def main(argv=None) -> None:
     except ImportError:
         generate_apartment = None
     if generate_apartment is not None:
-        fps = {"flat": [], "varied": []}
-        for s in args.seeds:
-            for look in fps:
-                scene = generate_apartment(s, ApartmentConfig(appearance=look))
-                fps[look].append(report(f"apartment seed {s}, {look}", scene, args.size, args.frames))
+        fps = [report(f"apartment seed {s}", generate_apartment(s), args.size, args.frames) for s in args.seeds]
         two = generate_apartment(args.seeds[0], ApartmentConfig(storeys=2))
         report(f"two-storey apartment seed {args.seeds[0]} (level 0)", two, args.size, args.frames)
-        for look, f in fps.items():
-            print(f"apartments, {look}, segmentation on: {min(f):.0f}-{max(f):.0f} frames/s "
-                  f"(target >= 150: {'PASS' if min(f) >= 150 else 'FAIL'})")
-        ratio = float(np.mean(np.array(fps["varied"]) / np.array(fps["flat"])))
-        print(f"varied / flat frames/s, mean over seeds: {ratio:.2f} "
+        print(f"apartments, segmentation on: {min(fps):.0f}-{max(fps):.0f} frames/s "
+              f"(target >= 150: {'PASS' if min(fps) >= 150 else 'FAIL'})")
+        print("flat vs varied appearance (simulator defaults: culling and segmentation on; frames interleaved)")
+        both = np.array([flat_vs_varied(generate_apartment, ApartmentConfig, s, args.size, args.frames)
+                         for s in args.seeds])                                   # (seeds, 2) frames/s
+        ratio = float(np.mean(both[:, 1] / both[:, 0]))
+        print(f"apartments: flat {both[:, 0].min():.0f}-{both[:, 0].max():.0f} frames/s, varied "
+              f"{both[:, 1].min():.0f}-{both[:, 1].max():.0f} frames/s; varied / flat {ratio:.2f} "
               f"(target >= 0.80: {'PASS' if ratio >= 0.8 else 'FAIL'})")
     else:
         print("floverse_lite.geometry.scenes is not available: no generated apartments measured")
