@@ -8,7 +8,9 @@ coordinates of the object's box: x and y in [-0.5, 0.5] (x across the object,
 +y its front, the side a person approaches from), z in [0, 1] from the floor.
 
 Colours are one per category, so RGB carries semantics; walls, floor and
-ceiling have colours of their own that no category uses.
+ceiling have colours of their own that no category uses. (That is the flat
+appearance; varied apartments draw instance colours around these,
+`floverse_lite.geometry.appearance`.)
 """
 from __future__ import annotations
 
