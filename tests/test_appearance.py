@@ -170,6 +170,9 @@ def test_scene_lighting_is_used_and_checked():
         assert abs(int(sim.render(0.0, 0.0, 0.0).rgb[48, 48, 0]) - 60) <= 1       # 200 x 0.3
     with pytest.raises(SceneError, match="lighting"):
         Simulator(Scene("b", [quad], levels=[0.0], meta={"lighting": {"ambient": 0.5}}))
+    quad.texture = np.full((8, 8), 200, np.uint8)                              # grey, but not RGB
+    with pytest.raises(SceneError, match=r"shape \(8, 8\)"):
+        Simulator(Scene("g", [quad], levels=[0.0]))
 
 
 def _room_pose(scene, room):

@@ -388,7 +388,7 @@ def _lighting(scene: Scene, cfg: SimConfig) -> dict:
         out = {"lightDirection": [float(v) for v in light["direction"]],
                "lightColor": [float(v) for v in light.get("color", (1.0, 1.0, 1.0))],
                "lightAmbientCoeff": float(light["ambient"]), "lightDiffuseCoeff": float(light["diffuse"])}
-    except (KeyError, TypeError, ValueError) as e:
+    except (AttributeError, KeyError, TypeError, ValueError) as e:
         raise SceneError(f"scene {scene.name!r} has a malformed meta['lighting'] {light!r} ({e}); it needs "
                          "direction [x, y, z], ambient, diffuse and optionally color [r, g, b]") from e
     if len(out["lightDirection"]) != 3 or len(out["lightColor"]) != 3:
@@ -404,10 +404,16 @@ def _load_textures(p, parts, cid) -> dict[int, int]:
     import cv2
 
     out: dict[int, int] = {}
+    if all(part.texture is None for part in parts):
+        return out
     with tempfile.TemporaryDirectory(prefix="floverse_tex_") as tmp:
         for part in parts:
             if part.texture is None or id(part.texture) in out:
                 continue
+            shape = np.shape(part.texture)
+            if len(shape) != 3 or shape[2] not in (3, 4) or min(shape[:2]) < 1:
+                raise SceneError(f"the texture of part {part.name!r} has shape {shape}; it must be an (H, W, 3) "
+                                 "RGB image")
             path = os.path.join(tmp, f"{len(out)}.png")
             if not cv2.imwrite(path, np.ascontiguousarray(np.asarray(part.texture, np.uint8)[..., 2::-1])):
                 raise SceneError(f"the texture of part {part.name!r} could not be written as an image")
