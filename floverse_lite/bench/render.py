@@ -1,10 +1,13 @@
 """Benchmark: RGB-D (+ segmentation) frames per second of `floverse_lite.sim.simulator` at 96 x 96 (paper §3.3).
 
-Target: >= 150 frames/s per process on a generated apartment. Prints, for
-generated apartments (`floverse_lite.geometry.scenes.generate_apartment`) and the real
-house (visual mesh, 146k faces), the time per frame from random free poses
-with and without the segmentation image and with frustum culling off (the
-plain TinyRenderer cost) and on (the simulator's default).
+Targets: >= 150 frames/s per process on a generated apartment, and varied
+apartments (textures, per-scene light: `ApartmentConfig(appearance="varied")`)
+within 20 % of flat ones. Prints, for generated apartments
+(`floverse_lite.geometry.scenes.generate_apartment`), flat and varied, and the
+real house (visual mesh, 146k faces), the time per frame from random free
+poses with and without the segmentation image and with frustum culling off
+(the plain TinyRenderer cost) and on (the simulator's default). A seed's flat
+and varied apartments share their geometry, so they are timed on the same poses.
 
 Run: python -m floverse_lite.bench render [--frames 100] [--seeds 0 1 2] [--size 96]
 """
@@ -58,6 +61,27 @@ def report(name: str, scene, size: int, frames: int, level_height=None) -> float
     return best
 
 
+def flat_vs_varied(generate, config, seed: int, size: int, frames: int, rounds: int = 3) -> tuple[float, float]:
+    """Frames/s of a seed's flat and varied apartment (same geometry, same poses), one frame of each in turn,
+    so that a change in the machine's load hits both alike; prints and returns (flat, varied)."""
+    cfg = SimConfig(width=size, height=size)
+    with Simulator(generate(seed, config(appearance="flat")), cfg) as flat, \
+            Simulator(generate(seed, config(appearance="varied")), cfg) as varied:
+        poses = free_poses(flat, frames, np.random.default_rng(seed))
+        flat.render(*poses[0]), varied.render(*poses[0])                          # warm-up
+        spent = np.zeros(2)
+        for _ in range(rounds):
+            for pose in poses:
+                for k, sim in enumerate((flat, varied)):
+                    t0 = time.perf_counter()
+                    sim.render(*pose)
+                    spent[k] += time.perf_counter() - t0
+    fps = rounds * len(poses) / spent
+    print(f"  apartment seed {seed}: flat {fps[0]:6.0f} frames/s, varied {fps[1]:6.0f} frames/s "
+          f"({fps[1] / fps[0]:.2f})")
+    return float(fps[0]), float(fps[1])
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="floverse_lite.bench render", description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=100, help="frames per setting (random free poses)")
@@ -76,6 +100,13 @@ def main(argv=None) -> None:
         report(f"two-storey apartment seed {args.seeds[0]} (level 0)", two, args.size, args.frames)
         print(f"apartments, segmentation on: {min(fps):.0f}-{max(fps):.0f} frames/s "
               f"(target >= 150: {'PASS' if min(fps) >= 150 else 'FAIL'})")
+        print("flat vs varied appearance (simulator defaults: culling and segmentation on; frames interleaved)")
+        both = np.array([flat_vs_varied(generate_apartment, ApartmentConfig, s, args.size, args.frames)
+                         for s in args.seeds])                                   # (seeds, 2) frames/s
+        ratio = float(np.mean(both[:, 1] / both[:, 0]))
+        print(f"apartments: flat {both[:, 0].min():.0f}-{both[:, 0].max():.0f} frames/s, varied "
+              f"{both[:, 1].min():.0f}-{both[:, 1].max():.0f} frames/s; varied / flat {ratio:.2f} "
+              f"(target >= 0.80: {'PASS' if ratio >= 0.8 else 'FAIL'})")
     else:
         print("floverse_lite.geometry.scenes is not available: no generated apartments measured")
 
