@@ -88,6 +88,18 @@ class SimConfig:
     double_sided: bool = False       # also draw triangles from behind (for meshes with open or mis-wound
                                      # surfaces; TinyRenderer culls back faces; doubles the triangles)
 
+    def __post_init__(self):
+        from .. import validate
+
+        validate.image_size("width", self.width)
+        validate.image_size("height", self.height)
+        validate.finite("hfov_deg", self.hfov_deg, above=0.0, maximum=179.0)
+        validate.finite("near", self.near, above=0.0)
+        validate.finite("far", self.far, above=self.near)
+        for name in ("camera_height", "agent_radius", "agent_bottom", "agent_top", "ambient", "diffuse",
+                     "chunk_size"):
+            validate.finite(name, getattr(self, name), minimum=0.0)
+
     @property
     def vfov_deg(self) -> float:
         """Vertical field of view, degrees, from the horizontal one and the aspect W/H."""
@@ -394,7 +406,7 @@ def _lighting(scene: Scene, cfg: SimConfig) -> dict:
         out = {"lightDirection": [float(v) for v in light["direction"]],
                "lightColor": [float(v) for v in light.get("color", (1.0, 1.0, 1.0))],
                "lightAmbientCoeff": float(light["ambient"]), "lightDiffuseCoeff": float(light["diffuse"])}
-    except (KeyError, TypeError, ValueError) as e:
+    except (AttributeError, KeyError, TypeError, ValueError) as e:
         raise SceneError(f"scene {scene.name!r} has a malformed meta['lighting'] {light!r} ({e}); it needs "
                          "direction [x, y, z], ambient, diffuse and optionally color [r, g, b]") from e
     if len(out["lightDirection"]) != 3 or len(out["lightColor"]) != 3:
@@ -410,10 +422,16 @@ def _load_textures(p, parts, cid) -> dict[int, int]:
     import cv2
 
     out: dict[int, int] = {}
+    if all(part.texture is None for part in parts):
+        return out
     with tempfile.TemporaryDirectory(prefix="floverse_tex_") as tmp:
         for part in parts:
             if part.texture is None or id(part.texture) in out:
                 continue
+            shape = np.shape(part.texture)
+            if len(shape) != 3 or shape[2] not in (3, 4) or min(shape[:2]) < 1:
+                raise SceneError(f"the texture of part {part.name!r} has shape {shape}; it must be an (H, W, 3) "
+                                 "RGB image")
             path = os.path.join(tmp, f"{len(out)}.png")
             if not cv2.imwrite(path, np.ascontiguousarray(np.asarray(part.texture, np.uint8)[..., 2::-1])):
                 raise SceneError(f"the texture of part {part.name!r} could not be written as an image")
