@@ -31,6 +31,8 @@ from .checkpoint import CheckpointError, load_checkpoint
 from .labels import EMBED_DIM, LabelEmbeddings
 from .planner import PlannerConfig, ThreeDiffPlanner
 from .planviews import EgocentricView, RouteField, global_view
+from .refiner import TrajectoryRefiner, load_refiner, refiner_from_state
+from .sdf import LocalSDF
 
 
 @dataclass
@@ -55,17 +57,24 @@ def _resize(img: np.ndarray, size: int) -> np.ndarray:
 class PlannerPolicy:
     """A planner loaded from a checkpoint; `reset(task)` then `sample(...)` at each step."""
 
-    def __init__(self, model: ThreeDiffPlanner, device="cpu"):
+    def __init__(self, model: ThreeDiffPlanner, device="cpu", refiner: TrajectoryRefiner | None = None):
         self.model = model.to(device).eval()
         self.config: PlannerConfig = model.config
         self.device = torch.device(device)
-        self.refiner = None          # issue 9 adds the refiner
+        self.refiner = refiner.to(device).eval() if refiner is not None else None   # §5.2, models/refiner.py
+        self._depth = None           # the last depth frame given to sample(), for sdf()
+        self._sdf: LocalSDF | None = None
         self.task: Task | None = None
         self._labels = None
 
     @classmethod
-    def load(cls, path, device="cpu") -> "PlannerPolicy":
-        """A policy from a checkpoint written by `train` (its EMA weights), fp16 or fp32."""
+    def load(cls, path, device="cpu", refiner=None) -> "PlannerPolicy":
+        """A policy from a checkpoint written by `train` (its EMA weights), fp16 or fp32.
+
+        refiner: a refiner checkpoint path (`train-refiner`) or a `TrajectoryRefiner` to refine the
+        planner's samples with; None uses the one stored in the planner checkpoint under "refiner",
+        if any (then `sample(..., refine=True)` returns refined trajectories).
+        """
         state = load_checkpoint(path, map_location="cpu")
         try:
             config = PlannerConfig.from_dict(state["config"])
@@ -77,7 +86,11 @@ class PlannerPolicy:
             model.load_state_dict(weights)
         except RuntimeError as e:
             raise CheckpointError(f"{path}: its weights do not fit its config ({str(e)[:300]})") from e
-        return cls(model, device)
+        if refiner is None and state.get("refiner") is not None:
+            refiner = refiner_from_state(state["refiner"], f"the refiner stored in {path}")
+        elif refiner is not None and not isinstance(refiner, TrajectoryRefiner):
+            refiner, _ = load_refiner(refiner)
+        return cls(model, device, refiner)
 
     # ------------------------------------------------------------------ episode
     def reset(self, task: Task) -> None:
@@ -94,6 +107,7 @@ class PlannerPolicy:
         if task.goal_type not in c.modalities:
             raise ValueError(f"this planner was trained for {c.modalities} goals, not {task.goal_type!r}")
         self.task = task
+        self._depth, self._sdf = None, None
         self._frames: deque = deque(maxlen=c.history)     # per-frame features {"rgb", "depth"} (1, F) each
         self._poses: deque = deque(maxlen=c.history)      # world poses of those frames
         self._mask = torch.tensor([[GOAL_TYPES.index(task.goal_type) == i for i in range(3)]],
@@ -172,10 +186,30 @@ class PlannerPolicy:
 
         rgb (H, W, 3) uint8; depth (H, W) or (H, W, 1) float32 metres; pose (3,) world [x, y, yaw];
         generator: a CPU torch.Generator (the samples are then reproducible). With a refiner and
-        refine=True the refined trajectories (issue 9).
+        refine=True, the planner's n samples are each refined (§5.2: depth -> BEV -> SDF, one map for
+        all n) and the refined trajectories returned; refine=False returns the planner's own.
         """
         cond = self.condition(rgb, depth, pose)
         out = self.model.sample_actions(cond, n, generator)
+        d = np.asarray(depth, np.float32)
+        self._depth, self._sdf = (d[..., 0] if d.ndim == 3 else d), None
         if self.refiner is not None and refine:
-            out = self.refiner(self, out, depth, generator)
+            refined, self._sdf = self.refiner.refine_frame(out.cpu(), self._depth, generator)
+            return refined
         return out.double().cpu().numpy()
+
+    def sdf(self) -> LocalSDF:
+        """The SDF of the last depth frame given to `sample` (`models.sdf.LocalSDF`, agent frame of that pose).
+
+        `sdf().clearance(trajs)` reads the distance to the nearest obstacle seen at waypoints (..., 2),
+        e.g. to pick the safest of the samples. The refiner's grid and camera when there is a refiner,
+        the paper's 20 x 50 grid and the kit's camera otherwise.
+        """
+        if self._depth is None:
+            raise RuntimeError("sdf() needs a depth frame: call sample() first")
+        if self._sdf is None:
+            if self.refiner is not None:
+                self._sdf = LocalSDF(self.refiner.sdf_from_depth(self._depth)[0], self.refiner.grid)
+            else:
+                self._sdf = LocalSDF.from_depth(self._depth)
+        return self._sdf

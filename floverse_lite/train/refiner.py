@@ -23,7 +23,6 @@ as the policy returns them).
 """
 from __future__ import annotations
 
-import io
 import math
 import time
 from pathlib import Path
@@ -32,8 +31,7 @@ import numpy as np
 import torch
 
 from ..data.dataset import FloVerseDataset
-from ..fileio import atomic_write
-from ..models.refiner import RefinerConfig, TrajectoryRefiner
+from ..models.refiner import RefinerConfig, TrajectoryRefiner, load_refiner, save_refiner
 from ..models.sdf import read_sdf
 
 
@@ -85,33 +83,10 @@ def perturb_towards_obstacles(target: torch.Tensor, sdf: torch.Tensor, refiner: 
     return out
 
 
-def save_checkpoint(path, refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list) -> Path:
-    """Write a refiner checkpoint atomically (config dict, weights, optimiser, schedule, step, log)."""
-    buf = io.BytesIO()
-    torch.save({"kind": "floverse-lite-refiner/1", "config": refiner.config.to_dict(),
-                "state_dict": refiner.state_dict(),
-                "optimizer": optimizer.state_dict() if optimizer is not None else None,
-                "scheduler": scheduler.state_dict() if scheduler is not None else None,
-                "step": int(step), "log": log}, buf)
-    return atomic_write(path, buf.getvalue())
-
-
 def export_refiner(src, dst) -> Path:
     """Write the weights, config, step and log of checkpoint `src` to `dst`, without the optimiser (to ship)."""
     refiner, ckpt = load_refiner(src)
-    return save_checkpoint(dst, refiner, None, None, ckpt["step"], ckpt["log"])
-
-
-def load_refiner(path, device="cpu") -> tuple[TrajectoryRefiner, dict]:
-    """A refiner from a checkpoint written by `save_checkpoint` (weights_only) and the checkpoint dict."""
-    ckpt = torch.load(path, map_location=device, weights_only=True)
-    if not isinstance(ckpt, dict) or ckpt.get("kind") != "floverse-lite-refiner/1":
-        from ..errors import FloverseError
-
-        raise FloverseError(f"{path} is not a refiner checkpoint (kind {ckpt.get('kind') if isinstance(ckpt, dict) else None!r})")
-    refiner = TrajectoryRefiner(RefinerConfig.from_dict(ckpt["config"]))
-    refiner.load_state_dict(ckpt["state_dict"])
-    return refiner.to(device).eval(), ckpt
+    return save_refiner(dst, refiner, None, None, ckpt["step"], ckpt["log"])
 
 
 def train_refiner(root, out, steps: int = 600, batch_size: int = 64, lr: float = 1e-3, seed: int = 0,
@@ -167,7 +142,7 @@ def train_refiner(root, out, steps: int = 600, batch_size: int = 64, lr: float =
                      f"({entry['seconds']:.0f} s)")
             run = {"noise": 0.0, "collision": 0.0, "n": 0}
         if step % save_every == 0 or step == steps:
-            save_checkpoint(out, refiner, opt, sched, step, log)
+            save_refiner(out, refiner, opt, sched, step, log)
     return out
 
 
