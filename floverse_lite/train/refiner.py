@@ -95,8 +95,9 @@ def train_refiner(root, out, steps: int = 600, batch_size: int = 64, lr: float =
     """Train the refiner alone on perturbed expert trajectories (module docstring); resumes from `out`.
 
     root: a collected dataset (its train split). out: the checkpoint path (.pt); when it exists,
-    training continues from its step with its optimiser and schedule (AdamW, cosine annealing over
-    `steps`, as §5.3). Logs the noise MSE and the collision term side by side.
+    training continues from its step with its optimiser and schedule (AdamW and cosine annealing over
+    `steps` as §5.3; lr 1e-3 rather than the paper's 1e-4, for a run of a few hundred steps on a CPU).
+    Logs the noise MSE and the collision term side by side.
     """
     out = Path(out)
     gen = torch.Generator().manual_seed(seed)
