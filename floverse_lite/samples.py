@@ -7,8 +7,7 @@ from .errors import SceneError
 
 SAMPLES_DIR = Path(__file__).resolve().parents[1] / "data_samples"
 SAMPLE_SCENES = SAMPLES_DIR / "scenes"
-SHARED_DIR = Path(__file__).resolve().parents[2] / "shared"      # ../shared beside the checkout, if any
-REAL_HOUSE = SHARED_DIR / "scenes" / "aws_small_house"
+REAL_HOUSE = SAMPLES_DIR / "real_house"    # the AWS RoboMaker small house (MIT-0), see its README
 
 
 def sample_scene_names() -> list[str]:
@@ -33,18 +32,19 @@ def load_sample_scene(name: str):
 
 
 def real_house_available() -> bool:
-    """True when ../shared/scenes/aws_small_house (the real house) is beside this checkout."""
+    """True when the bundled real house (data_samples/real_house) is there (it ships with the kit)."""
     return (REAL_HOUSE / "small_house_visual.glb").is_file()
 
 
 def load_real_house(visual: bool = True):
-    """The real house as a Scene (with its object list), or None when it is not beside this checkout.
+    """The bundled real house as a Scene with its object list (85 parts, no levels: they are estimated).
 
     visual: the 145,844-face visual mesh (True) or the 4,131-face collision mesh (False).
+    Raises SceneError when the files are missing (a checkout without data_samples/).
     """
     glb = REAL_HOUSE / ("small_house_visual.glb" if visual else "small_house_collision.glb")
     if not glb.is_file():
-        return None
+        raise SceneError(f"the real house {glb} is missing; it ships in data_samples/real_house of the kit")
     from .geometry.sceneio import load_mesh
 
     return load_mesh(glb, objects=REAL_HOUSE / "small_house_objects.json")

@@ -1,12 +1,8 @@
-"""Shared test fixtures: generated apartments (cached per session) and the real house (skip when absent)."""
-from pathlib import Path
-
+"""Test fixtures: generated apartments (cached per session) and the bundled real house."""
 import pytest
 
 from floverse_lite.geometry.scenes import ApartmentConfig, generate_apartment
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-HOUSE = SHARED / "scenes" / "aws_small_house"
+from floverse_lite.samples import REAL_HOUSE as HOUSE
 
 
 @pytest.fixture(scope="session")
@@ -19,8 +15,8 @@ def apartments():
 
 @pytest.fixture(scope="session")
 def house_dir():
-    if not (HOUSE / "small_house_visual.glb").is_file():
-        pytest.skip("the real house (../shared/scenes/aws_small_house) is not available")
+    """data_samples/real_house: it ships with the kit, so a missing file is a failure, not a skip."""
+    assert (HOUSE / "small_house_visual.glb").is_file(), f"the bundled real house is missing from {HOUSE}"
     return HOUSE
 
 

@@ -1,6 +1,4 @@
 """Algorithm A1 (floverse_lite.geometry.floorplan): levels, slicing, contours, plan frame, accuracy, bad input."""
-from pathlib import Path
-
 import numpy as np
 import pytest
 import trimesh
@@ -18,7 +16,6 @@ from floverse_lite.geometry.floorplan import (
 )
 from floverse_lite.geometry.plan_accuracy import doors_open, plan_accuracy
 
-HOUSE = Path(__file__).resolve().parents[1].parent / "shared" / "scenes" / "aws_small_house"
 
 
 def box(lo, hi):
@@ -209,13 +206,10 @@ def test_two_storey_apartment_gives_two_plans():
 # ----------------------------------------------------------------------------- the real house
 
 
-def test_real_house_plan():
-    glb = HOUSE / "small_house_visual.glb"
-    if not glb.is_file():
-        pytest.skip(f"real house not present at {HOUSE}")
+def test_real_house_plan(house_dir):
     from floverse_lite.geometry.sceneio import load_mesh
 
-    house = load_mesh(glb)
+    house = load_mesh(house_dir / "small_house_visual.glb")
     st = floor_plan_stages(house)
     assert len(st.levels) == 1 and abs(st.level.height) < 0.02   # no ceiling; one floor at z = 0
     cut = np.linalg.norm(st.segments[:, 1] - st.segments[:, 0], axis=1).sum()

@@ -10,7 +10,6 @@ from floverse_lite.errors import SceneError
 from floverse_lite.geometry.sceneio import Part, Scene, load_mesh
 from floverse_lite.sim.simulator import SimConfig, Simulator
 
-HOUSE = Path(__file__).resolve().parents[1].parent / "shared" / "scenes" / "aws_small_house"
 GREY, RED, GREEN = (200, 200, 200, 255), (220, 40, 40, 255), (40, 200, 60, 255)
 
 
@@ -181,11 +180,8 @@ def test_simulators_coexist_and_close():
     b.close()
 
 
-def test_real_house_collision_mesh():
-    glb = HOUSE / "small_house_collision.glb"
-    if not glb.is_file():
-        pytest.skip("the real house is not beside the project")
-    house = load_mesh(glb, objects=HOUSE / "small_house_objects.json")
+def test_real_house_collision_mesh(house_dir):
+    house = load_mesh(house_dir / "small_house_collision.glb", objects=house_dir / "small_house_objects.json")
     with Simulator(house, level_height=0.0) as sim:
         assert not sim.collides(0.0, 0.0)
         assert not sim.collides(-9.0, 0.0)

@@ -28,12 +28,9 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
 
     from ..geometry.navmap import navigable_map
-    from ..samples import REAL_HOUSE, load_real_house
+    from ..samples import load_real_house
 
     house = load_real_house()
-    if house is None:
-        print(f"real house not found ({REAL_HOUSE.name} beside the project); nothing to benchmark")
-        return
     nav = navigable_map(house, level=0)
     free, frame = downsample_free(nav.free, nav.frame, args.cell)
     print(f"navigable map (floverse_lite.geometry.navmap, eroded by {nav.agent_radius:g} m): "

@@ -4,8 +4,7 @@ On N generated apartments (`generate_apartment(seed)`) it prints, for the kit's 
 for the paper's post-processing numbers (at the kit's pixel size and at 1 cm per pixel): wall
 recall and precision (10 cm), the share of doors left open, how far walls grow, and the floor
 height error. Then it checks level estimation on two-storey apartments, and times the plan of
-the real house (`../shared/scenes/aws_small_house/small_house_visual.glb`, 146k faces) when it
-is there. Targets (kit defaults): recall and precision >= 0.95, >= 95 % of doors open, the real
+the bundled real house (`data_samples/real_house/small_house_visual.glb`, 146k faces). Targets (kit defaults): recall and precision >= 0.95, >= 95 % of doors open, the real
 house in under 1 s.
 """
 from __future__ import annotations

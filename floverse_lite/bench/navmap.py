@@ -21,7 +21,7 @@ def main(argv=None) -> None:
     from ..geometry.floorplan import estimate_levels
     from ..geometry.navmap import NavMapConfig, navigable_map
     from ..geometry.objectgoals import object_goals
-    from ..samples import REAL_HOUSE, load_real_house, real_house_available
+    from ..samples import load_real_house
 
     default = NavMapConfig()
     ap = argparse.ArgumentParser(prog="floverse_lite.bench navmap", description=__doc__.splitlines()[0])
@@ -29,9 +29,6 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)
 
-    if not real_house_available():
-        print(f"real house not found ({REAL_HOUSE.name} beside the project); nothing to benchmark")
-        return
     t = time.perf_counter()
     house = load_real_house()
     print(f"loaded small_house_visual.glb: {house.n_faces} faces, {len(house.objects)} objects "

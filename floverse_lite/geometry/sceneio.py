@@ -11,14 +11,17 @@ given, and nothing else (floor heights are then estimated from the mesh by
 A scene folder holds
 - `mesh.glb`: one glTF node per part, node name = part name, vertex colours,
   coordinates stored **Z up, metres** (the glTF Y-up rule is not applied, as for
-  the real house in `../shared/scenes/aws_small_house/`);
+  the bundled real house in `data_samples/real_house/`);
 - `scene.json`: `format`, `name`, `levels` (floor heights, m), `rooms`
   (`id`, `type`, `level`, `polygon` [[x, y], ...]), `doors` (`id`, `level`,
   `center` [x, y], `width`, `axis` "x"/"y" the wall runs along, `rooms`
   [a, b], `thickness`), `walls` (`level`, `polygon`: ground-truth wall
   footprints as counter-clockwise rectangles), `objects` (`id`, `category`,
   `room`, `center` [x, y, z] of the box, `size` [sx, sy, sz] before yaw, `yaw`,
-  `level`), `parts` (`name`, `kind`, `object_id`), and `meta`.
+  `level`), `parts` (`name`, `kind`, `object_id`), and `meta`;
+- optionally `render_mesh.glb` (named by scene.json's `render_mesh`): a
+  simplified copy of the mesh, same part names, that the simulator draws
+  instead (`python -m floverse_lite import --simplify`); maps use `mesh.glb`.
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ from ..errors import MeshError, SceneError
 from ..fileio import atomic_write as _atomic_write
 
 SCENE_FORMAT = "floverse-lite-scene/1"
+RENDER_MESH = "render_mesh.glb"   # optional simplified mesh the simulator draws (scene.json `render_mesh`)
 PART_KINDS = ("floor", "ceiling", "wall", "lintel", "object", "other")
 
 
@@ -102,6 +106,9 @@ class Scene:
     walls: list[dict] = field(default_factory=list)
     objects: list[SceneObject] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    # what the simulator draws instead of `parts` when not empty: a simplified copy of a large
+    # mesh (`import --simplify`, `floverse_lite.geometry.simplify`); maps and collisions use `parts`
+    render_parts: list[Part] = field(default_factory=list)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """All parts merged: vertices (V, 3) float64, world frame, metres, and faces (F, 3) int64.
@@ -141,16 +148,11 @@ class Scene:
 
 def save_scene(scene: Scene, folder: str | os.PathLike) -> Path:
     """Write `scene` as a scene folder (`mesh.glb` + `scene.json`), each file atomically."""
-    import trimesh
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    tscene = trimesh.Scene()
-    for p in scene.parts:
-        m = trimesh.Trimesh(p.vertices, p.faces, process=False,
-                            vertex_colors=np.repeat(p.color[None], len(p.vertices), axis=0))
-        tscene.add_geometry(m, node_name=p.name, geom_name=p.name)
-    _atomic_write(folder / "mesh.glb", tscene.export(file_type="glb"))
+    _atomic_write(folder / "mesh.glb", _glb(scene.parts))
+    if scene.render_parts:
+        _atomic_write(folder / RENDER_MESH, _glb(scene.render_parts))
     doc = {
         "format": SCENE_FORMAT, "name": scene.name, "levels": [float(h) for h in scene.levels],
         "rooms": scene.rooms, "doors": scene.doors, "walls": scene.walls,
@@ -158,8 +160,22 @@ def save_scene(scene: Scene, folder: str | os.PathLike) -> Path:
         "parts": [{"name": p.name, "kind": p.kind, "object_id": int(p.object_id)} for p in scene.parts],
         "meta": scene.meta,
     }
+    if scene.render_parts:
+        doc["render_mesh"] = RENDER_MESH
     _atomic_write(folder / "scene.json", json.dumps(doc, indent=1).encode())
     return folder
+
+
+def _glb(parts: list[Part]) -> bytes:
+    """GLB bytes of `parts`: one node per part (node name = part name), vertex colours, Z up."""
+    import trimesh
+
+    tscene = trimesh.Scene()
+    for p in parts:
+        m = trimesh.Trimesh(p.vertices, p.faces, process=False,
+                            vertex_colors=np.repeat(p.color[None], len(p.vertices), axis=0))
+        tscene.add_geometry(m, node_name=p.name, geom_name=p.name)
+    return tscene.export(file_type="glb")
 
 
 def load_scene(folder: str | os.PathLike) -> Scene:
@@ -189,9 +205,18 @@ def load_scene(folder: str | os.PathLike) -> Scene:
         parts.append(Part(name, d["kind"], v, f, c, int(d["object_id"])))
     order = {d["name"]: i for i, d in enumerate(doc["parts"])}
     parts.sort(key=lambda p: order.get(p.name, len(order)))
+    render_parts = []
+    if doc.get("render_mesh"):   # a simplified copy for the simulator to draw (parts keep their names)
+        rpath = folder / doc["render_mesh"]
+        if not rpath.is_file():
+            raise SceneError(f"{jpath} names a render mesh {doc['render_mesh']!r} that {folder} lacks; "
+                             "rerun `python -m floverse_lite import` or delete the field")
+        for name, (v, f, c) in _read_geometries(rpath).items():
+            d = kinds.get(name, {"kind": "other", "object_id": -1})
+            render_parts.append(Part(name, d["kind"], v, f, c, int(d["object_id"])))
     return Scene(doc.get("name", folder.name), parts, [float(h) for h in doc["levels"]],
                  doc.get("rooms", []), doc.get("doors", []), doc.get("walls", []),
-                 [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}))
+                 [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}), render_parts)
 
 
 def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike | list | None = None,
@@ -202,7 +227,7 @@ def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike
     standard glTF: rotated +90 degrees about x so that its +y becomes world +z).
     objects: an optional object list (a JSON file or a list of dicts), each with
     `category` and either `aabb_min`/`aabb_max` (world boxes, metres, as in
-    `../shared/scenes/aws_small_house/small_house_objects.json`) or
+    `data_samples/real_house/small_house_objects.json`) or
     `center`/`size`/`yaw`. Boxes are given in the file's frame and rotated like
     the mesh. When an entry has `instance` equal to a node name, that part's
     `object_id` points at it (instance segmentation then reports it).

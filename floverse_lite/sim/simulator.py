@@ -51,6 +51,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..geometry.sceneio import Scene
+from .meshsplit import MAX_VERTICES, split_mesh, split_triangles
 
 
 @dataclass(frozen=True)
@@ -260,16 +261,22 @@ class Simulator:
         for part in self.scene.parts:
             if len(part.faces) == 0:
                 continue
+            # Collision: the part as static concave triangle meshes, cut into pieces pybullet accepts.
+            for v, f in split_mesh(part.vertices, part.faces):
+                col = p.createCollisionShape(p.GEOM_MESH, vertices=v.tolist(), indices=f.ravel().astype(int).tolist(),
+                                             flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
+                if col < 0:
+                    raise SceneError(f"pybullet could not build a collision mesh for part {part.name!r}")
+                p.createMultiBody(0, col, -1, physicsClientId=cid)
+        # Drawn: the scene's simplified copy when it has one (`import --simplify`), else its parts.
+        limit = MAX_VERTICES // (6 if cfg.double_sided else 3)   # triangles per visual shape
+        for part in self.scene.render_parts or self.scene.parts:
+            if len(part.faces) == 0:
+                continue
             rgba = (np.asarray(part.color, float) / 255.0).tolist()
-            # Collision: the part as one static concave triangle mesh.
-            col = p.createCollisionShape(p.GEOM_MESH, vertices=part.vertices.tolist(),
-                                         indices=part.faces.ravel().astype(int).tolist(),
-                                         flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
-            if col < 0:
-                raise SceneError(f"pybullet could not build a collision mesh for part {part.name!r}")
-            p.createMultiBody(0, col, -1, physicsClientId=cid)
             # Visual: one body per chunk, flat-shaded (each triangle its own 3 vertices and normal).
-            for tri in _chunks(part.vertices[part.faces], cfg.chunk_size):   # (n, 3, 3) world
+            for tri in (t for c in _chunks(part.vertices[part.faces], cfg.chunk_size)   # (n, 3, 3) world
+                        for t in split_triangles(c, limit)):
                 nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
                 length = np.linalg.norm(nrm, axis=1, keepdims=True)
                 keep = length[:, 0] > 0
