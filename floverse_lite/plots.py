@@ -114,19 +114,49 @@ def _in_catalogue(name: str) -> bool:
     return name in CATALOGUE
 
 
-def plot_overview(plan, navmap=None, goals=None, ax=None, viewpoints: bool = True):
+def screen_raster(image: np.ndarray, frame, max_pixels: int, reduce: str = "min"):
+    """A top-down raster cut down to at most `max_pixels` on its longer side, for drawing.
+
+    image: (H, W) raster on `frame` (a GridFrame: row 0 north, column 0 west). Blocks of k x k
+    pixels (k the smallest integer that fits) become one pixel by `reduce` ("min": a wall pixel,
+    0, anywhere in the block shows; "mean": the share of the block, e.g. of free pixels).
+    Returns (reduced (ceil(H/k), ceil(W/k)) array, its imshow extent (x_min, x_max, y_min, y_max) m).
+    A raster that fits is returned as it is. Drawing a 2-megapixel plan costs matplotlib seconds;
+    a figure shows about a thousand pixels across anyway.
+    """
+    h, w = image.shape[:2]
+    k = max(1, -(-max(h, w) // max_pixels))
+    x0, _, _, y1 = frame.extent()
+    if k == 1:
+        return image, frame.extent()
+    hp, wp = -(-h // k) * k, -(-w // k) * k
+    pad = 255 if reduce == "min" else 0            # outside the raster: no wall, not free
+    a = np.full((hp, wp), pad, image.dtype if reduce == "min" else np.float32)
+    a[:h, :w] = image
+    blocks = a.reshape(hp // k, k, wp // k, k)
+    out = blocks.min(axis=(1, 3)) if reduce == "min" else blocks.mean(axis=(1, 3))
+    res = frame.resolution
+    return out, (x0, x0 + wp * res, y1 - hp * res, y1)
+
+
+def plot_overview(plan, navmap=None, goals=None, ax=None, viewpoints: bool = True, max_pixels: int = 1000):
     """Floor plan (walls black), navigable space (green) and object goals (boxes, viewpoint dots), world metres.
 
     plan: a FloorPlan; navmap: a NavMap (any frame); goals: an ObjectGoalSet.
+    max_pixels: rasters are drawn cut down to this many pixels on their longer side
+    (`screen_raster`: walls kept by a block minimum, free space shaded by its share of a block).
     """
     from matplotlib.patches import Polygon
 
     ax = _axes(ax)
-    ax.imshow(plan.image, cmap="gray", vmin=0, vmax=255, extent=plan.frame.extent(), zorder=0)
+    img, extent = screen_raster(plan.image, plan.frame, max_pixels, "min")
+    ax.imshow(img, cmap="gray", vmin=0, vmax=255, extent=extent, zorder=0, interpolation="nearest")
     if navmap is not None:
-        rgba = np.zeros(navmap.free.shape + (4,))
-        rgba[navmap.free] = (0.2, 0.7, 0.3, 0.45)
-        ax.imshow(rgba, extent=navmap.frame.extent(), zorder=1)
+        share, extent = screen_raster(navmap.free.astype(np.float32), navmap.frame, max_pixels, "mean")
+        rgba = np.zeros(share.shape + (4,), np.float32)
+        rgba[..., :3] = (0.2, 0.7, 0.3)
+        rgba[..., 3] = 0.45 * share
+        ax.imshow(rgba, extent=extent, zorder=1, interpolation="nearest")
     if goals is not None:
         for g in goals.goals:
             ax.add_patch(Polygon(g.object.footprint(), closed=True, fill=False, edgecolor="#1f5fbf", lw=0.8,

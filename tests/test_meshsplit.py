@@ -1,14 +1,13 @@
-"""Large meshes in pybullet (floverse_lite.sim.meshsplit): pieces below its limits, same frames, collect runs.
+"""Large meshes in pybullet (floverse_lite.sim.meshsplit): pieces below its limits, the same frames.
 
 The large mesh is the issue's reproduction: two copies of the bundled real house's visual mesh
 concatenated into one part of 258,752 vertices (one copy, 129,376, still fits a pybullet shape).
+`tests/test_importer.py` takes the same mesh through import, floorplan and collect.
 """
-import json
-
 import numpy as np
 import pytest
 
-from floverse_lite.geometry.sceneio import Part, Scene, save_scene
+from floverse_lite.geometry.sceneio import Part, Scene
 from floverse_lite.sim.meshsplit import MAX_INDICES, MAX_VERTICES, split_mesh, split_triangles
 from floverse_lite.sim.simulator import SimConfig, Simulator, import_pybullet
 
@@ -91,19 +90,3 @@ def test_one_large_mesh_renders_and_collides_like_the_same_geometry_in_small_par
         assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
         assert (a.depth < cfg.far).mean() > 0.5           # the house is in view, not an empty frame
 
-
-def test_collect_takes_a_single_large_mesh(house_twice, tmp_path):
-    from floverse_lite.data.collect import CollectConfig, collect, load_episode_npz
-
-    big, _ = house_twice
-    big.levels = [0.0]
-    save_scene(big, tmp_path / "in" / big.name)
-    summary = collect(tmp_path / "in", tmp_path / "out", CollectConfig(episodes_per_scene=3, resolution=32),
-                      progress=False)
-    assert summary["errors"] == [] and summary["episodes"] == 3
-    assert summary["by_type"] == {"point": 1, "object": 1, "image": 1}
-    rep = json.loads((tmp_path / "out" / "scenes" / big.name / "report.json").read_text())
-    for eid in rep["made"]:
-        z = load_episode_npz(tmp_path / "out" / "scenes" / big.name / "episodes" / f"{eid}.npz")
-        assert z["rgb"].shape[1:] == (32, 32, 3) and z["depth"].min() > 0
-        assert len(np.unique(z["rgb"].reshape(-1, 3), axis=0)) > 3   # shaded walls and floor, not blank

@@ -4,8 +4,11 @@ On N generated apartments (`generate_apartment(seed)`) it prints, for the kit's 
 for the paper's post-processing numbers (at the kit's pixel size and at 1 cm per pixel): wall
 recall and precision (10 cm), the share of doors left open, how far walls grow, and the floor
 height error. Then it checks level estimation on two-storey apartments, and times the plan of
-the bundled real house (`data_samples/real_house/small_house_visual.glb`, 146k faces). Targets (kit defaults): recall and precision >= 0.95, >= 95 % of doors open, the real
-house in under 1 s.
+the bundled real house (`data_samples/real_house/small_house_visual.glb`, 146k faces) and
+the overview picture the floorplan command draws of it (plan, 1 cm navigable map and
+object goals, drawn from rasters cut to screen size by `plots.screen_raster`; the full-size
+rasters too, for comparison). Targets (kit defaults): recall and precision >= 0.95, >= 95 % of
+doors open, the real house's plan in under 1 s, its picture faster than from full-size rasters.
 """
 from __future__ import annotations
 
@@ -70,9 +73,11 @@ def main(argv=None) -> int:
     glb = args.house / "small_house_visual.glb"
     if glb.is_file():
         from floverse_lite.geometry.sceneio import load_mesh
+        from floverse_lite.geometry.navmap import navigable_map
+        from floverse_lite.geometry.objectgoals import object_goals
 
         t0 = time.perf_counter()
-        house = load_mesh(glb)
+        house = load_mesh(glb, objects=args.house / "small_house_objects.json")
         t_load = time.perf_counter() - t0
         times = []
         for _ in range(3):
@@ -84,7 +89,38 @@ def main(argv=None) -> int:
               f"loading the GLB {t_load:.2f} s more), floor z = {plan.level_height:.3f} m, "
               f"{plan.image.shape[0]} x {plan.image.shape[1]} px, {walls:.1f} m^2 of wall")
         ok &= np.median(times) < 1.0
+        t0 = time.perf_counter()
+        nav = navigable_map(house, 0, level_height=plan.level_height)
+        goals = object_goals(house, nav)
+        t_maps = time.perf_counter() - t0
+        pic = {}
+        for label, max_px in (("cut to screen size", 1000), ("full-size rasters", 10 ** 6)):
+            pic[label] = np.median([_picture_seconds(plan, nav, goals, max_px) for _ in range(3)])
+            print(f"  overview picture ({label}; navigable map {nav.free.shape[0]} x {nav.free.shape[1]} px): "
+                  f"{pic[label]:.2f} s (median of 3)")
+        print(f"  the floorplan command's work on it: plan {np.median(times):.2f} s, navigable map and object "
+              f"goals {t_maps:.2f} s, picture {pic['cut to screen size']:.2f} s")
+        ok &= pic["cut to screen size"] < pic["full-size rasters"]
     else:
         print(f"real house not found under {args.house}; its timing is skipped")
     print("targets met" if ok else "TARGETS MISSED")
     return 0 if ok else 1
+
+
+def _picture_seconds(plan, nav, goals, max_pixels: int) -> float:
+    """Seconds to draw and save (PNG, 110 dpi) the overview picture as the floorplan command does."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from floverse_lite.plots import plot_overview
+
+    t0 = time.perf_counter()
+    fig, ax = plt.subplots(figsize=(9, 7))
+    plot_overview(plan, nav, goals, ax=ax, max_pixels=max_pixels)
+    fig.savefig(io.BytesIO(), format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return time.perf_counter() - t0

@@ -1,12 +1,13 @@
 """Benchmark: RGB-D (+ segmentation) frames per second of `floverse_lite.sim.simulator` at 96 x 96 (paper §3.3).
 
 Target: >= 150 frames/s per process on a generated apartment. Prints, for
-generated apartments (`floverse_lite.geometry.scenes.generate_apartment`) and the real
-house (visual mesh, 146k faces), the time per frame from random free poses
+generated apartments (`floverse_lite.geometry.scenes.generate_apartment`) and the bundled real
+house (collision mesh, visual mesh of 146k faces, and the visual mesh drawn from a copy
+simplified as `import --simplify` does), the time per frame from random free poses
 with and without the segmentation image and with frustum culling off (the
 plain TinyRenderer cost) and on (the simulator's default).
 
-Run: python -m floverse_lite.bench render [--frames 100] [--seeds 0 1 2] [--size 96]
+Run: python -m floverse_lite.bench render [--frames 100] [--seeds 0 1 2] [--size 96] [--simplify 30000]
 """
 from __future__ import annotations
 
@@ -63,6 +64,7 @@ def main(argv=None) -> None:
     ap.add_argument("--frames", type=int, default=100, help="frames per setting (random free poses)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="apartment seeds")
     ap.add_argument("--size", type=int, default=96, help="image width = height, pixels")
+    ap.add_argument("--simplify", type=int, default=30000, help="face budget of the simplified real house")
     args = ap.parse_args(argv)
     print(f"{args.size}x{args.size} RGB-D frames, TinyRenderer (CPU), one process")
 
@@ -81,11 +83,19 @@ def main(argv=None) -> None:
 
     from ..geometry.sceneio import load_mesh
 
+    from ..geometry.simplify import simplify_parts
+
     for fname in ("small_house_collision.glb", "small_house_visual.glb"):
-        if (HOUSE / fname).is_file():
-            report(f"real house {fname}", load_mesh(HOUSE / fname), args.size, args.frames, level_height=0.0)
-        else:
-            print(f"real house {fname} not found beside the project; skipped")
+        report(f"real house {fname}", load_mesh(HOUSE / fname), args.size, args.frames, level_height=0.0)
+    # `import --simplify FACES`: the simulator draws a decimated copy, maps and collisions keep the full mesh
+    house = load_mesh(HOUSE / "small_house_visual.glb")
+    t0 = time.perf_counter()
+    house.render_parts = simplify_parts(house.parts, args.simplify)
+    drawn = sum(len(p.faces) for p in house.render_parts)
+    print(f"simplify_parts(max_faces={args.simplify}): {house.n_faces} -> {drawn} faces drawn in "
+          f"{time.perf_counter() - t0:.1f} s")
+    report(f"real house small_house_visual.glb drawn simplified ({drawn} faces)", house, args.size, args.frames,
+           level_height=0.0)
 
 
 if __name__ == "__main__":

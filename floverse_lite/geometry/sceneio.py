@@ -214,6 +214,7 @@ def load_scene(folder: str | os.PathLike) -> Scene:
         for name, (v, f, c) in _read_geometries(rpath).items():
             d = kinds.get(name, {"kind": "other", "object_id": -1})
             render_parts.append(Part(name, d["kind"], v, f, c, int(d["object_id"])))
+        render_parts.sort(key=lambda p: order.get(p.name, len(order)))
     return Scene(doc.get("name", folder.name), parts, [float(h) for h in doc["levels"]],
                  doc.get("rooms", []), doc.get("doors", []), doc.get("walls", []),
                  [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}), render_parts)
