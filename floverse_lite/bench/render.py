@@ -45,7 +45,8 @@ def report(name: str, scene, size: int, frames: int, level_height=None) -> float
     """Print one scene's figures; return frames/s with segmentation, culling on."""
     rng = np.random.default_rng(0)
     best = 0.0
-    print(f"{name}: {scene.n_faces} faces, {len(scene.parts)} parts")
+    drawn = sum(len(p.faces) for p in scene.render_parts or scene.parts)
+    print(f"{name}: {drawn} faces drawn, {len(scene.parts)} parts")
     for cull in (False, True):
         cfg = SimConfig(width=size, height=size, cull=cull, chunk_size=2.0 if cull else 0.0)
         with Simulator(scene, cfg, level_height=level_height) as sim:
@@ -94,8 +95,7 @@ def main(argv=None) -> None:
     drawn = sum(len(p.faces) for p in house.render_parts)
     print(f"simplify_parts(max_faces={args.simplify}): {house.n_faces} -> {drawn} faces drawn in "
           f"{time.perf_counter() - t0:.1f} s")
-    report(f"real house small_house_visual.glb drawn simplified ({drawn} faces)", house, args.size, args.frames,
-           level_height=0.0)
+    report("real house small_house_visual.glb drawn simplified", house, args.size, args.frames, level_height=0.0)
 
 
 if __name__ == "__main__":

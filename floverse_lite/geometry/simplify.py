@@ -8,8 +8,8 @@ the `fast-simplification` package) to a share of a total face budget. Only the
 drawn mesh is replaced (`Scene.render_parts`): floor plans, navigable maps,
 object goals and collisions keep the full mesh, so maps and expert paths do
 not move with the simplification; RGB-D frames show the lighter surface
-(walls and floors are planes and survive decimation almost exactly; small
-curved furniture loses detail first).
+(coarse pieces, walls and floor slabs of a CAD model, are kept as they are;
+fine detail, small curved furniture and thin panels, loses first).
 """
 from __future__ import annotations
 
@@ -29,8 +29,9 @@ def simplify_parts(parts: list[Part], max_faces: int) -> list[Part]:
     """Parts decimated so that they hold about `max_faces` faces in all (never more faces than before).
 
     Each part's coincident vertices are merged and it is cut into connected pieces; pieces of at
-    most KEEP_FACES faces or of median face area at least COARSE_AREA are kept, and the rest of the budget is shared among the larger pieces
-    by their face counts (each keeps at least KEEP_FACES). The decimation may stop above a
+    most KEEP_FACES faces or of median face area at least COARSE_AREA are kept, and the rest of
+    the budget is shared among the other pieces by their face counts (each keeps at least
+    KEEP_FACES). The decimation may stop above a
     piece's target where it cannot collapse further, and the kept pieces may exceed the budget
     on their own, so the total is approximate. Names, kinds, colours and object ids stay, so
     segmentation is unchanged. Vertices: world frame, metres, as the input. Deterministic.
@@ -58,7 +59,7 @@ def simplify_parts(parts: list[Part], max_faces: int) -> list[Part]:
     return out
 
 
-def _pieces(part: Part):
+def _pieces(part: Part):  # -> (trimesh.Trimesh | None, list[trimesh.Trimesh])
     """(one mesh of the part's connected pieces that are kept, or None; [each piece to decimate])."""
     import trimesh
 
