@@ -40,7 +40,10 @@ pixels it fills, not with what is visible. The simulator therefore splits
 large parts into spatial chunks and, before each frame, hides (alpha 0, which
 TinyRenderer skips) every chunk whose bounding box lies wholly outside the
 view frustum. That changes nothing in the images and helps most on big
-meshes (see `python -m floverse_lite.bench render`).
+meshes (see `python -m floverse_lite.bench render`). Parts of any size work:
+they are cut into pieces below pybullet's 131,072 vertices a shape
+(`floverse_lite.sim.meshsplit`). A scene with `render_parts` (a simplified copy,
+`import --simplify`) is drawn from those; collisions always use `parts`.
 """
 from __future__ import annotations
 
