@@ -1,6 +1,5 @@
 """The pybullet simulator (paper §3.3, §4): camera geometry, colours, ids, collisions, determinism."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -26,7 +26,6 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
 from .sceneio import Scene, load_mesh, save_scene
 
 LEVEL_TOLERANCE = 0.5   # m: an object whose box bottom is at most this far below a floor stands on it
