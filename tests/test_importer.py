@@ -69,8 +69,10 @@ def test_import_bad_input(tmp_path, house_dir, capsys):
         import_building(house_dir / "small_house_collision.glb", tmp_path / "x", simplify=0)
     wall = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [1, 0, 2], [0, 0, 2]], [[0, 1, 2], [0, 2, 3]])
     wall.export(tmp_path / "wall.ply")
-    with pytest.raises(FloorPlanError, match="no horizontal faces"):
+    with pytest.raises(FloorPlanError, match="no floor found"):   # auto reads the lone wall as a Y-up floor
         import_building(tmp_path / "wall.ply", tmp_path / "w")
+    with pytest.raises(FloorPlanError, match="no horizontal faces"):
+        import_building(tmp_path / "wall.ply", tmp_path / "w", up="z")
     assert not (tmp_path / "w").exists()
     assert main(["import", str(tmp_path / "nothing.glb"), "--out", str(tmp_path / "n")]) == 2
     assert "does not exist" in capsys.readouterr().err
