@@ -6,6 +6,7 @@ Commands, one module each in this package:
 - floorplan   floor plans, navigable maps and object goals of a scene or mesh
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
 - import      a user's mesh file as a kit scene folder (bring your own building)
+- train       train the ThreeDiff planner on a collected dataset
 
 A command module has `register(subparsers)`, which adds its parser and sets
 `func` to the function that runs it.
@@ -21,9 +22,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, floorplan, importmesh, scenes
+from . import collect, demo, floorplan, importmesh, scenes, train
 
-COMMANDS = (demo, scenes, floorplan, collect, importmesh)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, train)
 
 
 def main(argv: list[str] | None = None) -> int:
