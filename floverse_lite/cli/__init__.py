@@ -5,6 +5,7 @@ Commands, one module each in this package:
 - scenes      generate procedural apartments as scene folders
 - floorplan   floor plans, navigable maps and object goals of a scene or mesh
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
+- import      a user's mesh file as a kit scene folder (bring your own building)
 - train       train the ThreeDiff planner on a collected dataset
 - train-refiner  the depth-based refiner alone, on stand-in coarse plans
 
@@ -22,9 +23,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, floorplan, scenes, train, train_refiner
+from . import collect, demo, floorplan, importmesh, scenes, train, train_refiner
 
-COMMANDS = (demo, scenes, floorplan, collect, train, train_refiner)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, train, train_refiner)
 
 
 def main(argv: list[str] | None = None) -> int:
