@@ -186,3 +186,57 @@ def plot_rgbd_strip(rgb, depth, indices, axes=None, max_depth: float = 5.0):
     axes[0, 0].set_ylabel("RGB")
     axes[1, 0].set_ylabel(f"depth 0-{max_depth:g} m")
     return axes
+
+
+def plot_episode(record: dict, plan=None, ax=None, trace=None, color="tab:red"):
+    """An evaluated episode on its floor plan: executed positions, start, goal (1 m circle), and, with a
+    trace (`evaluation.protocol.run_episode(..., trace=[])`), the trajectory chosen at each inference."""
+    import matplotlib.pyplot as plt
+
+    ax = _axes(ax)
+    if plan is not None:
+        ax.imshow(plan.image, cmap="gray", extent=plan.frame.extent(), vmin=0, vmax=255)
+    pos = np.asarray(record["positions"], float)
+    for t in trace or ():
+        ax.plot(t["trajectory"][:, 0], t["trajectory"][:, 1], "-", color="tab:blue", lw=0.8, alpha=0.6, zorder=3)
+    plot_trajectory(pos, ax=ax, color=color, arrows_every=0)
+    g = record["goal"]
+    ax.add_patch(plt.Circle(g, 1.0, fill=False, ec="tab:green", lw=1.5, zorder=4))
+    ax.plot(*g, "X", color="tab:green", mec="k", ms=9, zorder=5)
+    verdict = "success" if record["success"] else f"failure: {record['failure']}"
+    ax.set_title(f"{record['goal_type']}: {verdict}, SPL {record['spl']:.2f}, {record['collisions']} collisions, "
+                 f"{record['steps']} steps", fontsize=9)
+    pad = 1.5
+    ax.set_xlim(min(pos[:, 0].min(), g[0]) - pad, max(pos[:, 0].max(), g[0]) + pad)
+    ax.set_ylim(min(pos[:, 1].min(), g[1]) - pad, max(pos[:, 1].max(), g[1]) + pad)
+    ax.set_aspect("equal")
+    return ax
+
+
+def save_episode_strip(png, record: dict, trace: list, plan=None, frames: int = 6):
+    """Write a PNG: the episode on its plan (left) and RGB / depth at `frames` inferences spread over it."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from .fileio import atomic_write
+
+    idx = np.unique(np.linspace(0, len(trace) - 1, min(frames, len(trace))).round().astype(int))
+    fig = plt.figure(figsize=(4.5 + 1.6 * len(idx), 4.2))
+    gs = fig.add_gridspec(2, len(idx) + 3)
+    plot_episode(record, plan, ax=fig.add_subplot(gs[:, :3]), trace=trace)
+    for j, i in enumerate(idx):
+        for row, key in enumerate(("rgb", "depth")):
+            a = fig.add_subplot(gs[row, 3 + j])
+            a.imshow(trace[i][key], **({} if key == "rgb" else {"cmap": "viridis", "vmin": 0, "vmax": 5}))
+            a.set_xticks([])
+            a.set_yticks([])
+            if row == 0:
+                a.set_title(f"step {trace[i]['step']}", fontsize=8)
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return atomic_write(png, buf.getvalue())

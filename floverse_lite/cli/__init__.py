@@ -5,6 +5,7 @@ Commands, one module each in this package:
 - scenes      generate procedural apartments as scene folders
 - floorplan   floor plans, navigable maps and object goals of a scene or mesh
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
+- evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
 
 A command module has `register(subparsers)`, which adds its parser and sets
 `func` to the function that runs it.
@@ -15,9 +16,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, floorplan, scenes
+from . import collect, demo, evaluate, floorplan, scenes
 
-COMMANDS = (demo, scenes, floorplan, collect)
+COMMANDS = (demo, scenes, floorplan, collect, evaluate)
 
 
 def main(argv: list[str] | None = None) -> int:

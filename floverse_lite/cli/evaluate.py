@@ -1,0 +1,85 @@
+"""`evaluate`: run an agent under the §6.1 protocol on episodes drawn fresh in a folder of scenes."""
+from __future__ import annotations
+
+import math
+
+
+def register(sub) -> None:
+    p = sub.add_parser("evaluate", help="evaluate an agent (a checkpoint or a classical baseline) in scenes")
+    p.add_argument("--agent", required=True,
+                   help="a checkpoint file written by `train`, or straight, astar-plan, astar-plan-depth, astar-oracle")
+    p.add_argument("--scenes", required=True, help="folder of scene folders (episodes are drawn fresh in them)")
+    p.add_argument("--out", required=True, help="output folder (rerun the same command to resume)")
+    p.add_argument("--goal-types", default="point", help="comma-separated, cycled per scene (default point)")
+    p.add_argument("--episodes-per-scene", type=int, default=10, help="episodes per scene (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episodes and of every random choice")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes")
+    p.add_argument("--shard", default="0/1", help="i/N: evaluate every N-th scene starting at i (job arrays)")
+    p.add_argument("--resolution", type=int, default=96, help="image width and height, pixels (default 96)")
+    p.add_argument("--samples", type=int, default=30, help="sampled trajectories per inference (learned agents)")
+    p.add_argument("--aggregation", default="mean", choices=("mean", "sample", "safest"),
+                   help="how the samples become one trajectory (learned agents)")
+    p.add_argument("--no-refiner", action="store_true", help="learned agents: skip the refiner (w/o refiner)")
+    p.add_argument("--goal-position-given", action="store_true",
+                   help="object/image goals: also give the goal point (labelled in every output)")
+    p.add_argument("--oracle-recovery", action="store_true",
+                   help="the released code's fallback along the true shortest path after a collision (labelled)")
+    p.add_argument("--no-safety", action="store_true", help="turn the safety mechanism off")
+    p.add_argument("--pose-noise", type=float, nargs=2, default=(0.0, 0.0), metavar=("M", "DEG"),
+                   help="std of the noise on the pose the agent is given: metres per axis, degrees of yaw")
+    p.add_argument("--plan", default="kit", choices=("kit", "paper"), help="floor plan preset the agent gets")
+    p.add_argument("--plan-shift", type=float, default=0.0, help="plan shifted along +x, metres")
+    p.add_argument("--plan-rotate", type=float, default=0.0, help="plan rotated about its centre, degrees")
+    p.add_argument("--plan-scale", type=float, default=1.0, help="plan scaled about its centre")
+    p.add_argument("--strip", default=None, metavar="EPISODE_ID",
+                   help="also write OUT/strip_<id>.png: the views and trajectories of one recorded episode")
+    p.set_defaults(func=run)
+
+
+def config_from_args(args):
+    from ..evaluation.protocol import ProtocolConfig
+    from ..evaluation.runner import EvalConfig
+
+    protocol = ProtocolConfig(n_samples=args.samples, aggregation=args.aggregation, safety=not args.no_safety,
+                              oracle_recovery=args.oracle_recovery, goal_position_given=args.goal_position_given,
+                              pose_noise_xy=args.pose_noise[0], pose_noise_yaw=math.radians(args.pose_noise[1]))
+    return EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
+                      episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
+                      protocol=protocol, plan=args.plan, plan_shift=args.plan_shift,
+                      plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from ..evaluation.baselines import BASELINES
+    from ..evaluation.runner import evaluate
+
+    try:
+        i, n = (int(v) for v in args.shard.split("/"))
+    except ValueError:
+        raise SystemExit(f"--shard must look like i/N (e.g. 0/4), not {args.shard!r}")
+    cfg = config_from_args(args)
+    agent = args.agent
+    if agent not in BASELINES:
+        if not Path(agent).is_file():
+            raise SystemExit(f"--agent {agent!r} is neither a baseline ({', '.join(BASELINES)}) nor a checkpoint file")
+        from ..evaluation.learned import learned_factory
+
+        agent = learned_factory(agent, refine=not args.no_refiner)
+    summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=(i, n))
+    labels = {k: v for k, v in summary["labels"].items() if v not in (False, 0, 0.0, 1.0, "kit", "mean")}
+    print(f"{summary['agent']}: {summary['episodes']} episodes ({summary['not_made']} could not be drawn)"
+          + (f"; labels {labels}" if labels else ""))
+    for g, s in summary["by_goal_type"].items():
+        print(f"  {g:6s} n {s['n']:4d}  SR {100 * s['sr']:5.1f} [{100 * s['sr_ci95'][0]:.1f}, "
+              f"{100 * s['sr_ci95'][1]:.1f}]  SPL {100 * s['spl']:5.1f}  collisions {s['collisions_mean']:.2f}"
+              f"  failures {s['failures']}")
+    if args.strip:
+        from ..evaluation.runner import replay_episode
+        from ..plots import save_episode_strip
+
+        record, trace, plan = replay_episode(agent, args.scenes, args.strip, cfg)
+        png = save_episode_strip(Path(args.out) / f"strip_{args.strip}.png", record, trace, plan)
+        print(f"wrote {png}")
+    return 0

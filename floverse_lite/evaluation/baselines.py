@@ -1,0 +1,174 @@
+"""Classical agents under the same protocol as the learned ones (paper §6, the kit's addition).
+
+The paper compares ThreeDiff only with learned agents. These four say how much
+of a result needs learning at all:
+
+- `straight`: waypoints on the straight line to the goal point. It knows the
+  goal and nothing of the scene.
+- `astar-plan`: A* on the floor plan alone (walls, not furniture), inflated by
+  the agent radius, replanned from the believed pose at every inference.
+- `astar-plan-depth`: the same plus every obstacle seen in depth so far in the
+  episode (`floverse_lite.evaluation.occupancy`), also replanned every inference:
+  a minimal mapping agent.
+- `astar-oracle`: A* on the true navigable map of the simulator, the expert's
+  grid and clearance cost. Privileged: a labelled upper bound, not a baseline.
+
+All need a goal position: they run PointNav, and object and image goals only
+with the goal position given (`ProtocolConfig.goal_position_given`, labelled).
+
+Planning, shared by the A* agents: a 5 cm grid; a cell is blocked when it
+holds a wall pixel (or a depth point); a cell is free when its distance to the
+nearest blocked cell, less half a cell, exceeds the agent radius; the path
+pays the expert's clearance cost (`data.episodes.clearance_cost`, margin 0.10
+m) near obstacles, so the classical agents keep the same clearance the
+learned planner is taught. The cells around the agent and the goal are
+always treated as free (the agent stands there; a goal beside furniture must
+be reachable). When no path exists (a plan with closed doors, a doorway
+closed by depth points), `astar-plan-depth` plans on the plan alone, and
+failing that every A* agent walks the straight line. The path is resampled
+every `spacing` (10 cm, the expert's spacing) and the first `predict` (16)
+waypoints are returned in the believed agent frame.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+from ..data.episodes import LevelMaps, clearance_cost
+from ..errors import PlanningError
+from ..geometry.astar import PLANNING_CELL, plan_path, resample_path
+from ..geometry.frames import to_agent_frame
+from ..geometry.grid import GridFrame
+from ..sim.simulator import SimConfig
+from .agent import Task
+from .occupancy import ObstacleGrid, depth_obstacles
+
+BASELINES = ("straight", "astar-plan", "astar-plan-depth", "astar-oracle")
+CLEARANCE_MARGIN = 0.10   # m, the expert's margin (EpisodeConfig.margin)
+CLEARANCE_WEIGHT = 4.0    # the expert's margin weight
+
+
+def straight_waypoints(pose, goal_xy, n: int = 16, spacing: float = 0.10) -> np.ndarray:
+    """(n, 2) agent-frame waypoints every `spacing` m on the line from pose (3,) to goal (2,), stopping at it."""
+    g = to_agent_frame(np.asarray(goal_xy, float)[None], pose)[0]            # (2,) agent frame
+    dist = float(np.linalg.norm(g))
+    s = np.minimum(spacing * np.arange(1, n + 1), dist)                        # (n,) arc length
+    return (g / dist)[None] * s[:, None] if dist > 0 else np.zeros((n, 2))
+
+
+class StraightAgent:
+    """Straight line to the goal point."""
+
+    name = "straight"
+    privileged = False
+
+    def __init__(self, predict: int = 16, spacing: float = 0.10):
+        self.predict, self.spacing = predict, spacing
+
+    def reset(self, task: Task) -> None:
+        if task.goal_xy is None:
+            raise ValueError("the straight-line agent needs the goal position: run object and image goals "
+                             "with goal_position_given")
+        self.goal = np.asarray(task.goal_xy, float)
+
+    def act(self, obs: dict) -> np.ndarray:
+        return straight_waypoints(obs["pose"], self.goal, self.predict, self.spacing)
+
+
+class AStarAgent:
+    """A* replanned every inference on the floor plan, the plan plus depth, or the true map (see the module)."""
+
+    def __init__(self, source: str, camera: SimConfig | None = None, maps: LevelMaps | None = None,
+                 predict: int = 16, spacing: float = 0.10, cell: float = PLANNING_CELL, max_range: float = 5.0):
+        if source not in ("plan", "plan-depth", "oracle"):
+            raise ValueError(f"A* source must be 'plan', 'plan-depth' or 'oracle', not {source!r}")
+        if source == "oracle" and maps is None:
+            raise ValueError("astar-oracle needs the level's true maps (LevelMaps)")
+        self.source, self.name = source, f"astar-{source}"
+        self.privileged = source == "oracle"
+        self.camera = camera or SimConfig(segmentation=False)
+        self.maps, self.predict, self.spacing, self.cell, self.max_range = maps, predict, spacing, cell, max_range
+        self.radius = self.camera.agent_radius
+
+    def reset(self, task: Task) -> None:
+        if task.goal_xy is None:
+            raise ValueError(f"{self.name} needs the goal position: run object and image goals with "
+                             "goal_position_given")
+        self.goal = np.asarray(task.goal_xy, float)
+        if self.source == "oracle":
+            m = self.maps
+            self.frame, self.free_static, self.cost_static = m.plan_frame, m.plan_free, m.clearance_cost
+            self.blocked = None
+        else:
+            self.blocked, self.frame = plan_blocked(task.floor_plan, self.cell)
+            self.free_static, self.cost_static = self._free_and_cost(self.blocked)
+        self.obstacles = ObstacleGrid(self.frame) if self.source == "plan-depth" else None
+
+    def act(self, obs: dict) -> np.ndarray:
+        pose = np.asarray(obs["pose"], float)
+        path = None
+        if self.obstacles is not None:
+            self.obstacles.add(depth_obstacles(obs["depth"], pose, self.camera, self.max_range))
+            free, cost = self._free_and_cost(self.blocked | self.obstacles.seen)
+            path = self._plan(free, cost, pose)
+        if path is None:
+            path = self._plan(self.free_static, self.cost_static, pose)
+        if path is None:
+            return straight_waypoints(pose, self.goal, self.predict, self.spacing)
+        way = resample_path(path, self.spacing)[1:self.predict + 1]             # (<= predict, 2) world
+        if len(way) == 0:
+            way = self.goal[None]
+        way = np.vstack([way, np.repeat(way[-1:], self.predict - len(way), axis=0)])
+        return to_agent_frame(way, pose)
+
+    def _free_and_cost(self, blocked: np.ndarray):
+        """(free (h, w) bool, cost (h, w)) for a blocked-cell grid: inflation by the radius, clearance cost."""
+        clear = distance_transform_edt(~blocked) * self.cell - self.cell / 2     # m from a cell centre to a wall
+        return clear > self.radius, clearance_cost(clear, self.radius, CLEARANCE_MARGIN, CLEARANCE_WEIGHT)
+
+    def _plan(self, free: np.ndarray, cost: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
+        """(N, 2) world path from the believed position to the goal, or None when there is none."""
+        free = free.copy()
+        for xy in (pose[:2], self.goal):                                        # stand here, arrive there
+            _clear_disc(free, self.frame, xy, self.radius + self.cell)
+        try:
+            res = plan_path(free, pose[:2], self.goal, self.frame, cost=cost)
+        except PlanningError:                                                   # off the grid
+            return None
+        return res.path_xy if res.found else None
+
+
+def plan_blocked(plan, cell: float = PLANNING_CELL) -> tuple[np.ndarray, GridFrame]:
+    """(blocked (h, w) bool, frame): the plan's walls on a grid of about `cell` m (a whole number of pixels).
+
+    A coarse cell is blocked when any of its plan pixels is a wall.
+    """
+    res = plan.frame.resolution
+    k = max(1, int(round(cell / res)))
+    H, W = plan.image.shape
+    rows, cols = -(-H // k), -(-W // k)
+    walls = np.zeros((rows * k, cols * k), bool)
+    walls[:H, :W] = plan.image == 0
+    blocked = walls.reshape(rows, k, cols, k).any(axis=(1, 3))
+    return blocked, GridFrame(k * res, plan.frame.origin, (rows, cols))
+
+
+def _clear_disc(free: np.ndarray, frame: GridFrame, xy, radius: float) -> None:
+    """Set the cells within `radius` m of world `xy` free (in place)."""
+    rc = frame.world_to_index(np.asarray(xy, float))
+    r = int(np.ceil(radius / frame.resolution))
+    r0, r1 = max(0, rc[0] - r), min(free.shape[0], rc[0] + r + 1)
+    c0, c1 = max(0, rc[1] - r), min(free.shape[1], rc[1] + r + 1)
+    if r0 >= r1 or c0 >= c1:
+        return
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    free[rr, cc] |= (rr - rc[0]) ** 2 + (cc - rc[1]) ** 2 <= r * r
+
+
+def make_baseline(name: str, camera: SimConfig | None = None, maps: LevelMaps | None = None, predict: int = 16):
+    """A classical agent by name (one of BASELINES)."""
+    if name == "straight":
+        return StraightAgent(predict)
+    if name in BASELINES:
+        return AStarAgent(name[len("astar-"):], camera=camera, maps=maps, predict=predict)
+    raise ValueError(f"unknown baseline {name!r}; choose from {BASELINES} or give a checkpoint file")

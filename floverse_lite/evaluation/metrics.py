@@ -1,0 +1,104 @@
+"""SR and SPL with 95% intervals, and the splits every table is shown by (paper §6.1).
+
+SPL follows Anderson et al. 2018 ("On Evaluation of Embodied Navigation
+Agents"), habitat's definition: SPL_i = S_i * l_i / max(p_i, l_i), with S_i
+success, l_i the shortest-path (geodesic) distance from the start to the goal
+(ObjectNav: to the instance reached, `Episode.spl_reference`) and p_i the length
+of the path the agent walked. SR and SPL are the means over episodes.
+
+Intervals (95%):
+- SR: the Wilson score interval (exact-coverage behaviour near 0 and 1, where
+  the normal interval leaves [0, 1]);
+- SPL: mean +- 1.96 standard errors (SPL is a bounded mean; with n >= 30 the
+  normal approximation is fine), clipped to [0, 1].
+
+Splits:
+- difficulty: the ratio geodesic / straight-line distance of the episode's
+  start to its goal. habitat's PointNav sets drop episodes under 1.1 as too
+  easy; the floor plan can only help where the straight line is blocked, so
+  results are shown in bins (`DIFFICULTY_BINS`);
+- ObjectNav (and ImageNav) by seen / unseen category (`category_seen`).
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+
+Z95 = 1.959963984540054
+DIFFICULTY_BINS = ((1.0, 1.1, "easy (<1.1)"), (1.1, 1.5, "medium (1.1-1.5)"), (1.5, math.inf, "hard (>=1.5)"))
+
+
+def spl(success: bool, geodesic: float, path_length: float) -> float:
+    """S * l / max(p, l) (Anderson et al. 2018). geodesic l and path_length p in metres."""
+    if not success:
+        return 0.0
+    m = max(float(path_length), float(geodesic))
+    return 1.0 if m <= 0 else float(geodesic) / m
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """(low, high) Wilson score interval of a proportion; (0, 1) for n = 0."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mean_interval(values, z: float = Z95, lo: float = 0.0, hi: float = 1.0) -> tuple[float, float]:
+    """(low, high) normal interval of a mean, clipped to [lo, hi]; the whole range for n < 2."""
+    v = np.asarray(values, float)
+    if len(v) < 2:
+        return lo, hi
+    half = z * v.std(ddof=1) / math.sqrt(len(v))
+    return max(lo, float(v.mean() - half)), min(hi, float(v.mean() + half))
+
+
+def difficulty(geodesic: float, straight: float) -> float:
+    """geodesic / straight-line distance (>= 1; inf when the straight-line distance is 0)."""
+    return float(geodesic) / float(straight) if straight > 0 else math.inf
+
+
+def difficulty_bin(ratio: float) -> str:
+    for lo, hi, name in DIFFICULTY_BINS:
+        if lo <= ratio < hi or (lo == 1.0 and ratio < hi):
+            return name
+    return DIFFICULTY_BINS[-1][2]
+
+
+def summarize(records: list[dict]) -> dict:
+    """n, SR, SPL with 95% intervals, mean collisions and steps, and failure causes of episode records.
+
+    records: dicts with at least success (bool), spl, collisions, steps, failure (see `runner`).
+    Fractions, not percent.
+    """
+    n = len(records)
+    if n == 0:
+        return {"n": 0}
+    succ = [bool(r["success"]) for r in records]
+    spls = [float(r["spl"]) for r in records]
+    k = sum(succ)
+    return {"n": n, "sr": k / n, "sr_ci95": list(wilson_interval(k, n)),
+            "spl": float(np.mean(spls)), "spl_ci95": list(mean_interval(spls)),
+            "collisions_mean": float(np.mean([r["collisions"] for r in records])),
+            "steps_mean": float(np.mean([r["steps"] for r in records])),
+            "failures": dict(sorted(Counter(r["failure"] for r in records if r["failure"]).items()))}
+
+
+def summarize_by(records: list[dict]) -> dict:
+    """{goal_type: summarize(...) plus "by_difficulty" and, for object/image goals, "by_category"}."""
+    out = {}
+    for g in sorted({r["goal_type"] for r in records}):
+        rs = [r for r in records if r["goal_type"] == g]
+        s = summarize(rs)
+        s["by_difficulty"] = {name: summarize([r for r in rs if difficulty_bin(r["difficulty"]) == name])
+                              for _, _, name in DIFFICULTY_BINS}
+        if g != "point":
+            s["by_category"] = {name: summarize([r for r in rs if r.get("category_seen") is want])
+                                for name, want in (("seen", True), ("unseen", False))}
+        out[g] = s
+    return out
