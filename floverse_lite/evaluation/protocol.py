@@ -136,23 +136,32 @@ class ProtocolEnv(FloVerseEnv):
         Privileged information (the simulator's navigable map): only the oracle fallback uses it.
         """
         free, frame = self._planning_grid()
+        cells = np.argwhere(free)                                        # (n, 2) row, col
+        if not len(cells):
+            return None
+        # the agent stopped beside an obstacle: start from the nearest free 5 cm cell (a coarse cell is
+        # free only when all its pixels are, so the agent's own cell may not be)
+        near = frame.index_to_world(cells)
+        first = near[int(np.argmin(np.linalg.norm(near - np.asarray(xy, float)[None], axis=1)))]
         try:
-            res = plan_path(free, xy, self.episode.goal, frame)
+            res = plan_path(free, first, self.episode.goal, frame)
         except PlanningError:
             return None
-        return resample_path(res.path_xy, 0.10) if res.found else None
+        return resample_path(np.vstack([np.asarray(xy, float)[None], res.path_xy]), 0.10) if res.found else None
 
 
 def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, config: ProtocolConfig,
                 rng: np.random.Generator, trace: list | None = None) -> dict:
     """Run one episode under the protocol; returns its record (see `record_fields`).
 
-    rng: the episode's generator (pose noise). trace: when a list, one dict per
+    rng: the episode's generator (pose noise; an agent with a `seed(int)` method is seeded from it). trace: when a list, one dict per
     inference is appended (rgb, depth, true and believed pose, the chosen
     trajectory in world coordinates) for an image strip of the episode.
     """
     ep = replace(episode, success_distance=config.success_distance)
     obs, info = env.reset(options={"episode": ep})
+    if hasattr(agent, "seed"):                 # a sampling agent: its randomness is the episode's
+        agent.seed(int(rng.integers(2 ** 31)))
     agent.reset(task)
     t0 = time.perf_counter()
     done, failure = False, ""

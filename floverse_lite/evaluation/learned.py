@@ -1,0 +1,101 @@
+"""The learned agent: ThreeDiff's `PlannerPolicy` under the §6.1 protocol.
+
+At every inference the policy draws `ProtocolConfig.n_samples` (30)
+trajectories of 16 agent-frame waypoints from the RGB-D frame and the
+believed pose (the planner, then the refiner when the checkpoint has one and
+`refine` is on; the w/o refiner ablation turns it off), and
+`aggregation.aggregate` turns them into the one trajectory the protocol
+executes: "mean" (the paper), "sample", or "safest" by the SDF of the last
+depth frame (`PlannerPolicy.sdf()`, the released code's choice).
+
+The policy's generator is seeded per episode from the episode's generator,
+so an evaluation is reproducible and independent of order, shards and workers.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .agent import Task
+from .aggregation import aggregate
+from .protocol import ProtocolConfig
+
+_POLICIES: dict = {}   # one loaded policy per (checkpoint, process): jobs reuse it
+
+
+class LearnedAgent:
+    """Wraps a `PlannerPolicy`-like object (see /work/scratch/CONTRACT.md) as an `Agent`."""
+
+    def __init__(self, policy, config: ProtocolConfig, refine: bool = True, name: str = "learned"):
+        self.policy, self.config, self.refine, self.name = policy, config, refine, name
+        self.privileged = False
+        self._rng = np.random.default_rng(0)
+        self._generator = None
+
+    def seed(self, seed: int) -> None:
+        """Seed the policy's sampling and the "sample" aggregation (the protocol calls it per episode)."""
+        import torch
+
+        self._rng = np.random.default_rng(seed)
+        self._generator = torch.Generator().manual_seed(int(seed))
+
+    def reset(self, task: Task) -> None:
+        if self._generator is None:
+            self.seed(0)
+        self.policy.reset(_policy_task(task))
+
+    def act(self, obs: dict) -> np.ndarray:
+        cfg = self.config
+        samples = np.asarray(self.policy.sample(obs["rgb"], obs["depth"], obs["pose"], cfg.n_samples,
+                                                self._generator, refine=self.refine), float)   # (n, 16, 2)
+        sdf = _sdf_function(self.policy) if cfg.aggregation == "safest" else None
+        return aggregate(samples, cfg.aggregation, rng=self._rng, sdf=sdf, execute=cfg.execute)
+
+
+def _policy_task(task: Task):
+    """The policy's own Task type (models.policy.Task) with the same fields, when it has one."""
+    try:
+        from ..models.policy import Task as PolicyTask
+    except ImportError:   # the planner layer not merged yet: the fields are the contract's
+        return task
+    return PolicyTask(goal_type=task.goal_type, floor_plan=task.floor_plan, goal_xy=task.goal_xy,
+                      category=task.category, goal_image=task.goal_image)
+
+
+def _sdf_function(policy):
+    """A function (M, 2) agent-frame points -> (M,) metres from what `policy.sdf()` returns.
+
+    Either a function already, or an SDF map the policy's refiner reads (`refiner.clearance(sdf, xy)`).
+    """
+    s = policy.sdf()
+    if callable(s):
+        return s
+    refiner = getattr(policy, "refiner", None)
+    if refiner is None or not hasattr(refiner, "clearance"):
+        raise ValueError("aggregation 'safest' needs the policy's SDF: this checkpoint has no refiner "
+                         "(use --aggregation mean or sample)")
+    import torch
+
+    def read(points: np.ndarray) -> np.ndarray:
+        xy = torch.as_tensor(np.asarray(points, np.float32))[None]           # (1, M, 2)
+        with torch.no_grad():
+            return refiner.clearance(s, xy)[0].cpu().numpy()
+
+    return read
+
+
+class learned_factory:
+    """A picklable `factory(maps, camera, config) -> LearnedAgent` for the runner (spawned workers load once)."""
+
+    def __init__(self, checkpoint, refine: bool = True, label: str | None = None):
+        self.checkpoint, self.refine = str(Path(checkpoint).resolve()), refine
+        self.label = label or (Path(checkpoint).stem + ("" if refine else "-no-refiner"))
+
+    def __call__(self, maps, camera, config):
+        key = self.checkpoint
+        if key not in _POLICIES:
+            from ..models.policy import PlannerPolicy
+
+            _POLICIES[key] = PlannerPolicy.load(self.checkpoint)
+        return LearnedAgent(_POLICIES[key], config.protocol, refine=self.refine, name=self.label)

@@ -1,0 +1,327 @@
+"""The §6.1 protocol on hand-made scenes with known answers; SR/SPL, intervals, aggregation, depth obstacles."""
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from floverse_lite.evaluation.agent import Task
+from floverse_lite.evaluation.aggregation import aggregate
+from floverse_lite.evaluation.baselines import AStarAgent, StraightAgent, plan_blocked
+from floverse_lite.evaluation.metrics import difficulty_bin, spl, summarize, wilson_interval
+from floverse_lite.evaluation.occupancy import camera_rays, depth_obstacles
+from floverse_lite.evaluation.perturb import transform_plan
+from floverse_lite.evaluation.protocol import ProtocolConfig, ProtocolEnv, run_episode
+from floverse_lite.geometry.floorplan import floor_plan
+from floverse_lite.geometry.navmap import NavMapConfig, navigable_map
+from floverse_lite.geometry.sceneio import Part, Scene
+from floverse_lite.sim.episode import Episode
+from floverse_lite.sim.simulator import SimConfig, Simulator
+
+CAM = SimConfig(width=32, height=32, segmentation=False)
+GREY = (200, 200, 200, 255)
+
+
+def box(name, lo, hi, kind="wall") -> Part:
+    m = trimesh.creation.box(bounds=[lo, hi])
+    return Part(name, kind, np.asarray(m.vertices, float), np.asarray(m.faces, np.int64), np.array(GREY, np.uint8))
+
+
+def room(*inner_walls, size=(10.0, 4.0)) -> Scene:
+    """A closed room [0, sx] x [0, sy] with 0.2 m walls 2.5 m high, plus `inner_walls` ((lo, hi) boxes)."""
+    sx, sy = size
+    parts = [box("floor", (-0.5, -0.5, -0.1), (sx + 0.5, sy + 0.5, 0.0), kind="floor"),
+             box("south", (-0.2, -0.2, 0), (sx + 0.2, 0.0, 2.5)), box("north", (-0.2, sy, 0), (sx + 0.2, sy + 0.2, 2.5)),
+             box("west", (-0.2, 0, 0), (0.0, sy, 2.5)), box("east", (sx, 0, 0), (sx + 0.2, sy, 2.5))]
+    parts += [box(f"inner{i}", lo, hi) for i, (lo, hi) in enumerate(inner_walls)]
+    return Scene("handmade", parts, levels=[0.0])
+
+
+def make_env(scene, config):
+    plan = floor_plan(scene)
+    nav = navigable_map(scene, 0, NavMapConfig(resolution=0.01))
+    return ProtocolEnv(scene, 0, config, sim_config=CAM, floor_plan=plan, navmap=nav), plan
+
+
+def point_episode(start, goal, geodesic, **kw) -> Episode:
+    return Episode("hand", "handmade", 0, "point", start, goal, np.asarray(goal, float)[None], geodesic, **kw)
+
+
+class StayAgent:
+    name = "stay"
+
+    def reset(self, task):
+        pass
+
+    def act(self, obs):
+        return np.zeros((16, 2))
+
+
+def run(scene, agent, ep, config=ProtocolConfig(), trace=None, goal_xy=None):
+    env, plan = make_env(scene, config)
+    try:
+        goal = ep.goal if goal_xy is None else goal_xy
+        task = Task(ep.goal_type, plan, goal, ep.category or None)
+        return run_episode(env, agent, ep, task, config, np.random.default_rng(0), trace=trace)
+    finally:
+        env.close()
+
+
+# ----------------------------------------------------------------------------- hand-made cases
+
+
+def test_straight_line_succeeds_in_41_steps_with_spl_one():
+    r = run(room(), StraightAgent(), point_episode([1.0, 2.0, 0.0], [6.05, 2.0], 5.05))
+    # 10 cm waypoints: after 41 of them the agent is at x = 5.1, 0.95 m from the goal (after 40: 1.05 m)
+    assert r["success"] and r["failure"] == "" and r["collisions"] == 0
+    assert r["steps"] == 41 and r["inferences"] == 5
+    assert r["path_length"] == pytest.approx(4.1, abs=1e-6)
+    assert r["spl"] == pytest.approx(1.0)                  # p = 4.1 < l = 5.05: habitat's SPL is 1
+    assert r["positions"][-1] == pytest.approx([5.1, 2.0], abs=1e-3)
+
+
+def test_detour_straight_fails_by_collisions_and_astar_on_the_plan_goes_round():
+    # a wall across the room at x = 4.9..5.1 with a 1.2 m gap at the north end (y 2.8..4)
+    scene = room(((4.9, 0.0, 0.0), (5.1, 2.8, 2.5)))
+    ep = point_episode([2.0, 1.0, 0.0], [8.0, 1.0], 8.6)
+    s = run(scene, StraightAgent(), ep)
+    assert not s["success"] and s["failure"] == "collisions" and s["collisions"] == 16
+    assert s["spl"] == 0.0 and s["recoveries"] == 15        # the 16th ends the episode, no recovery after it
+    assert max(p[0] for p in s["positions"]) < 4.9 - 0.18 + 1e-3   # never through the wall
+    a = run(scene, AStarAgent("plan", camera=CAM), ep)
+    assert a["success"] and a["collisions"] == 0
+    assert max(p[1] for p in a["positions"]) > 2.8           # went through the gap
+    assert a["spl"] == pytest.approx(min(1.0, 8.6 / a["path_length"]))
+    assert a["path_length"] > np.hypot(6.0, 0.0) - 1.0       # longer than the straight line
+
+
+def test_collision_failure_and_the_safety_mechanism_returns_and_faces_the_goal():
+    scene = room(((4.9, 0.0, 0.0), (5.1, 4.0, 2.5)))           # a full wall: the goal cannot be reached
+    ep = point_episode([2.0, 2.0, math.pi / 2], [8.0, 2.0], 6.0)
+    trace = []
+    r = run(scene, StraightAgent(), ep, trace=trace)
+    assert r["failure"] == "collisions" and r["collisions"] == 16 and not r["success"]
+    # after each collision the next inference starts from a free pose facing the goal (+x): yaw 0
+    assert len(trace) == 2 + 16 and all(abs(t["pose"][2]) < 1e-9 for t in trace[1:])   # 2 m free, then 16 hits
+    assert all(t["pose"][0] < 4.9 - 0.18 for t in trace)
+    off = run(scene, StraightAgent(), ep, ProtocolConfig(safety=False))
+    assert off["failure"] == "collisions"
+
+
+def test_failure_by_steps_counts_waypoints_not_inferences():
+    cfg = ProtocolConfig(max_steps=60)
+    r = run(room(), StayAgent(), point_episode([1.0, 2.0, 0.0], [8.0, 2.0], 7.0), cfg)
+    assert r["failure"] == "steps" and r["steps"] == 60 and r["inferences"] == 6 and r["path_length"] == 0.0
+    assert ProtocolConfig().max_steps == 500 and ProtocolConfig().max_collisions == 15
+    assert ProtocolConfig().execute == 10 and ProtocolConfig().predict == 16 and ProtocolConfig().n_samples == 30
+
+
+def test_objectnav_any_instance_and_spl_against_the_instance_reached():
+    # two instances of the category: A 3 m west of the start, B 4.5 m east
+    start, a_xy, b_xy = [5.0, 2.0, 0.0], [2.0, 2.0], [9.5, 2.0]
+    ep = Episode("obj", "handmade", 0, "object", start, a_xy, [a_xy, b_xy], 3.0, goal_view=[2.0, 2.0, 0.0],
+                 category="chair", success_ids=[1, 2], success_geodesic=[3.0, 4.5])
+    to_b = run(room(), StraightAgent(), ep, goal_xy=np.array(b_xy))
+    assert to_b["success"] and to_b["positions"][-1][0] > 8.0    # succeeded at B, the farther instance
+    assert to_b["spl_reference"] == pytest.approx(4.5)           # SPL against B's shortest path, not A's 3 m
+    assert to_b["spl"] == pytest.approx(min(1.0, 4.5 / to_b["path_length"]))
+    assert to_b["geodesic"] == pytest.approx(3.0)                # the nearest instance, for the record
+    to_a = run(room(), StraightAgent(), ep, goal_xy=np.array(a_xy))
+    assert to_a["success"] and to_a["spl_reference"] == pytest.approx(3.0)
+
+
+def test_oracle_fallback_is_off_by_default_and_labelled_when_on():
+    scene = room(((4.9, 0.0, 0.0), (5.1, 2.8, 2.5)))
+    ep = point_episode([2.0, 1.0, 0.0], [8.0, 1.0], 8.6)
+    assert ProtocolConfig().oracle_recovery is False
+    r = run(scene, StraightAgent(), ep, ProtocolConfig(oracle_recovery=True))
+    assert r["oracle_recovery"] is True and r["oracle_steps"] > 0
+    assert r["success"]                                           # the true shortest path takes it round the wall
+
+
+def test_pose_noise_is_seeded_and_moves_the_body_by_what_the_agent_believes():
+    cfg = ProtocolConfig(pose_noise_xy=0.3, pose_noise_yaw=math.radians(10))
+    ep = point_episode([1.0, 2.0, 0.0], [8.0, 2.0], 7.0)
+    a, b = run(room(), StraightAgent(), ep, cfg), run(room(), StraightAgent(), ep, cfg)
+    assert a["positions"] == b["positions"]
+    clean = run(room(), StraightAgent(), ep)
+    assert a["positions"] != clean["positions"]
+
+
+# ----------------------------------------------------------------------------- metrics
+
+
+def test_spl_and_intervals():
+    assert spl(True, 5.0, 10.0) == 0.5 and spl(True, 5.0, 4.0) == 1.0 and spl(False, 5.0, 5.0) == 0.0
+    lo, hi = wilson_interval(50, 100)
+    assert lo == pytest.approx(0.4038, abs=1e-4) and hi == pytest.approx(0.5962, abs=1e-4)
+    assert wilson_interval(0, 10)[0] == 0.0 and 0.0 < wilson_interval(0, 10)[1] < 0.35
+    recs = [{"success": s, "spl": v, "collisions": c, "steps": 10, "failure": f} for s, v, c, f in
+            [(True, 1.0, 0, ""), (True, 0.5, 2, ""), (False, 0.0, 16, "collisions"), (False, 0.0, 3, "steps")]]
+    s = summarize(recs)
+    assert s["n"] == 4 and s["sr"] == 0.5 and s["spl"] == 0.375 and s["collisions_mean"] == 5.25
+    assert s["failures"] == {"collisions": 1, "steps": 1}
+    assert s["sr_ci95"][0] < 0.5 < s["sr_ci95"][1]
+    assert difficulty_bin(1.0) == difficulty_bin(1.05) != difficulty_bin(1.2) != difficulty_bin(2.0)
+
+
+# ----------------------------------------------------------------------------- aggregation
+
+
+def obstacle_sdf(points):
+    """A disc obstacle of radius 0.3 m centred 1 m ahead on the agent's x axis."""
+    return np.linalg.norm(np.asarray(points) - [1.0, 0.0], axis=-1) - 0.3
+
+
+def split_samples():
+    """Ten samples passing the obstacle on the left (y = +0.6) and ten on the right (y = -0.6)."""
+    x = np.linspace(0.1, 2.0, 16)
+    bump = 0.6 * np.exp(-((x - 1.0) ** 2) / 0.1)
+    left = np.stack([x, bump], -1)
+    right = np.stack([x, -bump], -1)
+    return np.stack([left] * 10 + [right] * 10)               # (20, 16, 2)
+
+
+def test_the_mean_of_a_left_right_split_hits_the_obstacle_and_the_safest_does_not():
+    s = split_samples()
+    mean = aggregate(s, "mean")
+    assert obstacle_sdf(mean).min() < 0                       # straight through the obstacle
+    safest = aggregate(s, "safest", sdf=obstacle_sdf, execute=10)
+    assert obstacle_sdf(safest).min() > 0
+    one = aggregate(s, "sample", rng=np.random.default_rng(3))
+    assert any(np.allclose(one, x) for x in s)
+    with pytest.raises(ValueError, match="sdf"):
+        aggregate(s, "safest")
+    with pytest.raises(ValueError, match="unknown aggregation"):
+        aggregate(s, "median")
+
+
+def test_safest_prefers_the_sample_nearest_the_mean_when_all_are_clear():
+    rng = np.random.default_rng(0)
+    s = rng.normal(scale=0.05, size=(8, 16, 2)) + np.stack([np.linspace(0.1, 1.6, 16), np.zeros(16)], -1)
+    far = lambda p: np.full(len(p), 5.0)                      # noqa: E731 - everything is clear
+    got = aggregate(s, "safest", sdf=far)
+    spread = np.linalg.norm(s - s.mean(0), axis=-1).mean(1)
+    assert np.allclose(got, s[np.argmin(spread)])
+
+
+# ----------------------------------------------------------------------------- depth, plans
+
+
+def test_camera_rays_match_the_simulator_and_depth_finds_the_wall():
+    scene = room()
+    with Simulator(scene, CAM) as sim:
+        np.testing.assert_allclose(camera_rays(CAM), sim.pixel_rays())
+        obs = sim.render(5.0, 2.0, 0.0)                       # facing the east wall at x = 10
+    pts = depth_obstacles(obs.depth, [5.0, 2.0, 0.0], CAM, max_range=8.0)
+    on_wall = (np.abs(pts[:, 0] - 10.0) < 0.02) | (np.abs(pts[:, 1]) < 0.02) | (np.abs(pts[:, 1] - 4.0) < 0.02)
+    assert on_wall.all() and (np.abs(pts[:, 0] - 10.0) < 0.02).sum() > 10      # the east wall, 5 m ahead
+    assert len(depth_obstacles(obs.depth, [5.0, 2.0, 0.0], CAM, max_range=1.9)) == 0   # walls 2 m+ away
+
+
+def test_plan_shift_moves_the_walls_and_blocked_cells_follow_them():
+    plan = floor_plan(room(((4.9, 0.0, 0.0), (5.1, 2.8, 2.5))))
+    res = plan.frame.resolution
+    moved = transform_plan(plan, shift=4 * res)
+    cols = np.flatnonzero((plan.image == 0)[plan.image.shape[0] // 2])
+    cols2 = np.flatnonzero((moved.image == 0)[plan.image.shape[0] // 2])
+    inner = cols[(cols > 10) & (cols < plan.image.shape[1] - 10)]
+    inner2 = cols2[(cols2 > 10) & (cols2 < plan.image.shape[1] - 10)]
+    np.testing.assert_array_equal(inner2, inner + 4)
+    assert (transform_plan(plan).image == plan.image).all()
+    blocked, frame = plan_blocked(plan, 0.05)
+    assert blocked[frame.world_to_index(np.array([5.0, 1.0]))[0], frame.world_to_index(np.array([5.0, 1.0]))[1]]
+    assert not blocked[tuple(frame.world_to_index(np.array([3.0, 1.0])))]
+
+
+# ----------------------------------------------------------------------------- the learned-agent adapter
+
+
+class FakePolicy:
+    """The contract's PlannerPolicy interface: noisy straight lines to the goal, an SDF of one disc."""
+
+    def __init__(self):
+        self.calls = []
+
+    def reset(self, task):
+        self.goal = np.asarray(task.goal_xy, float)
+
+    def sample(self, rgb, depth, pose, n, generator, refine=True):
+        import torch
+
+        from floverse_lite.geometry.frames import to_agent_frame
+
+        self.calls.append((n, refine, depth.shape))
+        g = to_agent_frame(self.goal[None], pose)[0]
+        base = (g / np.linalg.norm(g))[None] * 0.1 * np.arange(1, 17)[:, None]          # (16, 2)
+        noise = torch.randn((n, 16, 2), generator=generator).numpy() * 0.02
+        return base[None] + noise
+
+    def sdf(self):
+        return lambda p: np.full(len(p), 1.0)
+
+
+def test_learned_adapter_samples_n_seeds_per_episode_and_aggregates():
+    from floverse_lite.evaluation.learned import LearnedAgent
+
+    ep = point_episode([1.0, 2.0, 0.0], [6.05, 2.0], 5.05)
+    runs = []
+    for how in ("mean", "mean", "safest"):
+        pol = FakePolicy()
+        cfg = ProtocolConfig(n_samples=7, aggregation=how)
+        runs.append(run(room(), LearnedAgent(pol, cfg, refine=False), ep, cfg))
+        assert pol.calls and all(c[:2] == (7, False) for c in pol.calls) and pol.calls[0][2] == (32, 32)
+    assert runs[0]["success"] and runs[0]["aggregation"] == "mean" and runs[2]["aggregation"] == "safest"
+    assert runs[0]["positions"] == runs[1]["positions"]             # seeded from the episode
+    assert runs[2]["positions"] != runs[0]["positions"]             # one sample, not the mean
+
+
+# ----------------------------------------------------------------------------- the runner
+
+
+def test_evaluate_writes_resumes_refuses_other_settings_and_shards(tmp_path):
+    import json
+    import shutil
+
+    from floverse_lite.errors import FloverseError
+    from floverse_lite.evaluation.runner import EvalConfig, evaluate, read_records
+    from floverse_lite.samples import sample_scene_dir
+
+    scenes = tmp_path / "scenes"
+    for name in ("apartment_0003", "apartment_0000"):
+        shutil.copytree(sample_scene_dir(name), scenes / name)
+    cfg = EvalConfig(episodes_per_scene=2, resolution=32)
+    out = tmp_path / "out"
+    s = evaluate("straight", scenes, out, cfg, progress=False)
+    recs = read_records(out / "episodes.jsonl")
+    assert len(recs) == 4 and s["episodes"] == 4 and s["by_goal_type"]["point"]["n"] == 4
+    need = {"episode_id", "scene", "goal_type", "success", "spl", "geodesic", "path_length", "collisions",
+            "steps", "failure", "start", "goal", "positions", "oracle_recovery", "goal_position_given"}
+    assert need <= set(recs[0]) and all(r["oracle_recovery"] is False for r in recs)
+    summary = json.loads((out / "summary.json").read_text())
+    p = summary["by_goal_type"]["point"]
+    assert 0 <= p["sr_ci95"][0] <= p["sr"] <= p["sr_ci95"][1] <= 1 and "by_difficulty" in p
+    # a rerun does nothing; a line cut by a kill is dropped and its episode rerun
+    assert evaluate("straight", scenes, out, cfg, progress=False)["episodes"] == 4
+    text = (out / "episodes.jsonl").read_text().splitlines()
+    (out / "episodes.jsonl").write_text("\n".join(text[:3]) + "\n" + text[3][:20])
+    evaluate("straight", scenes, out, cfg, progress=False)
+    again = read_records(out / "episodes.jsonl")
+    assert sorted(r["episode_id"] for r in again) == sorted(r["episode_id"] for r in recs)
+    assert {r["episode_id"]: r["positions"] for r in again} == {r["episode_id"]: r["positions"] for r in recs}
+    with pytest.raises(FloverseError, match="other settings"):
+        evaluate("straight", scenes, out, EvalConfig(episodes_per_scene=3, resolution=32), progress=False)
+    # shards draw the same episodes as the whole run
+    for i in range(2):
+        evaluate("straight", scenes, tmp_path / "sharded", cfg, shard=(i, 2), progress=False)
+    sharded = [r for f in sorted((tmp_path / "sharded").glob("episodes*.jsonl")) for r in read_records(f)]
+    assert sorted((r["episode_id"], r["steps"]) for r in sharded) == sorted((r["episode_id"], r["steps"]) for r in recs)
+    with pytest.raises(ValueError, match="goal position"):
+        evaluate("astar-plan", scenes, tmp_path / "o", EvalConfig(goal_types=("object",)), progress=False)
+    # the command line reads the same folder (nothing left to run) and prints the table
+    from floverse_lite.cli import main
+
+    assert main(["evaluate", "--agent", "straight", "--scenes", str(scenes), "--out", str(out),
+                 "--episodes-per-scene", "2", "--resolution", "32"]) == 0
+    with pytest.raises(SystemExit, match="neither a baseline"):
+        main(["evaluate", "--agent", "no-such-agent", "--scenes", str(scenes), "--out", str(tmp_path / "x")])
