@@ -240,3 +240,25 @@ def save_episode_strip(png, record: dict, trace: list, plan=None, frames: int = 
     fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
     plt.close(fig)
     return atomic_write(png, buf.getvalue())
+
+
+def plot_sweep(curves: dict, ax=None, sweep: str = "", unit: str = ""):
+    """SR (%) with 95% intervals against a sweep's value, one line per agent.
+
+    curves: {agent name: rows of `evaluation.sweeps.run_sweep` for one goal type}.
+    """
+    ax = _axes(ax, figsize=(4.5, 3.2))
+    for name, rows in curves.items():
+        rows = sorted(rows, key=lambda r: r["value"])
+        v = np.array([r["value"] for r in rows], float)
+        sr = np.array([100 * r["sr"] for r in rows])
+        lo = np.array([100 * r["sr_ci95"][0] for r in rows])
+        hi = np.array([100 * r["sr_ci95"][1] for r in rows])
+        line, = ax.plot(v, sr, "o-", label=name, lw=1.5, ms=4)
+        ax.fill_between(v, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
+    ax.set_xlabel(f"{sweep} ({unit})" if unit else sweep)
+    ax.set_ylabel("SR (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return ax

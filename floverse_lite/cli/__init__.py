@@ -6,6 +6,7 @@ Commands, one module each in this package:
 - floorplan   floor plans, navigable maps and object goals of a scene or mesh
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
 - evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
+- reproduce   the whole pipeline to the paper-style tables (resumable; --quick on the samples)
 
 A command module has `register(subparsers)`, which adds its parser and sets
 `func` to the function that runs it.
@@ -16,9 +17,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, evaluate, floorplan, scenes
+from . import collect, demo, evaluate, floorplan, reproduce, scenes
 
-COMMANDS = (demo, scenes, floorplan, collect, evaluate)
+COMMANDS = (demo, scenes, floorplan, collect, evaluate, reproduce)
 
 
 def main(argv: list[str] | None = None) -> int:

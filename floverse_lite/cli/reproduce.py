@@ -1,0 +1,202 @@
+"""`reproduce`: the whole pipeline to the paper-style tables, resumable stage by stage.
+
+`python -m floverse_lite reproduce --out DIR` runs, skipping what a previous
+run finished (every stage writes its outputs before the next starts, and each
+evaluation resumes episode by episode):
+
+1. scenes:   DIR/scenes/train (apartments seeded 0..) and DIR/scenes/eval (seeded 50000..: never trained on);
+2. dataset:  `collect` on the train scenes into DIR/dataset;
+3. train:    every variant with the `train` command into DIR/checkpoints/<variant>.pt (when this
+             checkout has a `train` command; otherwise the stage says so and is skipped);
+4. evaluate: the classical agents on PointNav and every checkpoint on each goal type, in the eval
+             scenes, into DIR/eval/<goal>/<agent>/;
+5. sweeps:   pose noise and wrong plans for the A* agents and the checkpoints, DIR/sweeps/;
+6. tables:   DIR/results.md (Tables 2, 3, 4, 6 with 95% intervals beside the paper's numbers, the
+             difficulty split, outcomes) and DIR/sweeps.png.
+
+`--quick` does the same on the bundled sample apartments and checkpoints
+(data_samples/) with few episodes: a smoke run of every stage in minutes, not
+a measurement.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
+                 ("astar-plan-depth", "A* on plan + depth"), ("astar-oracle", "A* on the true map (upper bound)"))
+# checkpoint file stem -> (table row name, tables it belongs to)
+VARIANTS = {"threediff": ("ThreeDiff", ("table2", "table3", "table4", "table6")),
+            "threediff_wo_f": ("ThreeDiff w/o F", ("table2",)), "point_only": ("Point-only", ("table3",)),
+            "image_only": ("Image-only", ("table3",)), "object_only": ("Object-only", ("table3",))}
+EVAL_SEED = 50000
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reproduce", help="the whole pipeline to the paper-style tables (resumable)")
+    p.add_argument("--out", required=True, help="output folder (rerun the same command to resume)")
+    p.add_argument("--quick", action="store_true", help="bundled samples and checkpoints, few episodes (minutes)")
+    p.add_argument("--train-scenes", type=int, default=40, help="apartments to train on (full run)")
+    p.add_argument("--eval-scenes", type=int, default=40, help="unseen apartments to evaluate in (full run)")
+    p.add_argument("--episodes", type=int, default=200, help="episodes per goal type and agent (full run)")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..evaluation.runner import EvalConfig
+    from ..samples import SAMPLES_DIR, SAMPLE_SCENES
+
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    say = lambda msg: print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
+    if args.quick:
+        eval_scenes, ckpt_dir = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3), SAMPLES_DIR / "checkpoints"
+        per_scene, sweep_points = 2, {"pose_xy": (0.0, 0.25)}
+        sweep_scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2)
+    else:
+        eval_scenes, ckpt_dir = _scenes_and_training(args, out, say)
+        per_scene = max(1, -(-args.episodes // args.eval_scenes))
+        sweep_points, sweep_scenes = None, _subset(eval_scenes, out / "scenes" / "sweep", 8)
+    checkpoints = sorted(ckpt_dir.glob("*.pt")) if ckpt_dir.is_dir() else []
+    say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
+        f"{', '.join(c.name for c in checkpoints) or 'none'}")
+    rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say)
+    curves = _sweeps(checkpoints, sweep_scenes, out / "sweeps", EvalConfig(episodes_per_scene=min(per_scene, 5)),
+                     sweep_points, args.workers, say, quick=args.quick)
+    _write_results(out, rows, curves, checkpoints, time.perf_counter() - t0, args)
+    say(f"wrote {out / 'results.md'} and {out / 'sweeps.png'}")
+    return 0
+
+
+def _scenes_and_training(args, out: Path, say):
+    """Stages 1-3 of the full run; returns (eval scene folder, checkpoint folder)."""
+    import subprocess
+    import sys
+
+    from ..data.collect import CollectConfig, collect
+    from ..geometry.sceneio import save_scene
+    from ..geometry.scenes import generate_apartment
+
+    for split, n, seed in (("train", args.train_scenes, 0), ("eval", args.eval_scenes, EVAL_SEED)):
+        d = out / "scenes" / split
+        for i in range(n):
+            s = generate_apartment(seed + i)
+            if not (d / s.name / "scene.json").is_file():
+                save_scene(s, d / s.name)
+        say(f"scenes/{split}: {n} apartments")
+    summary = collect(out / "scenes" / "train", out / "dataset", CollectConfig(episodes_per_scene=30),
+                      workers=args.workers)
+    say(f"dataset: {summary['episodes']} episodes, {summary['frames']} frames")
+    ckpts = out / "checkpoints"
+    from . import COMMANDS
+
+    if not any(c.__name__.endswith(".train") for c in COMMANDS):
+        say("train: this checkout has no `train` command; evaluating whatever is in checkpoints/ (none is "
+            "trained here)")
+        return out / "scenes" / "eval", ckpts
+    for stem in VARIANTS:
+        target = ckpts / f"{stem}.pt"
+        if target.is_file():
+            continue
+        say(f"train {stem}")
+        subprocess.run([sys.executable, "-m", "floverse_lite", "train", "--data", str(out / "dataset"),
+                        "--variant", stem, "--out", str(target)], check=True)
+    return out / "scenes" / "eval", ckpts
+
+
+def _subset(scenes: Path, where: Path, n: int) -> Path:
+    """A folder of links to the first n scenes of `scenes` (the sweeps run on fewer apartments)."""
+    where.mkdir(parents=True, exist_ok=True)
+    for p in sorted(q for q in scenes.iterdir() if (q / "scene.json").is_file())[:n]:
+        link = where / p.name
+        if not link.exists():
+            link.symlink_to(p.resolve(), target_is_directory=True)
+    return where
+
+
+def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, say) -> dict:
+    from dataclasses import replace
+
+    from ..evaluation.learned import learned_factory
+    from ..evaluation.protocol import ProtocolConfig
+    from ..evaluation.runner import EvalConfig, evaluate
+
+    rows = {}
+    base = EvalConfig(episodes_per_scene=per_scene)
+    for agent, _ in BASELINE_ROWS:
+        rows[agent] = evaluate(agent, scenes, out / "point" / agent, base, workers=workers, progress=False)
+        say(f"{agent}: PointNav SR {100 * rows[agent]['by_goal_type']['point']['sr']:.1f}")
+    for ck in checkpoints:
+        for refine in (True, False):
+            f = learned_factory(ck, refine=refine)
+            for goal in ("point", "image", "object"):
+                cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig())
+                s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False)
+                rows.setdefault(f.label, {"by_goal_type": {}, "labels": s["labels"]})["by_goal_type"].update(
+                    s["by_goal_type"])
+            say(f"{f.label}: " + ", ".join(f"{g} SR {100 * t['sr']:.1f}" for g, t in
+                                           rows[f.label]["by_goal_type"].items()))
+    return rows
+
+
+def _sweeps(checkpoints, scenes, out: Path, base, points, workers: int, say, quick: bool = False) -> dict:
+    from ..evaluation.learned import learned_factory
+    from ..evaluation.sweeps import SWEEPS, run_sweep
+
+    agents = [("astar-plan", "A* plan")] * (not quick) + [("astar-plan-depth", "A* plan + depth")]
+    agents += [(learned_factory(c), c.stem) for c in checkpoints if c.stem == "threediff"]
+    curves = {}
+    for sweep, values in (points or SWEEPS).items():
+        for agent, name in agents:
+            curves.setdefault(sweep, {})[name] = run_sweep(agent, scenes, out / name.replace(" ", "_"), sweep,
+                                                           base, values, workers)
+        say(f"sweep {sweep}: " + "; ".join(f"{n} " + " ".join(f"{r['value']:g}:{100 * r['sr']:.0f}"
+                                                             for r in rs) for n, rs in curves[sweep].items()))
+    return curves
+
+
+def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: float, args) -> None:
+    import platform
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..evaluation.sweeps import UNITS
+    from ..evaluation.tables import difficulty_table, failure_table, results_table
+    from ..fileio import atomic_write
+    from ..plots import plot_sweep
+
+    named = [(title, rows.get(a)) for a, title in BASELINE_ROWS]
+    learned = {VARIANTS.get(c.stem, (c.stem, ()))[0]: rows.get(c.stem) for c in checkpoints}
+    no_ref = [(f"{VARIANTS.get(c.stem, (c.stem,))[0]} w/o refiner", rows.get(f"{c.stem}-no-refiner"))
+              for c in checkpoints]
+    parts = [f"# floverse-lite reproduction ({'quick smoke run' if args.quick else 'full run'})", "",
+             f"Command: `python -m floverse_lite reproduce --out {args.out}{' --quick' if args.quick else ''}`; "
+             f"{seconds / 60:.1f} min on {platform.processor() or platform.machine()} "
+             f"({__import__('os').cpu_count()} CPUs), Python {platform.python_version()}.", ""]
+    if not checkpoints:
+        parts += ["No checkpoint was found, so the learned rows are empty (`-`).", ""]
+    parts.append(results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]))
+    parts.append(results_table("table3", [(n, learned.get(n)) for n in
+                                          ("Point-only", "Image-only", "Object-only", "ThreeDiff")]))
+    parts.append(results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))],
+                               goals=(("point", "PointNav"),)))
+    parts.append(results_table("table6", no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]))
+    every = named + [(k, v) for k, v in learned.items()] + no_ref
+    parts.append(difficulty_table(every))
+    parts.append(failure_table(every))
+    atomic_write(out / "results.md", "\n".join(parts).encode())
+    fig, axes = plt.subplots(1, max(1, len(curves)), figsize=(4.2 * max(1, len(curves)), 3.2), squeeze=False)
+    for ax, (sweep, by_agent) in zip(axes[0], curves.items()):
+        plot_sweep({n: [r for r in rs if r["goal_type"] == "point"] for n, rs in by_agent.items()}, ax, sweep,
+                   UNITS[sweep])
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    atomic_write(out / "sweeps.png", buf.getvalue())

@@ -1,0 +1,65 @@
+"""Robustness sweeps: one setting of the evaluation varied, everything else fixed (the kit's §6 addition).
+
+Each sweep is a list of values for one knob of `EvalConfig`:
+- "pose_xy": noise on the believed position, metres (std per axis);
+- "pose_yaw": noise on the believed yaw, degrees;
+- "plan_shift": the plan moved along +x, metres;
+- "plan_rotate": the plan rotated about its centre, degrees;
+- "plan_scale": the plan scaled about its centre;
+- "plan_preset": the kit's plan (0) or the paper preset's, doors closed (1).
+Value 0 (1 for the scale) is the unperturbed evaluation: every curve starts at
+the same episodes as the headline run. `run_sweep` evaluates an agent at every
+value into OUT/<sweep>/<value>/ (resumable like any evaluation) and returns
+the curve as rows {value, n, sr, sr_ci95, spl, collisions_mean}.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+from .runner import EvalConfig, evaluate
+
+SWEEPS = {
+    "pose_xy": (0.0, 0.1, 0.25, 0.5),
+    "pose_yaw": (0.0, 5.0, 10.0),
+    "plan_shift": (0.0, 0.25, 0.5),
+    "plan_rotate": (0.0, 5.0),
+    "plan_scale": (0.9, 1.0, 1.1),
+    "plan_preset": (0, 1),
+}
+UNITS = {"pose_xy": "m", "pose_yaw": "deg", "plan_shift": "m", "plan_rotate": "deg", "plan_scale": "x",
+         "plan_preset": "0 kit / 1 paper"}
+
+
+def sweep_config(base: EvalConfig, sweep: str, value: float) -> EvalConfig:
+    """`base` with one knob set to `value` (in the sweep's unit, see the module docstring)."""
+    p = base.protocol
+    if sweep == "pose_xy":
+        return replace(base, protocol=replace(p, pose_noise_xy=float(value)))
+    if sweep == "pose_yaw":
+        return replace(base, protocol=replace(p, pose_noise_yaw=math.radians(value)))
+    if sweep == "plan_shift":
+        return replace(base, plan_shift=float(value))
+    if sweep == "plan_rotate":
+        return replace(base, plan_rotate=math.radians(value))
+    if sweep == "plan_scale":
+        return replace(base, plan_scale=float(value))
+    if sweep == "plan_preset":
+        return replace(base, plan="paper" if value else "kit")
+    raise ValueError(f"unknown sweep {sweep!r}; choose from {sorted(SWEEPS)}")
+
+
+def run_sweep(agent, scenes_dir, out_dir, sweep: str, base: EvalConfig | None = None, values=None,
+              workers: int = 1, progress: bool = False, label: str | None = None) -> list[dict]:
+    """Evaluate `agent` at every value of `sweep`; returns the curve (one row per value)."""
+    base = base or EvalConfig()
+    rows = []
+    for v in values if values is not None else SWEEPS[sweep]:
+        s = evaluate(agent, scenes_dir, Path(out_dir) / sweep / f"{v:g}", sweep_config(base, sweep, v),
+                     workers=workers, progress=progress, label=label)
+        for g, t in s["by_goal_type"].items():
+            rows.append({"sweep": sweep, "value": v, "goal_type": g, "n": t["n"], "sr": t["sr"],
+                         "sr_ci95": t["sr_ci95"], "spl": t["spl"], "collisions_mean": t["collisions_mean"],
+                         "failures": t["failures"]})
+    return rows

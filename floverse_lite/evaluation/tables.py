@@ -1,0 +1,99 @@
+"""Markdown tables of evaluation results in the layout of the paper's Tables 2, 3, 4 and 6, beside its numbers.
+
+A result is an evaluation folder's summary.json (`runner.write_summary`). A
+cell reads "SR [95% interval] / SPL" in percent with the episode count; a
+row of the paper's numbers follows each of the kit's rows that has one. The
+paper's rows are its HM3D / Gibson 4+ figures (REFERENCE §4): they are there to
+compare trends, not values (other scenes, other scale). Privileged settings
+(an oracle map, the goal position given, the oracle fallback) are named in
+the row label.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .metrics import DIFFICULTY_BINS
+
+GOALS = (("point", "PointNav"), ("image", "ImageNav"), ("object", "ObjectNav"))
+
+# The paper's SR / SPL in percent (HM3D; Table 4 also Gibson 4+), by table and row.
+PAPER = {
+    "table2": {"ThreeDiff w/o F": {"point": (25.8, 25.6), "image": (22.6, 18.4), "object": (20.9, 16.5)},
+               "ThreeDiff": {"point": (42.0, 36.6), "image": (28.9, 22.4), "object": (28.6, 22.3)}},
+    "table3": {"Point-only": {"point": (42.1, 38.9)}, "Image-only": {"image": (25.4, 20.7)},
+               "Object-only": {"object": (24.3, 19.9)},
+               "ThreeDiff": {"point": (42.0, 36.6), "image": (28.9, 22.4), "object": (28.6, 22.3)}},
+    "table4": {"DD-PPO": {"point": (13.7, 7.0)}, "FloDiff (pretrain)": {"point": (23.7, 17.8)},
+               "FloDiff (finetune)": {"point": (27.7, 21.1)}, "ThreeDiff": {"point": (38.1, 32.5)}},
+    "table6": {"w/o refiner": {"point": (34.3, 29.2), "image": (27.7, 21.4), "object": (25.3, 19.4)},
+               "ThreeDiff": {"point": (42.0, 36.4), "image": (28.9, 22.4), "object": (28.6, 22.3)}},
+}
+TITLES = {"table2": "Table 2: the floor plan (ThreeDiff vs w/o F)",
+          "table3": "Table 3: single-modality training vs joint masking",
+          "table4": "Table 4: baselines on PointNav (paper: HM3D)",
+          "table6": "Table 6: the refiner"}
+
+
+def load_summary(path) -> dict | None:
+    """summary.json of an evaluation folder (or the file itself); None when it does not exist."""
+    p = Path(path)
+    p = p / "summary.json" if p.is_dir() else p
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+def cell(s: dict | None) -> str:
+    if not s or not s.get("n"):
+        return "-"
+    lo, hi = s["sr_ci95"]
+    return f"{100 * s['sr']:.1f} [{100 * lo:.0f}-{100 * hi:.0f}] / {100 * s['spl']:.1f} (n={s['n']})"
+
+
+def label(name: str, summary: dict | None) -> str:
+    """The row name plus the privileged settings its results used."""
+    lab = (summary or {}).get("labels", {})
+    marks = [t for k, t in (("privileged_map", "true map"), ("goal_position_given", "goal position given"),
+                            ("oracle_recovery", "oracle fallback")) if lab.get(k)]
+    return name + (f" ({', '.join(marks)})" if marks else "")
+
+
+def results_table(table: str, rows: list[tuple[str, dict | None]], goals=GOALS) -> str:
+    """A Markdown table: `rows` = [(row name, summary or None)], each followed by the paper's row if any."""
+    head = "| method | " + " | ".join(f"{g} SR [95%] / SPL" for _, g in goals) + " |"
+    out = [f"**{TITLES.get(table, table)}**", "", head, "|" + "---|" * (len(goals) + 1)]
+    paper = PAPER.get(table, {})
+    for name, s in rows:
+        by = (s or {}).get("by_goal_type", {})
+        out.append(f"| {label(name, s)} | " + " | ".join(cell(by.get(g)) for g, _ in goals) + " |")
+        if name in paper:
+            out.append(f"| *paper: {name}* | " + " | ".join(
+                "*{:.1f} / {:.1f}*".format(*paper[name][g]) if g in paper[name] else "" for g, _ in goals) + " |")
+    return "\n".join(out) + "\n"
+
+
+def difficulty_table(rows: list[tuple[str, dict | None]], goal: str = "point") -> str:
+    """SR (n) per difficulty bin (geodesic / straight-line ratio), one row per agent."""
+    names = [b[2] for b in DIFFICULTY_BINS]
+    out = [f"**{dict(GOALS)[goal]} SR by difficulty (geodesic / straight-line distance)**", "",
+           "| method | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 1)]
+    for name, s in rows:
+        by = ((s or {}).get("by_goal_type", {}).get(goal) or {}).get("by_difficulty", {})
+        out.append(f"| {label(name, s)} | " + " | ".join(
+            f"{100 * by[b]['sr']:.1f} (n={by[b]['n']})" if by.get(b, {}).get("n") else "-" for b in names) + " |")
+    return "\n".join(out) + "\n"
+
+
+def failure_table(rows: list[tuple[str, dict | None]], goal: str = "point") -> str:
+    """Episodes by outcome (success, each failure cause) and mean collisions, one row per agent."""
+    out = [f"**{dict(GOALS)[goal]} outcomes**", "", "| method | n | success | collisions (>15) | steps (500) | "
+           "other | mean collisions |", "|---|---|---|---|---|---|---|"]
+    for name, s in rows:
+        t = (s or {}).get("by_goal_type", {}).get(goal)
+        if not t or not t.get("n"):
+            continue
+        f = dict(t["failures"])
+        c, st = f.pop("collisions", 0), f.pop("steps", 0)
+        other = ", ".join(f"{k} {v}" for k, v in f.items()) or "0"
+        out.append(f"| {label(name, s)} | {t['n']} | {round(t['sr'] * t['n'])} | {c} | {st} | {other} | "
+                   f"{t['collisions_mean']:.2f} |")
+    return "\n".join(out) + "\n"
