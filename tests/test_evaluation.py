@@ -105,7 +105,7 @@ def test_collision_failure_and_the_safety_mechanism_returns_and_faces_the_goal()
     assert len(trace) == 2 + 16 and all(abs(t["pose"][2]) < 1e-9 for t in trace[1:])   # 2 m free, then 16 hits
     assert all(t["pose"][0] < 4.9 - 0.18 for t in trace)
     off = run(scene, StraightAgent(), ep, ProtocolConfig(safety=False))
-    assert off["failure"] == "collisions"
+    assert off["failure"] == "collisions" and off["recoveries"] == 0      # it stays where it stopped
 
 
 def test_failure_by_steps_counts_waypoints_not_inferences():
@@ -325,3 +325,37 @@ def test_evaluate_writes_resumes_refuses_other_settings_and_shards(tmp_path):
                  "--episodes-per-scene", "2", "--resolution", "32"]) == 0
     with pytest.raises(SystemExit, match="neither a baseline"):
         main(["evaluate", "--agent", "no-such-agent", "--scenes", str(scenes), "--out", str(tmp_path / "x")])
+
+
+# ----------------------------------------------------------------------------- sweeps and tables
+
+
+def test_sweep_configs_and_tables_from_summaries(tmp_path):
+    import json
+
+    from floverse_lite.evaluation.metrics import summarize_by
+    from floverse_lite.evaluation.runner import EvalConfig
+    from floverse_lite.evaluation.sweeps import load_curve, sweep_config
+    from floverse_lite.evaluation.tables import difficulty_table, failure_table, results_table
+
+    base = EvalConfig()
+    assert sweep_config(base, "pose_yaw", 10).protocol.pose_noise_yaw == pytest.approx(math.radians(10))
+    assert sweep_config(base, "plan_preset", 1).plan == "paper" and sweep_config(base, "plan_shift", 0.5).plan_shift == 0.5
+    with pytest.raises(ValueError, match="unknown sweep"):
+        sweep_config(base, "lighting", 1)
+    recs = [{"goal_type": "point", "success": i % 2 == 0, "spl": 0.8 * (i % 2 == 0), "collisions": i % 3,
+             "steps": 50, "failure": "" if i % 2 == 0 else "collisions", "difficulty": 1.0 + 0.1 * i}
+            for i in range(10)]
+    s = {"labels": {"privileged_map": True}, "by_goal_type": summarize_by(recs)}
+    t = results_table("table4", [("A* on the true map", s), ("ThreeDiff", None)], goals=(("point", "PointNav"),))
+    assert "A* on the true map (true map) | 50.0 [" in t and "(n=10)" in t
+    assert "*paper: ThreeDiff* | *38.1 / 32.5*" in t and "| ThreeDiff | - |" in t
+    d = difficulty_table([("x", s)])
+    assert "100.0 (n=1)" in d            # the one easy episode (ratio 1.0) succeeded
+    assert "| x (true map) | 10 | 5 | 5 | 0 | 0 | 0.90 |" in failure_table([("x", s)])
+    for v, k in ((0.25, 2), (0.5, 0)):
+        (tmp_path / "pose_xy" / f"{v:g}").mkdir(parents=True)
+        sub = [r for r in recs[:4]] if k else [dict(r, success=False, spl=0.0, failure="collisions") for r in recs[:4]]
+        (tmp_path / "pose_xy" / f"{v:g}" / "summary.json").write_text(json.dumps({"by_goal_type": summarize_by(sub)}))
+    curve = load_curve(tmp_path, "pose_xy", zero_records=recs)
+    assert [r["value"] for r in curve] == [0.0, 0.25, 0.5] and [r["sr"] for r in curve] == [0.5, 0.5, 0.0]

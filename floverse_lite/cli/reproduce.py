@@ -23,12 +23,14 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
-                 ("astar-plan-depth", "A* on plan + depth"), ("astar-oracle", "A* on the true map (upper bound)"))
-# checkpoint file stem -> (table row name, tables it belongs to)
-VARIANTS = {"threediff": ("ThreeDiff", ("table2", "table3", "table4", "table6")),
-            "threediff_wo_f": ("ThreeDiff w/o F", ("table2",)), "point_only": ("Point-only", ("table3",)),
-            "image_only": ("Image-only", ("table3",)), "object_only": ("Object-only", ("table3",))}
+# checkpoint name (its run folder under DIR/checkpoints) -> (table row name, `train` arguments)
+VARIANTS = {"threediff": ("ThreeDiff", ()),
+            "threediff_wo_f": ("ThreeDiff w/o F", ("--plan-view", "none")),
+            "point_only": ("Point-only", ("--modalities", "point")),
+            "image_only": ("Image-only", ("--modalities", "image")),
+            "object_only": ("Object-only", ("--modalities", "object")),
+            "threediff_global": ("ThreeDiff, global plan view", ("--plan-view", "global")),
+            "threediff_egocentric": ("ThreeDiff, egocentric plan view", ("--plan-view", "egocentric"))}
 EVAL_SEED = 50000
 
 
@@ -39,6 +41,7 @@ def register(sub) -> None:
     p.add_argument("--train-scenes", type=int, default=40, help="apartments to train on (full run)")
     p.add_argument("--eval-scenes", type=int, default=40, help="unseen apartments to evaluate in (full run)")
     p.add_argument("--episodes", type=int, default=200, help="episodes per goal type and agent (full run)")
+    p.add_argument("--train-steps", type=int, default=2000, help="optimiser steps per variant (full run)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
     p.set_defaults(func=run)
 
@@ -58,7 +61,7 @@ def run(args) -> int:
         eval_scenes, ckpt_dir = _scenes_and_training(args, out, say)
         per_scene = max(1, -(-args.episodes // args.eval_scenes))
         sweep_points, sweep_scenes = None, _subset(eval_scenes, out / "scenes" / "sweep", 8)
-    checkpoints = sorted(ckpt_dir.glob("*.pt")) if ckpt_dir.is_dir() else []
+    checkpoints = find_checkpoints(ckpt_dir)
     say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
         f"{', '.join(c.name for c in checkpoints) or 'none'}")
     rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say)
@@ -95,14 +98,28 @@ def _scenes_and_training(args, out: Path, say):
         say("train: this checkout has no `train` command; evaluating whatever is in checkpoints/ (none is "
             "trained here)")
         return out / "scenes" / "eval", ckpts
-    for stem in VARIANTS:
-        target = ckpts / f"{stem}.pt"
-        if target.is_file():
+    for name, (_, extra) in VARIANTS.items():
+        if (ckpts / name / "checkpoint.pt").is_file() and (ckpts / name / "done").is_file():
             continue
-        say(f"train {stem}")
+        say(f"train {name}")
+        t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "floverse_lite", "train", "--data", str(out / "dataset"),
-                        "--variant", stem, "--out", str(target)], check=True)
+                        "--out", str(ckpts / name), "--steps", str(args.train_steps), *extra], check=True)
+        (ckpts / name / "done").write_text(f"{time.perf_counter() - t:.0f} s\n")
     return out / "scenes" / "eval", ckpts
+
+
+def find_checkpoints(folder: Path) -> list[Path]:
+    """Checkpoints in `folder`: NAME.pt files and NAME/checkpoint.pt run folders, sorted by name."""
+    if not folder.is_dir():
+        return []
+    return sorted(list(folder.glob("*.pt")) + list(folder.glob("*/checkpoint.pt")), key=checkpoint_name)
+
+
+def checkpoint_name(path: Path) -> str:
+    """A checkpoint's variant name: its file stem, or its run folder's name for NAME/checkpoint.pt."""
+    p = Path(path)
+    return p.parent.name if p.name == "checkpoint.pt" else p.stem
 
 
 def _subset(scenes: Path, where: Path, n: int) -> Path:
@@ -121,6 +138,7 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
     from ..evaluation.learned import learned_factory
     from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig, evaluate
+    from ..evaluation.tables import BASELINE_ROWS
 
     rows = {}
     base = EvalConfig(episodes_per_scene=per_scene)
@@ -129,7 +147,7 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
         say(f"{agent}: PointNav SR {100 * rows[agent]['by_goal_type']['point']['sr']:.1f}")
     for ck in checkpoints:
         for refine in (True, False):
-            f = learned_factory(ck, refine=refine)
+            f = learned_factory(ck, refine=refine, label=checkpoint_name(ck) + ("" if refine else "-no-refiner"))
             for goal in ("point", "image", "object"):
                 cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig())
                 s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False)
@@ -145,7 +163,8 @@ def _sweeps(checkpoints, scenes, out: Path, base, points, workers: int, say, qui
     from ..evaluation.sweeps import SWEEPS, run_sweep
 
     agents = [("astar-plan", "A* plan")] * (not quick) + [("astar-plan-depth", "A* plan + depth")]
-    agents += [(learned_factory(c), c.stem) for c in checkpoints if c.stem == "threediff"]
+    agents += [(learned_factory(c, label=checkpoint_name(c)), checkpoint_name(c)) for c in checkpoints
+               if checkpoint_name(c) == "threediff"]
     curves = {}
     for sweep, values in (points or SWEEPS).items():
         for agent, name in agents:
@@ -165,14 +184,15 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     import matplotlib.pyplot as plt
 
     from ..evaluation.sweeps import UNITS
-    from ..evaluation.tables import difficulty_table, failure_table, results_table
+    from ..evaluation.tables import BASELINE_ROWS, difficulty_table, failure_table, results_table
     from ..fileio import atomic_write
     from ..plots import plot_sweep
 
     named = [(title, rows.get(a)) for a, title in BASELINE_ROWS]
-    learned = {VARIANTS.get(c.stem, (c.stem, ()))[0]: rows.get(c.stem) for c in checkpoints}
-    no_ref = [(f"{VARIANTS.get(c.stem, (c.stem,))[0]} w/o refiner", rows.get(f"{c.stem}-no-refiner"))
-              for c in checkpoints]
+    names = [checkpoint_name(c) for c in checkpoints]
+    learned = {VARIANTS.get(n, (n, ()))[0]: rows.get(n) for n in names}
+    no_ref = [("w/o refiner" if n == "threediff" else f"{VARIANTS.get(n, (n,))[0]} w/o refiner",
+               rows.get(f"{n}-no-refiner")) for n in names]
     parts = [f"# floverse-lite reproduction ({'quick smoke run' if args.quick else 'full run'})", "",
              f"Command: `python -m floverse_lite reproduce --out {args.out}{' --quick' if args.quick else ''}`; "
              f"{seconds / 60:.1f} min on {platform.processor() or platform.machine()} "
@@ -185,6 +205,9 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     parts.append(results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))],
                                goals=(("point", "PointNav"),)))
     parts.append(results_table("table6", no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]))
+    parts.append(results_table("views", [(n, learned.get(n)) for n in ("ThreeDiff", "ThreeDiff, global plan view",
+                                                                        "ThreeDiff, egocentric plan view",
+                                                                        "ThreeDiff w/o F")]))
     every = named + [(k, v) for k, v in learned.items()] + no_ref
     parts.append(difficulty_table(every))
     parts.append(failure_table(every))

@@ -185,9 +185,10 @@ def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, co
             obs, _, terminated, truncated, info = env.step(local)
             done = terminated or truncated
             if info["collided"] and not done:
-                recoveries += 1
-                turn = recovery_turn(task, believed, true_pose, before, chosen)
-                obs = env.return_to([before[0], before[1], before[2] + turn])
+                if config.safety or config.oracle_recovery:   # back to the previous pose, facing the goal
+                    recoveries += 1
+                    turn = recovery_turn(task, believed, true_pose, before, chosen)
+                    obs = env.return_to([before[0], before[1], before[2] + turn])
                 if config.oracle_recovery:
                     obs, done, n = _oracle_moves(env, config)
                     oracle_steps += n

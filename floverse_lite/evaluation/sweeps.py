@@ -63,3 +63,30 @@ def run_sweep(agent, scenes_dir, out_dir, sweep: str, base: EvalConfig | None = 
                          "sr_ci95": t["sr_ci95"], "spl": t["spl"], "collisions_mean": t["collisions_mean"],
                          "failures": t["failures"]})
     return rows
+
+
+def load_curve(folder, sweep: str, zero_records: list[dict] | None = None, goal_type: str = "point") -> list[dict]:
+    """A sweep's curve from its evaluation folders FOLDER/<sweep>/<value>/summary.json (as `run_sweep` writes).
+
+    zero_records: episode records of the unperturbed run on the same scenes and episodes; they give the
+    curve's point at the unperturbed value when the sweep did not run it itself.
+    """
+    import json
+
+    from .metrics import summarize
+
+    rows = []
+    base = Path(folder) / sweep
+    for d in sorted(base.iterdir()) if base.is_dir() else []:
+        f = d / "summary.json"
+        if f.is_file():
+            t = json.loads(f.read_text())["by_goal_type"].get(goal_type)
+            if t:
+                rows.append({"value": float(d.name), **{k: t[k] for k in ("n", "sr", "sr_ci95", "spl",
+                                                                           "collisions_mean", "failures")}})
+    unperturbed = 1.0 if sweep == "plan_scale" else 0.0
+    if zero_records and not any(r["value"] == unperturbed for r in rows):
+        t = summarize([r for r in zero_records if r["goal_type"] == goal_type])
+        rows.append({"value": unperturbed, **{k: t[k] for k in ("n", "sr", "sr_ci95", "spl", "collisions_mean",
+                                                                 "failures")}})
+    return sorted(rows, key=lambda r: r["value"])

@@ -16,6 +16,8 @@ from pathlib import Path
 from .metrics import DIFFICULTY_BINS
 
 GOALS = (("point", "PointNav"), ("image", "ImageNav"), ("object", "ObjectNav"))
+BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
+                 ("astar-plan-depth", "A* on plan + depth"), ("astar-oracle", "A* on the true map (upper bound)"))
 
 # The paper's SR / SPL in percent (HM3D; Table 4 also Gibson 4+), by table and row.
 PAPER = {
@@ -32,7 +34,8 @@ PAPER = {
 TITLES = {"table2": "Table 2: the floor plan (ThreeDiff vs w/o F)",
           "table3": "Table 3: single-modality training vs joint masking",
           "table4": "Table 4: baselines on PointNav (paper: HM3D)",
-          "table6": "Table 6: the refiner"}
+          "table6": "Table 6: the refiner",
+          "views": "The floor-plan views (the kit's ablation; ThreeDiff is the lite route view)"}
 
 
 def load_summary(path) -> dict | None:
