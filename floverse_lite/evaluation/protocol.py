@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -117,6 +118,13 @@ class ProtocolEnv(FloVerseEnv):
         cfg = config or ProtocolConfig()
         super().__init__(scene, level, waypoints_per_action=1, max_step_distance=cfg.max_step_distance,
                          max_steps=cfg.max_steps, max_collisions=cfg.max_collisions, **kw)
+        # The agent looks at a frame only when it infers (every 10 steps), so frames are rendered on first
+        # use: the same images, about half the time per step.
+        render = self.sim.render
+        self.sim.render = lambda x, y, yaw, segmentation=None: _Deferred(render, (x, y, yaw, segmentation))
+
+    def _observation(self):
+        return _LazyObservation(super()._observation)
 
     def return_to(self, pose) -> dict:
         """Put the agent back at world pose (3,) [x, y, yaw] (the safety mechanism); returns the observation.
@@ -148,6 +156,41 @@ class ProtocolEnv(FloVerseEnv):
         except PlanningError:
             return None
         return resample_path(np.vstack([np.asarray(xy, float)[None], res.path_xy]), 0.10) if res.found else None
+
+
+class _Deferred:
+    """A simulator frame rendered when one of its fields (rgb, depth, seg, pose) is first read."""
+
+    def __init__(self, render, args):
+        self._render, self._args, self._frame = render, args, None
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        if self._frame is None:
+            self._frame = self._render(*self._args)
+        return getattr(self._frame, name)
+
+
+class _LazyObservation(Mapping):
+    """The env's observation dict, built on first access (see `ProtocolEnv`)."""
+
+    def __init__(self, make):
+        self._make, self._obs = make, None
+
+    def _get(self) -> dict:
+        if self._obs is None:
+            self._obs = self._make()
+        return self._obs
+
+    def __getitem__(self, key):
+        return self._get()[key]
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self):
+        return len(self._get())
 
 
 def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, config: ProtocolConfig,
