@@ -92,9 +92,9 @@ def _scenes_and_training(args, out: Path, say):
                       workers=args.workers)
     say(f"dataset: {summary['episodes']} episodes, {summary['frames']} frames")
     ckpts = out / "checkpoints"
-    from . import COMMANDS
+    import importlib.util
 
-    if not any(c.__name__.endswith(".train") for c in COMMANDS):
+    if importlib.util.find_spec(f"{__package__}.train") is None:
         say("train: this checkout has no `train` command; evaluating whatever is in checkpoints/ (none is "
             "trained here)")
         return out / "scenes" / "eval", ckpts
