@@ -359,3 +359,17 @@ def test_sweep_configs_and_tables_from_summaries(tmp_path):
         (tmp_path / "pose_xy" / f"{v:g}" / "summary.json").write_text(json.dumps({"by_goal_type": summarize_by(sub)}))
     curve = load_curve(tmp_path, "pose_xy", zero_records=recs)
     assert [r["value"] for r in curve] == [0.0, 0.25, 0.5] and [r["sr"] for r in curve] == [0.5, 0.5, 0.0]
+
+
+def test_initial_trajectories_are_the_mean_sample_in_world_coordinates():
+    from floverse_lite.evaluation.qualitative import initial_trajectories
+
+    pol = FakePolicy()
+    starts = np.array([[1.0, 1.0, 0.0], [2.0, 3.0, math.pi / 2]])
+    plan = floor_plan(room())
+    tr = initial_trajectories(pol, room(), 0.0, Task("point", plan, np.array([8.0, 2.0])), starts, n=5,
+                              camera=CAM)
+    assert tr.shape == (2, 16, 2)
+    for s, t in zip(starts, tr):       # 1.6 m toward the goal, whatever the start's heading
+        d = np.array([8.0, 2.0]) - s[:2]
+        np.testing.assert_allclose(t[-1], s[:2] + 1.6 * d / np.linalg.norm(d), atol=0.03)

@@ -8,5 +8,9 @@ Modules, one concept each:
 - `occupancy`   obstacles seen in depth, accumulated on a top-down grid (for the A* + depth baseline)
 - `baselines`   the classical agents: straight line, A* on the plan, A* on plan + depth, A* on the true map
 - `perturb`     robustness: a floor plan shifted, rotated or scaled against the scene
+- `learned`     the learned agent: `PlannerPolicy` samples, aggregated, under the protocol
 - `runner`      episodes drawn fresh in a folder of scenes, run in parallel, written to disk, resumable
+- `sweeps`      robustness curves: one knob of the evaluation varied
+- `tables`      Markdown tables in the layout of the paper's Tables 2, 3, 4, 6, beside its numbers
+- `qualitative` the mean initial trajectories of §6.2's figure
 """
