@@ -1,10 +1,11 @@
 """Evaluation: memory over many episodes, and time per step of each stage of the protocol.
 
 `python -m floverse_lite.bench evaluate --episodes 500` runs that many
-PointNav episodes of one agent through `evaluation.runner.evaluate` in this
-process (generated apartments, 10 episodes each, jobs of 10 episodes) and
-prints the resident memory after each job: it must not grow with the number
-of episodes. It also prints the mean time per inference and per executed
+PointNav episodes of one agent through `evaluation.runner.evaluate`
+(generated apartments, 10 episodes each, jobs of 10 episodes, run in worker
+processes replaced every few jobs) and prints, after each job, the resident
+memory of this process and the peak of any worker so far: neither may grow
+with the number of episodes. It also prints the mean time per inference and per executed
 waypoint (simulator step: motion check and render) from the records.
 """
 from __future__ import annotations
@@ -46,31 +47,27 @@ def main(argv=None) -> int:
             s = generate_apartment(70000 + i)
             save_scene(s, Path(tmp) / "scenes" / s.name)
         cfg = EvalConfig(episodes_per_scene=per_scene, resolution=args.resolution)
-        jobs_done, samples = [0], []
-        original = runner.run_job
+        samples, done = [], [0]
 
-        def measured(job):                       # the runner's job, with memory read after each
-            out = original(job)
-            jobs_done[0] += 1
-            samples.append((jobs_done[0] * per_scene, rss_mb()))
-            return out
+        def log(records):                        # after each job: this process and the largest worker so far
+            done[0] += len(records)
+            kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+            samples.append((done[0], rss_mb(), kids))
 
-        runner.run_job = measured
         t0 = time.perf_counter()
-        try:
-            s = runner.evaluate(args.agent, Path(tmp) / "scenes", Path(tmp) / "out", cfg, progress=False)
-        finally:
-            runner.run_job = original
+        s = runner.evaluate(args.agent, Path(tmp) / "scenes", Path(tmp) / "out", cfg, progress=False, on_job=log)
         dt = time.perf_counter() - t0
         recs = read_records(Path(tmp) / "out" / "episodes.jsonl")
     steps = sum(r["steps"] for r in recs)
     infer = sum(r["inferences"] for r in recs)
-    print(f"{len(recs)} episodes of {args.agent} in {n_scenes} apartments, one process: {dt:.0f} s "
+    print(f"{len(recs)} episodes of {args.agent} in {n_scenes} apartments, one worker at a time: {dt:.0f} s "
           f"({dt / len(recs):.2f} s per episode incl. maps), {steps} waypoint steps, {infer} inferences")
     print(f"episode time only: {sum(r['seconds'] for r in recs) / steps * 1e3:.1f} ms per waypoint step, "
           f"{sum(r['seconds'] for r in recs) / infer * 1e3:.1f} ms per inference (agent + its 10 steps)")
-    first = samples[min(2, len(samples) - 1)][1]
-    print("resident memory (MB) after episodes: " + ", ".join(f"{n}: {m:.0f}" for n, m in samples[::5]))
-    print(f"growth from episode {samples[min(2, len(samples) - 1)][0]} to {samples[-1][0]}: "
-          f"{samples[-1][1] - first:+.1f} MB; SR {100 * s['by_goal_type']['point']['sr']:.1f}")
+    print("memory (MB) after episodes, this process / peak worker: "
+          + ", ".join(f"{n}: {m:.0f} / {k:.0f}" for n, m, k in samples[::5]))
+    k = min(2, len(samples) - 1)
+    print(f"from episode {samples[k][0]} to {samples[-1][0]}: this process {samples[-1][1] - samples[k][1]:+.1f} MB, "
+          f"peak worker {samples[-1][2] - samples[k][2]:+.1f} MB (workers are replaced every "
+          f"{runner.JOBS_PER_PROCESS} jobs); SR {100 * s['by_goal_type']['point']['sr']:.1f}")
     return 0

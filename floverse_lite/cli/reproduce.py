@@ -184,7 +184,7 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     import matplotlib.pyplot as plt
 
     from ..evaluation.sweeps import UNITS
-    from ..evaluation.tables import BASELINE_ROWS, difficulty_table, failure_table, results_table
+    from ..evaluation.tables import BASELINE_ROWS, category_table, difficulty_table, failure_table, results_table
     from ..fileio import atomic_write
     from ..plots import plot_sweep
 
@@ -211,6 +211,7 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     every = named + [(k, v) for k, v in learned.items()] + no_ref
     parts.append(difficulty_table(every))
     parts.append(failure_table(every))
+    parts.append(category_table(every))
     atomic_write(out / "results.md", "\n".join(parts).encode())
     fig, axes = plt.subplots(1, max(1, len(curves)), figsize=(4.2 * max(1, len(curves)), 3.2), squeeze=False)
     for ax, (sweep, by_agent) in zip(axes[0], curves.items()):

@@ -11,8 +11,9 @@
 2. Jobs. The episodes of a scene are cut into chunks of `chunk` episodes; a
    job loads its scene, builds the level maps and one simulator, runs its
    episodes with a fresh agent per episode and closes everything, so memory
-   does not grow with the number of episodes. `workers` > 1 runs jobs in
-   spawned processes; `shard=(i, n)` takes every n-th scene from the i-th.
+   does not grow with the number of episodes; jobs run in spawned worker
+   processes, each replaced after a few jobs (`_run_jobs` says why), `workers`
+   of them at once; `shard=(i, n)` takes every n-th scene from the i-th.
 3. Output, written by this process only. OUT/episodes.jsonl (with shards,
    OUT/episodes.shard-i-of-n.jsonl): one record per finished episode
    (`protocol.record`), appended and flushed as each job returns;
@@ -83,11 +84,13 @@ class EvalConfig:
 
 
 def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, workers: int = 1,
-             shard: tuple[int, int] = (0, 1), progress: bool = True, label: str | None = None) -> dict:
+             shard: tuple[int, int] = (0, 1), progress: bool = True, label: str | None = None,
+             on_job=None) -> dict:
     """Run (or finish) an evaluation; returns the summary written to OUT/summary.json.
 
     agent: a baseline name or a factory (see the module docstring); label: its name in
     the outputs (default: the baseline name, or the factory's `label` attribute).
+    on_job: called with the records of each finished job (e.g. to log memory).
     """
     cfg = config or EvalConfig()
     i, n = shard
@@ -128,6 +131,8 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
             fh.flush()
             fs.flush()
             bar.update(len(records) + len(failures))
+            if on_job is not None:
+                on_job(records)
     bar.close()
     summary = write_summary(out)
     summary["seconds_this_run"] = round(time.perf_counter() - t0, 1)
@@ -222,11 +227,21 @@ def run_job(job) -> tuple[list[dict], list[dict]]:
     return records, failures
 
 
+JOBS_PER_PROCESS = 4   # a worker process is replaced after this many jobs (see _run_jobs)
+
+
 def _run_jobs(jobs, workers: int):
-    if workers > 1 and len(jobs) > 1:
+    """Results of `run_job` over `jobs`, in worker processes that are replaced every JOBS_PER_PROCESS jobs.
+
+    Why processes even for one worker: every job opens a pybullet connection, and pybullet keeps
+    about 1.5 MB per closed connection (measured), so one long-lived process would grow by ~75 MB
+    over 500 episodes; a replaced worker returns that memory. A run of JOBS_PER_PROCESS jobs or fewer
+    runs in this process (no start-up cost, nothing to grow).
+    """
+    if len(jobs) > JOBS_PER_PROCESS or (workers > 1 and len(jobs) > 1):
         import multiprocessing as mp
 
-        with mp.get_context("spawn").Pool(min(workers, len(jobs)), maxtasksperchild=4) as pool:
+        with mp.get_context("spawn").Pool(max(1, min(workers, len(jobs))), maxtasksperchild=JOBS_PER_PROCESS) as pool:
             yield from pool.imap_unordered(run_job, jobs)
     else:
         for job in jobs:

@@ -100,3 +100,15 @@ def failure_table(rows: list[tuple[str, dict | None]], goal: str = "point") -> s
         out.append(f"| {label(name, s)} | {t['n']} | {round(t['sr'] * t['n'])} | {c} | {st} | {other} | "
                    f"{t['collisions_mean']:.2f} |")
     return "\n".join(out) + "\n"
+
+
+def category_table(rows: list[tuple[str, dict | None]], goals=(("object", "ObjectNav"), ("image", "ImageNav"))) -> str:
+    """SR / SPL of object and image goals split by seen and unseen categories (never goals in training)."""
+    out = ["**By goal category: seen in training / unseen**", "",
+           "| method | " + " | ".join(f"{g} seen | {g} unseen" for _, g in goals) + " |",
+           "|" + "---|" * (2 * len(goals) + 1)]
+    for name, s in rows:
+        by = (s or {}).get("by_goal_type", {})
+        cells = [cell((by.get(g) or {}).get("by_category", {}).get(k)) for g, _ in goals for k in ("seen", "unseen")]
+        out.append(f"| {label(name, s)} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
