@@ -1,8 +1,6 @@
 """`scenes`: generate procedural apartments as scene folders."""
 from __future__ import annotations
 
-from pathlib import Path
-
 
 def register(sub) -> None:
     p = sub.add_parser("scenes", help="generate N procedural apartments")
@@ -10,19 +8,23 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the first apartment; the i-th gets seed+i")
     p.add_argument("--out", required=True, help="folder to write scene folders into")
     p.add_argument("--storeys", type=int, default=1, choices=(1, 2), help="levels per apartment")
+    p.add_argument("--appearance", default="flat", choices=("flat", "varied"),
+                   help="flat: one colour per category (default); varied: colours, textures and light drawn "
+                        "per instance and apartment, geometry unchanged")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from tqdm import tqdm
 
+    from .. import validate
     from ..geometry.sceneio import save_scene
     from ..geometry.scenes import ApartmentConfig, generate_apartment
 
-    if args.n < 1:
-        raise SystemExit("--n must be at least 1")
-    out = Path(args.out)
-    cfg = ApartmentConfig(storeys=args.storeys)
+    validate.positive_int("--n", args.n)
+    validate.seed("--seed", args.seed)
+    out = validate.writable_dir(args.out)
+    cfg = ApartmentConfig(storeys=args.storeys, appearance=args.appearance)
     areas, rooms = [], []
     for i in tqdm(range(args.n), desc="apartments", unit="scene"):
         seed = args.seed + i
