@@ -95,7 +95,12 @@ class learned_factory:
     def __call__(self, maps, camera, config):
         key = self.checkpoint
         if key not in _POLICIES:
+            import torch
+
             from ..models.policy import PlannerPolicy
 
+            # one thread per process: an evaluation parallelises over worker processes, and torch's
+            # thread pool fighting other processes for the cores made inference ~10x slower (measured)
+            torch.set_num_threads(1)
             _POLICIES[key] = PlannerPolicy.load(self.checkpoint)
         return LearnedAgent(_POLICIES[key], config.protocol, refine=self.refine, name=self.label)
