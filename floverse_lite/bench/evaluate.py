@@ -67,7 +67,10 @@ def main(argv=None) -> int:
     print("memory (MB) after episodes, this process / peak worker: "
           + ", ".join(f"{n}: {m:.0f} / {k:.0f}" for n, m, k in samples[::5]))
     k = min(2, len(samples) - 1)
-    print(f"from episode {samples[k][0]} to {samples[-1][0]}: this process {samples[-1][1] - samples[k][1]:+.1f} MB, "
-          f"peak worker {samples[-1][2] - samples[k][2]:+.1f} MB (workers are replaced every "
-          f"{runner.JOBS_PER_PROCESS} jobs); SR {100 * s['by_goal_type']['point']['sr']:.1f}")
+    peaks = [(n, p) for n, _, p in samples if p > 0]        # a worker's peak is known once one has ended
+    worker = (f"peak worker {peaks[0][1]:.0f} MB after episode {peaks[0][0]}, {peaks[-1][1]:.0f} MB at the end"
+              if peaks else "no worker process (a run of few jobs stays in this process)")
+    print(f"from episode {samples[k][0]} to {samples[-1][0]}: this process {samples[-1][1] - samples[k][1]:+.1f} MB; "
+          f"{worker} (workers are replaced every {runner.JOBS_PER_PROCESS} jobs); "
+          f"SR {100 * s['by_goal_type']['point']['sr']:.1f}")
     return 0
