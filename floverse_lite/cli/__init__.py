@@ -5,6 +5,8 @@ Commands, one module each in this package:
 - scenes      generate procedural apartments as scene folders
 - floorplan   floor plans, navigable maps and object goals of a scene or mesh
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
+- import      a user's mesh file as a kit scene folder (bring your own building)
+- train       train the ThreeDiff planner on a collected dataset
 - evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
 - reproduce   the whole pipeline to the paper-style tables (resumable; --quick on the samples)
 
@@ -22,9 +24,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, evaluate, floorplan, reproduce, scenes
+from . import collect, demo, evaluate, floorplan, importmesh, reproduce, scenes, train
 
-COMMANDS = (demo, scenes, floorplan, collect, evaluate, reproduce)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, train, evaluate, reproduce)
 
 
 def main(argv: list[str] | None = None) -> int:

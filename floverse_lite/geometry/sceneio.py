@@ -11,7 +11,7 @@ given, and nothing else (floor heights are then estimated from the mesh by
 A scene folder holds
 - `mesh.glb`: one glTF node per part, node name = part name, vertex colours,
   coordinates stored **Z up, metres** (the glTF Y-up rule is not applied, as for
-  the real house in `../shared/scenes/aws_small_house/`);
+  the bundled real house in `data_samples/real_house/`);
 - `scene.json`: `format`, `name`, `levels` (floor heights, m), `rooms`
   (`id`, `type`, `level`, `polygon` [[x, y], ...]), `doors` (`id`, `level`,
   `center` [x, y], `width`, `axis` "x"/"y" the wall runs along, `rooms`
@@ -21,6 +21,9 @@ A scene folder holds
   `level`), `parts` (`name`, `kind`, `object_id`, and for a textured part
   `texture`, an index into `textures`, and `texture_scale`, m), `meta`, and,
   only when some part is textured, `textures` (base64 PNG images).
+- optionally `render_mesh.glb` (named by scene.json's `render_mesh`): a
+  simplified copy of the mesh, same part names, that the simulator draws
+  instead (`python -m floverse_lite import --simplify`); maps use `mesh.glb`.
 """
 from __future__ import annotations
 
@@ -36,6 +39,7 @@ from ..errors import MeshError, SceneError
 from ..fileio import atomic_write as _atomic_write
 
 SCENE_FORMAT = "floverse-lite-scene/1"
+RENDER_MESH = "render_mesh.glb"   # optional simplified mesh the simulator draws (scene.json `render_mesh`)
 PART_KINDS = ("floor", "ceiling", "wall", "lintel", "object", "other")
 
 
@@ -110,6 +114,9 @@ class Scene:
     walls: list[dict] = field(default_factory=list)
     objects: list[SceneObject] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    # what the simulator draws instead of `parts` when not empty: a simplified copy of a large
+    # mesh (`import --simplify`, `floverse_lite.geometry.simplify`); maps and collisions use `parts`
+    render_parts: list[Part] = field(default_factory=list)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """All parts merged: vertices (V, 3) float64, world frame, metres, and faces (F, 3) int64.
@@ -149,16 +156,11 @@ class Scene:
 
 def save_scene(scene: Scene, folder: str | os.PathLike) -> Path:
     """Write `scene` as a scene folder (`mesh.glb` + `scene.json`), each file atomically."""
-    import trimesh
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    tscene = trimesh.Scene()
-    for p in scene.parts:
-        m = trimesh.Trimesh(p.vertices, p.faces, process=False,
-                            vertex_colors=np.repeat(p.color[None], len(p.vertices), axis=0))
-        tscene.add_geometry(m, node_name=p.name, geom_name=p.name)
-    _atomic_write(folder / "mesh.glb", tscene.export(file_type="glb"))
+    _atomic_write(folder / "mesh.glb", _glb(scene.parts))
+    if scene.render_parts:
+        _atomic_write(folder / RENDER_MESH, _glb(scene.render_parts))
     doc = {
         "format": SCENE_FORMAT, "name": scene.name, "levels": [float(h) for h in scene.levels],
         "rooms": scene.rooms, "doors": scene.doors, "walls": scene.walls,
@@ -167,8 +169,22 @@ def save_scene(scene: Scene, folder: str | os.PathLike) -> Path:
         "meta": scene.meta,
     }
     _write_textures(scene.parts, doc)
+    if scene.render_parts:
+        doc["render_mesh"] = RENDER_MESH
     _atomic_write(folder / "scene.json", json.dumps(doc, indent=1).encode())
     return folder
+
+
+def _glb(parts: list[Part]) -> bytes:
+    """GLB bytes of `parts`: one node per part (node name = part name), vertex colours, Z up."""
+    import trimesh
+
+    tscene = trimesh.Scene()
+    for p in parts:
+        m = trimesh.Trimesh(p.vertices, p.faces, process=False,
+                            vertex_colors=np.repeat(p.color[None], len(p.vertices), axis=0))
+        tscene.add_geometry(m, node_name=p.name, geom_name=p.name)
+    return tscene.export(file_type="glb")
 
 
 def load_scene(folder: str | os.PathLike) -> Scene:
@@ -196,9 +212,19 @@ def load_scene(folder: str | os.PathLike) -> Scene:
     order = {d["name"]: i for i, d in enumerate(doc["parts"])}
     parts.sort(key=lambda p: order.get(p.name, len(order)))
     _read_textures(parts, kinds, doc, jpath)
+    render_parts = []
+    if doc.get("render_mesh"):   # a simplified copy for the simulator to draw (parts keep their names)
+        rpath = folder / doc["render_mesh"]
+        if not rpath.is_file():
+            raise SceneError(f"{jpath} names a render mesh {doc['render_mesh']!r} that {folder} lacks; "
+                             "rerun `python -m floverse_lite import` or delete the field")
+        for name, (v, f, c) in _read_geometries(rpath).items():
+            d = kinds.get(name, {"kind": "other", "object_id": -1})
+            render_parts.append(Part(name, d["kind"], v, f, c, int(d["object_id"])))
+        render_parts.sort(key=lambda p: order.get(p.name, len(order)))
     return Scene(doc.get("name", folder.name), parts, [float(h) for h in doc["levels"]],
                  doc.get("rooms", []), doc.get("doors", []), doc.get("walls", []),
-                 [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}))
+                 [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}), render_parts)
 
 
 def _write_textures(parts: list[Part], doc: dict) -> None:
@@ -382,12 +408,12 @@ def load_mesh(path: str | os.PathLike, up: str = "auto", objects: str | os.PathL
     file, e.g. a standard glTF: rotated +90 degrees about x so that its +y
     becomes world +z) or "x". Trimesh reads glTF coordinates as stored, without
     the specification's Y-up conversion, so a GLB written Z-up (the real house
-    in `../shared/scenes/aws_small_house/`, the kit's own scene folders) is
+    in `data_samples/real_house/`, the kit's own scene folders) is
     Z-up here and a standard Y-up glTF is Y-up; "auto" tells them apart.
     `meta["up"]` is the axis used, `meta["up_reason"]` says why.
     objects: an optional object list (a JSON file or a list of dicts), each with
     `category` and either `aabb_min`/`aabb_max` (world boxes, metres, as in
-    `../shared/scenes/aws_small_house/small_house_objects.json`) or
+    `data_samples/real_house/small_house_objects.json`) or
     `center`/`size`/`yaw`. Boxes are given in the file's frame and rotated like
     the mesh. When an entry has `instance` equal to a node name, that part's
     `object_id` points at it (instance segmentation then reports it).
