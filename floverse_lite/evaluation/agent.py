@@ -1,8 +1,8 @@
 """What an agent is given at the start of an episode (`Task`) and what it must do each step (`Agent`).
 
 This is the interface between the evaluator and every agent, classical or
-learned (see /work/scratch/CONTRACT.md: the same fields as the planner's
-`models.policy.Task`).
+learned. `Task` is the planner's `models.policy.Task` (goal_type, floor_plan,
+goal_xy, category, goal_image), one type for every agent.
 
 What an agent is told (the evaluator never gives more unless a flag says so,
 and then the flag is written in every output):
@@ -22,30 +22,11 @@ the first future position), K >= 1; the protocol executes the first
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..geometry.floorplan import FloorPlan
-
-
-@dataclass
-class Task:
-    """What the agent is given at the start of an episode.
-
-    goal_type: "point" | "object" | "image".
-    floor_plan: the level's FloorPlan (walls 0, elsewhere 255) as the agent receives it.
-    goal_xy: (2,) world metres; always for point goals; for object/image goals only when
-        the evaluator runs "goal position given" (then labelled so).
-    category: the goal category (object goals). goal_image: (H, W, 3) uint8 (image goals).
-    """
-
-    goal_type: str
-    floor_plan: FloorPlan
-    goal_xy: np.ndarray | None = None
-    category: str | None = None
-    goal_image: np.ndarray | None = None
+from ..models.policy import Task  # noqa: F401 - the one Task type (CONTRACT), re-exported for agents
 
 
 @runtime_checkable

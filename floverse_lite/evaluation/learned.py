@@ -53,14 +53,9 @@ class LearnedAgent:
         return aggregate(samples, cfg.aggregation, rng=self._rng, sdf=sdf, execute=cfg.execute)
 
 
-def _policy_task(task: Task):
-    """The policy's own Task type (models.policy.Task) with the same fields, when it has one."""
-    try:
-        from ..models.policy import Task as PolicyTask
-    except ImportError:   # the planner layer not merged yet: the fields are the contract's
-        return task
-    return PolicyTask(goal_type=task.goal_type, floor_plan=task.floor_plan, goal_xy=task.goal_xy,
-                      category=task.category, goal_image=task.goal_image)
+def _policy_task(task: Task) -> Task:
+    """The task as the policy takes it (`Task` is the policy's own type: nothing to convert)."""
+    return task
 
 
 def _sdf_function(policy):
