@@ -62,6 +62,8 @@ def run(args) -> int:
         per_scene = max(1, -(-args.episodes // args.eval_scenes))
         sweep_points, sweep_scenes = None, _subset(eval_scenes, out / "scenes" / "sweep", 8)
     checkpoints = find_checkpoints(ckpt_dir)
+    if args.quick:   # a bundled planner may also sit at the top of data_samples/ (e.g. planner_lite_route.pt)
+        checkpoints += sorted(SAMPLES_DIR.glob("*.pt"))
     say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
         f"{', '.join(c.name for c in checkpoints) or 'none'}")
     rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say)
