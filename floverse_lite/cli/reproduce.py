@@ -148,7 +148,10 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
         rows[agent] = evaluate(agent, scenes, out / "point" / agent, base, workers=workers, progress=False)
         say(f"{agent}: PointNav SR {100 * rows[agent]['by_goal_type']['point']['sr']:.1f}")
     for ck in checkpoints:
-        for refine in (True, False):
+        from ..models.policy import PlannerPolicy
+
+        has_refiner = PlannerPolicy.load(ck).refiner is not None   # w/o refiner only where there is one
+        for refine in (True, False) if has_refiner else (True,):
             f = learned_factory(ck, refine=refine, label=checkpoint_name(ck) + ("" if refine else "-no-refiner"))
             for goal in ("point", "image", "object"):
                 cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig())
