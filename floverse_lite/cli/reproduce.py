@@ -66,7 +66,8 @@ def run(args) -> int:
         checkpoints += sorted(SAMPLES_DIR.glob("*.pt"))
     say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
         f"{', '.join(c.name for c in checkpoints) or 'none'}")
-    rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say)
+    rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say,
+                         learned_per_scene=1 if args.quick else per_scene)
     curves = _sweeps(checkpoints, sweep_scenes, out / "sweeps", EvalConfig(episodes_per_scene=min(per_scene, 5)),
                      sweep_points, args.workers, say, quick=args.quick)
     _write_results(out, rows, curves, checkpoints, time.perf_counter() - t0, args)
@@ -134,7 +135,8 @@ def _subset(scenes: Path, where: Path, n: int) -> Path:
     return where
 
 
-def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, say) -> dict:
+def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, say,
+                  learned_per_scene: int | None = None) -> dict:
     from dataclasses import replace
 
     from ..evaluation.learned import learned_factory
@@ -154,7 +156,8 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
         for refine in (True, False) if has_refiner else (True,):
             f = learned_factory(ck, refine=refine, label=checkpoint_name(ck) + ("" if refine else "-no-refiner"))
             for goal in ("point", "image", "object"):
-                cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig())
+                cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig(),
+                              episodes_per_scene=learned_per_scene or per_scene)
                 s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False)
                 rows.setdefault(f.label, {"by_goal_type": {}, "labels": s["labels"]})["by_goal_type"].update(
                     s["by_goal_type"])
