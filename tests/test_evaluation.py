@@ -8,7 +8,12 @@ import trimesh
 from floverse_lite.evaluation.agent import Task
 from floverse_lite.evaluation.aggregation import aggregate
 from floverse_lite.evaluation.baselines import AStarAgent, StraightAgent, plan_blocked
-from floverse_lite.evaluation.metrics import difficulty_bin, spl, summarize, wilson_interval
+from floverse_lite.evaluation.metrics import (
+    difficulty_bin,
+    spl,
+    summarize,
+    wilson_interval,
+)
 from floverse_lite.evaluation.occupancy import camera_rays, depth_obstacles
 from floverse_lite.evaluation.perturb import transform_plan
 from floverse_lite.evaluation.protocol import ProtocolConfig, ProtocolEnv, run_episode
@@ -336,7 +341,11 @@ def test_sweep_configs_and_tables_from_summaries(tmp_path):
     from floverse_lite.evaluation.metrics import summarize_by
     from floverse_lite.evaluation.runner import EvalConfig
     from floverse_lite.evaluation.sweeps import load_curve, sweep_config
-    from floverse_lite.evaluation.tables import difficulty_table, failure_table, results_table
+    from floverse_lite.evaluation.tables import (
+        difficulty_table,
+        failure_table,
+        results_table,
+    )
 
     base = EvalConfig()
     assert sweep_config(base, "pose_yaw", 10).protocol.pose_noise_yaw == pytest.approx(math.radians(10))

@@ -48,7 +48,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ..evaluation.runner import EvalConfig
-    from ..samples import SAMPLES_DIR, SAMPLE_SCENES
+    from ..samples import SAMPLE_SCENES, SAMPLES_DIR
 
     out = Path(args.out)
     t0 = time.perf_counter()
@@ -192,7 +192,13 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     import matplotlib.pyplot as plt
 
     from ..evaluation.sweeps import UNITS
-    from ..evaluation.tables import BASELINE_ROWS, category_table, difficulty_table, failure_table, results_table
+    from ..evaluation.tables import (
+        BASELINE_ROWS,
+        category_table,
+        difficulty_table,
+        failure_table,
+        results_table,
+    )
     from ..fileio import atomic_write
     from ..plots import plot_sweep
 

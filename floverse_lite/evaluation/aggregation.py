@@ -21,7 +21,7 @@ obstacle), e.g. the refiner's SDF of the last depth frame.
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

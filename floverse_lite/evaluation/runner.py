@@ -31,20 +31,17 @@ The agent is a baseline name (`baselines.BASELINES`) or a callable
 from __future__ import annotations
 
 import json
-import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import numpy as np
-
+from ..data.collect import find_scenes
+from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
 from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write, atomic_write_json
 from ..geometry.sceneio import load_scene
 from ..sim.episode import GOAL_TYPES
 from ..sim.simulator import SimConfig
-from ..data.collect import find_scenes
-from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
 from .agent import Task
 from .baselines import BASELINES, make_baseline
 from .metrics import summarize_by
