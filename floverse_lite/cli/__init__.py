@@ -8,6 +8,8 @@ Commands, one module each in this package:
 - import      a user's mesh file as a kit scene folder (bring your own building)
 - train       train the ThreeDiff planner on a collected dataset
 - train-refiner  the depth-based refiner alone, on stand-in coarse plans
+- evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
+- reproduce   the whole pipeline to the paper-style tables (resumable; --quick on the samples)
 
 A command module has `register(subparsers)`, which adds its parser and sets
 `func` to the function that runs it.
@@ -23,9 +25,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, floorplan, importmesh, scenes, train, train_refiner
+from . import collect, demo, evaluate, floorplan, importmesh, reproduce, scenes, train, train_refiner
 
-COMMANDS = (demo, scenes, floorplan, collect, importmesh, train, train_refiner)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, train, train_refiner, evaluate, reproduce)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,76 @@
+"""Evaluation: memory over many episodes, and time per step of each stage of the protocol.
+
+`python -m floverse_lite.bench evaluate --episodes 500` runs that many
+PointNav episodes of one agent through `evaluation.runner.evaluate`
+(generated apartments, 10 episodes each, jobs of 10 episodes, run in worker
+processes replaced every few jobs) and prints, after each job, the resident
+memory of this process and the peak of any worker so far: neither may grow
+with the number of episodes. It also prints the mean time per inference and per executed
+waypoint (simulator step: motion check and render) from the records.
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+
+def rss_mb() -> float:
+    """Resident memory of this process now, MB (Linux /proc; the peak from getrusage elsewhere)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench evaluate")
+    ap.add_argument("--episodes", type=int, default=100, help="episodes in all")
+    ap.add_argument("--agent", default="straight", help="a baseline name")
+    ap.add_argument("--resolution", type=int, default=96)
+    args = ap.parse_args(argv)
+
+    from floverse_lite.evaluation import runner
+    from floverse_lite.evaluation.runner import EvalConfig, read_records
+    from floverse_lite.geometry.sceneio import save_scene
+    from floverse_lite.geometry.scenes import generate_apartment
+
+    per_scene = 10
+    n_scenes = -(-args.episodes // per_scene)
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(n_scenes):
+            s = generate_apartment(70000 + i)
+            save_scene(s, Path(tmp) / "scenes" / s.name)
+        cfg = EvalConfig(episodes_per_scene=per_scene, resolution=args.resolution)
+        samples, done = [], [0]
+
+        def log(records):                        # after each job: this process and the largest worker so far
+            done[0] += len(records)
+            kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+            samples.append((done[0], rss_mb(), kids))
+
+        t0 = time.perf_counter()
+        s = runner.evaluate(args.agent, Path(tmp) / "scenes", Path(tmp) / "out", cfg, progress=False, on_job=log)
+        dt = time.perf_counter() - t0
+        recs = read_records(Path(tmp) / "out" / "episodes.jsonl")
+    steps = sum(r["steps"] for r in recs)
+    infer = sum(r["inferences"] for r in recs)
+    print(f"{len(recs)} episodes of {args.agent} in {n_scenes} apartments, one worker at a time: {dt:.0f} s "
+          f"({dt / len(recs):.2f} s per episode incl. maps), {steps} waypoint steps, {infer} inferences")
+    print(f"episode time only: {sum(r['seconds'] for r in recs) / steps * 1e3:.1f} ms per waypoint step, "
+          f"{sum(r['seconds'] for r in recs) / infer * 1e3:.1f} ms per inference (agent + its 10 steps)")
+    print("memory (MB) after episodes, this process / peak worker: "
+          + ", ".join(f"{n}: {m:.0f} / {k:.0f}" for n, m, k in samples[::5]))
+    k = min(2, len(samples) - 1)
+    peaks = [(n, p) for n, _, p in samples if p > 0]        # a worker's peak is known once one has ended
+    worker = (f"peak worker {peaks[0][1]:.0f} MB after episode {peaks[0][0]}, {peaks[-1][1]:.0f} MB at the end"
+              if peaks else "no worker process (a run of few jobs stays in this process)")
+    print(f"from episode {samples[k][0]} to {samples[-1][0]}: this process {samples[-1][1] - samples[k][1]:+.1f} MB; "
+          f"{worker} (workers are replaced every {runner.JOBS_PER_PROCESS} jobs); "
+          f"SR {100 * s['by_goal_type']['point']['sr']:.1f}")
+    return 0
