@@ -65,3 +65,12 @@ def check_config(path, stored: dict, wanted: dict) -> None:
         pairs = ", ".join(f"{k}: checkpoint {stored.get(k)!r} vs asked {wanted.get(k)!r}" for k in diff)
         raise CheckpointError(f"{path} holds a planner of another configuration ({pairs}); use another --out "
                               "folder or the same options as the run that wrote it")
+
+
+def strip_checkpoint(src, dst, half: bool = True) -> Path:
+    """A shippable copy of a training checkpoint: config, training settings, step and the EMA weights only
+    (fp16 when `half`); no optimiser or RNG state, so it cannot be resumed but loads in `PlannerPolicy`."""
+    state = load_checkpoint(src)
+    ema = {k: (v.half() if half and v.is_floating_point() else v) for k, v in state["ema"].items()}
+    out = {k: state[k] for k in ("config", "train", "step", "seconds") if k in state}
+    return save_checkpoint(dst, {**out, "ema": ema})
