@@ -11,7 +11,7 @@ given, and nothing else (floor heights are then estimated from the mesh by
 A scene folder holds
 - `mesh.glb`: one glTF node per part, node name = part name, vertex colours,
   coordinates stored **Z up, metres** (the glTF Y-up rule is not applied, as for
-  the real house in `../shared/scenes/aws_small_house/`);
+  the bundled real house in `data_samples/real_house/`);
 - `scene.json`: `format`, `name`, `levels` (floor heights, m), `rooms`
   (`id`, `type`, `level`, `polygon` [[x, y], ...]), `doors` (`id`, `level`,
   `center` [x, y], `width`, `axis` "x"/"y" the wall runs along, `rooms`
@@ -21,10 +21,14 @@ A scene folder holds
   `level`), `parts` (`name`, `kind`, `object_id`, and for a textured part
   `texture`, an index into `textures`, and `texture_scale`, m), `meta`, and,
   only when some part is textured, `textures` (base64 PNG images).
+- optionally `render_mesh.glb` (named by scene.json's `render_mesh`): a
+  simplified copy of the mesh, same part names, that the simulator draws
+  instead (`python -m floverse_lite import --simplify`); maps use `mesh.glb`.
 """
 from __future__ import annotations
 
 import json
+import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +39,7 @@ from ..errors import MeshError, SceneError
 from ..fileio import atomic_write as _atomic_write
 
 SCENE_FORMAT = "floverse-lite-scene/1"
+RENDER_MESH = "render_mesh.glb"   # optional simplified mesh the simulator draws (scene.json `render_mesh`)
 PART_KINDS = ("floor", "ceiling", "wall", "lintel", "object", "other")
 
 
@@ -109,6 +114,9 @@ class Scene:
     walls: list[dict] = field(default_factory=list)
     objects: list[SceneObject] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    # what the simulator draws instead of `parts` when not empty: a simplified copy of a large
+    # mesh (`import --simplify`, `floverse_lite.geometry.simplify`); maps and collisions use `parts`
+    render_parts: list[Part] = field(default_factory=list)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """All parts merged: vertices (V, 3) float64, world frame, metres, and faces (F, 3) int64.
@@ -148,16 +156,11 @@ class Scene:
 
 def save_scene(scene: Scene, folder: str | os.PathLike) -> Path:
     """Write `scene` as a scene folder (`mesh.glb` + `scene.json`), each file atomically."""
-    import trimesh
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    tscene = trimesh.Scene()
-    for p in scene.parts:
-        m = trimesh.Trimesh(p.vertices, p.faces, process=False,
-                            vertex_colors=np.repeat(p.color[None], len(p.vertices), axis=0))
-        tscene.add_geometry(m, node_name=p.name, geom_name=p.name)
-    _atomic_write(folder / "mesh.glb", tscene.export(file_type="glb"))
+    _atomic_write(folder / "mesh.glb", _glb(scene.parts))
+    if scene.render_parts:
+        _atomic_write(folder / RENDER_MESH, _glb(scene.render_parts))
     doc = {
         "format": SCENE_FORMAT, "name": scene.name, "levels": [float(h) for h in scene.levels],
         "rooms": scene.rooms, "doors": scene.doors, "walls": scene.walls,
@@ -166,8 +169,22 @@ def save_scene(scene: Scene, folder: str | os.PathLike) -> Path:
         "meta": scene.meta,
     }
     _write_textures(scene.parts, doc)
+    if scene.render_parts:
+        doc["render_mesh"] = RENDER_MESH
     _atomic_write(folder / "scene.json", json.dumps(doc, indent=1).encode())
     return folder
+
+
+def _glb(parts: list[Part]) -> bytes:
+    """GLB bytes of `parts`: one node per part (node name = part name), vertex colours, Z up."""
+    import trimesh
+
+    tscene = trimesh.Scene()
+    for p in parts:
+        m = trimesh.Trimesh(p.vertices, p.faces, process=False,
+                            vertex_colors=np.repeat(p.color[None], len(p.vertices), axis=0))
+        tscene.add_geometry(m, node_name=p.name, geom_name=p.name)
+    return tscene.export(file_type="glb")
 
 
 def load_scene(folder: str | os.PathLike) -> Scene:
@@ -183,10 +200,7 @@ def load_scene(folder: str | os.PathLike) -> Scene:
         doc = json.loads(jpath.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise SceneError(f"{jpath} is not valid JSON ({e}); regenerate the scene") from e
-    for key in ("levels", "objects", "parts"):
-        if key not in doc:
-            raise SceneError(f"{jpath} has no {key!r} field; regenerate it with "
-                             "`python -m floverse_lite scenes`")
+    validate_scene_doc(doc, jpath)
     if not mpath.is_file():
         raise SceneError(f"{folder} has scene.json but no mesh.glb")
     geoms = _read_geometries(mpath)
@@ -198,9 +212,19 @@ def load_scene(folder: str | os.PathLike) -> Scene:
     order = {d["name"]: i for i, d in enumerate(doc["parts"])}
     parts.sort(key=lambda p: order.get(p.name, len(order)))
     _read_textures(parts, kinds, doc, jpath)
+    render_parts = []
+    if doc.get("render_mesh"):   # a simplified copy for the simulator to draw (parts keep their names)
+        rpath = folder / doc["render_mesh"]
+        if not rpath.is_file():
+            raise SceneError(f"{jpath} names a render mesh {doc['render_mesh']!r} that {folder} lacks; "
+                             "rerun `python -m floverse_lite import` or delete the field")
+        for name, (v, f, c) in _read_geometries(rpath).items():
+            d = kinds.get(name, {"kind": "other", "object_id": -1})
+            render_parts.append(Part(name, d["kind"], v, f, c, int(d["object_id"])))
+        render_parts.sort(key=lambda p: order.get(p.name, len(order)))
     return Scene(doc.get("name", folder.name), parts, [float(h) for h in doc["levels"]],
                  doc.get("rooms", []), doc.get("doors", []), doc.get("walls", []),
-                 [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}))
+                 [SceneObject.from_json(o) for o in doc["objects"]], doc.get("meta", {}), render_parts)
 
 
 def _write_textures(parts: list[Part], doc: dict) -> None:
@@ -243,15 +267,153 @@ def _read_textures(parts: list[Part], entries: dict, doc: dict, jpath: Path) -> 
             raise SceneError(f"{jpath}: part {p.name!r} has texture_scale {p.texture_scale}; it must be > 0 m")
 
 
-def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike | list | None = None,
+
+def validate_scene_doc(doc, where) -> None:
+    """Check a scene.json document; SceneError names the file and the field that is missing or wrong."""
+    fix = "fix that field or regenerate the scene with `python -m floverse_lite scenes`"
+
+    def bad(field_, what):
+        raise SceneError(f"{where}: {field_} {what}; {fix}")
+
+    def vector(field_, v, n, nonneg=False):
+        try:
+            a = np.asarray(v, float)
+        except (TypeError, ValueError):
+            bad(field_, f"must be {n} numbers, not {v!r}")
+        if a.shape != (n,) or not np.isfinite(a).all() or (nonneg and (a < 0).any()):
+            bad(field_, f"must be {n} finite{' non-negative' if nonneg else ''} numbers, not {v!r}")
+
+    def number(field_, v, kind=float):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v) \
+                or (kind is int and v != int(v)):
+            bad(field_, f"must be {'a whole number' if kind is int else 'a finite number'}, not {v!r}")
+
+    if not isinstance(doc, dict):
+        raise SceneError(f"{where} must hold a JSON object, not {type(doc).__name__}; {fix}")
+    if "format" in doc and doc["format"] != SCENE_FORMAT:
+        bad("format", f"is {doc['format']!r}, this kit reads {SCENE_FORMAT!r}")
+    for key in ("levels", "objects", "parts"):
+        if key not in doc:
+            raise SceneError(f"{where} has no {key!r} field; regenerate it with `python -m floverse_lite scenes`")
+        if not isinstance(doc[key], list):
+            bad(key, f"must be a list, not {type(doc[key]).__name__}")
+    for key in ("rooms", "doors", "walls"):
+        if not isinstance(doc.get(key, []), list):
+            bad(key, f"must be a list, not {type(doc[key]).__name__}")
+    if not isinstance(doc.get("meta", {}), dict):
+        bad("meta", "must be a JSON object")
+    if "name" in doc and not isinstance(doc["name"], str):
+        bad("name", f"must be a string, not {doc['name']!r}")
+    for i, h in enumerate(doc["levels"]):
+        number(f"levels[{i}]", h)
+    if sorted(doc["levels"]) != list(doc["levels"]):
+        bad("levels", f"must be floor heights from the lowest up, not {doc['levels']}")
+    n_levels = max(1, len(doc["levels"]))
+    for i, o in enumerate(doc["objects"]):
+        f = f"objects[{i}]"
+        if not isinstance(o, dict):
+            bad(f, "must be a JSON object")
+        for key in ("id", "category", "center", "size"):
+            if key not in o:
+                bad(f, f"has no {key!r} (an object needs id, category, center [x, y, z], size [sx, sy, sz])")
+        number(f"{f}.id", o["id"], int)
+        if not isinstance(o["category"], str) or not o["category"]:
+            bad(f"{f}.category", f"must be a non-empty string, not {o['category']!r}")
+        vector(f"{f}.center", o["center"], 3)
+        vector(f"{f}.size", o["size"], 3, nonneg=True)
+        number(f"{f}.yaw", o.get("yaw", 0.0))
+        number(f"{f}.room", o.get("room", -1), int)
+        number(f"{f}.level", o.get("level", 0), int)
+        if not 0 <= o.get("level", 0) < n_levels:
+            bad(f"{f}.level", f"is {o['level']}, but the scene has {n_levels} level(s)")
+    for i, d in enumerate(doc["parts"]):
+        f = f"parts[{i}]"
+        if not isinstance(d, dict) or not isinstance(d.get("name"), str):
+            bad(f, "must be an object with a 'name' string")
+        if d.get("kind", "other") not in PART_KINDS:
+            bad(f"{f}.kind", f"is {d.get('kind')!r}; one of {', '.join(PART_KINDS)}")
+        number(f"{f}.object_id", d.get("object_id", -1), int)
+        if not -1 <= d.get("object_id", -1) < len(doc["objects"]):
+            bad(f"{f}.object_id", f"is {d['object_id']}, but there are {len(doc['objects'])} objects")
+    for key, need in (("rooms", "polygon"), ("walls", "polygon"), ("doors", "center")):
+        for i, d in enumerate(doc.get(key, [])):
+            if not isinstance(d, dict) or need not in d:
+                bad(f"{key}[{i}]", f"has no {need!r}")
+            if need == "polygon":
+                try:
+                    poly = np.asarray(d["polygon"], float)
+                except (TypeError, ValueError):
+                    poly = np.zeros(0)
+                if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
+                    bad(f"{key}[{i}].polygon", "must be 3 or more finite [x, y] points")
+            else:
+                vector(f"{key}[{i}].center", d["center"], 2)
+
+
+# up axis of a user's mesh -> the rotation that turns it into world Z-up
+UP_AXES = ("auto", "z", "y", "x")
+_UP_ROTATIONS = {"z": np.eye(3),
+                 "y": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),     # (x, y, z) -> (x, -z, y): +y becomes +z
+                 "x": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])}     # (x, y, z) -> (-z, y, x): +x becomes +z
+UP_MARGIN = 1.5   # the best axis must score this many times the second best to be chosen
+
+
+def detect_up(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh") -> tuple[str, str]:
+    """Find the up axis of a mesh from its geometry: ("z" | "y" | "x", a sentence saying why).
+
+    A building's floors and ceilings are large flat faces perpendicular to the
+    up axis, and a floor is one plane across every room at one height, whereas
+    the walls perpendicular to a horizontal axis are spread over many planes
+    (one per wall). So for each axis a the score is (area of the faces within
+    10 degrees of perpendicular to a) x (area of the largest single plane among
+    them, 2 cm bins along a), both as shares of the total area; the best axis
+    must score UP_MARGIN times the second. Raises MeshError suggesting `--up`
+    (`up=` of `load_mesh`) when no axis does (a cube, a sphere, a lone wall).
+    vertices: (V, 3) in the file's frame; faces: (F, 3). The sign is not
+    decided: a mesh must not be upside down.
+    """
+    tri = np.asarray(vertices, float)[np.asarray(faces, np.int64)]              # (F, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area2 = np.linalg.norm(n, axis=1)                                           # twice the face areas
+    total = area2.sum()
+    scores = {}
+    if total > 0:
+        unit = n / np.maximum(area2, 1e-300)[:, None]
+        for a, axis in enumerate("xyz"):
+            perp = np.abs(unit[:, a]) >= np.cos(np.radians(10.0))
+            if not perp.any():
+                scores[axis] = 0.0
+                continue
+            c = tri[perp][:, :, a].mean(1)
+            bins = np.floor((c - c.min()) / 0.02).astype(np.int64)
+            largest = np.bincount(bins, weights=area2[perp]).max()
+            scores[axis] = float(area2[perp].sum() / total) * float(largest / total)
+    ranked = sorted(scores, key=scores.get, reverse=True)
+    shown = ", ".join(f"{k} {scores[k]:.3f}" for k in ranked)
+    if not ranked or scores[ranked[0]] <= 0 or scores[ranked[0]] < UP_MARGIN * scores[ranked[1]]:
+        raise MeshError(f"the up axis of {name} cannot be told from its geometry (no axis has clearly the "
+                        f"largest floor-like planes: {shown or 'no faces with area'}); give it with --up z, "
+                        "--up y (glTF, most Blender exports and HM3D) or --up x (up= in load_mesh)")
+    best = ranked[0]
+    return best, (f"found from the geometry: the largest flat planes are perpendicular to {best} "
+                  f"(score {scores[best]:.3f}, next {ranked[1]} {scores[ranked[1]]:.3f}); give --up to override")
+
+
+def load_mesh(path: str | os.PathLike, up: str = "auto", objects: str | os.PathLike | list | None = None,
               name: str | None = None, recolor: bool | None = None) -> Scene:
     """Load a user's mesh file (GLB, GLTF, OBJ, PLY, ...) as a `Scene`.
 
-    up: "z" (default, coordinates used as they are) or "y" (a Y-up file, e.g. a
-    standard glTF: rotated +90 degrees about x so that its +y becomes world +z).
+    up: "auto" (default): found from the geometry by `detect_up` (MeshError
+    when it cannot be told); "z" (coordinates used as they are), "y" (a Y-up
+    file, e.g. a standard glTF: rotated +90 degrees about x so that its +y
+    becomes world +z) or "x". Trimesh reads glTF coordinates as stored, without
+    the specification's Y-up conversion, so a GLB written Z-up (the real house
+    in `data_samples/real_house/`, the kit's own scene folders) is
+    Z-up here and a standard Y-up glTF is Y-up; "auto" tells them apart.
+    `meta["up"]` is the axis used, `meta["up_reason"]` says why.
     objects: an optional object list (a JSON file or a list of dicts), each with
     `category` and either `aabb_min`/`aabb_max` (world boxes, metres, as in
-    `../shared/scenes/aws_small_house/small_house_objects.json`) or
+    `data_samples/real_house/small_house_objects.json`) or
     `center`/`size`/`yaw`. Boxes are given in the file's frame and rotated like
     the mesh. When an entry has `instance` equal to a node name, that part's
     `object_id` points at it (instance segmentation then reports it).
@@ -261,10 +423,16 @@ def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike
     The scene has no `levels`: `floverse_lite.geometry.floorplan` estimates them.
     """
     path = Path(path)
-    if up not in ("z", "y"):
-        raise ValueError(f"up must be 'z' or 'y', not {up!r}")
+    if up not in UP_AXES:
+        raise ValueError(f"up must be one of {', '.join(map(repr, UP_AXES))}, not {up!r}")
     geoms = _read_geometries(path)
-    rot = np.eye(3) if up == "z" else np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    if up == "auto":
+        offsets = np.cumsum([0] + [len(v) for v, _, _ in geoms.values()][:-1])
+        up, reason = detect_up(np.concatenate([v for v, _, _ in geoms.values()]),
+                               np.concatenate([f + o for (_, f, _), o in zip(geoms.values(), offsets)]), str(path))
+    else:
+        reason = "given"
+    rot = _UP_ROTATIONS[up]
     parts = [Part(n, _kind_from_name(n), v @ rot.T, f, c) for n, (v, f, c) in geoms.items()]
     objs = _read_objects(objects, rot) if objects is not None else []
     by_instance = {o_name: i for i, o_name in enumerate(_instances(objects))} if objects is not None else {}
@@ -278,7 +446,7 @@ def load_mesh(path: str | os.PathLike, up: str = "z", objects: str | os.PathLike
         for p in parts:
             p.color = _color_from_name(p.name, p.kind)
     return Scene(name or path.stem, parts, objects=objs,
-                 meta={"source": path.name, "up": up, "recolored": recolored})
+                 meta={"source": path.name, "up": up, "up_reason": reason, "recolored": recolored})
 
 
 def _kind_from_name(name: str) -> str:
@@ -315,20 +483,55 @@ def _instances(objects) -> list:
             return []
         if isinstance(objects, dict):
             objects = objects.get("objects", [])
-    return [d.get("instance") for d in objects]
+    return [d.get("instance") for d in objects if isinstance(d, dict)] if isinstance(objects, list) else []
+
+
+def _check_object_entry(d, i: int, where: str) -> None:
+    """SceneError naming the list and the entry when entry `i` of a user's object list is unusable."""
+    def bad(what):
+        raise SceneError(f"{where}: object {i} {what}; each entry needs category and either aabb_min/aabb_max "
+                         "or center/size (3 numbers each, metres)")
+
+    if not isinstance(d, dict):
+        bad(f"is a {type(d).__name__}, not a JSON object")
+    keys = ("aabb_min", "aabb_max") if "aabb_min" in d else ("center", "size") if "center" in d else None
+    if keys is None:
+        bad("has neither aabb_min/aabb_max nor center/size")
+    for k in keys:
+        if k not in d:
+            bad(f"has {keys[0]} but no {k}")
+        try:
+            a = np.asarray(d[k], float)
+        except (TypeError, ValueError):
+            a = np.zeros(0)
+        if a.shape != (3,) or not np.isfinite(a).all():
+            bad(f"{k} must be 3 finite numbers, not {d[k]!r}")
+    if keys[0] == "aabb_min" and (np.asarray(d["aabb_max"], float) < np.asarray(d["aabb_min"], float)).any():
+        bad(f"has aabb_max {d['aabb_max']} below aabb_min {d['aabb_min']}")
+    if keys[0] == "center" and (np.asarray(d["size"], float) < 0).any():
+        bad(f"has a negative size {d['size']}")
+    yaw = d.get("yaw", 0.0)
+    if isinstance(yaw, bool) or not isinstance(yaw, numbers.Real) or not np.isfinite(yaw):
+        bad(f"yaw must be a finite number (radians), not {yaw!r}")
 
 
 def _read_objects(objects, rot: np.ndarray) -> list[SceneObject]:
+    objects_path = None
     if not isinstance(objects, list):
-        p = Path(objects)
+        p = objects_path = Path(objects)
         try:
             objects = json.loads(p.read_text())
         except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
             raise SceneError(f"object list {p} cannot be read as JSON ({e})") from e
         if isinstance(objects, dict):
-            objects = objects.get("objects", [])
+            objects = objects.get("objects")
+    where = f"object list {objects_path}" if objects_path else "the object list"
+    if not isinstance(objects, list):
+        raise SceneError(f"{where} must be a JSON list of objects (or {{\"objects\": [...]}}), "
+                         f"not {type(objects).__name__}")
     out = []
     for i, d in enumerate(objects):
+        _check_object_entry(d, i, where)
         if "aabb_min" in d:
             lo, hi = np.asarray(d["aabb_min"], float), np.asarray(d["aabb_max"], float)
             corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
@@ -337,8 +540,6 @@ def _read_objects(objects, rot: np.ndarray) -> list[SceneObject]:
             center, size, yaw = (lo + hi) / 2, hi - lo, 0.0
         elif "center" in d:
             center, size, yaw = rot @ np.asarray(d["center"], float), np.asarray(d["size"], float), float(d.get("yaw", 0))
-        else:
-            raise SceneError(f"object {i} of the object list has neither aabb_min/aabb_max nor center/size")
         out.append(SceneObject(i, str(d.get("category", "object")), center, size, yaw))
     return out
 

@@ -46,7 +46,10 @@ pixels it fills, not with what is visible. The simulator therefore splits
 large parts into spatial chunks and, before each frame, hides (alpha 0, which
 TinyRenderer skips) every chunk whose bounding box lies wholly outside the
 view frustum. That changes nothing in the images and helps most on big
-meshes (see `python -m floverse_lite.bench render`).
+meshes (see `python -m floverse_lite.bench render`). Parts of any size work:
+they are cut into pieces below pybullet's 131,072 vertices a shape
+(`floverse_lite.sim.meshsplit`). A scene with `render_parts` (a simplified copy,
+`import --simplify`) is drawn from those; collisions always use `parts`.
 """
 from __future__ import annotations
 
@@ -57,6 +60,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..geometry.sceneio import Scene
+from .meshsplit import MAX_VERTICES, split_mesh, split_triangles
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,18 @@ class SimConfig:
     cull: bool = True                # hide chunks outside the view frustum before rendering
     double_sided: bool = False       # also draw triangles from behind (for meshes with open or mis-wound
                                      # surfaces; TinyRenderer culls back faces; doubles the triangles)
+
+    def __post_init__(self):
+        from .. import validate
+
+        validate.image_size("width", self.width)
+        validate.image_size("height", self.height)
+        validate.finite("hfov_deg", self.hfov_deg, above=0.0, maximum=179.0)
+        validate.finite("near", self.near, above=0.0)
+        validate.finite("far", self.far, above=self.near)
+        for name in ("camera_height", "agent_radius", "agent_bottom", "agent_top", "ambient", "diffuse",
+                     "chunk_size"):
+            validate.finite(name, getattr(self, name), minimum=0.0)
 
     @property
     def vfov_deg(self) -> float:
@@ -269,16 +285,22 @@ class Simulator:
         for part in self.scene.parts:
             if len(part.faces) == 0:
                 continue
+            # Collision: the part as static concave triangle meshes, cut into pieces pybullet accepts.
+            for v, f in split_mesh(part.vertices, part.faces):
+                col = p.createCollisionShape(p.GEOM_MESH, vertices=v.tolist(), indices=f.ravel().astype(int).tolist(),
+                                             flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
+                if col < 0:
+                    raise SceneError(f"pybullet could not build a collision mesh for part {part.name!r}")
+                p.createMultiBody(0, col, -1, physicsClientId=cid)
+        # Drawn: the scene's simplified copy when it has one (`import --simplify`), else its parts.
+        limit = MAX_VERTICES // (6 if cfg.double_sided else 3)   # triangles per visual shape
+        for part in self.scene.render_parts or self.scene.parts:
+            if len(part.faces) == 0:
+                continue
             rgba = (np.asarray(part.color, float) / 255.0).tolist()
-            # Collision: the part as one static concave triangle mesh.
-            col = p.createCollisionShape(p.GEOM_MESH, vertices=part.vertices.tolist(),
-                                         indices=part.faces.ravel().astype(int).tolist(),
-                                         flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
-            if col < 0:
-                raise SceneError(f"pybullet could not build a collision mesh for part {part.name!r}")
-            p.createMultiBody(0, col, -1, physicsClientId=cid)
             # Visual: one body per chunk, flat-shaded (each triangle its own 3 vertices and normal).
-            for tri in _chunks(part.vertices[part.faces], cfg.chunk_size):   # (n, 3, 3) world
+            for tri in (t for c in _chunks(part.vertices[part.faces], cfg.chunk_size)   # (n, 3, 3) world
+                        for t in split_triangles(c, limit)):
                 nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
                 length = np.linalg.norm(nrm, axis=1, keepdims=True)
                 keep = length[:, 0] > 0
@@ -388,7 +410,7 @@ def _lighting(scene: Scene, cfg: SimConfig) -> dict:
         out = {"lightDirection": [float(v) for v in light["direction"]],
                "lightColor": [float(v) for v in light.get("color", (1.0, 1.0, 1.0))],
                "lightAmbientCoeff": float(light["ambient"]), "lightDiffuseCoeff": float(light["diffuse"])}
-    except (KeyError, TypeError, ValueError) as e:
+    except (AttributeError, KeyError, TypeError, ValueError) as e:
         raise SceneError(f"scene {scene.name!r} has a malformed meta['lighting'] {light!r} ({e}); it needs "
                          "direction [x, y, z], ambient, diffuse and optionally color [r, g, b]") from e
     if len(out["lightDirection"]) != 3 or len(out["lightColor"]) != 3:
@@ -404,10 +426,16 @@ def _load_textures(p, parts, cid) -> dict[int, int]:
     import cv2
 
     out: dict[int, int] = {}
+    if all(part.texture is None for part in parts):
+        return out
     with tempfile.TemporaryDirectory(prefix="floverse_tex_") as tmp:
         for part in parts:
             if part.texture is None or id(part.texture) in out:
                 continue
+            shape = np.shape(part.texture)
+            if len(shape) != 3 or shape[2] not in (3, 4) or min(shape[:2]) < 1:
+                raise SceneError(f"the texture of part {part.name!r} has shape {shape}; it must be an (H, W, 3) "
+                                 "RGB image")
             path = os.path.join(tmp, f"{len(out)}.png")
             if not cv2.imwrite(path, np.ascontiguousarray(np.asarray(part.texture, np.uint8)[..., 2::-1])):
                 raise SceneError(f"the texture of part {part.name!r} could not be written as an image")
