@@ -6,6 +6,7 @@ Commands, one module each in this package:
 - floorplan   floor plans, navigable maps and object goals of a scene or mesh
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
 - import      a user's mesh file as a kit scene folder (bring your own building)
+- recovery    add recovery samples (perturbed poses, re-planned targets) to a dataset
 - train       train the ThreeDiff planner on a collected dataset
 
 A command module has `register(subparsers)`, which adds its parser and sets
@@ -22,9 +23,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, floorplan, importmesh, scenes, train
+from . import collect, demo, floorplan, importmesh, recovery, scenes, train
 
-COMMANDS = (demo, scenes, floorplan, collect, importmesh, train)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, train)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,6 +17,8 @@ def register(sub) -> None:
     p.add_argument("--eval-every", type=int, default=100, help="steps between log rows and checkpoints")
     p.add_argument("--max-episodes", type=int, default=None, help="use at most this many training episodes")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
+    p.add_argument("--recovery", action="store_true",
+                   help="add the dataset's recovery samples (made by `python -m floverse_lite recovery`)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=run)
 
@@ -30,10 +32,12 @@ def run(args) -> int:
         kw["plan_view"] = args.plan_view
     config = PlannerConfig.named(args.config, **kw)
     tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
-                     max_episodes=args.max_episodes, seed=args.seed, threads=args.threads)
+                     max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
+                     recovery=args.recovery)
     r = train(args.data, args.out, config, tc)
     if r.get("rank", 0) == 0:
-        print(f"{r['step']} steps on {r['train_samples']} samples ({r['heldout_samples']} held out) in "
+        print(f"{r['step']} steps on {r['train_samples']} samples ({r['recovery_samples']} of them recovery, "
+              f"{r['heldout_samples']} held out) in "
               f"{r['seconds']:.0f} s (+{r['prepare_seconds']:.0f} s preparing samples); wrote {r['checkpoint']} "
               f"and {r['log']}")
     return 0

@@ -71,9 +71,14 @@ class PlannerSamples:
 
     root: a collected dataset; scenes: scene names (from `train_scenes`); config: the PlannerConfig.
     max_episodes: use at most this many episodes (None: all). progress: a tqdm bar.
+    recovery: add the episodes' recovery samples (`data.recovery`, written by `python -m floverse_lite
+        recovery`): each a sample with only its current frame (history masked) and the re-planned target.
     """
 
-    def __init__(self, root, scenes, config: PlannerConfig, max_episodes: int | None = None, progress=False):
+    def __init__(self, root, scenes, config: PlannerConfig, max_episodes: int | None = None, progress=False,
+                 recovery: bool = False):
+        from ..data.recovery import load_recovery
+
         from tqdm import tqdm
 
         self.config = c = config
@@ -136,6 +141,25 @@ class PlannerSamples:
                     cols["ego"].append((ego.crop(here) * 255).astype(np.uint8))
                 cols["plan"].append(pi)
                 cols["episode"].append(e)
+            rec = load_recovery(root, ep) if recovery else None
+            for j in range(0 if rec is None else len(rec["poses"])):
+                here = rec["poses"][j].astype(np.float64)
+                f = len(rgb)
+                rgb.append(_resize(rec["rgb"][j], S))
+                depth.append(_resize(rec["depth"][j].astype(np.float32) / 1000.0, S).astype(np.float16))
+                cols["frames"].append(np.full(L, f))
+                cols["hist_mask"].append(np.arange(L) == L - 1)              # only the current frame
+                cols["hist_pose"].append(np.zeros((L, 3)))
+                cols["target"].append(to_agent_frame(rec["targets"][j].astype(np.float64), here))
+                cols["goal_point"].append(to_agent_frame(np.asarray(ep.goal[:2])[None], here)[0])
+                cols["route"].append(np.append(route.subgoal(here, c.route_lookahead), 1.0) if route
+                                     else np.zeros(3))
+                if ego is not None:
+                    cols["ego"].append((ego.crop(here) * 255).astype(np.uint8))
+                cols["plan"].append(pi)
+                cols["episode"].append(e)
+                self.n_recovery = getattr(self, "n_recovery", 0) + 1
+        self.n_recovery = getattr(self, "n_recovery", 0)
         self.episodes = episodes
         self.rgb, self.depth = np.stack(rgb), np.stack(depth)               # (Nf, S, S, 3) u8, (Nf, S, S) f16
         self.goal_images = np.stack(goal_images)                            # (Ng, S, S, 3) u8

@@ -4,6 +4,7 @@
 
 - samples from the dataset's train-split scenes (`train.samples`); every 10th of them is
   held out for the held-out loss and cosine similarity (eval-split scenes are never read);
+  `recovery=True` adds the recovery samples of `data.recovery` to the training (not the held-out) samples;
 - per sample one goal modality is drawn among those its episode has and the config trains
   (`models.goals.draw_modality`); object and image samples get the route sub-goal in half
   of the draws ("goal position given" or not);
@@ -53,6 +54,7 @@ class TrainConfig:
     max_episodes: int | None = None
     seed: int = 0
     threads: int | None = None
+    recovery: bool = False          # add the dataset's recovery samples (`data.recovery`) to the training samples
 
 
 class EMA:
@@ -149,7 +151,8 @@ def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = Tr
     held_names = held_out_scenes(scenes)
     fit_names = [s for s in scenes if s not in held_names]
     t0 = time.time()
-    fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=progress and rank == 0)
+    fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=progress and rank == 0,
+                         recovery=tc.recovery)
     held = PlannerSamples(data, held_names, config, tc.max_episodes) if held_names else None
     prep_s = time.time() - t0
 
@@ -233,7 +236,8 @@ def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = Tr
 
         dist.barrier()
     return {"step": step, "checkpoint": ckpt_path, "log": log_path, "seconds": elapsed, "prepare_seconds": prep_s,
-            "train_samples": len(fit), "heldout_samples": len(held) if held else 0}
+            "train_samples": len(fit), "recovery_samples": fit.n_recovery, "heldout_samples": len(held) if held else 0,
+            "rank": rank}
 
 
 def _ddp_loss(net, batch, g):
