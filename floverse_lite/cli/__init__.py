@@ -8,6 +8,7 @@ Commands, one module each in this package:
 - import      a user's mesh file as a kit scene folder (bring your own building)
 - recovery    add recovery samples (perturbed poses, re-planned targets) to a dataset
 - train       train the ThreeDiff planner on a collected dataset
+- train-refiner  the depth-based refiner alone, on stand-in coarse plans
 
 A command module has `register(subparsers)`, which adds its parser and sets
 `func` to the function that runs it.
@@ -23,9 +24,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, floorplan, importmesh, recovery, scenes, train
+from . import collect, demo, floorplan, importmesh, recovery, scenes, train, train_refiner
 
-COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, train)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, train, train_refiner)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,1 +1,1 @@
-"""Training the ThreeDiff planner (paper §5.3): samples for the planner, the training loop, DDP."""
+"""Training (paper §5.3): samples for the planner, the planner's training loop (DDP), the refiner's training."""
