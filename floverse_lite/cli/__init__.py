@@ -6,6 +6,7 @@ Commands, one module each in this package:
 - floorplan   floor plans, navigable maps and object goals of a scene or mesh
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
 - import      a user's mesh file as a kit scene folder (bring your own building)
+- recovery    add recovery samples (perturbed poses, re-planned targets) to a dataset
 - train       train the ThreeDiff planner on a collected dataset
 - train-refiner  the depth-based refiner alone, on stand-in coarse plans
 - evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
@@ -25,9 +26,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, evaluate, floorplan, importmesh, reproduce, scenes, train, train_refiner
+from . import collect, demo, evaluate, floorplan, importmesh, recovery, reproduce, scenes, train, train_refiner
 
-COMMANDS = (demo, scenes, floorplan, collect, importmesh, train, train_refiner, evaluate, reproduce)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, train, train_refiner, evaluate, reproduce)
 
 
 def main(argv: list[str] | None = None) -> int:
