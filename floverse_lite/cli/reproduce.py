@@ -54,16 +54,16 @@ def run(args) -> int:
     t0 = time.perf_counter()
     say = lambda msg: print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
     if args.quick:
-        eval_scenes, ckpt_dir = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3), SAMPLES_DIR / "checkpoints"
+        eval_scenes, ckpt_dir = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3), None
         per_scene, sweep_points = 2, {"pose_xy": (0.0, 0.25)}
         sweep_scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2)
     else:
         eval_scenes, ckpt_dir = _scenes_and_training(args, out, say)
         per_scene = max(1, -(-args.episodes // args.eval_scenes))
         sweep_points, sweep_scenes = None, _subset(eval_scenes, out / "scenes" / "sweep", 8)
-    checkpoints = find_checkpoints(ckpt_dir)
-    if args.quick:   # a bundled planner may also sit at the top of data_samples/ (e.g. planner_lite_route.pt)
-        checkpoints += sorted(SAMPLES_DIR.glob("*.pt"))
+    # --quick: the bundled planners at the top of data_samples/ (data_samples/checkpoints/ holds the
+    # refiner, which is not an agent by itself)
+    checkpoints = sorted(SAMPLES_DIR.glob("*.pt")) if args.quick else find_checkpoints(ckpt_dir)
     say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
         f"{', '.join(c.name for c in checkpoints) or 'none'}")
     rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say,
