@@ -25,7 +25,7 @@ _POLICIES: dict = {}   # one loaded policy per (checkpoint, process): jobs reuse
 
 
 class LearnedAgent:
-    """Wraps a `PlannerPolicy`-like object (see /work/scratch/CONTRACT.md) as an `Agent`."""
+    """Wraps a `PlannerPolicy`-like object (`floverse_lite.models.policy`: reset(task), sample(rgb, depth, pose, n, generator)) as an `Agent`."""
 
     def __init__(self, policy, config: ProtocolConfig, refine: bool = True, name: str = "learned"):
         self.policy, self.config, self.refine, self.name = policy, config, refine, name
