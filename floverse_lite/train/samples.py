@@ -100,6 +100,7 @@ class PlannerSamples:
         cols = {k: [] for k in ("frames", "hist_pose", "hist_mask", "target", "goal_point", "route", "ego",
                                 "plan", "episode")}
         ep_avail, ep_label, ep_goal_image = [], [], []
+        n_recovery = 0
         for e, ep in enumerate(tqdm(episodes, desc="samples", unit="ep", disable=not progress)):
             a = load_episode_npz(root / "scenes" / ep.scene / "episodes" / f"{ep.episode_id}.npz")
             poses = a["poses"].astype(np.float64)
@@ -134,13 +135,7 @@ class PlannerSamples:
                 cols["hist_pose"].append(to_agent_frame(poses[hist], here))
                 fut = np.clip(np.arange(t + 1, t + 1 + c.horizon), 0, n - 1)
                 cols["target"].append(to_agent_frame(poses[fut, :2], here))
-                cols["goal_point"].append(to_agent_frame(np.asarray(ep.goal[:2])[None], here)[0])
-                cols["route"].append(np.append(route.subgoal(here, c.route_lookahead), 1.0) if route
-                                     else np.zeros(3))
-                if ego is not None:
-                    cols["ego"].append((ego.crop(here) * 255).astype(np.uint8))
-                cols["plan"].append(pi)
-                cols["episode"].append(e)
+                _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
             rec = load_recovery(root, ep) if recovery else None
             for j in range(0 if rec is None else len(rec["poses"])):
                 here = rec["poses"][j].astype(np.float64)
@@ -151,15 +146,9 @@ class PlannerSamples:
                 cols["hist_mask"].append(np.arange(L) == L - 1)              # only the current frame
                 cols["hist_pose"].append(np.zeros((L, 3)))
                 cols["target"].append(to_agent_frame(rec["targets"][j].astype(np.float64), here))
-                cols["goal_point"].append(to_agent_frame(np.asarray(ep.goal[:2])[None], here)[0])
-                cols["route"].append(np.append(route.subgoal(here, c.route_lookahead), 1.0) if route
-                                     else np.zeros(3))
-                if ego is not None:
-                    cols["ego"].append((ego.crop(here) * 255).astype(np.uint8))
-                cols["plan"].append(pi)
-                cols["episode"].append(e)
-                self.n_recovery = getattr(self, "n_recovery", 0) + 1
-        self.n_recovery = getattr(self, "n_recovery", 0)
+                _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
+                n_recovery += 1
+        self.n_recovery = n_recovery                                        # recovery samples among them
         self.episodes = episodes
         self.rgb, self.depth = np.stack(rgb), np.stack(depth)               # (Nf, S, S, 3) u8, (Nf, S, S) f16
         self.goal_images = np.stack(goal_images)                            # (Ng, S, S, 3) u8
@@ -210,3 +199,15 @@ class PlannerSamples:
         elif c.plan_view == "egocentric":
             b["plan"] = torch.from_numpy(self.ego[idx]).float()[:, None] / 255.0
         return {k: v.to(device) for k, v in b.items()}
+
+
+def _add_goal_and_plan(cols: dict, here, goal_xy, route, ego, lookahead: float, plan_index: int, episode: int):
+    """Append the goal and floor-plan columns of one sample at world pose `here` (3,): the point goal in
+    its agent frame, the route sub-goal (or zeros), the egocentric crop (when that view is used), the
+    plan's index and the episode's."""
+    cols["goal_point"].append(to_agent_frame(np.asarray(goal_xy)[None], here)[0])
+    cols["route"].append(np.append(route.subgoal(here, lookahead), 1.0) if route else np.zeros(3))
+    if ego is not None:
+        cols["ego"].append((ego.crop(here) * 255).astype(np.uint8))
+    cols["plan"].append(plan_index)
+    cols["episode"].append(episode)
