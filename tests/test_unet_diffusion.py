@@ -91,3 +91,32 @@ def test_sampling_is_seeded_and_clipped():
 
     assert torch.allclose(diff.sample(oracle, c, 4, torch.Generator().manual_seed(0)), x0.expand(4, -1, -1),
                           atol=1e-3)
+
+
+def test_mish_matches_torch():
+    from floverse_lite.models.unet import Mish
+
+    x = torch.linspace(-30, 30, 2001)
+    assert torch.allclose(Mish()(x), torch.nn.functional.mish(x), atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("blocks", [1, 2])
+def test_shared_condition_equals_repeated_rows(blocks):
+    """One condition row and a scalar step (all samples of a planner step) give what n repeated rows give."""
+    torch.manual_seed(0)
+    net = ConditionalUnet1D(2, 8, down_dims=(8, 16, 32), blocks=blocks).eval()
+    x, c = torch.randn(5, 16, 2), torch.randn(1, 8)
+    with torch.no_grad():
+        shared = net(x, torch.tensor(3), c)
+        repeated = net(x, torch.full((5,), 3), c.expand(5, -1))
+    assert torch.allclose(shared, repeated, atol=1e-6)
+
+
+def test_one_block_unet_is_smaller():
+    two = ConditionalUnet1D(2, 8, down_dims=(8, 16, 32), blocks=2)
+    one = ConditionalUnet1D(2, 8, down_dims=(8, 16, 32), blocks=1)
+    count = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
+    assert count(one) < 0.7 * count(two)
+    assert one(torch.randn(2, 16, 2), 0, torch.randn(2, 8)).shape == (2, 16, 2)
+    with pytest.raises(ValueError, match="blocks"):
+        ConditionalUnet1D(2, 8, blocks=3)

@@ -85,16 +85,17 @@ class TrajectoryDiffusion:
                generator: torch.Generator | None = None, return_steps: bool = False):
         """Draw n trajectories in one batch by the K reverse steps.
 
-        model_fn(x_t (B, T, D), t (B,) long, cond (B, C)) -> eps (B, T, D).
-        cond: (C,) or (1, C), repeated n times, or (n, C). generator: a CPU torch.Generator for
+        model_fn(x_t (n, T, D), t () long, the step shared by all n, cond (1 or n, C)) -> eps (n, T, D).
+        cond: (C,) or (1, C), shared by the n samples (passed to model_fn as one row, which the U-Net
+        broadcasts), or (n, C). generator: a CPU torch.Generator for
         the initial noise and every step's noise (the result is then reproducible).
         Returns (n, T, D) normalised actions in [-1, 1]; with return_steps also the list of
         the K + 1 intermediate x_t, from pure noise to the result.
         """
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
-        cond = cond.reshape(1, -1).expand(n, -1) if cond.dim() == 1 or cond.shape[0] == 1 else cond
-        if cond.shape[0] != n:
+        cond = cond.reshape(1, -1) if cond.dim() == 1 else cond
+        if cond.shape[0] not in (1, n):
             raise ValueError(f"cond must have 1 or n={n} rows, got {cond.shape[0]}")
         device = cond.device
         sched = self.scheduler
@@ -102,7 +103,7 @@ class TrajectoryDiffusion:
         x = torch.randn((n, self.horizon, self.action_dim), generator=generator).to(device)
         steps = [x]
         for k in sched.timesteps:
-            t = torch.full((n,), int(k), dtype=torch.long, device=device)
+            t = torch.tensor(int(k), dtype=torch.long, device=device)
             eps = model_fn(x, t, cond)
             x = sched.step(eps, int(k), x, generator=generator).prev_sample
             steps.append(x)

@@ -14,7 +14,7 @@ Two configurations (`PlannerConfig.lite()` the kit's default, `PlannerConfig.pap
 | images | 96 x 96 | 48 x 48 |
 | history | 8 frames, 1 waypoint (10 cm) apart, RGB + depth + pose each | 2 frames, 8 waypoints (0.8 m, about one env step) apart |
 | attention | 4 heads x 4 layers, d 512 | 2 heads x 2 layers, d 128 |
-| U-Net | 64 / 128 / 256 | 16 / 32 / 64 |
+| U-Net | 64 / 128 / 256, 2 blocks per level | 16 / 32 / 64, 1 block per level |
 | floor plan | the whole plan, 96 x 96 (`global`) | chosen by `plan_view` (default `route`) |
 
 The lite history keeps the paper's structure (tokens of RGB, depth and pose, self-attention,
@@ -66,6 +66,7 @@ class PlannerConfig:
     label_dim: int = EMBED_DIM
     cond_dim: int = 256
     down_dims: tuple = (16, 32, 64)     # U-Net channels (the paper's 64 / 128 / 256 costs ~4x on a CPU)
+    unet_blocks: int = 1                # residual blocks per U-Net level (Diffusion Policy and the paper: 2)
     horizon: int = 16                   # T waypoints
     diffusion_steps: int = 10
     step_scale: float = STEP_SCALE
@@ -87,7 +88,7 @@ class PlannerConfig:
         """The paper's sizes (REFERENCE §5): EfficientNet-B0 at 96 x 96, 8-frame history, attention 4 x 4, global plan."""
         base = PlannerConfig(name="paper", encoder="efficientnet", feat_dim=256, image_size=96, history=8,
                              history_stride=1, d_model=512, attn_heads=4, attn_layers=4, plan_view="global",
-                             plan_size=96, down_dims=(64, 128, 256))
+                             plan_size=96, down_dims=(64, 128, 256), unet_blocks=2)
         return replace(base, **kw)
 
     @staticmethod
@@ -108,6 +109,7 @@ class PlannerConfig:
         if unknown:
             raise ValueError(f"unknown planner config keys {sorted(unknown)}")
         d = dict(d)
+        d.setdefault("unet_blocks", 2)      # checkpoints written before the option had two blocks per level
         for k in ("modalities", "down_dims"):
             if k in d:
                 d[k] = tuple(d[k])
@@ -140,7 +142,7 @@ class ThreeDiffPlanner(nn.Module):
             plan_dim = F
         self.cond = nn.Sequential(nn.Linear(c.d_model + F + plan_dim, c.cond_dim), nn.SiLU(),
                                   nn.Linear(c.cond_dim, c.cond_dim))
-        self.unet = ConditionalUnet1D(2, c.cond_dim, c.down_dims)
+        self.unet = ConditionalUnet1D(2, c.cond_dim, c.down_dims, blocks=c.unet_blocks)
         self.diffusion = TrajectoryDiffusion(c.diffusion_steps, c.horizon)
 
     # -- per-frame features (cached by the policy: each frame is encoded once)

@@ -58,6 +58,7 @@ class RefinerConfig:
     cell: float = 0.1                 # m per cell
     embed_dim: int = 128              # f_SDF size (not given in the paper)
     down_dims: tuple = (16, 32, 64)   # U-Net channels: the lite planner's, for speed (the paper does not say)
+    unet_blocks: int = 1              # residual blocks per U-Net level, as the lite planner
     num_steps: int = 10               # DDPM steps, as the planner
     horizon: int = 16                 # T waypoints
     alpha: float = 0.1                # weight of the collision term (paper)
@@ -84,6 +85,7 @@ class RefinerConfig:
     def from_dict(cls, d: dict) -> "RefinerConfig":
         d = dict(d)
         d["down_dims"] = tuple(d.get("down_dims", cls.down_dims))
+        d.setdefault("unet_blocks", 2)      # refiners written before the option had two blocks per level
         if "camera" in d:
             cam = dict(d["camera"])
             if "light_direction" in cam:
@@ -102,7 +104,7 @@ class TrajectoryRefiner(nn.Module):
         self.camera = cfg.sim_config
         self.sdf_encoder = SDFEncoder(cfg.embed_dim)
         self.cond_dim = cfg.embed_dim + 5 * cfg.horizon
-        self.unet = ConditionalUnet1D(2, self.cond_dim, cfg.down_dims)
+        self.unet = ConditionalUnet1D(2, self.cond_dim, cfg.down_dims, blocks=cfg.unet_blocks)
         self.diffusion = TrajectoryDiffusion(cfg.num_steps, cfg.horizon)
 
     # ------------------------------------------------------------------ the local map

@@ -15,6 +15,15 @@ Shapes (B batch, T waypoints, D = input_dim = 2, C = global_cond_dim):
 
 With down_dims = (64, 128, 256) the time axis goes 16 -> 8 -> 4 at the bottom
 and back up; T must be divisible by 2 ** (len(down_dims) - 1).
+
+Inference speed. At each planner step all N = 30 samples share one condition
+and one diffusion step, so `global_cond` may be a single row (1, C) and
+`timestep` a scalar: the step embedding and every block's FiLM are then
+computed once and broadcast over the batch. `blocks` residual blocks per level
+(Diffusion Policy: 2; the kit's lite planner: 1) set the U-Net's depth; on this
+project's 2-core CPU a U-Net forward at batch 30 costs tens of microseconds per
+operation whatever its size, so the number of operations, not the channels,
+sets the time (`python -m floverse_lite.bench planner`).
 """
 from __future__ import annotations
 
@@ -38,13 +47,26 @@ class SinusoidalPosEmb(nn.Module):
         return torch.cat([arg.sin(), arg.cos()], dim=-1)                           # (B, dim)
 
 
+class Mish(nn.Module):
+    """Mish(x) = x tanh(softplus(x)), written with one exp: tanh(log(1 + e^x)) = m / (m + 2), m = e^x (e^x + 2).
+
+    The same function as `torch.nn.Mish` (to float rounding, tested), about twice as fast on a CPU, where
+    torch's kernel evaluates softplus and tanh separately. x is clamped at 20 before exp (m / (m + 2) = 1 there).
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n = torch.exp(x.clamp(max=20.0))
+        m = n * (n + 2.0)
+        return x * m / (m + 2.0)
+
+
 class Conv1dBlock(nn.Module):
     """Conv1d -> GroupNorm -> Mish: (B, c_in, T) -> (B, c_out, T)."""
 
     def __init__(self, c_in: int, c_out: int, kernel_size: int, n_groups: int):
         super().__init__()
         self.block = nn.Sequential(nn.Conv1d(c_in, c_out, kernel_size, padding=kernel_size // 2),
-                                   nn.GroupNorm(n_groups, c_out), nn.Mish())
+                                   nn.GroupNorm(n_groups, c_out), Mish())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.block(x)
@@ -53,8 +75,9 @@ class Conv1dBlock(nn.Module):
 class ConditionalResidualBlock1D(nn.Module):
     """Two Conv1dBlocks with FiLM between them and a residual connection.
 
-    x (B, c_in, T), cond (B, cond_dim) -> (B, c_out, T). FiLM: the first block's output
-    h becomes scale * h + bias, (scale, bias) = Linear(Mish(cond)), one pair per channel.
+    x (B, c_in, T), cond (B or 1, cond_dim) -> (B, c_out, T). FiLM: the first block's output
+    h becomes scale * h + bias, (scale, bias) = Linear(Mish(cond)), one pair per channel
+    (a single condition row is broadcast over the batch).
     """
 
     def __init__(self, c_in: int, c_out: int, cond_dim: int, kernel_size: int = 3, n_groups: int = 8):
@@ -62,15 +85,21 @@ class ConditionalResidualBlock1D(nn.Module):
         self.blocks = nn.ModuleList([Conv1dBlock(c_in, c_out, kernel_size, n_groups),
                                      Conv1dBlock(c_out, c_out, kernel_size, n_groups)])
         self.c_out = c_out
-        self.cond_encoder = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * c_out))
+        self.cond_encoder = nn.Sequential(Mish(), nn.Linear(cond_dim, 2 * c_out))
         self.residual = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         h = self.blocks[0](x)                                                       # (B, c_out, T)
-        film = self.cond_encoder(cond).view(-1, 2, self.c_out, 1)                   # (B, 2, c_out, 1)
+        film = self.cond_encoder(cond).view(-1, 2, self.c_out, 1)                   # (B or 1, 2, c_out, 1)
         h = film[:, 0] * h + film[:, 1]                                             # FiLM
         h = self.blocks[1](h)
         return h + self.residual(x)
+
+
+def _pair(res1: nn.Module, res2: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    """A level's residual blocks: res1, then res2 unless it is the Identity of a one-block U-Net."""
+    x = res1(x, cond)
+    return x if isinstance(res2, nn.Identity) else res2(x, cond)
 
 
 class ConditionalUnet1D(nn.Module):
@@ -79,57 +108,69 @@ class ConditionalUnet1D(nn.Module):
     input_dim: D, numbers per waypoint (2: x, y). global_cond_dim: C.
     down_dims: channels per level (the paper's (64, 128, 256)). kernel_size, n_groups: of the convolutions.
     diffusion_step_embed_dim: size of the step's sinusoidal embedding.
+    blocks: residual blocks per level and in the middle (2 as Diffusion Policy).
     """
 
     def __init__(self, input_dim: int = 2, global_cond_dim: int = 256, down_dims=(64, 128, 256),
-                 kernel_size: int = 3, n_groups: int = 8, diffusion_step_embed_dim: int = 64):
+                 kernel_size: int = 3, n_groups: int = 8, diffusion_step_embed_dim: int = 64, blocks: int = 2):
         super().__init__()
         if not down_dims:
             raise ValueError("down_dims must name at least one level")
+        if blocks not in (1, 2):
+            raise ValueError(f"blocks (residual blocks per level) must be 1 or 2, got {blocks}")
         for d in down_dims:
             if d % n_groups:
                 raise ValueError(f"every entry of down_dims must be divisible by n_groups={n_groups}; got {down_dims}")
         self.input_dim, self.global_cond_dim, self.down_dims = input_dim, global_cond_dim, tuple(down_dims)
         e = diffusion_step_embed_dim
-        self.step_encoder = nn.Sequential(SinusoidalPosEmb(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e))
+        self.step_encoder = nn.Sequential(SinusoidalPosEmb(e), nn.Linear(e, 4 * e), Mish(), nn.Linear(4 * e, e))
         cond_dim = e + global_cond_dim
         dims = [input_dim, *down_dims]
         pairs = list(zip(dims[:-1], dims[1:]))                    # [(2, 64), (64, 128), (128, 256)]
         block = lambda a, b: ConditionalResidualBlock1D(a, b, cond_dim, kernel_size, n_groups)  # noqa: E731
+        second = (lambda b: block(b, b)) if blocks == 2 else (lambda b: nn.Identity())  # noqa: E731
+        self.blocks = blocks
         self.down = nn.ModuleList()
         for i, (a, b) in enumerate(pairs):
             last = i == len(pairs) - 1
-            self.down.append(nn.ModuleList([block(a, b), block(b, b),
+            self.down.append(nn.ModuleList([block(a, b), second(b),
                                              nn.Conv1d(b, b, 3, 2, 1) if not last else nn.Identity()]))
         mid = down_dims[-1]
-        self.mid = nn.ModuleList([block(mid, mid), block(mid, mid)])
+        self.mid = nn.ModuleList([block(mid, mid) for _ in range(blocks)])
         self.up = nn.ModuleList()
         for i, (a, b) in enumerate(reversed(pairs[1:])):          # [(128, 256), (64, 128)]
-            self.up.append(nn.ModuleList([block(2 * b, a), block(a, a), nn.ConvTranspose1d(a, a, 4, 2, 1)]))
+            self.up.append(nn.ModuleList([block(2 * b, a), second(a), nn.ConvTranspose1d(a, a, 4, 2, 1)]))
         self.final = nn.Sequential(Conv1dBlock(down_dims[0], down_dims[0], kernel_size, n_groups),
                                    nn.Conv1d(down_dims[0], input_dim, 1))
 
     def forward(self, sample: torch.Tensor, timestep, global_cond: torch.Tensor) -> torch.Tensor:
-        """sample (B, T, D), timestep (B,) or scalar, global_cond (B, C) -> predicted noise (B, T, D)."""
+        """sample (B, T, D), timestep (B,) or scalar, global_cond (B, C) or (1, C) -> predicted noise (B, T, D).
+
+        A scalar timestep with a (1, C) condition (all samples of one planner step) computes the
+        step embedding and the FiLM parameters once for the whole batch.
+        """
         if sample.dim() != 3 or sample.shape[-1] != self.input_dim:
             raise ValueError(f"sample must be (B, T, {self.input_dim}), got {tuple(sample.shape)}")
         B, T = sample.shape[:2]
         if T % (2 ** (len(self.down_dims) - 1)):
             raise ValueError(f"T = {T} waypoints must be divisible by {2 ** (len(self.down_dims) - 1)}")
-        if global_cond.shape != (B, self.global_cond_dim):
-            raise ValueError(f"global_cond must be ({B}, {self.global_cond_dim}), got {tuple(global_cond.shape)}")
+        if global_cond.dim() != 2 or global_cond.shape[0] not in (1, B) or global_cond.shape[1] != self.global_cond_dim:
+            raise ValueError(f"global_cond must be ({B}, {self.global_cond_dim}) or (1, {self.global_cond_dim}), "
+                             f"got {tuple(global_cond.shape)}")
         t = torch.as_tensor(timestep, device=sample.device)
-        t = t.expand(B) if t.dim() == 0 else t                                      # (B,)
-        cond = torch.cat([self.step_encoder(t), global_cond], dim=-1)               # (B, e + C)
+        shared = t.dim() == 0 and global_cond.shape[0] == 1                         # one condition for all B
+        t = t.reshape(1) if shared else (t.expand(B) if t.dim() == 0 else t)        # (1,) or (B,)
+        g = global_cond if shared else global_cond.expand(B, -1)
+        cond = torch.cat([self.step_encoder(t), g], dim=-1)                         # (1 or B, e + C)
         x = sample.transpose(1, 2)                                                  # (B, D, T)
         skips = []
         for res1, res2, downsample in self.down:                                    # T -> T/2 -> T/4
-            x = res2(res1(x, cond), cond)
+            x = _pair(res1, res2, x, cond)
             skips.append(x)
             x = downsample(x)
         for res in self.mid:
             x = res(x, cond)
         for res1, res2, upsample in self.up:                                        # T/4 -> T/2 -> T
             x = torch.cat([x, skips.pop()], dim=1)
-            x = upsample(res2(res1(x, cond), cond))
+            x = upsample(_pair(res1, res2, x, cond))
         return self.final(x).transpose(1, 2)                                        # (B, T, D)
