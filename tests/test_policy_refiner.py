@@ -74,3 +74,23 @@ def test_policy_refines_and_gives_the_frames_sdf(tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(FloverseError, match="not a readable refiner"):
         load_refiner(tmp_path / "junk.pt")
+
+
+def test_safest_aggregation_reads_the_real_policys_sdf():
+    """LearnedAgent with aggregation "safest" on a PlannerPolicy (its sdf() is a LocalSDF, not a function)."""
+    from floverse_lite.evaluation.agent import Task as EvalTask
+    from floverse_lite.evaluation.learned import LearnedAgent, _sdf_function
+    from floverse_lite.evaluation.protocol import ProtocolConfig
+
+    torch.manual_seed(0)
+    pol = PlannerPolicy(ThreeDiffPlanner(PlannerConfig.lite(**TINY)),
+                        refiner=TrajectoryRefiner(RefinerConfig(down_dims=(8, 16), embed_dim=16)))
+    agent = LearnedAgent(pol, ProtocolConfig(n_samples=6, aggregation="safest"))
+    agent.seed(3)
+    agent.reset(EvalTask("point", plan(), goal_xy=np.array([5.0, 1.0])))
+    obs = {"rgb": np.zeros((96, 96, 3), np.uint8), "depth": wall_depth(), "pose": np.array([1.0, 1.0, 0.0])}
+    traj = agent.act(obs)
+    assert traj.shape[1] == 2 and np.isfinite(traj).all()
+    # the read-out is the frame's SDF: 0 on the wall 1.03 m ahead, 1 m at the agent
+    read = _sdf_function(pol)
+    np.testing.assert_allclose(read(np.array([[1.05, 0.0], [0.05, 0.0]])), [0.0, 1.0], atol=1e-5)

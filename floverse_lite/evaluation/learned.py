@@ -61,9 +61,12 @@ def _policy_task(task: Task) -> Task:
 def _sdf_function(policy):
     """A function (M, 2) agent-frame points -> (M,) metres from what `policy.sdf()` returns.
 
-    Either a function already, or an SDF map the policy's refiner reads (`refiner.clearance(sdf, xy)`).
+    A `models.sdf.LocalSDF` (what `PlannerPolicy.sdf()` returns: read with its `clearance`), a
+    function already, or an SDF map the policy's refiner reads (`refiner.clearance(sdf, xy)`).
     """
     s = policy.sdf()
+    if hasattr(s, "clearance"):
+        return s.clearance
     if callable(s):
         return s
     refiner = getattr(policy, "refiner", None)
