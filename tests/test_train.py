@@ -72,10 +72,12 @@ def test_checkpoint_errors(run, tmp_path):
 
 
 def test_ddp_two_cpu_processes_match_one(tmp_path):
-    """torchrun with 2 gloo processes gives the same loss curve as one process, within noise."""
+    """torchrun with 2 gloo processes gives the same loss curve as one process, within noise, in the planner
+    stage and in the joint stage with the refiner (`--refiner`)."""
     env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}
     args = ["-m", "floverse_lite", "train", "--data", str(DATA), "--steps", "6", "--batch-size", "16",
-            "--eval-every", "3", "--max-episodes", "4", "--lr", "1e-3", "--threads", "1"]
+            "--eval-every", "3", "--max-episodes", "4", "--lr", "1e-3", "--threads", "1", "--refiner",
+            "--refiner-steps", "2"]
     one = subprocess.run([sys.executable, *args, "--out", str(tmp_path / "one")], env=env, capture_output=True,
                          text=True, timeout=600)
     assert one.returncode == 0, one.stderr[-2000:]
@@ -84,7 +86,11 @@ def test_ddp_two_cpu_processes_match_one(tmp_path):
                          timeout=600)
     assert two.returncode == 0, two.stderr[-3000:]
     a, b = read_log(tmp_path / "one" / "log.csv"), read_log(tmp_path / "two" / "log.csv")
-    assert [r["step"] for r in a] == [r["step"] for r in b] == [3, 6]
+    assert [r["step"] for r in a] == [r["step"] for r in b] == [3, 6, 8]
     for ra, rb in zip(a, b):
         assert abs(ra["loss"] - rb["loss"]) < 0.3, (a, b)
-    assert load_checkpoint(tmp_path / "two" / "checkpoint.pt")["step"] == 6
+    assert abs(a[-1]["refiner_noise"] - b[-1]["refiner_noise"]) < 0.3, (a, b)
+    assert abs(a[-1]["refiner_collision"] - b[-1]["refiner_collision"]) < 0.3, (a, b)
+    state = load_checkpoint(tmp_path / "two" / "checkpoint.pt")
+    assert state["step"] == 6 and state["joint"]["step"] == 2 and state["refiner"]["step"] == 2
+    assert "2 joint steps with the refiner" in two.stdout

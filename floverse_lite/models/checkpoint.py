@@ -8,6 +8,8 @@ A checkpoint written by `python -m floverse_lite train` is a dict of plain types
     step        optimiser steps done
     model, ema  state dicts (the EMA weights are the ones inference uses)
     optimizer, scheduler, rng   for resuming (absent in a shipped, stripped checkpoint)
+    refiner     after `train --refiner`: the refiner's EMA weights (`models.refiner.refiner_state` format)
+    joint       after `train --refiner`: what resuming the joint stage needs (`train.trainer`; not shipped)
 
 `load_checkpoint` raises `CheckpointError` naming the file for a missing, truncated or
 non-checkpoint file, and `check_config` for a checkpoint of another configuration.
@@ -69,8 +71,9 @@ def check_config(path, stored: dict, wanted: dict) -> None:
 
 def strip_checkpoint(src, dst, half: bool = True) -> Path:
     """A shippable copy of a training checkpoint: config, training settings, step and the EMA weights only
-    (fp16 when `half`); no optimiser or RNG state, so it cannot be resumed but loads in `PlannerPolicy`."""
+    (fp16 when `half`), and the refiner of a joint-stage run (its EMA weights, fp32, as stored); no
+    optimiser or RNG state, so it cannot be resumed but loads in `PlannerPolicy`."""
     state = load_checkpoint(src)
     ema = {k: (v.half() if half and v.is_floating_point() else v) for k, v in state["ema"].items()}
-    out = {k: state[k] for k in ("config", "train", "step", "seconds") if k in state}
+    out = {k: state[k] for k in ("config", "train", "step", "seconds", "refiner") if k in state}
     return save_checkpoint(dst, {**out, "ema": ema})

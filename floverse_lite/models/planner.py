@@ -212,9 +212,15 @@ class ThreeDiffPlanner(nn.Module):
         """The training loss (so that DistributedDataParallel wraps `loss`)."""
         return self.loss(b, generator)
 
-    def loss(self, b: dict, generator: torch.Generator | None = None) -> torch.Tensor:
-        """The epsilon-prediction MSE of §5.1 on a batch (scalar)."""
-        cond = self.condition_from_batch(b)
+    def loss(self, b: dict, generator: torch.Generator | None = None, cond: torch.Tensor | None = None) -> torch.Tensor:
+        """The epsilon-prediction MSE of §5.1 on a batch (scalar).
+
+        cond: the batch's condition (B, cond_dim) when already computed (`condition_from_batch(b)`, as the
+        joint stage of `train.joint` does to also sample from it); None computes it here. The noise and
+        steps drawn from `generator` are the same either way.
+        """
+        if cond is None:
+            cond = self.condition_from_batch(b)
         x0 = normalize_actions(b["target"], self.config.step_scale)                             # (B, T, 2)
         noise = torch.randn(x0.shape, generator=generator).to(x0.device)
         t = self.diffusion.random_timesteps(x0.shape[0], generator, x0.device)

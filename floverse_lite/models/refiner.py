@@ -190,14 +190,20 @@ class TrajectoryRefiner(nn.Module):
         return refined.double().numpy(), LocalSDF(sdf[0], self.grid)
 
 
+def refiner_state(refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list) -> dict:
+    """The refiner checkpoint dict (kind "floverse-lite-refiner/1": config dict, weights, optimiser, schedule,
+    step, log), as `save_refiner` writes it and as a planner checkpoint embeds it under "refiner"."""
+    return {"kind": "floverse-lite-refiner/1", "config": refiner.config.to_dict(),
+            "state_dict": refiner.state_dict(),
+            "optimizer": optimizer.state_dict() if optimizer is not None else None,
+            "scheduler": scheduler.state_dict() if scheduler is not None else None,
+            "step": int(step), "log": log}
+
+
 def save_refiner(path, refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list) -> Path:
-    """Write a refiner checkpoint atomically (config dict, weights, optimiser, schedule, step, log)."""
+    """Write a refiner checkpoint atomically (`refiner_state`)."""
     buf = io.BytesIO()
-    torch.save({"kind": "floverse-lite-refiner/1", "config": refiner.config.to_dict(),
-                "state_dict": refiner.state_dict(),
-                "optimizer": optimizer.state_dict() if optimizer is not None else None,
-                "scheduler": scheduler.state_dict() if scheduler is not None else None,
-                "step": int(step), "log": log}, buf)
+    torch.save(refiner_state(refiner, optimizer, scheduler, step, log), buf)
     return atomic_write(path, buf.getvalue())
 
 

@@ -19,6 +19,23 @@
   of another configuration is refused (`models.checkpoint.CheckpointError`);
 - under `torchrun --nproc_per_node N` (gloo on CPU), each process takes batch_size / N samples
   per step and DDP averages the gradients; rank 0 writes the log and the checkpoint.
+
+The joint stage (§5.3, `train --refiner`): with `refiner_steps > 0`, after the planner's `steps`
+a new refiner (`models.refiner.TrajectoryRefiner(RefinerConfig())`) and the planner are trained
+together for `refiner_steps` more steps on the same batches (`train.joint.JointModel`: the
+planner's loss plus the refiner's L2 on the planner's own coarse trajectories):
+
+- one AdamW over both, the refiner at `lr`, the planner gently at `lr * joint_planner_lr`;
+  a cosine schedule over `refiner_steps` (closed form, so a changed `refiner_steps` on resume
+  continues on the new schedule); the same clipping; an EMA of each (the planner's continues);
+- log rows keep counting `step` past `steps`; `loss` and `lr` stay the planner's (its epsilon loss
+  and learning rate, so their curves read on), `refiner_noise` and `refiner_collision` are the refiner's two terms (empty in
+  planner-only rows); the held-out columns are the planner's, as before;
+- the checkpoint gains "refiner" (the refiner's EMA weights in `save_refiner`'s format, which
+  `PlannerPolicy.load(RUN/checkpoint.pt)` picks up) and "joint" (the refiner's weights, the joint
+  optimiser and schedule, the joint step). "step" stays the planner stage's step count.
+  Rerunning resumes in either stage; adding `--refiner` to a finished planner-only run continues
+  into the joint stage without retraining the planner.
 """
 from __future__ import annotations
 
@@ -33,12 +50,15 @@ import numpy as np
 import torch
 
 from ..fileio import atomic_write
-from ..models.checkpoint import check_config, load_checkpoint, save_checkpoint
+from ..models.checkpoint import CheckpointError, check_config, load_checkpoint, save_checkpoint
 from ..models.goals import draw_modality
 from ..models.planner import PlannerConfig, ThreeDiffPlanner
+from ..models.refiner import RefinerConfig, TrajectoryRefiner, refiner_state
+from .joint import JointModel
 from .samples import PlannerSamples, held_out_scenes, train_scenes
 
-LOG_COLUMNS = ("step", "loss", "heldout_loss", "heldout_cosine", "lr", "seconds")
+LOG_COLUMNS = ("step", "loss", "heldout_loss", "heldout_cosine", "lr", "seconds", "refiner_noise",
+               "refiner_collision")
 
 
 @dataclass(frozen=True)
@@ -55,6 +75,8 @@ class TrainConfig:
     seed: int = 0
     threads: int | None = None
     recovery: bool = False          # add the dataset's recovery samples (`data.recovery`) to the training samples
+    refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
+    joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
 
 
 class EMA:
@@ -117,12 +139,19 @@ def heldout_metrics(model: ThreeDiffPlanner, held: PlannerSamples, n: int, modal
 
 
 def _write_log(path: Path, rows: list[dict]):
+    """Write the rows: step as an integer, NaN (a value a row does not have) as an empty field, so a
+    rewritten row reads the same as when first written."""
     import io
+
+    def cell(k, v):
+        if v is None or (isinstance(v, float) and math.isnan(v)):
+            return ""
+        return int(v) if k == "step" else v
 
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=LOG_COLUMNS)
     w.writeheader()
-    w.writerows(rows)
+    w.writerows([{k: cell(k, r.get(k)) for k in LOG_COLUMNS} for r in rows])
     atomic_write(path, buf.getvalue().encode())
 
 
@@ -133,7 +162,8 @@ def read_log(path) -> list[dict]:
 
 
 def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True) -> dict:
-    """Train (or resume) a planner; returns {"step", "checkpoint", "log", "seconds"}. See the module docstring."""
+    """Train (or resume) a planner, then (refiner_steps > 0) planner and refiner jointly; returns {"step" (all
+    steps, both stages), "joint_step", "checkpoint", "log", "seconds", ...}. See the module docstring."""
     from tqdm import tqdm
 
     rank, world = _dist()
@@ -141,12 +171,17 @@ def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = Tr
         torch.set_num_threads(tc.threads)
     if tc.batch_size % world:
         raise ValueError(f"batch size {tc.batch_size} must be divisible by the {world} processes")
+    if tc.refiner_steps < 0:
+        raise ValueError(f"refiner_steps must be >= 0, got {tc.refiner_steps}")
     out = Path(out)
     ckpt_path, log_path = out / "checkpoint.pt", out / "log.csv"
     state = None
     if ckpt_path.exists():
         state = load_checkpoint(ckpt_path)
         check_config(ckpt_path, state["config"], config.to_dict())
+        if "joint" in state and tc.steps != int(state["step"]):
+            raise ValueError(f"{ckpt_path} is in its joint stage after {int(state['step'])} planner steps; pass "
+                             f"--steps {int(state['step'])} (not {tc.steps}) to resume it, or use another --out")
     scenes = train_scenes(data)
     held_names = held_out_scenes(scenes)
     fit_names = [s for s in scenes if s not in held_names]
@@ -171,12 +206,14 @@ def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = Tr
         step, elapsed = int(state["step"]), float(state.get("seconds", 0.0))
         g.set_state(state["rng"][rank] if rank < len(state["rng"]) else state["rng"][0])
         rows = read_log(log_path) if log_path.exists() else []
-        rows = [r for r in rows if r["step"] <= step]
+        done = step + (int(state["joint"]["step"]) if "joint" in state else 0)
+        rows = [r for r in rows if r["step"] <= done]
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model, find_unused_parameters=True)
     per_rank = tc.batch_size // world
     out.mkdir(parents=True, exist_ok=True)
+    joint = None   # the joint stage's {"refiner", "ema", "optimizer", "scheduler", "step"} once it runs
 
     def save():
         if world > 1:
@@ -187,22 +224,52 @@ def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = Tr
         else:
             rngs = [g.get_state()]
         if rank == 0:
+            extra = {}
+            if joint is not None:
+                log = [{"step": int(r["step"]), "noise": r["refiner_noise"], "collision": r["refiner_collision"]}
+                       for r in rows if not math.isnan(r.get("refiner_noise", math.nan))]
+                extra = {"refiner": refiner_state(joint["ema"].model, None, None, joint["step"], log),
+                         "joint": {"step": joint["step"], "refiner": joint["refiner"].state_dict(),
+                                   "optimizer": joint["optimizer"].state_dict(),
+                                   "scheduler": joint["scheduler"].state_dict()}}
             save_checkpoint(ckpt_path, {"config": config.to_dict(), "train": asdict(tc), "step": step,
                                         "model": model.state_dict(), "ema": ema.model.state_dict(),
                                         "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                                        "rng": rngs, "seconds": elapsed})
+                                        "rng": rngs, "seconds": elapsed, **extra})
             _write_log(log_path, rows)
 
-    bar = tqdm(total=tc.steps, initial=step, desc="train", unit="step", disable=not progress or rank != 0)
-    losses, t_last = [], time.time()
-    while step < tc.steps:
-        model.train()
+    def draw_batch():
         idx = torch.randint(0, len(fit), (per_rank,), generator=g).numpy()
         gm, route = draw_conditions(fit, idx, config.modalities, g)
         keep = (gm.sum(1) > 0).numpy()
         if not keep.all():   # samples whose episode has none of the trained modalities
             idx, gm, route = idx[keep], gm[keep], route[keep]
-        loss = net.loss(fit.batch(idx, gm, route), g) if world == 1 else _ddp_loss(net, fit.batch(idx, gm, route), g)
+        return fit.batch(idx, gm, route)
+
+    def log_row(at: int, losses: list, lr: float, extra: dict):
+        """Append the row of step `at` (held-out metrics of the planner's EMA, means over ranks) and save."""
+        nonlocal elapsed, t_last
+        now = time.time()
+        elapsed += now - t_last
+        hl, hc = heldout_metrics(ema.model, held, tc.heldout_samples, config.modalities) if held else (math.nan,) * 2
+        means = {k: float(np.mean([x[k] for x in losses])) if losses else math.nan for k in ("loss", *extra)}
+        if world > 1:
+            import torch.distributed as dist
+
+            m = torch.tensor([means[k] for k in means])
+            dist.all_reduce(m)
+            means = {k: float(v) / world for k, v in zip(means, m)}
+        rows.append({"step": at, "loss": means["loss"], "heldout_loss": hl, "heldout_cosine": hc, "lr": lr,
+                     "seconds": round(elapsed, 1), **{v: means[k] for k, v in extra.items()}})
+        save()
+        t_last = time.time()
+
+    bar = tqdm(total=tc.steps, initial=step, desc="train", unit="step", disable=not progress or rank != 0)
+    losses, t_last = [], time.time()
+    while step < tc.steps:
+        model.train()
+        b = draw_batch()
+        loss = net.loss(b, g) if world == 1 else _ddp_loss(net, b, g)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), tc.clip)
@@ -210,34 +277,93 @@ def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = Tr
         sched.step()
         step += 1
         ema.update(model, step)
-        losses.append(loss.item())
+        losses.append({"loss": loss.item()})
         bar.update(1)
-        bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
+        bar.set_postfix(loss=f"{np.mean([x['loss'] for x in losses[-20:]]):.3f}")
         if step % tc.eval_every == 0 or step == tc.steps:
-            now = time.time()
-            elapsed += now - t_last
-            t_last = now
-            hl, hc = heldout_metrics(ema.model, held, tc.heldout_samples, config.modalities) if held else (math.nan,) * 2
-            mean = float(np.mean(losses)) if losses else math.nan
-            if world > 1:
-                import torch.distributed as dist
-
-                m = torch.tensor([mean])
-                dist.all_reduce(m)
-                mean = float(m) / world
-            rows.append({"step": step, "loss": mean, "heldout_loss": hl, "heldout_cosine": hc,
-                         "lr": sched.get_last_lr()[0], "seconds": round(elapsed, 1)})
+            log_row(step, losses, sched.get_last_lr()[0], {})
             losses = []
-            save()
-            t_last = time.time()
     bar.close()
+
+    jstep, last = 0, {}
+    if tc.refiner_steps > 0 or (state is not None and "joint" in state):
+        del net   # its DDP hooks must not see the joint stage's backward passes
+        joint = _joint_stage(model, tc, state)
+        jstep = joint["step"]
+    if tc.refiner_steps > jstep:
+        jnet = joint["module"]
+        if world > 1:
+            jnet = torch.nn.parallel.DistributedDataParallel(jnet, find_unused_parameters=True)
+        jopt, jsched, refiner = joint["optimizer"], joint["scheduler"], joint["refiner"]
+        params = list(joint["module"].parameters())
+        bar = tqdm(total=tc.refiner_steps, initial=jstep, desc="joint", unit="step",
+                   disable=not progress or rank != 0)
+        losses, t_last = [], time.time()
+        while jstep < tc.refiner_steps:
+            model.train()
+            refiner.train()
+            parts = jnet(draw_batch(), g)
+            jopt.zero_grad(set_to_none=True)
+            parts["loss"].backward()
+            torch.nn.utils.clip_grad_norm_(params, tc.clip)
+            jopt.step()
+            jsched.step()
+            jstep += 1
+            joint["step"] = jstep
+            ema.update(model, step + jstep)
+            joint["ema"].update(refiner, jstep)
+            losses.append({k: parts[k].item() for k in ("planner", "noise", "collision")})
+            losses[-1]["loss"] = losses[-1].pop("planner")
+            bar.update(1)
+            bar.set_postfix(loss=f"{np.mean([x['loss'] for x in losses[-20:]]):.3f}",
+                            noise=f"{np.mean([x['noise'] for x in losses[-20:]]):.3f}",
+                            collision=f"{np.mean([x['collision'] for x in losses[-20:]]):.3f}")
+            if jstep % tc.eval_every == 0 or jstep == tc.refiner_steps:
+                log_row(step + jstep, losses, jsched.get_last_lr()[0],
+                        {"noise": "refiner_noise", "collision": "refiner_collision"})
+                losses = []
+        bar.close()
+    if joint is not None:
+        last = next((r for r in reversed(rows) if not math.isnan(r.get("refiner_noise", math.nan))), {})
     if world > 1:
         import torch.distributed as dist
 
         dist.barrier()
-    return {"step": step, "checkpoint": ckpt_path, "log": log_path, "seconds": elapsed, "prepare_seconds": prep_s,
-            "train_samples": len(fit), "recovery_samples": fit.n_recovery, "heldout_samples": len(held) if held else 0,
-            "rank": rank}
+    return {"step": step + jstep, "planner_step": step, "joint_step": jstep, "checkpoint": ckpt_path,
+            "log": log_path, "seconds": elapsed, "prepare_seconds": prep_s, "train_samples": len(fit),
+            "recovery_samples": fit.n_recovery, "heldout_samples": len(held) if held else 0, "rank": rank,
+            "refiner_noise": last.get("refiner_noise", math.nan),
+            "refiner_collision": last.get("refiner_collision", math.nan)}
+
+
+def _joint_stage(planner: ThreeDiffPlanner, tc: TrainConfig, state: dict | None) -> dict:
+    """The joint stage's refiner, module, EMA, optimiser and schedule, new or from a checkpoint's "joint".
+
+    The refiner is initialised from its own seed (`tc.seed + 1`), so an interrupted and an uninterrupted
+    run build the same one. AdamW: the planner's parameters at lr * joint_planner_lr, the refiner's at lr;
+    the cosine factor 0.5 (1 + cos(pi j / refiner_steps)) is computed from the joint step j alone.
+    """
+    torch.manual_seed(tc.seed + 1)
+    refiner = TrajectoryRefiner(RefinerConfig())
+    module = JointModel(planner, refiner)
+    ema = EMA(refiner, tc.ema_decay)
+    opt = torch.optim.AdamW([{"params": planner.parameters(), "lr": tc.lr * tc.joint_planner_lr},
+                             {"params": refiner.parameters(), "lr": tc.lr}], weight_decay=tc.weight_decay)
+    total = max(tc.refiner_steps, 1)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda j: 0.5 * (1 + math.cos(math.pi * min(j, total) / total)))
+    step = 0
+    if state is not None and "joint" in state:
+        j = state["joint"]
+        stored = RefinerConfig.from_dict(state["refiner"]["config"])
+        if stored != refiner.config:
+            raise CheckpointError("the checkpoint's refiner was built with another RefinerConfig "
+                                  f"({stored} vs {refiner.config}); use another --out folder")
+        refiner.load_state_dict(j["refiner"])
+        ema.model.load_state_dict(state["refiner"]["state_dict"])
+        opt.load_state_dict(j["optimizer"])
+        sched.load_state_dict(j["scheduler"])
+        step = int(j["step"])
+    return {"refiner": refiner, "module": module, "ema": ema, "optimizer": opt, "scheduler": sched, "step": step}
 
 
 def _ddp_loss(net, batch, g):
