@@ -67,3 +67,30 @@ def test_recovery_bad_file(small, tmp_path):
         load_recovery(small, ep)
     if keep is not None:
         p.write_bytes(keep)
+
+
+def test_contact_poses_stop_just_short_of_an_obstacle():
+    """`contact_pose` leaves the agent where a blocked move stops it: free, and 5 cm further collides."""
+    from floverse_lite.data.recovery import contact_pose
+    from floverse_lite.samples import load_sample_scene
+    from floverse_lite.sim.simulator import SimConfig, Simulator
+
+    scene = load_sample_scene("apartment_0003")
+    ep = Episode.from_json(json.loads((SAMPLES_DIR / "dataset" / "scenes" / "apartment_0003" / "episodes.jsonl")
+                                      .read_text().splitlines()[0]))
+    sim = Simulator(scene, SimConfig(width=32, height=32, segmentation=False))
+    try:
+        rng = np.random.default_rng(0)
+        got = [contact_pose(sim, ep.start[:2], ep.goal[:2], rng, reach=6.0) for _ in range(12)]
+        got = [g for g in got if g is not None]
+        assert len(got) >= 6
+        for xy, yaw in got:
+            assert not sim.collides(*xy)
+            # the blocked direction: some direction within 6 cm of xy collides (the obstacle is right there)
+            ring = [xy + 0.06 * np.array([np.cos(a), np.sin(a)]) for a in np.linspace(-np.pi, np.pi, 24, endpoint=False)]
+            assert any(sim.collides(*q) for q in ring)
+            assert np.isfinite(yaw)
+    finally:
+        sim.close()
+    with pytest.raises(ValueError, match="contact_fraction"):
+        add_recovery(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", contact_fraction=1.5)

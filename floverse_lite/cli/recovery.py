@@ -9,6 +9,9 @@ def register(sub) -> None:
     p.add_argument("--per-episode", type=int, default=4, help="recovery samples per train episode")
     p.add_argument("--position-sigma", type=float, default=0.3, help="m, position perturbation (per axis)")
     p.add_argument("--yaw-range", type=float, default=60.0, help="degrees, heading perturbation (uniform +-)")
+    p.add_argument("--contact-fraction", type=float, default=0.0,
+                   help="share of samples drawn next to an obstacle after a blocked move, facing the goal or the "
+                        "obstacle (the state the safety mechanism leaves an agent in); default 0")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=run)
 
@@ -19,7 +22,7 @@ def run(args) -> int:
     from ..data.recovery import add_recovery
 
     r = add_recovery(args.data, args.scenes, args.per_episode, args.seed, args.position_sigma,
-                     math.radians(args.yaw_range))
+                     math.radians(args.yaw_range), contact_fraction=args.contact_fraction)
     print(f"{r['samples']} recovery samples in {r['scenes']} train scenes "
           f"({r['episodes_without']} episodes got none)")
     return 0

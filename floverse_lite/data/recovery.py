@@ -6,7 +6,11 @@ is such a state with the expert's answer from it: a pose near an expert waypoint
 perturbed in position (Gaussian, `position_sigma` metres per axis) and heading (uniform
 in +-`yaw_range` radians), free for the agent, with the RGB-D view rendered there and the
 target re-planned by the same A* expert (with its clearance margin) from the perturbed
-position to the episode's goal.
+position to the episode's goal. With `contact_fraction` > 0 that share of the poses is drawn
+where the evaluation's safety mechanism leaves an agent after a collision instead: stopped just
+short of an obstacle it walked into, turned toward the goal or still facing the obstacle
+(`contact_pose`); the expert's answer from there backs off or slides along it, a move the
+expert's own episodes, which keep clear of everything, never show.
 
     python -m floverse_lite recovery --data DS --scenes SCENES --per-episode 4
 
@@ -55,17 +59,50 @@ def _rng(seed: int, episode_id: str) -> np.random.Generator:
     return np.random.default_rng(int.from_bytes(h[:8], "little"))
 
 
+def contact_pose(sim: Simulator, start_xy, goal_xy, rng: np.random.Generator, reach: float = 1.5,
+                 yaw_noise: float = np.radians(20.0)):
+    """A pose like the one the §6.1 safety mechanism leaves the agent in, or None.
+
+    From `start_xy` (world, m) the agent moves in a random direction until it would touch the scene
+    (at most `reach` m; the env's collision check, 5 cm steps) and stops at the last free pose, as
+    the env does on a collision. Its heading is then, with equal chance, toward `goal_xy` (what the
+    safety mechanism turns a point-goal agent to) or along the blocked motion (still facing the
+    obstacle), plus Gaussian noise of `yaw_noise` rad. None when that direction hits nothing.
+    """
+    a = float(rng.uniform(-np.pi, np.pi))
+    d = np.array([np.cos(a), np.sin(a)])
+    start = np.asarray(start_xy, float)
+    hit = sim.motion_collides(start, start + reach * d)
+    if not hit.collided or hit.free_fraction <= 0.0:
+        return None
+    xy = hit.stop_xy
+    g = np.asarray(goal_xy, float) - xy
+    yaw = float(np.arctan2(g[1], g[0])) if rng.random() < 0.5 else a
+    return xy, yaw + float(rng.normal(0.0, yaw_noise))
+
+
 def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.ndarray, k: int,
                      rng: np.random.Generator, position_sigma: float = 0.3, yaw_range: float = np.pi / 3,
-                     max_tries: int = 40) -> dict | None:
-    """Up to k recovery samples of one episode (see the module docstring); None when none could be made."""
+                     max_tries: int = 40, contact_fraction: float = 0.0) -> dict | None:
+    """Up to k recovery samples of one episode (see the module docstring); None when none could be made.
+
+    contact_fraction: the share of draws made by `contact_pose` (next to an obstacle after a blocked
+    motion, facing the goal or the obstacle) instead of the Gaussian perturbation; 0 (the default)
+    draws exactly what earlier versions drew.
+    """
     out = {"rgb": [], "depth": [], "poses": [], "targets": [], "source": []}
     tries = 0
     while len(out["poses"]) < k and tries < max_tries:
         tries += 1
         i = int(rng.integers(0, max(len(poses) - 1, 1)))
-        xy = poses[i, :2] + rng.normal(0.0, position_sigma, 2)
-        yaw = float(poses[i, 2] + rng.uniform(-yaw_range, yaw_range))
+        if contact_fraction > 0 and rng.random() < contact_fraction:
+            c = contact_pose(sim, poses[i, :2], ep.goal[:2], rng)
+            if c is None:
+                continue
+            xy, yaw = c
+        else:
+            xy = poses[i, :2] + rng.normal(0.0, position_sigma, 2)
+            yaw = float(poses[i, 2] + rng.uniform(-yaw_range, yaw_range))
         if sim.collides(*xy):
             continue
         try:
@@ -89,14 +126,19 @@ def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.nda
 
 
 def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position_sigma: float = 0.3,
-                 yaw_range: float = np.pi / 3, progress: bool = True) -> dict:
-    """Write recovery samples for every train-split episode of the dataset `root`; returns counts."""
+                 yaw_range: float = np.pi / 3, progress: bool = True, contact_fraction: float = 0.0) -> dict:
+    """Write recovery samples for every train-split episode of the dataset `root`; returns counts.
+
+    contact_fraction: share of samples drawn next to obstacles (`contact_pose`), in [0, 1].
+    """
     from tqdm import tqdm
 
     from .collect import load_episode_npz
 
     if per_episode < 1:
         raise ValueError(f"per_episode must be >= 1, got {per_episode}")
+    if not 0.0 <= contact_fraction <= 1.0:
+        raise ValueError(f"contact_fraction must lie in [0, 1], got {contact_fraction}")
     root, scenes_dir = Path(root), Path(scenes_dir)
     meta_path = root / "dataset.json"
     if not meta_path.is_file():
@@ -131,7 +173,8 @@ def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position
                                         level_height=nav.level_height)
                 poses = load_episode_npz(root / "scenes" / name / "episodes" / f"{ep.episode_id}.npz")["poses"]
                 r = recovery_samples(maps[L], sims[L], ep, poses.astype(float), per_episode,
-                                     _rng(seed, ep.episode_id), position_sigma, yaw_range)
+                                     _rng(seed, ep.episode_id), position_sigma, yaw_range,
+                                     contact_fraction=contact_fraction)
                 if r is None:
                     skipped += 1
                     continue
