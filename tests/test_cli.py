@@ -44,3 +44,27 @@ def test_collect_command_rejects_a_bad_shard(tmp_path, capsys):
     assert main(["collect", "--scenes", str(tmp_path), "--episodes-per-scene", "1", "--out", str(tmp_path / "o"),
                  "--shard", "first"]) == 2
     assert "error: --shard must look like i/N" in capsys.readouterr().err
+
+
+def test_reproduce_tables_only_reads_eval_folders(tmp_path, capsys):
+    """`reproduce --tables-only` builds Tables 2-6 from DIR/eval/<goal>/<agent>/summary.json and runs nothing."""
+    def summary(sr, n):
+        t = {"n": n, "sr": sr, "sr_ci95": [sr - 0.1, sr + 0.1], "spl": sr, "spl_ci95": [sr - 0.1, sr + 0.1],
+             "collisions_mean": 1.0, "steps_mean": 50.0, "failures": {"collisions": n - round(sr * n)},
+             "by_difficulty": {}}
+        return {"labels": {}, "by_goal_type": {"point": t}}
+
+    for agent, sr in (("threediff", 0.6), ("threediff-no-refiner", 0.3), ("threediff_wo_f", 0.2)):
+        d = tmp_path / "eval" / "point" / agent
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(summary(sr, 50)))
+    assert main(["reproduce", "--out", str(tmp_path), "--tables-only"]) == 0
+    md = (tmp_path / "results.md").read_text()
+    assert "| ThreeDiff | 60.0 [50-70] / 60.0 (n=50)" in md
+    assert "| ThreeDiff w/o F | 20.0 [10-30] / 20.0 (n=50)" in md
+    assert "| w/o refiner | 30.0 [20-40] / 30.0 (n=50)" in md
+    assert not (tmp_path / "sweeps.png").exists()
+    empty = tmp_path / "none"
+    empty.mkdir()
+    assert main(["reproduce", "--out", str(empty), "--tables-only"]) == 2
+    assert "no evaluation summaries" in capsys.readouterr().err

@@ -43,6 +43,9 @@ def register(sub) -> None:
     p.add_argument("--episodes", type=int, default=200, help="episodes per goal type and agent (full run)")
     p.add_argument("--train-steps", type=int, default=2000, help="optimiser steps per variant (full run)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
+    p.add_argument("--tables-only", action="store_true",
+                   help="only write DIR/results.md from the evaluations under DIR/eval/<goal>/<agent>/ (made by "
+                        "this command or by `evaluate --out DIR/eval/<goal>/<agent>`); runs nothing")
     p.set_defaults(func=run)
 
 
@@ -53,6 +56,17 @@ def run(args) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
     say = lambda msg: print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
+    if args.tables_only:
+        rows = rows_from_folder(out / "eval")
+        if not rows:
+            from ..errors import FloverseError
+
+            raise FloverseError(f"no evaluation summaries under {out / 'eval'}/<goal>/<agent>/summary.json")
+        names = sorted({n[:-len("-no-refiner")] if n.endswith("-no-refiner") else n for n in rows} - set(
+            a for a, _ in __import__("floverse_lite.evaluation.tables", fromlist=["x"]).BASELINE_ROWS))
+        _write_results(out, rows, {}, [Path(f"{n}.pt") for n in names], time.perf_counter() - t0, args)
+        say(f"wrote {out / 'results.md'} from {len(rows)} agents under {out / 'eval'}")
+        return 0
     if args.quick:
         eval_scenes, ckpt_dir = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3), None
         per_scene, sweep_points = 2, {"pose_xy": (0.0, 0.25)}
@@ -110,6 +124,21 @@ def _scenes_and_training(args, out: Path, say):
                         "--out", str(ckpts / name), "--steps", str(args.train_steps), *extra], check=True)
         (ckpts / name / "done").write_text(f"{time.perf_counter() - t:.0f} s\n")
     return out / "scenes" / "eval", ckpts
+
+
+def rows_from_folder(eval_dir: Path) -> dict:
+    """{agent: {"by_goal_type": {goal: summary}, "labels": ...}} from eval_dir/<goal>/<agent>/summary.json."""
+    from ..evaluation.tables import load_summary
+
+    rows = {}
+    for goal_dir in sorted(p for p in Path(eval_dir).glob("*") if p.is_dir()):
+        for agent_dir in sorted(p for p in goal_dir.iterdir() if p.is_dir()):
+            s = load_summary(agent_dir)
+            if s is None:
+                continue
+            r = rows.setdefault(agent_dir.name, {"by_goal_type": {}, "labels": s.get("labels", {})})
+            r["by_goal_type"].update(s.get("by_goal_type", {}))
+    return rows
 
 
 def find_checkpoints(folder: Path) -> list[Path]:
@@ -207,10 +236,16 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     learned = {VARIANTS.get(n, (n, ()))[0]: rows.get(n) for n in names}
     no_ref = [("w/o refiner" if n == "threediff" else f"{VARIANTS.get(n, (n,))[0]} w/o refiner",
                rows.get(f"{n}-no-refiner")) for n in names]
-    parts = [f"# floverse-lite reproduction ({'quick smoke run' if args.quick else 'full run'})", "",
-             f"Command: `python -m floverse_lite reproduce --out {args.out}{' --quick' if args.quick else ''}`; "
-             f"{seconds / 60:.1f} min on {platform.processor() or platform.machine()} "
-             f"({__import__('os').cpu_count()} CPUs), Python {platform.python_version()}.", ""]
+    if getattr(args, "tables_only", False):
+        parts = ["# floverse-lite results", "",
+                 f"Tables written by `python -m floverse_lite reproduce --out {args.out} --tables-only` from the "
+                 f"evaluations in {Path(args.out) / 'eval'}/<goal>/<agent>/ (each folder's run.json holds the "
+                 "settings that made it).", ""]
+    else:
+        parts = [f"# floverse-lite reproduction ({'quick smoke run' if args.quick else 'full run'})", "",
+                 f"Command: `python -m floverse_lite reproduce --out {args.out}{' --quick' if args.quick else ''}`; "
+                 f"{seconds / 60:.1f} min on {platform.processor() or platform.machine()} "
+                 f"({__import__('os').cpu_count()} CPUs), Python {platform.python_version()}.", ""]
     if not checkpoints:
         parts += ["No checkpoint was found, so the learned rows are empty (`-`).", ""]
     parts.append(results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]))
@@ -227,6 +262,8 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     parts.append(failure_table(every))
     parts.append(category_table(every))
     atomic_write(out / "results.md", "\n".join(parts).encode())
+    if not curves:
+        return
     fig, axes = plt.subplots(1, max(1, len(curves)), figsize=(4.2 * max(1, len(curves)), 3.2), squeeze=False)
     for ax, (sweep, by_agent) in zip(axes[0], curves.items()):
         plot_sweep({n: [r for r in rs if r["goal_type"] == "point"] for n, rs in by_agent.items()}, ax, sweep,
