@@ -38,10 +38,12 @@ def register(sub) -> None:
     p = sub.add_parser("reproduce", help="the whole pipeline to the paper-style tables (resumable)")
     p.add_argument("--out", required=True, help="output folder (rerun the same command to resume)")
     p.add_argument("--quick", action="store_true", help="bundled samples and checkpoints, few episodes (minutes)")
-    p.add_argument("--train-scenes", type=int, default=40, help="apartments to train on (full run)")
+    p.add_argument("--train-scenes", type=int, default=200, help="apartments to train on (full run)")
+    p.add_argument("--episodes-per-scene", type=int, default=5, help="expert episodes per training apartment")
     p.add_argument("--eval-scenes", type=int, default=40, help="unseen apartments to evaluate in (full run)")
     p.add_argument("--episodes", type=int, default=200, help="episodes per goal type and agent (full run)")
-    p.add_argument("--train-steps", type=int, default=2000, help="optimiser steps per variant (full run)")
+    p.add_argument("--train-steps", type=int, default=1500, help="planner steps per variant (full run)")
+    p.add_argument("--refiner-steps", type=int, default=300, help="joint planner + refiner steps per variant (§5.3)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
     p.add_argument("--tables-only", action="store_true",
                    help="only write DIR/results.md from the evaluations under DIR/eval/<goal>/<agent>/ (made by "
@@ -95,19 +97,24 @@ def _scenes_and_training(args, out: Path, say):
     import sys
 
     from ..data.collect import CollectConfig, collect
+    from ..data.recovery import add_recovery
     from ..geometry.sceneio import save_scene
-    from ..geometry.scenes import generate_apartment
+    from ..geometry.scenes import ApartmentConfig, generate_apartment
 
+    varied = ApartmentConfig(appearance="varied")   # the datasets use varied appearance (README, "Scenes")
     for split, n, seed in (("train", args.train_scenes, 0), ("eval", args.eval_scenes, EVAL_SEED)):
         d = out / "scenes" / split
         for i in range(n):
-            s = generate_apartment(seed + i)
+            s = generate_apartment(seed + i, varied)
             if not (d / s.name / "scene.json").is_file():
                 save_scene(s, d / s.name)
         say(f"scenes/{split}: {n} apartments")
-    summary = collect(out / "scenes" / "train", out / "dataset", CollectConfig(episodes_per_scene=30),
-                      workers=args.workers)
+    summary = collect(out / "scenes" / "train", out / "dataset",
+                      CollectConfig(episodes_per_scene=args.episodes_per_scene), workers=args.workers)
     say(f"dataset: {summary['episodes']} episodes, {summary['frames']} frames")
+    # recovery samples, half of them where the safety mechanism leaves an agent (README, "The planner")
+    r = add_recovery(out / "dataset", out / "scenes" / "train", per_episode=6, contact_fraction=0.5, progress=False)
+    say(f"recovery: {r['samples']} samples")
     ckpts = out / "checkpoints"
     import importlib.util
 
@@ -120,8 +127,12 @@ def _scenes_and_training(args, out: Path, say):
             continue
         say(f"train {name}")
         t = time.perf_counter()
+        # the recipe of the bundled planner (README, "The planner"): lr 1e-3 for a short run, one torch
+        # thread, recovery samples, then the joint planner + refiner stage
         subprocess.run([sys.executable, "-m", "floverse_lite", "train", "--data", str(out / "dataset"),
-                        "--out", str(ckpts / name), "--steps", str(args.train_steps), *extra], check=True)
+                        "--out", str(ckpts / name), "--steps", str(args.train_steps), "--batch-size", "64",
+                        "--lr", "1e-3", "--threads", "1", "--recovery", "--refiner", "--refiner-steps",
+                        str(args.refiner_steps), *extra], check=True)
         (ckpts / name / "done").write_text(f"{time.perf_counter() - t:.0f} s\n")
     return out / "scenes" / "eval", ckpts
 
@@ -148,10 +159,15 @@ def find_checkpoints(folder: Path) -> list[Path]:
     return sorted(list(folder.glob("*.pt")) + list(folder.glob("*/checkpoint.pt")), key=checkpoint_name)
 
 
+# the bundled planners of data_samples/ (what `--quick` evaluates) and the variants they are
+BUNDLED = {"planner_lite_route": "threediff", "planner_lite_none": "threediff_wo_f"}
+
+
 def checkpoint_name(path: Path) -> str:
-    """A checkpoint's variant name: its file stem, or its run folder's name for NAME/checkpoint.pt."""
+    """A checkpoint's variant name: its file stem (a bundled planner's variant), or its run folder's name for
+    NAME/checkpoint.pt."""
     p = Path(path)
-    return p.parent.name if p.name == "checkpoint.pt" else p.stem
+    return p.parent.name if p.name == "checkpoint.pt" else BUNDLED.get(p.stem, p.stem)
 
 
 def _subset(scenes: Path, where: Path, n: int) -> Path:
