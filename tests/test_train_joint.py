@@ -151,3 +151,20 @@ def test_refiner_gradient_stays_out_of_the_planner_and_cond_gives_the_same_loss(
     assert sum(float(p.grad.abs().sum()) for p in refiner.parameters() if p.grad is not None) > 0
     with pytest.raises(ValueError, match="horizon"):
         JointModel(planner, TrajectoryRefiner(RefinerConfig(horizon=8, down_dims=(8, 16), embed_dim=16)))
+
+
+def test_standin_rows_change_the_refiners_input_only():
+    """standin=1 refines every row from the stand-in plan: the planner term is unchanged, the refiner's is not."""
+    torch.manual_seed(0)
+    planner = ThreeDiffPlanner(CFG)
+    refiner = TrajectoryRefiner(RefinerConfig(down_dims=(8, 16), embed_dim=16))
+    samples = PlannerSamples(DATA, train_scenes(DATA)[:1], CFG, max_episodes=2)
+    g = torch.Generator().manual_seed(1)
+    idx = np.arange(6)
+    b = samples.batch(idx, *draw_conditions(samples, idx, CFG.modalities, g))
+    paper = JointModel(planner, refiner)(b, torch.Generator().manual_seed(7))
+    mixed = JointModel(planner, refiner, standin=1.0)(b, torch.Generator().manual_seed(7))
+    assert torch.equal(paper["planner"], mixed["planner"])
+    assert not torch.equal(paper["refiner"], mixed["refiner"])
+    with pytest.raises(ValueError, match="standin"):
+        JointModel(planner, refiner, standin=2.0)

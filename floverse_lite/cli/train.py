@@ -24,6 +24,9 @@ def register(sub) -> None:
                    help="then train planner and refiner jointly (§5.3; the refiner is stored in the checkpoint)")
     p.add_argument("--refiner-steps", type=int, default=300,
                    help="joint-stage steps after --steps, with --refiner (default 300)")
+    p.add_argument("--refiner-standin", type=float, default=0.0,
+                   help="share of joint-stage rows whose coarse plan is the stand-in (the expert turned towards "
+                        "an obstacle) instead of the planner's own; default 0, the paper")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=run)
 
@@ -38,7 +41,8 @@ def run(args) -> int:
     config = PlannerConfig.named(args.config, **kw)
     tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
                      max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
-                     recovery=args.recovery, refiner_steps=args.refiner_steps if args.refiner else 0)
+                     recovery=args.recovery, refiner_steps=args.refiner_steps if args.refiner else 0,
+                     refiner_standin=args.refiner_standin)
     r = train(args.data, args.out, config, tc)
     if r.get("rank", 0) == 0:
         joint = ""

@@ -16,6 +16,13 @@ The coarse input is the planner's own trajectory for that sample (its current
 weights, 10 reverse steps), so the refiner learns to correct the mistakes this
 planner makes, not stand-in ones (`train.refiner.perturb_towards_obstacles`).
 
+`standin` (default 0, the paper) replaces that share of the rows' coarse inputs by the
+stand-in of `train.refiner.perturb_towards_obstacles` (the expert turned towards the nearest
+obstacle of the row's own map). Why a kit option: on training states the planner's own plans
+are close to the expert's and keep clear of what the depth shows, so with the paper's input
+alone the refiner mostly learns to copy its input, while in closed loop it meets plans that
+walk into furniture; the stand-in rows show it those.
+
 The refiner's gradient does not reach the planner: `coarse` is sampled under no_grad
 from the detached condition. Back-propagating through the sampling chain would cost
 ten U-Net backward passes per step and would let the refiner's loss pull the planner
@@ -41,8 +48,11 @@ from ..models.refiner import TrajectoryRefiner
 class JointModel(nn.Module):
     """Planner + refiner; forward(batch, generator) -> the joint loss and its parts (module docstring)."""
 
-    def __init__(self, planner: ThreeDiffPlanner, refiner: TrajectoryRefiner):
+    def __init__(self, planner: ThreeDiffPlanner, refiner: TrajectoryRefiner, standin: float = 0.0):
         super().__init__()
+        if not 0.0 <= standin <= 1.0:
+            raise ValueError(f"standin (share of stand-in coarse plans) must lie in [0, 1], got {standin}")
+        self.standin = float(standin)
         if planner.config.horizon != refiner.config.horizon:
             raise ValueError(f"planner horizon {planner.config.horizon} and refiner horizon "
                              f"{refiner.config.horizon} differ")
@@ -57,6 +67,12 @@ class JointModel(nn.Module):
         coarse = self.planner.sample_actions(cond.detach(), B, generator)            # (B, T, 2) m, no grad
         with torch.no_grad():
             sdf = self.refiner.sdf_from_depth(b["depth"][:, -1])                     # (B, rows, cols) m
+            if self.standin > 0:
+                from .refiner import perturb_towards_obstacles
+
+                swap = torch.rand(B, generator=generator) < self.standin              # (B,) rows to replace
+                stand = perturb_towards_obstacles(b["target"], sdf, self.refiner, generator)
+                coarse = torch.where(swap[:, None, None], stand, coarse)
         r = self.refiner.loss(b["target"], coarse, sdf, generator)
         return {"loss": planner_loss + r["loss"], "planner": planner_loss, "refiner": r["loss"],
                 "noise": r["noise"], "collision": r["collision"]}

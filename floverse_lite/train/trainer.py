@@ -77,6 +77,7 @@ class TrainConfig:
     recovery: bool = False          # add the dataset's recovery samples (`data.recovery`) to the training samples
     refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
     joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
+    refiner_standin: float = 0.0    # share of joint-stage rows refined from a stand-in plan (`train.joint`); 0: the paper
 
 
 class EMA:
@@ -345,7 +346,7 @@ def _joint_stage(planner: ThreeDiffPlanner, tc: TrainConfig, state: dict | None)
     """
     torch.manual_seed(tc.seed + 1)
     refiner = TrajectoryRefiner(RefinerConfig())
-    module = JointModel(planner, refiner)
+    module = JointModel(planner, refiner, tc.refiner_standin)
     ema = EMA(refiner, tc.ema_decay)
     opt = torch.optim.AdamW([{"params": planner.parameters(), "lr": tc.lr * tc.joint_planner_lr},
                              {"params": refiner.parameters(), "lr": tc.lr}], weight_decay=tc.weight_decay)
