@@ -59,6 +59,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     say = lambda msg: print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
     if args.tables_only:
+        from ..evaluation.tables import rows_from_folder
+
         rows = rows_from_folder(out / "eval")
         if not rows:
             from ..errors import FloverseError
@@ -135,21 +137,6 @@ def _scenes_and_training(args, out: Path, say):
                         str(args.refiner_steps), *extra], check=True)
         (ckpts / name / "done").write_text(f"{time.perf_counter() - t:.0f} s\n")
     return out / "scenes" / "eval", ckpts
-
-
-def rows_from_folder(eval_dir: Path) -> dict:
-    """{agent: {"by_goal_type": {goal: summary}, "labels": ...}} from eval_dir/<goal>/<agent>/summary.json."""
-    from ..evaluation.tables import load_summary
-
-    rows = {}
-    for goal_dir in sorted(p for p in Path(eval_dir).glob("*") if p.is_dir()):
-        for agent_dir in sorted(p for p in goal_dir.iterdir() if p.is_dir()):
-            s = load_summary(agent_dir)
-            if s is None:
-                continue
-            r = rows.setdefault(agent_dir.name, {"by_goal_type": {}, "labels": s.get("labels", {})})
-            r["by_goal_type"].update(s.get("by_goal_type", {}))
-    return rows
 
 
 def find_checkpoints(folder: Path) -> list[Path]:

@@ -46,6 +46,19 @@ def load_summary(path) -> dict | None:
     return json.loads(p.read_text()) if p.is_file() else None
 
 
+def rows_from_folder(eval_dir) -> dict:
+    """{agent: {"by_goal_type": {goal: summary}, "labels": ...}} from eval_dir/<goal>/<agent>/summary.json."""
+    rows = {}
+    for goal_dir in sorted(p for p in Path(eval_dir).glob("*") if p.is_dir()):
+        for agent_dir in sorted(p for p in goal_dir.iterdir() if p.is_dir()):
+            s = load_summary(agent_dir)
+            if s is None:
+                continue
+            r = rows.setdefault(agent_dir.name, {"by_goal_type": {}, "labels": s.get("labels", {})})
+            r["by_goal_type"].update(s.get("by_goal_type", {}))
+    return rows
+
+
 def cell(s: dict | None) -> str:
     if not s or not s.get("n"):
         return "-"
