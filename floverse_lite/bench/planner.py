@@ -28,6 +28,9 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     ap.add_argument("--no-refiner", action="store_true", help="time the planner alone")
+    ap.add_argument("--refiner", default=None,
+                    help="refiner to time: a refiner checkpoint, or a planner checkpoint that holds one "
+                         "(default data_samples/checkpoints/refiner.pt)")
     args = ap.parse_args(argv)
 
     import torch
@@ -35,7 +38,7 @@ def main(argv=None) -> None:
     from ..geometry.floorplan import FloorPlan
     from ..models.planner import PlannerConfig, ThreeDiffPlanner, count_parameters
     from ..models.policy import PlannerPolicy, Task
-    from ..models.refiner import load_refiner
+    from ..models.refiner import load_refiner, refiner_from_state
     from ..samples import SAMPLES_DIR
 
     if args.threads:
@@ -44,8 +47,13 @@ def main(argv=None) -> None:
     goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
     rng = np.random.default_rng(0)
     refiner = None
-    if not args.no_refiner and (SAMPLES_DIR / "checkpoints" / "refiner.pt").is_file():
-        refiner, _ = load_refiner(SAMPLES_DIR / "checkpoints" / "refiner.pt")
+    src = args.refiner or SAMPLES_DIR / "checkpoints" / "refiner.pt"
+    if not args.no_refiner and (args.refiner or (SAMPLES_DIR / "checkpoints" / "refiner.pt").is_file()):
+        state = torch.load(src, map_location="cpu", weights_only=True)
+        if isinstance(state, dict) and isinstance(state.get("refiner"), dict):      # a planner checkpoint
+            refiner = refiner_from_state(state["refiner"], f"the refiner stored in {src}")
+        else:
+            refiner, _ = load_refiner(src)
     print(f"torch threads {torch.get_num_threads()}; {args.samples} samples x 10 denoising steps, new 96x96 frame")
     for name in args.configs.split(","):
         torch.manual_seed(0)
@@ -69,13 +77,14 @@ def main(argv=None) -> None:
                 times.append(tp)
         rtimes = rtimes[1:]
         assert out.shape == (args.samples, cfg.horizon, 2)
-        print(f"{name:6s} ({cfg.encoder}, {cfg.image_size}px, history {cfg.history}, U-Net {list(cfg.down_dims)}, "
+        print(f"{name:6s} ({cfg.encoder}, {cfg.image_size}px, history {cfg.history}, U-Net {list(cfg.down_dims)} x "
+              f"{cfg.unet_blocks} block(s), "
               f"{count_parameters(pol.model) / 1e6:.2f} M params): best {1000 * min(times):.0f} ms, "
               f"median {1000 * float(np.median(times)):.0f} ms per step")
         if refiner is not None:
             rc = refiner.config
             both = np.array(times) + np.array(rtimes)
-            print(f"       + refiner (grid {rc.rows} x {rc.cols}, U-Net {list(rc.down_dims)}, "
+            print(f"       + refiner (grid {rc.rows} x {rc.cols}, U-Net {list(rc.down_dims)} x {rc.unet_blocks} block(s), "
                   f"{count_parameters(refiner) / 1e6:.2f} M params): best {1000 * min(rtimes):.0f} ms, "
                   f"median {1000 * float(np.median(rtimes)):.0f} ms per step; planner + refiner: "
                   f"best {1000 * both.min():.0f} ms, median {1000 * float(np.median(both)):.0f} ms per step")
