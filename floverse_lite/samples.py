@@ -7,7 +7,7 @@ from .errors import SceneError
 
 SAMPLES_DIR = Path(__file__).resolve().parents[1] / "data_samples"
 SAMPLE_SCENES = SAMPLES_DIR / "scenes"
-PLANNER_CHECKPOINT = SAMPLES_DIR / "planner_lite_route.pt"     # the bundled lite planner (route view, fp16)
+PLANNER_CHECKPOINT = SAMPLES_DIR / "planner_lite_route.pt"     # the bundled lite planner (route view, fp16; refiner inside)
 REFINER_CHECKPOINT = SAMPLES_DIR / "checkpoints" / "refiner.pt"  # the bundled refiner (stand-in coarse plans)
 REAL_HOUSE = SAMPLES_DIR / "real_house"    # the AWS RoboMaker small house (MIT-0), see its README
 
