@@ -85,7 +85,7 @@ def run(args) -> int:
     say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
         f"{', '.join(c.name for c in checkpoints) or 'none'}")
     rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say,
-                         learned_per_scene=1 if args.quick else per_scene)
+                         learned_per_scene=1 if args.quick else per_scene, quick=args.quick)
     curves = _sweeps(checkpoints, sweep_scenes, out / "sweeps", EvalConfig(episodes_per_scene=min(per_scene, 5)),
                      sweep_points, args.workers, say, quick=args.quick)
     _write_results(out, rows, curves, checkpoints, time.perf_counter() - t0, args)
@@ -168,7 +168,7 @@ def _subset(scenes: Path, where: Path, n: int) -> Path:
 
 
 def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, say,
-                  learned_per_scene: int | None = None) -> dict:
+                  learned_per_scene: int | None = None, quick: bool = False) -> dict:
     from dataclasses import replace
 
     from ..evaluation.learned import learned_factory
@@ -184,7 +184,10 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
     for ck in checkpoints:
         from ..models.policy import PlannerPolicy
 
-        has_refiner = PlannerPolicy.load(ck).refiner is not None   # w/o refiner only where there is one
+        # w/o refiner only where there is one (and, in a --quick run, only for ThreeDiff: Table 6's row)
+        has_refiner = PlannerPolicy.load(ck).refiner is not None
+        if quick and checkpoint_name(ck) != "threediff":
+            has_refiner = False
         for refine in (True, False) if has_refiner else (True,):
             f = learned_factory(ck, refine=refine, label=checkpoint_name(ck) + ("" if refine else "-no-refiner"))
             for goal in ("point", "image", "object"):

@@ -36,6 +36,7 @@ TITLES = {"table2": "Table 2: the floor plan (ThreeDiff vs w/o F)",
           "table4": "Table 4: baselines on PointNav (paper: HM3D)",
           "table6": "Table 6: the refiner",
           "goal given": "Object and image goals with the goal position given (classical agents need it)",
+          "tried": "What was tried on the learned planner (PointNav)",
           "views": "The floor-plan views (the kit's ablation; ThreeDiff is the lite route view)"}
 
 
