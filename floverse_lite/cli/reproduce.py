@@ -32,6 +32,10 @@ VARIANTS = {"threediff": ("ThreeDiff", ()),
             "threediff_global": ("ThreeDiff, global plan view", ("--plan-view", "global")),
             "threediff_egocentric": ("ThreeDiff, egocentric plan view", ("--plan-view", "egocentric"))}
 EVAL_SEED = 50000
+# row names of evaluation folders that are not trained variants (README, "Evaluation")
+EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample": "ThreeDiff, one sample",
+              "threediff_joint_refiner": "ThreeDiff, joint refiner (§5.3)",
+              "threediff_recovery": "ThreeDiff, recovery samples"}
 
 
 def register(sub) -> None:
@@ -239,9 +243,11 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
 
     named = [(title, rows.get(a)) for a, title in BASELINE_ROWS]
     names = [checkpoint_name(c) for c in checkpoints]
-    learned = {VARIANTS.get(n, (n, ()))[0]: rows.get(n) for n in names}
-    no_ref = [("w/o refiner" if n == "threediff" else f"{VARIANTS.get(n, (n,))[0]} w/o refiner",
-               rows.get(f"{n}-no-refiner")) for n in names]
+    title = lambda n: VARIANTS.get(n, (EXTRA_ROWS.get(n, n), ()))[0]  # noqa: E731
+    learned = {title(n): rows.get(n) for n in names}
+    # Table 6's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
+    no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(f"{n}-no-refiner"))
+              for n in names if n == "threediff" or rows.get(f"{n}-no-refiner")]
     if getattr(args, "tables_only", False):
         parts = ["# floverse-lite results", "",
                  f"Tables written by `python -m floverse_lite reproduce --out {args.out} --tables-only` from the "
@@ -260,10 +266,13 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     parts.append(results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))],
                                goals=(("point", "PointNav"),)))
     parts.append(results_table("table6", no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]))
+    tried = [(n, learned.get(n)) for n in ("ThreeDiff", *EXTRA_ROWS.values()) if learned.get(n)]
+    if len(tried) > 1:
+        parts.append(results_table("tried", tried, goals=(("point", "PointNav"),)))
     parts.append(results_table("views", [(n, learned.get(n)) for n in ("ThreeDiff", "ThreeDiff, global plan view",
                                                                         "ThreeDiff, egocentric plan view",
                                                                         "ThreeDiff w/o F")]))
-    every = named + [(k, v) for k, v in learned.items()] + no_ref
+    every = [(k, v) for k, v in named + list(learned.items()) + no_ref if v]
     parts.append(difficulty_table(every))
     parts.append(failure_table(every))
     parts.append(category_table(every))
