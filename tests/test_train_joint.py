@@ -128,7 +128,8 @@ def test_checkpoint_carries_the_refiner_into_the_policy(joint_run, tmp_path):
         assert not np.allclose(a, b)
 
 
-def test_refiner_gradient_stays_out_of_the_planner_and_cond_gives_the_same_loss():
+def tiny_models_and_batch():
+    """A tiny planner and refiner (seeded) and a batch of 6 samples of the bundled dataset."""
     torch.manual_seed(0)
     planner = ThreeDiffPlanner(CFG)
     refiner = TrajectoryRefiner(RefinerConfig(down_dims=(8, 16), embed_dim=16))
@@ -136,6 +137,11 @@ def test_refiner_gradient_stays_out_of_the_planner_and_cond_gives_the_same_loss(
     g = torch.Generator().manual_seed(1)
     idx = np.arange(6)
     b = samples.batch(idx, *draw_conditions(samples, idx, CFG.modalities, g))
+    return planner, refiner, b
+
+
+def test_refiner_gradient_stays_out_of_the_planner_and_cond_gives_the_same_loss():
+    planner, refiner, b = tiny_models_and_batch()
 
     # the planner's loss from a precomputed condition is loss(b), draw for draw
     cond = planner.condition_from_batch(b)
@@ -155,13 +161,7 @@ def test_refiner_gradient_stays_out_of_the_planner_and_cond_gives_the_same_loss(
 
 def test_standin_rows_change_the_refiners_input_only():
     """standin=1 refines every row from the stand-in plan: the planner term is unchanged, the refiner's is not."""
-    torch.manual_seed(0)
-    planner = ThreeDiffPlanner(CFG)
-    refiner = TrajectoryRefiner(RefinerConfig(down_dims=(8, 16), embed_dim=16))
-    samples = PlannerSamples(DATA, train_scenes(DATA)[:1], CFG, max_episodes=2)
-    g = torch.Generator().manual_seed(1)
-    idx = np.arange(6)
-    b = samples.batch(idx, *draw_conditions(samples, idx, CFG.modalities, g))
+    planner, refiner, b = tiny_models_and_batch()
     paper = JointModel(planner, refiner)(b, torch.Generator().manual_seed(7))
     mixed = JointModel(planner, refiner, standin=1.0)(b, torch.Generator().manual_seed(7))
     assert torch.equal(paper["planner"], mixed["planner"])
