@@ -43,6 +43,7 @@ from torch import nn
 
 from ..models.planner import ThreeDiffPlanner
 from ..models.refiner import TrajectoryRefiner
+from .refiner import perturb_towards_obstacles
 
 
 class JointModel(nn.Module):
@@ -68,8 +69,6 @@ class JointModel(nn.Module):
         with torch.no_grad():
             sdf = self.refiner.sdf_from_depth(b["depth"][:, -1])                     # (B, rows, cols) m
             if self.standin > 0:
-                from .refiner import perturb_towards_obstacles
-
                 swap = torch.rand(B, generator=generator) < self.standin              # (B,) rows to replace
                 stand = perturb_towards_obstacles(b["target"], sdf, self.refiner, generator)
                 coarse = torch.where(swap[:, None, None], stand, coarse)
