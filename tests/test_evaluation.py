@@ -315,7 +315,7 @@ def test_evaluate_writes_resumes_refuses_other_settings_and_shards(tmp_path):
     assert sorted(r["episode_id"] for r in again) == sorted(r["episode_id"] for r in recs)
     assert {r["episode_id"]: r["positions"] for r in again} == {r["episode_id"]: r["positions"] for r in recs}
     with pytest.raises(FloverseError, match="other settings"):
-        evaluate("straight", scenes, out, EvalConfig(episodes_per_scene=3, resolution=32), progress=False)
+        evaluate("straight", scenes, out, EvalConfig(episodes_per_scene=2, resolution=32, seed=1), progress=False)
     # shards draw the same episodes as the whole run
     for i in range(2):
         evaluate("straight", scenes, tmp_path / "sharded", cfg, shard=(i, 2), progress=False)
@@ -330,6 +330,14 @@ def test_evaluate_writes_resumes_refuses_other_settings_and_shards(tmp_path):
                  "--episodes-per-scene", "2", "--resolution", "32"]) == 0
     with pytest.raises(SystemExit, match="neither a baseline"):
         main(["evaluate", "--agent", "no-such-agent", "--scenes", str(scenes), "--out", str(tmp_path / "x")])
+    # more episodes per scene adds only the new ones (one per scene); fewer is refused
+    more = evaluate("straight", scenes, out, EvalConfig(episodes_per_scene=3, resolution=32), progress=False)
+    grown = read_records(out / "episodes.jsonl")
+    assert more["episodes"] == 6 and len(grown) == 6 and {r["episode_id"] for r in again} < {r["episode_id"] for r in grown}
+    assert {r["episode_id"]: r["positions"] for r in grown if r["episode_id"] in {q["episode_id"] for q in again}} == \
+        {r["episode_id"]: r["positions"] for r in again}
+    with pytest.raises(FloverseError, match="other settings"):
+        evaluate("straight", scenes, out, cfg, progress=False)
 
 
 # ----------------------------------------------------------------------------- sweeps and tables

@@ -20,7 +20,8 @@
    OUT/not_made.jsonl: episodes that could not be drawn and why;
    OUT/run.json: the agent, the config and its labels; OUT/summary.json
    (`metrics.summarize_by` over every episodes*.jsonl in OUT). A rerun of the
-   same command skips episodes already recorded; a different config into the
+   same command skips episodes already recorded, and one with more
+   `episodes_per_scene` adds only the new ones; a different config into the
    same OUT is refused (results of two settings are never mixed). A line cut
    by a kill is dropped and its episode rerun.
 
@@ -259,9 +260,14 @@ def _check_run(path: Path, run: dict) -> None:
     if not path.is_file():
         return
     old = json.loads(path.read_text())
-    if old.get("agent") != run["agent"] or old.get("config") != run["config"]:
+    # more episodes per scene only adds episodes (episode k is the same whatever the count), so a rerun may
+    # extend an evaluation; fewer would leave records the config no longer names
+    a, b = dict(old.get("config") or {}), dict(run["config"])
+    more = a.pop("episodes_per_scene", 0) <= b.pop("episodes_per_scene")
+    if old.get("agent") != run["agent"] or a != b or not more:
         raise FloverseError(f"{path.parent} holds an evaluation of {old.get('agent')!r} with other settings; "
-                            "give another --out, or delete that folder to start over")
+                            "give another --out (or the same settings with more episodes per scene), or "
+                            "delete that folder to start over")
 
 
 def _progress(total: int, enabled: bool, name: str):
