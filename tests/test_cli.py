@@ -68,3 +68,25 @@ def test_reproduce_tables_only_reads_eval_folders(tmp_path, capsys):
     empty.mkdir()
     assert main(["reproduce", "--out", str(empty), "--tables-only"]) == 2
     assert "no evaluation summaries" in capsys.readouterr().err
+
+
+def test_reproduce_runs_trainings_in_parallel_and_stops_at_a_failure(tmp_path):
+    """`reproduce` trains its variants `--workers` at a time; a rerun skips finished ones; a failure names its log."""
+    import subprocess
+    import sys
+
+    import pytest
+
+    from floverse_lite.cli.reproduce import run_parallel
+
+    said = []
+    ok = {f"v{i}": [sys.executable, "-c", f"print('trained {i}')"] for i in range(3)}
+    run_parallel(ok, tmp_path, 2, said.append)
+    assert all((tmp_path / n / "done").is_file() for n in ok)
+    assert (tmp_path / "v1" / "train.log").read_text() == "trained 1\n"
+    assert sum(s.startswith("finished") for s in said) == 3
+    slow = [sys.executable, "-c", "import time; time.sleep(30)"]
+    bad = [sys.executable, "-c", "raise SystemExit(3)"]
+    with pytest.raises(subprocess.CalledProcessError, match="broken"):
+        run_parallel({"slow": slow, "broken": bad}, tmp_path, 2, said.append)
+    assert not (tmp_path / "broken" / "done").exists() and not (tmp_path / "slow" / "done").exists()

@@ -333,9 +333,9 @@ def test_evaluate_writes_resumes_refuses_other_settings_and_shards(tmp_path):
     # more episodes per scene adds only the new ones (one per scene); fewer is refused
     more = evaluate("straight", scenes, out, EvalConfig(episodes_per_scene=3, resolution=32), progress=False)
     grown = read_records(out / "episodes.jsonl")
-    assert more["episodes"] == 6 and len(grown) == 6 and {r["episode_id"] for r in again} < {r["episode_id"] for r in grown}
-    assert {r["episode_id"]: r["positions"] for r in grown if r["episode_id"] in {q["episode_id"] for q in again}} == \
-        {r["episode_id"]: r["positions"] for r in again}
+    first = {r["episode_id"]: r["positions"] for r in again}
+    assert more["episodes"] == 6 and len(grown) == 6 and set(first) < {r["episode_id"] for r in grown}
+    assert {r["episode_id"]: r["positions"] for r in grown if r["episode_id"] in first} == first
     with pytest.raises(FloverseError, match="other settings"):
         evaluate("straight", scenes, out, cfg, progress=False)
 

@@ -6,10 +6,11 @@ evaluation resumes episode by episode):
 
 1. scenes:   DIR/scenes/train (apartments seeded 0..) and DIR/scenes/eval (seeded 50000..: never trained on);
 2. dataset:  `collect` on the train scenes into DIR/dataset;
-3. train:    every variant with the `train` command into DIR/checkpoints/<variant>.pt (when this
-             checkout has a `train` command; otherwise the stage says so and is skipped);
-4. evaluate: the classical agents on PointNav and every checkpoint on each goal type, in the eval
-             scenes, into DIR/eval/<goal>/<agent>/;
+3. train:    every variant with the `train` command into DIR/checkpoints/<variant>/ (`--workers` of
+             them at a time, one torch thread each; the log is DIR/checkpoints/<variant>/train.log);
+4. evaluate: the classical agents on PointNav and every checkpoint on its goal types (a single-modality
+             planner on its own, the others on all three; ThreeDiff also without its refiner), in
+             the eval scenes, into DIR/eval/<goal>/<agent>/;
 5. sweeps:   pose noise and wrong plans for the A* agents and the checkpoints, DIR/sweeps/;
 6. tables:   DIR/results.md (Tables 2, 3, 4, 6 with 95% intervals beside the paper's numbers, the
              difficulty split, outcomes) and DIR/sweeps.png.
@@ -23,14 +24,16 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-# checkpoint name (its run folder under DIR/checkpoints) -> (table row name, `train` arguments)
-VARIANTS = {"threediff": ("ThreeDiff", ()),
-            "threediff_wo_f": ("ThreeDiff w/o F", ("--plan-view", "none")),
-            "point_only": ("Point-only", ("--modalities", "point")),
-            "image_only": ("Image-only", ("--modalities", "image")),
-            "object_only": ("Object-only", ("--modalities", "object")),
-            "threediff_global": ("ThreeDiff, global plan view", ("--plan-view", "global")),
-            "threediff_egocentric": ("ThreeDiff, egocentric plan view", ("--plan-view", "egocentric"))}
+# checkpoint name (its run folder under DIR/checkpoints) -> (table row name, `train` arguments, goal types it is
+# evaluated on: a single-modality planner only on its own, as in the paper's Table 3)
+ALL_GOALS = ("point", "image", "object")
+VARIANTS = {"threediff": ("ThreeDiff", (), ALL_GOALS),
+            "threediff_wo_f": ("ThreeDiff w/o F", ("--plan-view", "none"), ALL_GOALS),
+            "point_only": ("Point-only", ("--modalities", "point"), ("point",)),
+            "image_only": ("Image-only", ("--modalities", "image"), ("image",)),
+            "object_only": ("Object-only", ("--modalities", "object"), ("object",)),
+            "threediff_global": ("ThreeDiff, global plan view", ("--plan-view", "global"), ALL_GOALS),
+            "threediff_egocentric": ("ThreeDiff, egocentric plan view", ("--plan-view", "egocentric"), ALL_GOALS)}
 EVAL_SEED = 50000
 # row names of evaluation folders that are not trained variants (README, "Evaluation")
 EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample": "ThreeDiff, one sample",
@@ -99,7 +102,6 @@ def run(args) -> int:
 
 def _scenes_and_training(args, out: Path, say):
     """Stages 1-3 of the full run; returns (eval scene folder, checkpoint folder)."""
-    import subprocess
     import sys
 
     from ..data.collect import CollectConfig, collect
@@ -122,25 +124,48 @@ def _scenes_and_training(args, out: Path, say):
     r = add_recovery(out / "dataset", out / "scenes" / "train", per_episode=6, contact_fraction=0.5, progress=False)
     say(f"recovery: {r['samples']} samples")
     ckpts = out / "checkpoints"
-    import importlib.util
-
-    if importlib.util.find_spec(f"{__package__}.train") is None:
-        say("train: this checkout has no `train` command; evaluating whatever is in checkpoints/ (none is "
-            "trained here)")
-        return out / "scenes" / "eval", ckpts
-    for name, (_, extra) in VARIANTS.items():
-        if (ckpts / name / "checkpoint.pt").is_file() and (ckpts / name / "done").is_file():
-            continue
-        say(f"train {name}")
-        t = time.perf_counter()
-        # the recipe of the bundled planner (README, "The planner"): lr 1e-3 for a short run, one torch
-        # thread, recovery samples, then the joint planner + refiner stage
-        subprocess.run([sys.executable, "-m", "floverse_lite", "train", "--data", str(out / "dataset"),
-                        "--out", str(ckpts / name), "--steps", str(args.train_steps), "--batch-size", "64",
-                        "--lr", "1e-3", "--threads", "1", "--recovery", "--refiner", "--refiner-steps",
-                        str(args.refiner_steps), *extra], check=True)
-        (ckpts / name / "done").write_text(f"{time.perf_counter() - t:.0f} s\n")
+    todo = [n for n in VARIANTS if not ((ckpts / n / "checkpoint.pt").is_file() and (ckpts / n / "done").is_file())]
+    # the recipe of the bundled planner (README, "The planner"): lr 1e-3 for a short run, one torch thread,
+    # recovery samples, then the joint planner + refiner stage
+    run_parallel({n: [sys.executable, "-m", "floverse_lite", "train", "--data", str(out / "dataset"),
+                      "--out", str(ckpts / n), "--steps", str(args.train_steps), "--batch-size", "64", "--lr", "1e-3",
+                      "--threads", "1", "--recovery", "--refiner", "--refiner-steps", str(args.refiner_steps),
+                      *VARIANTS[n][1]] for n in todo}, ckpts, args.workers, say)
     return out / "scenes" / "eval", ckpts
+
+
+def run_parallel(commands: dict, folder: Path, workers: int, say) -> None:
+    """Run commands {name: argv} `workers` at a time (one torch thread each, so a core each).
+
+    Each writes its output to folder/<name>/train.log; folder/<name>/done (its seconds) marks it finished, so a
+    rerun skips it. A failed command stops the others and raises, naming its log.
+    """
+    import subprocess
+
+    todo, running = list(commands.items()), []
+    while todo or running:
+        while todo and len(running) < max(1, workers):
+            name, cmd = todo.pop(0)
+            say(f"start {name}")
+            (folder / name).mkdir(parents=True, exist_ok=True)
+            log = open(folder / name / "train.log", "a")  # noqa: SIM115 (closed when the process ends)
+            running.append((name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), time.perf_counter(),
+                            log))
+        time.sleep(0.2)
+        for item in list(running):
+            name, proc, t, log = item
+            if proc.poll() is None:
+                continue
+            running.remove(item)
+            log.close()
+            if proc.returncode != 0:
+                for _, other, _, other_log in running:
+                    other.terminate()
+                    other.wait()
+                    other_log.close()
+                raise subprocess.CalledProcessError(proc.returncode, f"{name} (log: {folder / name / 'train.log'})")
+            (folder / name / "done").write_text(f"{time.perf_counter() - t:.0f} s\n")
+            say(f"finished {name} in {time.perf_counter() - t:.0f} s")
 
 
 def find_checkpoints(folder: Path) -> list[Path]:
@@ -188,13 +213,12 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
     for ck in checkpoints:
         from ..models.policy import PlannerPolicy
 
-        # w/o refiner only where there is one (and, in a --quick run, only for ThreeDiff: Table 6's row)
-        has_refiner = PlannerPolicy.load(ck).refiner is not None
-        if quick and checkpoint_name(ck) != "threediff":
-            has_refiner = False
+        # w/o refiner only for ThreeDiff (Table 6's row), where it has one
+        name = checkpoint_name(ck)
+        has_refiner = name == "threediff" and PlannerPolicy.load(ck).refiner is not None
         for refine in (True, False) if has_refiner else (True,):
-            f = learned_factory(ck, refine=refine, label=checkpoint_name(ck) + ("" if refine else "-no-refiner"))
-            for goal in ("point", "image", "object"):
+            f = learned_factory(ck, refine=refine, label=name + ("" if refine else "-no-refiner"))
+            for goal in VARIANTS.get(name, (None, None, ALL_GOALS))[2]:
                 cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig(),
                               episodes_per_scene=learned_per_scene or per_scene)
                 s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False)
@@ -243,7 +267,7 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
 
     named = [(title, rows.get(a)) for a, title in BASELINE_ROWS]
     names = [checkpoint_name(c) for c in checkpoints]
-    title = lambda n: VARIANTS.get(n, (EXTRA_ROWS.get(n, n), ()))[0]  # noqa: E731
+    title = lambda n: VARIANTS.get(n, (EXTRA_ROWS.get(n, n),))[0]  # noqa: E731
     learned = {title(n): rows.get(n) for n in names}
     # Table 6's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
     no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(f"{n}-no-refiner"))
