@@ -170,6 +170,25 @@ def test_spl_and_intervals():
     assert difficulty_bin(1.0) == difficulty_bin(1.05) != difficulty_bin(1.2) != difficulty_bin(2.0)
 
 
+def test_paired_comparison_on_shared_episodes():
+    from floverse_lite.evaluation.metrics import paired
+    from floverse_lite.evaluation.tables import paired_table
+
+    def recs(wins, ids):
+        return [{"episode_id": f"e{i}", "success": i in wins, "goal_type": "point"} for i in ids]
+
+    # b ran 12 episodes, a only the first 10; a solves 0-7, b solves 0-1 and 10-11 (not shared)
+    a, b = recs(set(range(8)), range(10)), recs({0, 1, 10, 11}, range(12))
+    t = paired(a, b)
+    assert t["n"] == 10 and t["sr_a"] == 0.8 and t["sr_b"] == 0.2 and (t["only_a"], t["only_b"]) == (6, 0)
+    assert t["p"] == pytest.approx(2 / 2 ** 6)                # all six discordant episodes go one way
+    assert paired(a, a)["p"] == 1.0 and paired(a, recs(set(), range(20, 30)))["n"] == 0
+    balanced = paired(recs({0, 1, 2}, range(6)), recs({3, 4, 5}, range(6)))
+    assert balanced["p"] == 1.0 and balanced["only_a"] == balanced["only_b"] == 3
+    md = paired_table([("A", a, "B", b)])
+    assert "| A | B | 10 | 80.0 | 20.0 | 6 | 0 | 0.03 |" in md
+
+
 # ----------------------------------------------------------------------------- aggregation
 
 

@@ -18,6 +18,11 @@ Splits:
   easy; the floor plan can only help where the straight line is blocked, so
   results are shown in bins (`DIFFICULTY_BINS`);
 - ObjectNav (and ImageNav) by seen / unseen category (`category_seen`).
+
+Two agents are compared on the episodes both ran (`paired`): SR on those, the
+episodes only one of them solved, and the exact McNemar test on those
+discordant episodes (a two-sided binomial test with p = 1/2): with 60-200
+episodes an SR gap of 5-10 points is often noise, and this says how often.
 """
 from __future__ import annotations
 
@@ -102,3 +107,21 @@ def summarize_by(records: list[dict]) -> dict:
                                 for name, want in (("seen", True), ("unseen", False))}
         out[g] = s
     return out
+
+
+def paired(a: list[dict], b: list[dict]) -> dict:
+    """Agents a and b on the episodes both ran (matched by episode_id).
+
+    Returns {n, sr_a, sr_b (fractions), only_a, only_b (episodes solved by one of them), p (exact two-sided
+    McNemar p-value on the discordant episodes; 1.0 when there are none)}.
+    """
+    sa = {r["episode_id"]: bool(r["success"]) for r in a}
+    sb = {r["episode_id"]: bool(r["success"]) for r in b}
+    common = sorted(set(sa) & set(sb))
+    n = len(common)
+    only_a = sum(sa[e] and not sb[e] for e in common)
+    only_b = sum(sb[e] and not sa[e] for e in common)
+    d, k = only_a + only_b, min(only_a, only_b)
+    p = min(1.0, 2 * sum(math.comb(d, i) for i in range(k + 1)) / 2 ** d) if d else 1.0
+    return {"n": n, "sr_a": sum(sa[e] for e in common) / n if n else 0.0,
+            "sr_b": sum(sb[e] for e in common) / n if n else 0.0, "only_a": only_a, "only_b": only_b, "p": p}

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .metrics import DIFFICULTY_BINS
+from .metrics import DIFFICULTY_BINS, paired
 
 GOALS = (("point", "PointNav"), ("image", "ImageNav"), ("object", "ObjectNav"))
 BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
@@ -126,4 +126,20 @@ def category_table(rows: list[tuple[str, dict | None]], goals=(("object", "Objec
         by = (s or {}).get("by_goal_type", {})
         cells = [cell((by.get(g) or {}).get("by_category", {}).get(k)) for g, _ in goals for k in ("seen", "unseen")]
         out.append(f"| {label(name, s)} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def paired_table(pairs: list[tuple[str, list[dict], str, list[dict]]], goal: str = "point") -> str:
+    """Agent against agent on the same episodes: [(name a, records a, name b, records b)] -> Markdown.
+
+    One row per pair: the shared episodes, each one's SR on them, the episodes only one solved and the McNemar
+    p-value (`metrics.paired`); p above 0.05 means the gap is within the noise of that many episodes.
+    """
+    out = [f"**{dict(GOALS)[goal]}, on the same episodes**", "",
+           "| a | b | n | SR a | SR b | only a | only b | p (McNemar) |", "|---|---|---|---|---|---|---|---|"]
+    for na, ra, nb, rb in pairs:
+        t = paired([r for r in ra if r["goal_type"] == goal], [r for r in rb if r["goal_type"] == goal])
+        if t["n"]:
+            out.append(f"| {na} | {nb} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | {t['only_a']} | "
+                       f"{t['only_b']} | {t['p']:.2f} |")
     return "\n".join(out) + "\n"
