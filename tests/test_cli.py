@@ -64,6 +64,12 @@ def test_reproduce_tables_only_reads_eval_folders(tmp_path, capsys):
     assert "| ThreeDiff w/o F | 20.0 [10-30] / 20.0 (n=50)" in md
     assert "| w/o refiner | 30.0 [20-40] / 30.0 (n=50)" in md
     assert not (tmp_path / "sweeps.png").exists()
+    assert "on the same episodes" not in md              # no episode records here, so no paired table
+    for agent, wins in (("threediff", {0, 1, 2}), ("threediff_wo_f", {0})):
+        lines = [json.dumps({"episode_id": f"e{i}", "goal_type": "point", "success": i in wins}) for i in range(4)]
+        (tmp_path / "eval" / "point" / agent / "episodes.jsonl").write_text("\n".join(lines) + "\n")
+    assert main(["reproduce", "--out", str(tmp_path), "--tables-only"]) == 0
+    assert "| ThreeDiff w/o F | ThreeDiff | 4 | 25.0 | 75.0 | 0 | 2 | 0.50 |" in (tmp_path / "results.md").read_text()
     empty = tmp_path / "none"
     empty.mkdir()
     assert main(["reproduce", "--out", str(empty), "--tables-only"]) == 2

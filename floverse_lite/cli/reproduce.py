@@ -246,6 +246,24 @@ def _sweeps(checkpoints, scenes, out: Path, base, points, workers: int, say, qui
     return curves
 
 
+def _paired_tables(eval_dir: Path, titles: dict) -> list[str]:
+    """Every agent against ThreeDiff on the episodes both ran, per goal type (`tables.paired_table`)."""
+    from ..evaluation.runner import read_records
+    from ..evaluation.tables import GOALS, paired_table
+
+    def records(goal, agent):
+        return [r for f in sorted((eval_dir / goal / agent).glob("episodes*.jsonl")) for r in read_records(f)]
+
+    out = []
+    for goal, _ in GOALS:
+        ref = records(goal, "threediff")
+        others = sorted(p.name for p in (eval_dir / goal).glob("*") if p.is_dir() and p.name != "threediff")
+        pairs = [(titles.get(a, a), records(goal, a), "ThreeDiff", ref) for a in others]
+        if ref and pairs:
+            out.append(paired_table(pairs, goal=goal))
+    return out
+
+
 def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: float, args) -> None:
     import platform
 
@@ -300,6 +318,8 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     parts.append(difficulty_table(every))
     parts.append(failure_table(every))
     parts.append(category_table(every))
+    titles = {**dict(BASELINE_ROWS), **{n: title(n) for n in names}, "threediff-no-refiner": "w/o refiner"}
+    parts += _paired_tables(out / "eval", titles)
     atomic_write(out / "results.md", "\n".join(parts).encode())
     if not curves:
         return
