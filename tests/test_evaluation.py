@@ -386,8 +386,9 @@ def test_sweep_configs_and_tables_from_summaries(tmp_path):
     t = results_table("table4", [("A* on the true map", s), ("ThreeDiff", None)], goals=(("point", "PointNav"),))
     assert "A* on the true map (true map) | 50.0 [" in t and "(n=10)" in t
     assert "*paper: ThreeDiff* | *38.1 / 32.5*" in t and "| ThreeDiff | - |" in t
-    d = difficulty_table([("x", s)])
+    d = difficulty_table([("x", s), ("object goals only", {"by_goal_type": {"object": s["by_goal_type"]["point"]}})])
     assert "100.0 (n=1)" in d            # the one easy episode (ratio 1.0) succeeded
+    assert "object goals only" not in d  # an agent that ran no point goals gets no PointNav row
     assert "| x (true map) | 10 | 5 | 5 | 0 | 0 | 0.90 |" in failure_table([("x", s)])
     for v, k in ((0.25, 2), (0.5, 0)):
         (tmp_path / "pose_xy" / f"{v:g}").mkdir(parents=True)

@@ -92,7 +92,7 @@ def run(args) -> int:
     say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
         f"{', '.join(c.name for c in checkpoints) or 'none'}")
     rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say,
-                         learned_per_scene=1 if args.quick else per_scene, quick=args.quick)
+                         learned_per_scene=1 if args.quick else per_scene)
     curves = _sweeps(checkpoints, sweep_scenes, out / "sweeps", EvalConfig(episodes_per_scene=min(per_scene, 5)),
                      sweep_points, args.workers, say, quick=args.quick)
     _write_results(out, rows, curves, checkpoints, time.perf_counter() - t0, args)
@@ -142,6 +142,8 @@ def run_parallel(commands: dict, folder: Path, workers: int, say) -> None:
     """
     import subprocess
 
+    from ..fileio import atomic_write
+
     todo, running = list(commands.items()), []
     while todo or running:
         while todo and len(running) < max(1, workers):
@@ -164,7 +166,7 @@ def run_parallel(commands: dict, folder: Path, workers: int, say) -> None:
                     other.wait()
                     other_log.close()
                 raise subprocess.CalledProcessError(proc.returncode, f"{name} (log: {folder / name / 'train.log'})")
-            (folder / name / "done").write_text(f"{time.perf_counter() - t:.0f} s\n")
+            atomic_write(folder / name / "done", f"{time.perf_counter() - t:.0f} s\n".encode())
             say(f"finished {name} in {time.perf_counter() - t:.0f} s")
 
 
@@ -197,7 +199,7 @@ def _subset(scenes: Path, where: Path, n: int) -> Path:
 
 
 def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, say,
-                  learned_per_scene: int | None = None, quick: bool = False) -> dict:
+                  learned_per_scene: int | None = None) -> dict:
     from dataclasses import replace
 
     from ..evaluation.learned import learned_factory

@@ -90,12 +90,14 @@ def results_table(table: str, rows: list[tuple[str, dict | None]], goals=GOALS) 
 
 
 def difficulty_table(rows: list[tuple[str, dict | None]], goal: str = "point") -> str:
-    """SR (n) per difficulty bin (geodesic / straight-line ratio), one row per agent."""
+    """SR (n) per difficulty bin (geodesic / straight-line ratio), one row per agent that ran `goal`."""
     names = [b[2] for b in DIFFICULTY_BINS]
     out = [f"**{dict(GOALS)[goal]} SR by difficulty (geodesic / straight-line distance)**", "",
            "| method | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 1)]
     for name, s in rows:
         by = ((s or {}).get("by_goal_type", {}).get(goal) or {}).get("by_difficulty", {})
+        if not any(v.get("n") for v in by.values()):
+            continue                                    # this agent did not run this goal type
         out.append(f"| {label(name, s)} | " + " | ".join(
             f"{100 * by[b]['sr']:.1f} (n={by[b]['n']})" if by.get(b, {}).get("n") else "-" for b in names) + " |")
     return "\n".join(out) + "\n"
@@ -118,13 +120,16 @@ def failure_table(rows: list[tuple[str, dict | None]], goal: str = "point") -> s
 
 
 def category_table(rows: list[tuple[str, dict | None]], goals=(("object", "ObjectNav"), ("image", "ImageNav"))) -> str:
-    """SR / SPL of object and image goals split by seen and unseen categories (never goals in training)."""
+    """SR / SPL of object and image goals split by seen and unseen categories (never goals in training); one row
+    per agent that ran object or image goals."""
     out = ["**By goal category: seen in training / unseen**", "",
            "| method | " + " | ".join(f"{g} seen | {g} unseen" for _, g in goals) + " |",
            "|" + "---|" * (2 * len(goals) + 1)]
     for name, s in rows:
         by = (s or {}).get("by_goal_type", {})
         cells = [cell((by.get(g) or {}).get("by_category", {}).get(k)) for g, _ in goals for k in ("seen", "unseen")]
+        if all(c == "-" for c in cells):
+            continue                                    # no object or image goals for this agent
         out.append(f"| {label(name, s)} | " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
 
