@@ -16,11 +16,13 @@ evaluation resumes episode by episode):
              difficulty split, outcomes) and DIR/sweeps.png.
 
 `--quick` does the same on the bundled sample apartments and checkpoints
-(data_samples/) with few episodes: a smoke run of every stage in minutes, not
-a measurement.
+(data_samples/) with few episodes (learned agents: one per apartment and goal
+type, every goal type for ThreeDiff and PointNav for the other rows): a smoke
+run of every stage in minutes, not a measurement.
 """
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -92,7 +94,7 @@ def run(args) -> int:
     say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
         f"{', '.join(c.name for c in checkpoints) or 'none'}")
     rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say,
-                         learned_per_scene=1 if args.quick else per_scene)
+                         learned_per_scene=1 if args.quick else per_scene, quick=args.quick)
     curves = _sweeps(checkpoints, sweep_scenes, out / "sweeps", EvalConfig(episodes_per_scene=min(per_scene, 5)),
                      sweep_points, args.workers, say, quick=args.quick)
     _write_results(out, rows, curves, checkpoints, time.perf_counter() - t0, args)
@@ -199,7 +201,7 @@ def _subset(scenes: Path, where: Path, n: int) -> Path:
 
 
 def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, say,
-                  learned_per_scene: int | None = None) -> dict:
+                  learned_per_scene: int | None = None, quick: bool = False) -> dict:
     from dataclasses import replace
 
     from ..evaluation.learned import learned_factory
@@ -220,7 +222,10 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
         has_refiner = name == "threediff" and PlannerPolicy.load(ck).refiner is not None
         for refine in (True, False) if has_refiner else (True,):
             f = learned_factory(ck, refine=refine, label=name + ("" if refine else "-no-refiner"))
-            for goal in VARIANTS.get(name, (None, None, ALL_GOALS))[2]:
+            goals = VARIANTS.get(name, (None, None, ALL_GOALS))[2]
+            if quick and not (name == "threediff" and refine):
+                goals = goals[:1]       # a smoke run: every goal type for ThreeDiff itself, one for the rest
+            for goal in goals:
                 cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig(),
                               episodes_per_scene=learned_per_scene or per_scene)
                 s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False)
@@ -301,7 +306,7 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
         parts = [f"# floverse-lite reproduction ({'quick smoke run' if args.quick else 'full run'})", "",
                  f"Command: `python -m floverse_lite reproduce --out {args.out}{' --quick' if args.quick else ''}`; "
                  f"{seconds / 60:.1f} min on {platform.processor() or platform.machine()} "
-                 f"({__import__('os').cpu_count()} CPUs), Python {platform.python_version()}.", ""]
+                 f"({os.cpu_count()} CPUs), Python {platform.python_version()}.", ""]
     if not checkpoints:
         parts += ["No checkpoint was found, so the learned rows are empty (`-`).", ""]
     parts.append(results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]))
