@@ -255,17 +255,14 @@ def _sweeps(checkpoints, scenes, out: Path, base, points, workers: int, say, qui
 
 def _paired_tables(eval_dir: Path, titles: dict) -> list[str]:
     """Every agent against ThreeDiff on the episodes both ran, per goal type (`tables.paired_table`)."""
-    from ..evaluation.runner import read_records
+    from ..evaluation.runner import folder_records
     from ..evaluation.tables import GOALS, paired_table
-
-    def records(goal, agent):
-        return [r for f in sorted((eval_dir / goal / agent).glob("episodes*.jsonl")) for r in read_records(f)]
 
     out = []
     for goal, _ in GOALS:
-        ref = records(goal, "threediff")
+        ref = folder_records(eval_dir / goal / "threediff")
         others = sorted(p.name for p in (eval_dir / goal).glob("*") if p.is_dir() and p.name != "threediff")
-        pairs = [(titles.get(a, a), records(goal, a), "ThreeDiff", ref) for a in others]
+        pairs = [(titles.get(a, a), folder_records(eval_dir / goal / a), "ThreeDiff", ref) for a in others]
         if ref and pairs:
             out.append(paired_table(pairs, goal=goal))
     return out

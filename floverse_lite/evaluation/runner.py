@@ -140,13 +140,18 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
 def write_summary(out_dir) -> dict:
     """Summarise every episodes*.jsonl in `out_dir` into summary.json (per goal type) and return it."""
     out = Path(out_dir)
-    records = [r for p in sorted(out.glob("episodes*.jsonl")) for r in read_records(p)]
+    records = folder_records(out)
     run = json.loads((out / "run.json").read_text()) if (out / "run.json").is_file() else {}
     not_made = read_records(out / "not_made.jsonl")
     summary = {"agent": run.get("agent"), "labels": run.get("labels", {}), "episodes": len(records),
                "not_made": len(not_made), "by_goal_type": summarize_by(records)}
     atomic_write_json(out / "summary.json", summary)
     return summary
+
+
+def folder_records(out_dir) -> list[dict]:
+    """Every episode record of an evaluation folder (all its episodes*.jsonl, shards included; [] when none)."""
+    return [r for p in sorted(Path(out_dir).glob("episodes*.jsonl")) for r in read_records(p)]
 
 
 def read_records(path, repair: bool = False) -> list[dict]:
