@@ -302,23 +302,60 @@ def save_episode_strip(png, record: dict, trace: list, plan=None, frames: int = 
     return atomic_write(png, buf.getvalue())
 
 
-def plot_sweep(curves: dict, ax=None, sweep: str = "", unit: str = ""):
-    """SR (%) with 95% intervals against a sweep's value, one line per agent.
+CATEGORICAL_SWEEPS = {"plan_preset": ("kit plan", "paper preset\n(doors closed)")}
 
-    curves: {agent name: rows of `evaluation.sweeps.run_sweep` for one goal type}.
+
+def plot_sweep(curves: dict, ax=None, sweep: str = "", unit: str = "", legend: bool = True):
+    """SR (%) with 95% intervals against a sweep's value, one colour per agent.
+
+    curves: {agent name: rows of `evaluation.sweeps.run_sweep` for one goal type}. A continuous sweep is drawn
+    as lines with shaded intervals; a categorical one (`CATEGORICAL_SWEEPS`: the plan preset, 0 or 1) as grouped
+    bars with error bars, since a line between its two settings would mean nothing.
     """
     ax = _axes(ax, figsize=(4.5, 3.2))
-    for name, rows in curves.items():
-        rows = sorted(rows, key=lambda r: r["value"])
+    names = list(curves)
+    for k, name in enumerate(names):
+        rows = sorted(curves[name], key=lambda r: r["value"])
         v = np.array([r["value"] for r in rows], float)
         sr = np.array([100 * r["sr"] for r in rows])
         lo = np.array([100 * r["sr_ci95"][0] for r in rows])
         hi = np.array([100 * r["sr_ci95"][1] for r in rows])
-        line, = ax.plot(v, sr, "o-", label=name, lw=1.5, ms=4)
-        ax.fill_between(v, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
-    ax.set_xlabel(f"{sweep} ({unit})" if unit else sweep)
+        if sweep in CATEGORICAL_SWEEPS:
+            width = 0.8 / max(1, len(names))
+            x = v + (k - (len(names) - 1) / 2) * width
+            ax.bar(x, sr, width, label=name, color=f"C{k}", yerr=np.vstack([sr - lo, hi - sr]), capsize=2,
+                   error_kw={"lw": 0.8})
+        else:
+            ax.plot(v, sr, "o-", label=name, lw=1.5, ms=4, color=f"C{k}")
+            ax.fill_between(v, lo, hi, color=f"C{k}", alpha=0.15, lw=0)
+    if sweep in CATEGORICAL_SWEEPS:
+        ax.set_xticks(range(len(CATEGORICAL_SWEEPS[sweep])), CATEGORICAL_SWEEPS[sweep], fontsize=7)
+        ax.set_xlabel(sweep)
+    else:
+        ax.set_xlabel(f"{sweep} ({unit})" if unit else sweep)
     ax.set_ylabel("SR (%)")
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    if legend:
+        ax.legend(fontsize=7)
     return ax
+
+
+def plot_sweeps(curves: dict, units: dict, panel_width: float = 2.9):
+    """Every sweep in one row of panels with one legend below them, outside the data.
+
+    curves: {sweep: {agent name: rows}} (as `plot_sweep` takes per sweep); units: {sweep: unit}.
+    Returns the figure.
+    """
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(panel_width * len(curves), 2.9), squeeze=False,
+                             sharey=True)
+    for ax, (sweep, by_agent) in zip(axes[0], curves.items()):
+        plot_sweep(by_agent, ax, sweep, units.get(sweep, ""), legend=False)
+    for ax in axes[0][1:]:
+        ax.set_ylabel("")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return fig

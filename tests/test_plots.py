@@ -23,3 +23,30 @@ def test_screen_raster_keeps_thin_walls_and_the_extent():
     assert share[:100, :100].min() == 1.0 and share[101:, 101:].max() == 0.0 and np.isclose(share[100, 50], 1 / 3)
     same, ext = screen_raster(plan[:500, :800], GridFrame(0.01, (0.0, 5.0), (500, 800)), 1000)
     assert same.shape == (500, 800) and ext == GridFrame(0.01, (0.0, 5.0), (500, 800)).extent()
+
+
+def _curve(values, srs):
+    return [{"value": v, "sr": s, "sr_ci95": (max(0.0, s - 0.1), min(1.0, s + 0.1)), "n": 40} for v, s in
+            zip(values, srs)]
+
+
+def test_sweep_figure_draws_the_preset_as_bars_and_one_legend_outside():
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    from floverse_lite.plots import plot_sweeps
+
+    curves = {"pose_xy": {"a": _curve((0, 0.25, 0.5), (0.9, 0.5, 0.4)), "b": _curve((0, 0.25, 0.5), (0.2, 0.1, 0.1))},
+              "plan_preset": {"a": _curve((0, 1), (0.9, 0.0)), "b": _curve((0, 1), (0.2, 0.05))}}
+    fig = plot_sweeps(curves, {"pose_xy": "m"})
+    line_ax, bar_ax = fig.axes
+    assert len(line_ax.lines) == 2 and not [p for p in line_ax.patches if isinstance(p, Rectangle)]
+    bars = [p for p in bar_ax.patches if isinstance(p, Rectangle)]
+    assert len(bars) == 4                                  # two settings x two agents, no line between settings
+    assert sorted(round(b.get_height()) for b in bars) == [0, 5, 20, 90]
+    assert line_ax.get_legend() is None and bar_ax.get_legend() is None and len(fig.legends) == 1
+    # the legend sits below every panel, so it covers no data
+    fig.canvas.draw()
+    legend_top = fig.legends[0].get_window_extent().y1
+    assert all(legend_top <= ax.get_window_extent().y0 for ax in fig.axes)
+    plt.close(fig)

@@ -22,10 +22,10 @@ from .runner import EvalConfig, evaluate
 
 SWEEPS = {
     "pose_xy": (0.0, 0.1, 0.25, 0.5),
-    "pose_yaw": (0.0, 5.0, 10.0),
-    "plan_shift": (0.0, 0.25, 0.5),
-    "plan_rotate": (0.0, 5.0),
-    "plan_scale": (0.9, 1.0, 1.1),
+    "pose_yaw": (0.0, 5.0, 10.0, 20.0),
+    "plan_shift": (0.0, 0.25, 0.5, 1.0),
+    "plan_rotate": (0.0, 2.0, 5.0, 10.0),
+    "plan_scale": (0.9, 0.95, 1.0, 1.05, 1.1),
     "plan_preset": (0, 1),
 }
 UNITS = {"pose_xy": "m", "pose_yaw": "deg", "plan_shift": "m", "plan_rotate": "deg", "plan_scale": "x",
