@@ -248,6 +248,34 @@ def plot_local_map(image, grid, ax=None, cmap="gray", vmin=None, vmax=None, traj
     if labels:
         ax.legend(fontsize=7, loc="upper right")
 
+def plot_refined_plans(depth, picture, grid, coarse, refined, expert=None, axes=None, legend: bool = False,
+                       title: str | None = None, half_width: float = 1.5, max_depth: float = 5.0):
+    """One frame of the refiner at work: its depth image above, its local map below with the planner's coarse
+    plans (red), the refiner's plans from them (green) and the expert (blue).
+
+    depth (H, W) m; picture (rows, cols) on `grid` (`evaluation.refinement.local_map_picture`); coarse,
+    refined (n, T, 2) and expert (T, 2) agent-frame positions, m. axes: two axes (depth, map), made when None;
+    the map is cut to +-half_width m sideways. Returns (depth axes, map axes, the depth AxesImage, for a colorbar).
+    """
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        _, axes = plt.subplots(2, 1, figsize=(3.4, 4.6), gridspec_kw={"height_ratios": [1, 1.1]})
+    ax_d, ax_m = axes
+    im = ax_d.imshow(np.asarray(depth), cmap="viridis", vmin=0, vmax=max_depth)
+    ax_d.set_xticks([]); ax_d.set_yticks([])
+    if title:
+        ax_d.set_title(title, fontsize=8)
+    n = len(coarse)
+    trajs = [*coarse, *refined] + ([expert] if expert is not None else [])
+    colors = ["tab:red"] * n + ["tab:green"] * len(refined) + ["tab:blue"] * (expert is not None)
+    labels = None
+    if legend:
+        labels = ["coarse"] + [None] * (n - 1) + ["refined"] + [None] * (len(refined) - 1) + ["expert"] * (expert is not None)
+    plot_local_map(picture, grid, ax=ax_m, vmin=0, vmax=1, trajectories=trajs, colors=colors, labels=labels)
+    ax_m.set_xlim(-half_width, half_width)
+    return ax_d, ax_m, im
+
 def plot_episode(record: dict, plan=None, ax=None, trace=None, color="tab:red"):
     """An evaluated episode on its floor plan: executed positions, start, goal (1 m circle), and, with a
     trace (`evaluation.protocol.run_episode(..., trace=[])`), the trajectory chosen at each inference."""
