@@ -1,0 +1,122 @@
+"""Benchmark: one ThreeDiff inference under the §6 protocol, timed by stage (supp. "Inference speed": the paper
+reports 0.18 s per step on an RTX 4090, about 0.09 s for each of its two stages).
+
+    python -m floverse_lite.bench stages [--repeats 20] [--samples 30] [--threads 1]
+
+One inference, in the order the evaluator runs it (`evaluation.learned.LearnedAgent.act`, `protocol.run_episode`):
+
+- encode: the new RGB-D frame's encoders and the condition (`PlannerPolicy.condition`);
+- plan: N trajectories by K = 10 denoising steps in one batch (`ThreeDiffPlanner.sample_actions`);
+- refine: depth -> BEV -> SDF and the refiner's denoising of the N samples (`TrajectoryRefiner.refine_frame`),
+  then the mean of the N (`evaluation.aggregation.aggregate`, the paper's choice);
+- simulator: executing the first `execute` = 10 waypoints as the protocol does (a motion checked every 5 cm
+  per waypoint; after a collision the agent is put back, as the safety mechanism does) and rendering the
+  frame the next inference sees.
+
+These are the calls `PlannerPolicy.sample` makes, timed apart: the policy is driven closed loop through an
+episode of a bundled apartment (restarted, untimed, when the episode ends). The paper's figure covers the
+first three stages; its simulator (Habitat) is not in it.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+STAGES = ("encode", "plan", "refine", "simulator")
+
+
+def time_stages(policy, env, episode, repeats: int = 20, n: int = 30, execute: int = 10, seed: int = 0,
+                warmup: int = 1) -> dict:
+    """Seconds of each stage of `repeats` inferences (after `warmup` untimed ones), closed loop in `env`.
+
+    policy: a `PlannerPolicy` already `reset` for the episode's task; env: a `ProtocolEnv`; episode: the
+    `Episode` it restarts from. Returns {stage: (repeats,) float64 seconds, "waypoints": (repeats,) int
+    waypoints executed per inference (fewer than `execute` when a collision or the episode's end stops it)}.
+    """
+    import torch
+
+    from ..evaluation.aggregation import aggregate
+    from ..geometry.frames import to_agent_frame, to_world_frame
+
+    g = torch.Generator().manual_seed(seed)
+    obs, _ = env.reset(options={"episode": episode})
+    out = {k: [] for k in (*STAGES, "waypoints")}
+    for i in range(warmup + repeats):
+        rgb, depth, pose = obs["rgb"], obs["depth"][..., 0], env.pose.copy()     # rendered here, before timing
+        t0 = time.perf_counter()
+        cond = policy.condition(rgb, depth, pose)                                # (1, cond_dim)
+        t1 = time.perf_counter()
+        coarse = policy.model.sample_actions(cond, n, g)                         # (n, 16, 2) agent frame, m
+        t2 = time.perf_counter()
+        if policy.refiner is not None:
+            samples, _ = policy.refiner.refine_frame(coarse.cpu(), depth, g)
+        else:
+            samples = coarse.double().cpu().numpy()
+        traj = aggregate(np.asarray(samples, float), "mean", execute=execute)    # (16, 2)
+        t3 = time.perf_counter()
+        done, k = False, 0
+        for q in to_world_frame(traj[:execute], pose):
+            before = env.pose.copy()
+            obs, _, terminated, truncated, info = env.step(to_agent_frame(q[None], env.pose))
+            k += 1
+            done = terminated or truncated
+            if done:
+                break
+            if info["collided"]:
+                obs = env.return_to(before)
+                break
+        obs["rgb"], obs["depth"]                                                   # the next frame, rendered
+        t4 = time.perf_counter()
+        if i >= warmup:
+            for name, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+                out[name].append(dt)
+            out["waypoints"].append(k)
+        if done:
+            obs, _ = env.reset(options={"episode": episode})
+            policy.reset(policy.task)
+    return {k: np.asarray(v, int if k == "waypoints" else float) for k, v in out.items()}
+
+
+def setup(scene_name: str = "apartment_0003", size: int = 96, seed: int = 0):
+    """(policy, env, episode, maps): the bundled planner with its refiner, reset for a point-goal episode
+    of a bundled apartment under the protocol (`size` x `size` frames, no segmentation)."""
+    from .. import samples
+    from ..data.episodes import LevelMaps, episode_rng, sample_episode
+    from ..evaluation.protocol import ProtocolConfig, ProtocolEnv
+    from ..models.policy import PlannerPolicy, Task
+    from ..sim.simulator import SimConfig
+
+    scene = samples.load_sample_scene(scene_name)
+    maps = LevelMaps.build(scene, 0)
+    env = ProtocolEnv(scene, 0, ProtocolConfig(), sim_config=SimConfig(width=size, height=size, segmentation=False),
+                      floor_plan=maps.floorplan, navmap=maps.navmap)
+    ep, _ = sample_episode(maps, "point", episode_rng(seed, scene.name, 0, 0), "speed", "eval")
+    policy = PlannerPolicy.load(samples.PLANNER_CHECKPOINT, refiner=samples.REFINER_CHECKPOINT)
+    policy.reset(Task("point", maps.floorplan, ep.goal))
+    return policy, env, ep, maps
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench stages", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--samples", type=int, default=30)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the notebooks)")
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    policy, env, ep, _ = setup()
+    try:
+        t = time_stages(policy, env, ep, args.repeats, args.samples)
+    finally:
+        env.close()
+    print(f"{args.repeats} inferences of {args.samples} samples, torch threads {torch.get_num_threads()}; "
+          f"{t['waypoints'].mean():.1f} waypoints executed per inference")
+    for name in STAGES:
+        v = 1000 * t[name]
+        print(f"  {name:9s} median {np.median(v):7.1f} ms  (p10-p90 {np.percentile(v, 10):.1f}-{np.percentile(v, 90):.1f} ms)")
+    total = 1000 * sum(t[s] for s in STAGES[:3])
+    print(f"  planner + refiner (the paper's 0.18 s per step on a GPU): median {np.median(total):.0f} ms")
+    return 0
