@@ -113,3 +113,29 @@ def test_the_checker_sees_a_later_layer_import(tmp_path):
     node = ast.parse("from ..sim.simulator import Simulator").body[0]
     deps = _resolve("geometry.astar", bad, node)
     assert deps == ["sim.simulator"] and _layer(deps[0]) > _layer("geometry.astar")
+
+
+BLOCK_TORCH = """
+import sys
+class _NoTorch:
+    def find_spec(self, name, path=None, target=None):
+        if name == "torch" or name.startswith("torch."):
+            raise ImportError("torch is blocked in this test")
+sys.meta_path.insert(0, _NoTorch())
+"""
+
+
+@pytest.mark.parametrize("module, blocked", [("floverse_lite.evaluation.baselines", False),
+                                             ("floverse_lite.models.policy", True)])
+def test_classical_agents_import_without_torch(module, blocked):
+    """The classical agents and their `Task` need numpy only; the check fails where torch is needed (the policy)."""
+    import subprocess
+    import sys
+
+    code = BLOCK_TORCH + f"import {module}\nfrom floverse_lite.evaluation.agent import Task\nprint(Task.__module__)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PKG.parent)
+    if blocked:
+        assert r.returncode != 0 and "torch is blocked" in r.stderr
+    else:
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.strip() == "floverse_lite.sim.episode"

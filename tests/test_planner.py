@@ -8,7 +8,8 @@ from floverse_lite.geometry.grid import GridFrame
 from floverse_lite.models.goals import GoalCondition, draw_modality
 from floverse_lite.models.planner import PlannerConfig, ThreeDiffPlanner
 from floverse_lite.models.planviews import EgocentricView, RouteField, global_view
-from floverse_lite.models.policy import PlannerPolicy, Task
+from floverse_lite.models.policy import PlannerPolicy
+from floverse_lite.sim.episode import Task
 
 TINY = dict(width=4, feat_dim=16, d_model=16, attn_heads=2, attn_layers=1, cond_dim=32, down_dims=(8, 16),
             image_size=16, plan_size=16)

@@ -6,7 +6,8 @@ import torch
 from floverse_lite.errors import FloverseError
 from floverse_lite.models.checkpoint import save_checkpoint
 from floverse_lite.models.planner import PlannerConfig, ThreeDiffPlanner
-from floverse_lite.models.policy import PlannerPolicy, Task
+from floverse_lite.models.policy import PlannerPolicy
+from floverse_lite.sim.episode import Task
 from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner, load_refiner, save_refiner
 from floverse_lite.models.sdf import LocalSDF
 from floverse_lite.sim.simulator import SimConfig, pixel_rays

@@ -10,7 +10,8 @@ import torch
 
 from floverse_lite.models.checkpoint import CheckpointError, load_checkpoint
 from floverse_lite.models.planner import PlannerConfig
-from floverse_lite.models.policy import PlannerPolicy, Task
+from floverse_lite.models.policy import PlannerPolicy
+from floverse_lite.sim.episode import Task
 from floverse_lite.samples import SAMPLES_DIR
 from floverse_lite.train.trainer import TrainConfig, read_log, train
 

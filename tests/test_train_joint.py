@@ -7,7 +7,8 @@ import torch
 
 from floverse_lite.models.checkpoint import load_checkpoint, strip_checkpoint
 from floverse_lite.models.planner import PlannerConfig, ThreeDiffPlanner
-from floverse_lite.models.policy import PlannerPolicy, Task
+from floverse_lite.models.policy import PlannerPolicy
+from floverse_lite.sim.episode import Task
 from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner
 from floverse_lite.samples import SAMPLES_DIR
 from floverse_lite.train import trainer

@@ -37,7 +37,8 @@ def main(argv=None) -> None:
 
     from ..geometry.floorplan import FloorPlan
     from ..models.planner import PlannerConfig, ThreeDiffPlanner, count_parameters
-    from ..models.policy import PlannerPolicy, Task
+    from ..models.policy import PlannerPolicy
+    from ..sim.episode import Task
     from ..models.refiner import load_refiner, refiner_from_state
     from ..samples import SAMPLES_DIR
 

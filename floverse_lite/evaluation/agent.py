@@ -1,8 +1,8 @@
 """What an agent is given at the start of an episode (`Task`) and what it must do each step (`Agent`).
 
 This is the interface between the evaluator and every agent, classical or
-learned. `Task` is the planner's `models.policy.Task` (goal_type, floor_plan,
-goal_xy, category, goal_image), one type for every agent.
+learned. `Task` is `sim.episode.Task` (goal_type, floor_plan, goal_xy, category,
+goal_image), one type for every agent, the planner's too.
 
 What an agent is told (the evaluator never gives more unless a flag says so,
 and then the flag is written in every output):
@@ -26,7 +26,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..models.policy import Task  # noqa: F401 - the one Task type (CONTRACT), re-exported for agents
+from ..sim.episode import Task  # noqa: F401 - the one Task type (CONTRACT), re-exported for agents
 
 
 @runtime_checkable

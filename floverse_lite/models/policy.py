@@ -19,31 +19,18 @@ in half of training); `none` gives nothing.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from ..geometry.floorplan import FloorPlan
 from ..geometry.frames import to_agent_frame
-from ..sim.episode import GOAL_TYPES
+from ..sim.episode import GOAL_TYPES, Task
 from .checkpoint import CheckpointError, load_checkpoint
 from .labels import EMBED_DIM, LabelEmbeddings
 from .planner import PlannerConfig, ThreeDiffPlanner
 from .planviews import EgocentricView, RouteField, global_view
 from .refiner import TrajectoryRefiner, load_refiner, refiner_from_state
 from .sdf import LocalSDF
-
-
-@dataclass
-class Task:
-    """What the agent is given at the start of an episode (CONTRACT)."""
-
-    goal_type: str                      # "point" | "object" | "image"
-    floor_plan: FloorPlan               # the level's floor plan
-    goal_xy: np.ndarray | None = None   # (2,) world m; always for point goals; object/image only if "goal position given"
-    category: str | None = None         # object goals
-    goal_image: np.ndarray | None = None  # (H, W, 3) uint8, image goals
 
 
 def _resize(img: np.ndarray, size: int) -> np.ndarray:

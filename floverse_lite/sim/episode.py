@@ -18,12 +18,28 @@ as the paper's "IO episodes" do (supp. D).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import EpisodeError
 
+if TYPE_CHECKING:
+    from ..geometry.floorplan import FloorPlan
+
 GOAL_TYPES = ("point", "object", "image")
+
+
+@dataclass
+class Task:
+    """What an agent is given at the start of an episode (CONTRACT): every agent's one type, classical or
+    learned (`evaluation.agent`), numpy only, so that the classical agents need no torch."""
+
+    goal_type: str                      # "point" | "object" | "image"
+    floor_plan: FloorPlan               # the level's floor plan
+    goal_xy: np.ndarray | None = None   # (2,) world m; always for point goals; object/image only if "goal position given"
+    category: str | None = None         # object goals
+    goal_image: np.ndarray | None = None  # (H, W, 3) uint8, image goals
 
 
 @dataclass
