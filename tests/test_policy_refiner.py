@@ -4,11 +4,11 @@ import pytest
 import torch
 
 from floverse_lite.errors import FloverseError
-from floverse_lite.models.checkpoint import save_checkpoint
+from floverse_lite.models.checkpoint import load_refiner, save_checkpoint, save_refiner
 from floverse_lite.models.planner import PlannerConfig, ThreeDiffPlanner
 from floverse_lite.models.policy import PlannerPolicy
 from floverse_lite.sim.episode import Task
-from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner, load_refiner, save_refiner
+from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner
 from floverse_lite.models.sdf import LocalSDF
 from floverse_lite.sim.simulator import SimConfig, pixel_rays
 
@@ -73,7 +73,7 @@ def test_policy_refines_and_gives_the_frames_sdf(tmp_path):
     with pytest.raises(FloverseError, match="does not exist"):
         PlannerPolicy.load(ck, refiner=tmp_path / "missing.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(FloverseError, match="not a readable refiner"):
+    with pytest.raises(FloverseError, match="not a readable planner or refiner"):
         load_refiner(tmp_path / "junk.pt")
 
 

@@ -64,7 +64,7 @@ def test_joint_stage_logs_both_refiner_terms(joint_run):
     assert rows[1]["lr"] == pytest.approx(1e-4 * 0.5)
     s = load_checkpoint(out / "checkpoint.pt")
     assert s["step"] == 2 and s["joint"]["step"] == 4
-    assert s["refiner"]["kind"] == "floverse-lite-refiner/1" and s["refiner"]["step"] == 4
+    assert s["refiner"]["format"] == "floverse-lite-refiner/1" and s["refiner"]["step"] == 4
     assert [e["step"] for e in s["refiner"]["log"]] == [4, 6]
 
 

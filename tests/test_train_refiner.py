@@ -66,5 +66,5 @@ def test_load_refiner_rejects_other_files(tmp_path):
     from floverse_lite.errors import FloverseError
     p = tmp_path / "x.pt"
     torch.save({"state_dict": {}}, p)
-    with pytest.raises(FloverseError, match="not a refiner checkpoint"):
+    with pytest.raises(FloverseError, match="not a floverse-lite"):
         load_refiner(p)

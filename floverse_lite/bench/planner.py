@@ -39,7 +39,7 @@ def main(argv=None) -> None:
     from ..models.planner import PlannerConfig, ThreeDiffPlanner, count_parameters
     from ..models.policy import PlannerPolicy
     from ..sim.episode import Task
-    from ..models.refiner import load_refiner, refiner_from_state
+    from ..models.checkpoint import load_refiner
     from ..samples import SAMPLES_DIR
 
     if args.threads:
@@ -50,11 +50,7 @@ def main(argv=None) -> None:
     refiner = None
     src = args.refiner or SAMPLES_DIR / "checkpoints" / "refiner.pt"
     if not args.no_refiner and (args.refiner or (SAMPLES_DIR / "checkpoints" / "refiner.pt").is_file()):
-        state = torch.load(src, map_location="cpu", weights_only=True)
-        if isinstance(state, dict) and isinstance(state.get("refiner"), dict):      # a planner checkpoint
-            refiner = refiner_from_state(state["refiner"], f"the refiner stored in {src}")
-        else:
-            refiner, _ = load_refiner(src)
+        refiner, _ = load_refiner(src)      # a refiner checkpoint, or a planner checkpoint holding one
     print(f"torch threads {torch.get_num_threads()}; {args.samples} samples x 10 denoising steps, new 96x96 frame")
     for name in args.configs.split(","):
         torch.manual_seed(0)

@@ -48,7 +48,7 @@ def _bench_inputs(refiner, samples: int):
 
 def main(argv=None) -> int:
     from ..samples import SAMPLES_DIR
-    from ..train.refiner import load_refiner
+    from ..models.checkpoint import load_refiner
 
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench refiner", description=__doc__.split("\n\n")[0])
     ap.add_argument("--checkpoint", default=str(SAMPLES_DIR / "checkpoints" / "refiner.pt"))

@@ -215,11 +215,11 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
         rows[agent] = evaluate(agent, scenes, out / "point" / agent, base, workers=workers, progress=False)
         say(f"{agent}: PointNav SR {100 * rows[agent]['by_goal_type']['point']['sr']:.1f}")
     for ck in checkpoints:
-        from ..models.policy import PlannerPolicy
+        from ..models.checkpoint import peek
 
         # w/o refiner only for ThreeDiff (Table 6's row), where it has one
         name = checkpoint_name(ck)
-        has_refiner = name == "threediff" and PlannerPolicy.load(ck).refiner is not None
+        has_refiner = name == "threediff" and peek(ck).has_refiner
         for refine in (True, False) if has_refiner else (True,):
             f = learned_factory(ck, refine=refine, label=name + ("" if refine else "-no-refiner"))
             goals = VARIANTS.get(name, (None, None, ALL_GOALS))[2]

@@ -25,11 +25,11 @@ import torch
 
 from ..geometry.frames import to_agent_frame
 from ..sim.episode import GOAL_TYPES, Task
-from .checkpoint import CheckpointError, load_checkpoint
+from .checkpoint import load_planner, load_refiner
 from .labels import EMBED_DIM, LabelEmbeddings
 from .planner import PlannerConfig, ThreeDiffPlanner
 from .planviews import EgocentricView, RouteField, global_view
-from .refiner import TrajectoryRefiner, load_refiner, refiner_from_state
+from .refiner import TrajectoryRefiner
 from .sdf import LocalSDF
 
 
@@ -62,20 +62,10 @@ class PlannerPolicy:
         planner's samples with; None uses the one stored in the planner checkpoint under "refiner",
         if any (then `sample(..., refine=True)` returns refined trajectories).
         """
-        state = load_checkpoint(path, map_location="cpu")
-        try:
-            config = PlannerConfig.from_dict(state["config"])
-        except (TypeError, ValueError) as e:
-            raise CheckpointError(f"{path}: its config cannot be read ({e})") from e
-        model = ThreeDiffPlanner(config)
-        weights = {k: v.float() if v.is_floating_point() else v for k, v in state["ema"].items()}
-        try:
-            model.load_state_dict(weights)
-        except RuntimeError as e:
-            raise CheckpointError(f"{path}: its weights do not fit its config ({str(e)[:300]})") from e
-        if refiner is None and state.get("refiner") is not None:
-            refiner = refiner_from_state(state["refiner"], f"the refiner stored in {path}")
-        elif refiner is not None and not isinstance(refiner, TrajectoryRefiner):
+        model, stored = load_planner(path)
+        if refiner is None:
+            refiner = stored
+        elif not isinstance(refiner, TrajectoryRefiner):
             refiner, _ = load_refiner(refiner)
         return cls(model, device, refiner)
 

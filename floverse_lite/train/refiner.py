@@ -31,7 +31,8 @@ import numpy as np
 import torch
 
 from ..data.dataset import FloVerseDataset
-from ..models.refiner import RefinerConfig, TrajectoryRefiner, load_refiner, save_refiner
+from ..models.checkpoint import load_refiner, save_refiner
+from ..models.refiner import RefinerConfig, TrajectoryRefiner
 from ..models.sdf import read_sdf
 
 

@@ -50,10 +50,10 @@ import numpy as np
 import torch
 
 from ..fileio import atomic_write
-from ..models.checkpoint import CheckpointError, check_config, load_checkpoint, save_checkpoint
+from ..models.checkpoint import CheckpointError, check_config, load_checkpoint, refiner_state, save_checkpoint
 from ..models.goals import draw_modality
 from ..models.planner import PlannerConfig, ThreeDiffPlanner
-from ..models.refiner import RefinerConfig, TrajectoryRefiner, refiner_state
+from ..models.refiner import RefinerConfig, TrajectoryRefiner
 from .joint import JointModel
 from .samples import PlannerSamples, held_out_scenes, train_scenes
 

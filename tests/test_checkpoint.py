@@ -1,0 +1,55 @@
+"""One checkpoint module for planners and refiners: save, load(expect=KIND), peek; the bundled files still load."""
+import pytest
+import torch
+
+from floverse_lite.models import checkpoint as ck
+from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner
+from floverse_lite.samples import SAMPLES_DIR
+
+SMALL = RefinerConfig(down_dims=(16, 32), embed_dim=32)
+
+
+@pytest.mark.parametrize("name, kind, has_refiner", [
+    ("planner_lite_route.pt", ck.PLANNER, True), ("planner_lite_none.pt", ck.PLANNER, True),
+    ("checkpoints/planner_lite_route_joint.pt", ck.PLANNER, True), ("checkpoints/refiner.pt", ck.REFINER, True)])
+def test_bundled_checkpoints_peek_and_load(name, kind, has_refiner, tmp_path):
+    path = SAMPLES_DIR / name
+    if name == "planner_lite_none.pt":         # the same planner without its refiner
+        state = ck.load(path)
+        del state["refiner"]
+        path, has_refiner = ck.save(tmp_path / name, state), False
+    info = ck.peek(path)
+    assert (info.kind, info.has_refiner) == (kind, has_refiner)
+    assert info.config == dict(ck.load(path, expect=kind)["config"])
+    if kind == ck.PLANNER:
+        planner, refiner = ck.load_planner(path)
+        assert planner.config.to_dict() == info.config and (refiner is not None) == has_refiner
+        with pytest.raises(ck.CheckpointError, match="not a floverse-lite refiner checkpoint"):
+            ck.load(path, expect=ck.REFINER)
+    if has_refiner:
+        refiner, state = ck.load_refiner(path)
+        assert isinstance(refiner, TrajectoryRefiner) and ck.kind_of(state) == ck.REFINER
+    else:
+        with pytest.raises(ck.CheckpointError, match="without a refiner"):
+            ck.load_refiner(path)
+
+
+def test_one_tag_key_and_legacy_files(tmp_path):
+    torch.manual_seed(0)
+    refiner = TrajectoryRefiner(SMALL)
+    path = ck.save_refiner(tmp_path / "r.pt", refiner, None, None, 3, [])
+    raw = torch.load(path, weights_only=True)
+    assert raw["format"] == ck.REFINER and "kind" not in raw
+    legacy = {("kind" if k == "format" else k): v for k, v in raw.items()}    # as written before the one tag key
+    torch.save(legacy, tmp_path / "old.pt")
+    again, state = ck.load_refiner(tmp_path / "old.pt")
+    assert ck.peek(tmp_path / "old.pt") == ck.CheckpointInfo(ck.REFINER, SMALL.to_dict(), True, 3)
+    for a, b in zip(again.state_dict().values(), refiner.state_dict().values()):
+        assert torch.equal(a, b)
+    with pytest.raises(ck.CheckpointError, match="not a floverse-lite planner checkpoint"):
+        ck.load(path)                                   # expect defaults to a planner
+    with pytest.raises(ck.CheckpointError, match="lacks 'state_dict'"):
+        ck.save(tmp_path / "bad.pt", {"config": {}}, ck.REFINER)
+        ck.load(tmp_path / "bad.pt", expect=ck.REFINER)
+    with pytest.raises(ValueError, match="kind must be one of"):
+        ck.save(tmp_path / "x.pt", {}, "other")
