@@ -410,3 +410,25 @@ def test_initial_trajectories_are_the_mean_sample_in_world_coordinates():
     for s, t in zip(starts, tr):       # 1.6 m toward the goal, whatever the start's heading
         d = np.array([8.0, 2.0]) - s[:2]
         np.testing.assert_allclose(t[-1], s[:2] + 1.6 * d / np.linalg.norm(d), atol=0.03)
+
+
+def test_variant_registry_and_paper_tables():
+    """The variants' goal types, titles and checkpoint names; paper_tables puts each row in its table."""
+    from pathlib import Path
+
+    from floverse_lite.evaluation.tables import learned_names, paper_tables
+    from floverse_lite.evaluation.variants import checkpoint_name, goal_types, title
+
+    assert goal_types("point_only") == ("point",) and goal_types("threediff", quick=True) == ("point", "image", "object")
+    assert goal_types("threediff", refine=False, quick=True) == ("point",) and goal_types("unknown")[1] == "image"
+    assert checkpoint_name(Path("data_samples/planner_lite_none.pt")) == "threediff_wo_f"
+    assert checkpoint_name(Path("run/point_only/checkpoint.pt")) == "point_only" and title("x") == "x"
+    s = {"n": 4, "sr": 0.5, "spl": 0.25, "sr_ci95": (0.1, 0.9), "by_difficulty": {}, "failures": {"steps": 2},
+         "collisions_mean": 1.0, "by_category": {}}
+    rows = {"astar-plan": {"by_goal_type": {"point": s}}, "point_only": {"by_goal_type": {"point": s}},
+            "threediff-no-refiner": {"by_goal_type": {"point": s}}}
+    assert learned_names(rows) == ["point_only", "threediff"]
+    t2, t3, t4, t6 = paper_tables(rows)[:4]
+    assert "| Point-only | 50.0 [10-90] / 25.0 (n=4) |" in t3 and "Point-only" not in t2
+    assert "| A* on the floor plan | 50.0" in t4 and "| Straight line to the goal | - |" in t4
+    assert "| w/o refiner | 50.0" in t6 and "| ThreeDiff | - | - | - |" in t6

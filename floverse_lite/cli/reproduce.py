@@ -26,21 +26,9 @@ import os
 import time
 from pathlib import Path
 
-# checkpoint name (its run folder under DIR/checkpoints) -> (table row name, `train` arguments, goal types it is
-# evaluated on: a single-modality planner only on its own, as in the paper's Table 3)
-ALL_GOALS = ("point", "image", "object")
-VARIANTS = {"threediff": ("ThreeDiff", (), ALL_GOALS),
-            "threediff_wo_f": ("ThreeDiff w/o F", ("--plan-view", "none"), ALL_GOALS),
-            "point_only": ("Point-only", ("--modalities", "point"), ("point",)),
-            "image_only": ("Image-only", ("--modalities", "image"), ("image",)),
-            "object_only": ("Object-only", ("--modalities", "object"), ("object",)),
-            "threediff_global": ("ThreeDiff, global plan view", ("--plan-view", "global"), ALL_GOALS),
-            "threediff_egocentric": ("ThreeDiff, egocentric plan view", ("--plan-view", "egocentric"), ALL_GOALS)}
+from ..evaluation.variants import VARIANTS, checkpoint_name
+
 EVAL_SEED = 50000
-# row names of evaluation folders that are not trained variants (README, "Evaluation")
-EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample": "ThreeDiff, one sample",
-              "threediff_joint_refiner": "ThreeDiff, joint refiner (§5.3)",
-              "threediff_recovery": "ThreeDiff, recovery samples"}
 
 
 def register(sub) -> None:
@@ -68,16 +56,14 @@ def run(args) -> int:
     t0 = time.perf_counter()
     say = lambda msg: print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
     if args.tables_only:
-        from ..evaluation.tables import rows_from_folder
+        from ..evaluation.tables import learned_names, rows_from_folder
 
         rows = rows_from_folder(out / "eval")
         if not rows:
             from ..errors import FloverseError
 
             raise FloverseError(f"no evaluation summaries under {out / 'eval'}/<goal>/<agent>/summary.json")
-        names = sorted({n[:-len("-no-refiner")] if n.endswith("-no-refiner") else n for n in rows} - set(
-            a for a, _ in __import__("floverse_lite.evaluation.tables", fromlist=["x"]).BASELINE_ROWS))
-        _write_results(out, rows, {}, [Path(f"{n}.pt") for n in names], time.perf_counter() - t0, args)
+        _write_results(out, rows, {}, learned_names(rows), time.perf_counter() - t0, args)
         say(f"wrote {out / 'results.md'} from {len(rows)} agents under {out / 'eval'}")
         return 0
     if args.quick:
@@ -97,7 +83,7 @@ def run(args) -> int:
                          learned_per_scene=1 if args.quick else per_scene, quick=args.quick)
     curves = _sweeps(checkpoints, sweep_scenes, out / "sweeps", EvalConfig(episodes_per_scene=min(per_scene, 5)),
                      sweep_points, args.workers, say, quick=args.quick)
-    _write_results(out, rows, curves, checkpoints, time.perf_counter() - t0, args)
+    _write_results(out, rows, curves, [checkpoint_name(c) for c in checkpoints], time.perf_counter() - t0, args)
     say(f"wrote {out / 'results.md'} and {out / 'sweeps.png'}")
     return 0
 
@@ -132,7 +118,7 @@ def _scenes_and_training(args, out: Path, say):
     run_parallel({n: [sys.executable, "-m", "floverse_lite", "train", "--data", str(out / "dataset"),
                       "--out", str(ckpts / n), "--steps", str(args.train_steps), "--batch-size", "64", "--lr", "1e-3",
                       "--threads", "1", "--recovery", "--refiner", "--refiner-steps", str(args.refiner_steps),
-                      *VARIANTS[n][1]] for n in todo}, ckpts, args.workers, say)
+                      *VARIANTS[n].train_args] for n in todo}, ckpts, args.workers, say)
     return out / "scenes" / "eval", ckpts
 
 
@@ -179,17 +165,6 @@ def find_checkpoints(folder: Path) -> list[Path]:
     return sorted(list(folder.glob("*.pt")) + list(folder.glob("*/checkpoint.pt")), key=checkpoint_name)
 
 
-# the bundled planners of data_samples/ (what `--quick` evaluates) and the variants they are
-BUNDLED = {"planner_lite_route": "threediff", "planner_lite_none": "threediff_wo_f"}
-
-
-def checkpoint_name(path: Path) -> str:
-    """A checkpoint's variant name: its file stem (a bundled planner's variant), or its run folder's name for
-    NAME/checkpoint.pt."""
-    p = Path(path)
-    return p.parent.name if p.name == "checkpoint.pt" else BUNDLED.get(p.stem, p.stem)
-
-
 def _subset(scenes: Path, where: Path, n: int) -> Path:
     """A folder of links to the first n scenes of `scenes` (the sweeps run on fewer apartments)."""
     where.mkdir(parents=True, exist_ok=True)
@@ -208,6 +183,7 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
     from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig, evaluate
     from ..evaluation.tables import BASELINE_ROWS
+    from ..evaluation.variants import goal_types
 
     rows = {}
     base = EvalConfig(episodes_per_scene=per_scene)
@@ -222,10 +198,7 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
         has_refiner = name == "threediff" and peek(ck).has_refiner
         for refine in (True, False) if has_refiner else (True,):
             f = learned_factory(ck, refine=refine, label=name + ("" if refine else "-no-refiner"))
-            goals = VARIANTS.get(name, (None, None, ALL_GOALS))[2]
-            if quick and not (name == "threediff" and refine):
-                goals = goals[:1]       # a smoke run: every goal type for ThreeDiff itself, one for the rest
-            for goal in goals:
+            for goal in goal_types(name, refine, quick):
                 cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig(),
                               episodes_per_scene=learned_per_scene or per_scene)
                 s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False)
@@ -253,22 +226,8 @@ def _sweeps(checkpoints, scenes, out: Path, base, points, workers: int, say, qui
     return curves
 
 
-def _paired_tables(eval_dir: Path, titles: dict) -> list[str]:
-    """Every agent against ThreeDiff on the episodes both ran, per goal type (`tables.paired_table`)."""
-    from ..evaluation.runner import folder_records
-    from ..evaluation.tables import GOALS, paired_table
-
-    out = []
-    for goal, _ in GOALS:
-        ref = folder_records(eval_dir / goal / "threediff")
-        others = sorted(p.name for p in (eval_dir / goal).glob("*") if p.is_dir() and p.name != "threediff")
-        pairs = [(titles.get(a, a), folder_records(eval_dir / goal / a), "ThreeDiff", ref) for a in others]
-        if ref and pairs:
-            out.append(paired_table(pairs, goal=goal))
-    return out
-
-
-def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: float, args) -> None:
+def _write_results(out: Path, rows: dict, curves: dict, names: list[str], seconds: float, args) -> None:
+    """DIR/results.md (`tables.paper_tables` of `rows`, learned variants `names` in order) and DIR/sweeps.png."""
     import platform
 
     import matplotlib
@@ -277,23 +236,10 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
     import matplotlib.pyplot as plt
 
     from ..evaluation.sweeps import UNITS
-    from ..evaluation.tables import (
-        BASELINE_ROWS,
-        category_table,
-        difficulty_table,
-        failure_table,
-        results_table,
-    )
+    from ..evaluation.tables import paper_tables
     from ..fileio import atomic_write
     from ..plots import plot_sweep
 
-    named = [(title, rows.get(a)) for a, title in BASELINE_ROWS]
-    names = [checkpoint_name(c) for c in checkpoints]
-    title = lambda n: VARIANTS.get(n, (EXTRA_ROWS.get(n, n),))[0]  # noqa: E731
-    learned = {title(n): rows.get(n) for n in names}
-    # Table 6's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
-    no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(f"{n}-no-refiner"))
-              for n in names if n == "threediff" or rows.get(f"{n}-no-refiner")]
     if getattr(args, "tables_only", False):
         parts = ["# floverse-lite results", "",
                  f"Tables written by `python -m floverse_lite reproduce --out {args.out} --tables-only` from the "
@@ -304,26 +250,9 @@ def _write_results(out: Path, rows: dict, curves: dict, checkpoints, seconds: fl
                  f"Command: `python -m floverse_lite reproduce --out {args.out}{' --quick' if args.quick else ''}`; "
                  f"{seconds / 60:.1f} min on {platform.processor() or platform.machine()} "
                  f"({os.cpu_count()} CPUs), Python {platform.python_version()}.", ""]
-    if not checkpoints:
+    if not names:
         parts += ["No checkpoint was found, so the learned rows are empty (`-`).", ""]
-    parts.append(results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]))
-    parts.append(results_table("table3", [(n, learned.get(n)) for n in
-                                          ("Point-only", "Image-only", "Object-only", "ThreeDiff")]))
-    parts.append(results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))],
-                               goals=(("point", "PointNav"),)))
-    parts.append(results_table("table6", no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]))
-    tried = [(n, learned.get(n)) for n in ("ThreeDiff", *EXTRA_ROWS.values()) if learned.get(n)]
-    if len(tried) > 1:
-        parts.append(results_table("tried", tried, goals=(("point", "PointNav"),)))
-    parts.append(results_table("views", [(n, learned.get(n)) for n in ("ThreeDiff", "ThreeDiff, global plan view",
-                                                                        "ThreeDiff, egocentric plan view",
-                                                                        "ThreeDiff w/o F")]))
-    every = [(k, v) for k, v in named + list(learned.items()) + no_ref if v]
-    parts.append(difficulty_table(every))
-    parts.append(failure_table(every))
-    parts.append(category_table(every))
-    titles = {**dict(BASELINE_ROWS), **{n: title(n) for n in names}, "threediff-no-refiner": "w/o refiner"}
-    parts += _paired_tables(out / "eval", titles)
+    parts += paper_tables(rows, names, out / "eval")
     atomic_write(out / "results.md", "\n".join(parts).encode())
     if not curves:
         return

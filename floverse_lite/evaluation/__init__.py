@@ -11,6 +11,7 @@ Modules, one concept each:
 - `learned`     the learned agent: `PlannerPolicy` samples, aggregated, under the protocol
 - `runner`      episodes drawn fresh in a folder of scenes, run in parallel, written to disk, resumable
 - `sweeps`      robustness curves: one knob of the evaluation varied
-- `tables`      Markdown tables in the layout of the paper's Tables 2, 3, 4, 6, beside its numbers
+- `variants`    the planner variants of the ablations: names, `train` options, goal types, table titles
+- `tables`      Markdown tables in the layout of the paper's Tables 2, 3, 4, 6, beside its numbers (`paper_tables`)
 - `qualitative` the mean initial trajectories of §6.2's figure
 """

@@ -1,5 +1,8 @@
 """Markdown tables of evaluation results in the layout of the paper's Tables 2, 3, 4 and 6, beside its numbers.
 
+`paper_tables(rows)` assembles all of them, as `reproduce` writes them to results.md; the
+functions below it draw one table each.
+
 A result is an evaluation folder's summary.json (`runner.write_summary`). A
 cell reads "SR [95% interval] / SPL" in percent with the episode count; a
 row of the paper's numbers follows each of the kit's rows that has one. The
@@ -14,6 +17,7 @@ import json
 from pathlib import Path
 
 from .metrics import DIFFICULTY_BINS, paired
+from .variants import EXTRA_ROWS, NO_REFINER, title
 
 GOALS = (("point", "PointNav"), ("image", "ImageNav"), ("object", "ObjectNav"))
 BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
@@ -148,3 +152,61 @@ def paired_table(pairs: list[tuple[str, list[dict], str, list[dict]]], goal: str
             out.append(f"| {na} | {nb} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | {t['only_a']} | "
                        f"{t['only_b']} | {t['p']:.2f} |")
     return "\n".join(out) + "\n"
+
+
+def learned_names(agents) -> list[str]:
+    """The sorted variant names among evaluation agent labels: no classical agents, NAME-no-refiner as NAME."""
+    base = {a for a, _ in BASELINE_ROWS}
+    return sorted({a[:-len(NO_REFINER)] if a.endswith(NO_REFINER) else a for a in agents} - base)
+
+
+def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> list[str]:
+    """Every table of results.md, as Markdown strings in order: Tables 2, 3, 4, 6, what was tried (when more
+    than ThreeDiff ran), the plan views, difficulty, outcomes, categories, then (with `eval_dir`) the
+    paired comparisons against ThreeDiff.
+
+    rows: {agent label: {"by_goal_type": {goal: summary}, "labels": ...}}, e.g. `rows_from_folder(eval_dir)`;
+        labels are classical agents (BASELINE_ROWS), variant names (`variants.VARIANTS`, `EXTRA_ROWS`) and
+        NAME-no-refiner.
+    names: the learned variants to show, in this order (default `learned_names(rows)`); a name without
+        a row gives "-" cells.
+    eval_dir: a folder of eval/<goal>/<agent>/ records for the paired tables (`paired_tables`); None: none.
+    """
+    names = learned_names(rows) if names is None else list(names)
+    named = [(t, rows.get(a)) for a, t in BASELINE_ROWS]
+    learned = {title(n): rows.get(n) for n in names}
+    # Table 6's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
+    no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(n + NO_REFINER))
+              for n in names if n == "threediff" or rows.get(n + NO_REFINER)]
+    parts = [results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]),
+             results_table("table3", [(n, learned.get(n)) for n in
+                                      ("Point-only", "Image-only", "Object-only", "ThreeDiff")]),
+             results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))], goals=(("point", "PointNav"),)),
+             results_table("table6", no_ref + [("ThreeDiff", learned.get("ThreeDiff"))])]
+    tried = [(n, learned.get(n)) for n in ("ThreeDiff", *EXTRA_ROWS.values()) if learned.get(n)]
+    if len(tried) > 1:
+        parts.append(results_table("tried", tried, goals=(("point", "PointNav"),)))
+    parts.append(results_table("views", [(n, learned.get(n)) for n in ("ThreeDiff", "ThreeDiff, global plan view",
+                                                                        "ThreeDiff, egocentric plan view",
+                                                                        "ThreeDiff w/o F")]))
+    every = [(k, v) for k, v in named + list(learned.items()) + no_ref if v]
+    parts += [difficulty_table(every), failure_table(every), category_table(every)]
+    if eval_dir is not None:
+        titles = {**dict(BASELINE_ROWS), **{n: title(n) for n in names}, "threediff" + NO_REFINER: "w/o refiner"}
+        parts += paired_tables(eval_dir, titles)
+    return parts
+
+
+def paired_tables(eval_dir, titles: dict) -> list[str]:
+    """Every agent against ThreeDiff on the episodes both ran, per goal type (`paired_table`), from the
+    records under eval_dir/<goal>/<agent>/; titles: {agent label: row name} (default the label)."""
+    from .runner import folder_records
+
+    eval_dir, out = Path(eval_dir), []
+    for goal, _ in GOALS:
+        ref = folder_records(eval_dir / goal / "threediff")
+        others = sorted(p.name for p in (eval_dir / goal).glob("*") if p.is_dir() and p.name != "threediff")
+        pairs = [(titles.get(a, a), folder_records(eval_dir / goal / a), "ThreeDiff", ref) for a in others]
+        if ref and pairs:
+            out.append(paired_table(pairs, goal=goal))
+    return out
