@@ -34,6 +34,7 @@ from ..data.dataset import FloVerseDataset
 from ..models.checkpoint import load_refiner, save_refiner
 from ..models.refiner import RefinerConfig, TrajectoryRefiner
 from ..models.sdf import read_sdf
+from .stage import Stage, run_stage
 
 
 def refiner_arrays(dataset: FloVerseDataset, refiner: TrajectoryRefiner, batch: int = 64) -> dict:
@@ -120,31 +121,24 @@ def train_refiner(root, out, steps: int = 600, batch_size: int = 64, lr: float =
         progress(f"resuming {out} at step {step}")
     data = refiner_arrays(FloVerseDataset(root, split="train", horizon=refiner.config.horizon + 1), refiner)
     N = len(data["target"])
-    refiner.train()
-    t0, run = time.perf_counter(), {"noise": 0.0, "collision": 0.0, "n": 0}
-    while step < steps:
+    t0 = time.perf_counter()
+
+    def loss():
         idx = torch.randint(0, N, (batch_size,), generator=gen)
         target, sdf = data["target"][idx], data["sdf"][idx]
-        coarse = perturb_towards_obstacles(target, sdf, refiner, gen)
-        loss = refiner.loss(target, coarse, sdf, generator=gen)
-        opt.zero_grad()
-        loss["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(refiner.parameters(), 1.0)
-        opt.step()
-        sched.step()
-        step += 1
-        run["noise"] += loss["noise"].item()
-        run["collision"] += loss["collision"].item()
-        run["n"] += 1
-        if step % log_every == 0 or step == steps:
-            entry = {"step": step, "noise": run["noise"] / run["n"], "collision": run["collision"] / run["n"],
-                     "lr": sched.get_last_lr()[0], "seconds": time.perf_counter() - t0}
-            log.append(entry)
-            progress(f"step {step}/{steps}  noise {entry['noise']:.4f}  collision {entry['collision']:.4f}  "
-                     f"({entry['seconds']:.0f} s)")
-            run = {"noise": 0.0, "collision": 0.0, "n": 0}
-        if step % save_every == 0 or step == steps:
-            save_refiner(out, refiner, opt, sched, step, log)
+        return refiner.loss(target, perturb_towards_obstacles(target, sdf, refiner, gen), sdf, generator=gen)
+
+    def on_log(at, records, lr):
+        entry = {"step": at, "noise": sum(r["noise"] for r in records) / len(records),
+                 "collision": sum(r["collision"] for r in records) / len(records), "lr": lr,
+                 "seconds": time.perf_counter() - t0}
+        log.append(entry)
+        progress(f"step {at}/{steps}  noise {entry['noise']:.4f}  collision {entry['collision']:.4f}  "
+                 f"({entry['seconds']:.0f} s)")
+
+    run_stage(Stage("refiner", refiner, loss, opt, sched, steps, step, clip=1.0,
+                    record={"noise": "noise", "collision": "collision"}, log_every=log_every, on_log=on_log,
+                    save_every=save_every, on_save=lambda at: save_refiner(out, refiner, opt, sched, at, log)))
     return out
 
 

@@ -1,6 +1,7 @@
 """The planner's training loop (paper §5.3): AdamW, cosine learning rate, gradient clipping, EMA, resume, DDP.
 
-`python -m floverse_lite train --data DIR --out RUN` calls `train(...)`:
+`python -m floverse_lite train --data DIR --out RUN` calls `train(...)`, two stages of the one training
+loop `train.stage.run_stage` (the refiner alone, `train.refiner.train_refiner`, runs it too):
 
 - samples from the dataset's train-split scenes (`train.samples`); every 10th of them is
   held out for the held-out loss and cosine similarity (eval-split scenes are never read);
@@ -55,6 +56,7 @@ from ..models.goals import draw_modality
 from ..models.planner import PlannerConfig, ThreeDiffPlanner
 from ..models.refiner import RefinerConfig, TrajectoryRefiner
 from .joint import JointModel
+from .stage import EMA, Stage, run_stage
 from .samples import PlannerSamples, held_out_scenes, train_scenes
 
 LOG_COLUMNS = ("step", "loss", "heldout_loss", "heldout_cosine", "lr", "seconds", "refiner_noise",
@@ -78,25 +80,6 @@ class TrainConfig:
     refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
     joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
     refiner_standin: float = 0.0    # share of joint-stage rows refined from a stand-in plan (`train.joint`); 0: the paper
-
-
-class EMA:
-    """w_ema <- d w_ema + (1 - d) w after each step (buffers copied)."""
-
-    def __init__(self, model: torch.nn.Module, decay: float):
-        import copy
-
-        self.decay, self.model = decay, copy.deepcopy(model).eval()
-        for p in self.model.parameters():
-            p.requires_grad_(False)
-
-    @torch.no_grad()
-    def update(self, model: torch.nn.Module, step: int):
-        d = min(self.decay, (1 + step) / (10 + step))   # warm-up: early steps follow the weights closely
-        for e, p in zip(self.model.parameters(), model.parameters()):
-            e.mul_(d).add_(p.detach(), alpha=1 - d)
-        for e, b in zip(self.model.buffers(), model.buffers()):
-            e.copy_(b)
 
 
 def _dist():
@@ -165,176 +148,170 @@ def read_log(path) -> list[dict]:
 def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True) -> dict:
     """Train (or resume) a planner, then (refiner_steps > 0) planner and refiner jointly; returns {"step" (all
     steps, both stages), "joint_step", "checkpoint", "log", "seconds", ...}. See the module docstring."""
-    from tqdm import tqdm
+    run = _Run(data, out, config, tc, progress)
+    run_stage(run.planner_stage(), run.show)
+    if tc.refiner_steps > 0 or run.resumed_joint:
+        run_stage(run.joint_stage(), run.show)
+    return run.finish()
 
-    rank, world = _dist()
-    if tc.threads:
-        torch.set_num_threads(tc.threads)
-    if tc.batch_size % world:
-        raise ValueError(f"batch size {tc.batch_size} must be divisible by the {world} processes")
-    if tc.refiner_steps < 0:
-        raise ValueError(f"refiner_steps must be >= 0, got {tc.refiner_steps}")
-    out = Path(out)
-    ckpt_path, log_path = out / "checkpoint.pt", out / "log.csv"
-    state = None
-    if ckpt_path.exists():
-        state = load_checkpoint(ckpt_path)
-        check_config(ckpt_path, state["config"], config.to_dict())
-        if "joint" in state and tc.steps != int(state["step"]):
-            raise ValueError(f"{ckpt_path} is in its joint stage after {int(state['step'])} planner steps; pass "
-                             f"--steps {int(state['step'])} (not {tc.steps}) to resume it, or use another --out")
-    scenes = train_scenes(data)
-    held_names = held_out_scenes(scenes)
-    fit_names = [s for s in scenes if s not in held_names]
-    t0 = time.time()
-    fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=progress and rank == 0,
-                         recovery=tc.recovery)
-    held = PlannerSamples(data, held_names, config, tc.max_episodes) if held_names else None
-    prep_s = time.time() - t0
 
-    torch.manual_seed(tc.seed)
-    model = ThreeDiffPlanner(config)
-    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=tc.steps)
-    ema = EMA(model, tc.ema_decay)
-    step, rows, elapsed = 0, [], 0.0
-    g = torch.Generator().manual_seed(tc.seed * 1000 + rank)
-    if state is not None:
-        model.load_state_dict(state["model"])
-        ema.model.load_state_dict(state["ema"])
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
-        step, elapsed = int(state["step"]), float(state.get("seconds", 0.0))
-        g.set_state(state["rng"][rank] if rank < len(state["rng"]) else state["rng"][0])
-        rows = read_log(log_path) if log_path.exists() else []
-        done = step + (int(state["joint"]["step"]) if "joint" in state else 0)
-        rows = [r for r in rows if r["step"] <= done]
-    net = model
-    if world > 1:
-        net = torch.nn.parallel.DistributedDataParallel(model, find_unused_parameters=True)
-    per_rank = tc.batch_size // world
-    out.mkdir(parents=True, exist_ok=True)
-    joint = None   # the joint stage's {"refiner", "ema", "optimizer", "scheduler", "step"} once it runs
+class _Run:
+    """One `train` call's state: processes, samples, the planner with its optimiser, schedule and EMA, the
+    generator, the log rows, the checkpoint; `planner_stage` and `joint_stage` give its two stages."""
 
-    def save():
-        if world > 1:
-            import torch.distributed as dist
+    def __init__(self, data, out, config: PlannerConfig, tc: TrainConfig, progress: bool):
+        self.rank, self.world = rank, world = _dist()
+        if tc.threads:
+            torch.set_num_threads(tc.threads)
+        if tc.batch_size % world:
+            raise ValueError(f"batch size {tc.batch_size} must be divisible by the {world} processes")
+        if tc.refiner_steps < 0:
+            raise ValueError(f"refiner_steps must be >= 0, got {tc.refiner_steps}")
+        self.config, self.tc, self.show = config, tc, progress and rank == 0
+        out = Path(out)
+        self.ckpt_path, self.log_path = out / "checkpoint.pt", out / "log.csv"
+        state = None
+        if self.ckpt_path.exists():
+            state = load_checkpoint(self.ckpt_path)
+            check_config(self.ckpt_path, state["config"], config.to_dict())
+            if "joint" in state and tc.steps != int(state["step"]):
+                raise ValueError(f"{self.ckpt_path} is in its joint stage after {int(state['step'])} planner steps; "
+                                 f"pass --steps {int(state['step'])} (not {tc.steps}) to resume it, or use another --out")
+        self.state, self.resumed_joint = state, state is not None and "joint" in state
+        scenes = train_scenes(data)
+        held_names = held_out_scenes(scenes)
+        fit_names = [s for s in scenes if s not in held_names]
+        t0 = time.time()
+        self.fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=self.show, recovery=tc.recovery)
+        self.held = PlannerSamples(data, held_names, config, tc.max_episodes) if held_names else None
+        self.prep_s = time.time() - t0
 
-            rngs = [None] * world
-            dist.all_gather_object(rngs, g.get_state())
-        else:
-            rngs = [g.get_state()]
-        if rank == 0:
-            extra = {}
-            if joint is not None:
-                log = [{"step": int(r["step"]), "noise": r["refiner_noise"], "collision": r["refiner_collision"]}
-                       for r in rows if not math.isnan(r.get("refiner_noise", math.nan))]
-                extra = {"refiner": refiner_state(joint["ema"].model, None, None, joint["step"], log),
-                         "joint": {"step": joint["step"], "refiner": joint["refiner"].state_dict(),
-                                   "optimizer": joint["optimizer"].state_dict(),
-                                   "scheduler": joint["scheduler"].state_dict()}}
-            save_checkpoint(ckpt_path, {"config": config.to_dict(), "train": asdict(tc), "step": step,
-                                        "model": model.state_dict(), "ema": ema.model.state_dict(),
-                                        "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                                        "rng": rngs, "seconds": elapsed, **extra})
-            _write_log(log_path, rows)
+        torch.manual_seed(tc.seed)
+        self.model = model = ThreeDiffPlanner(config)
+        self.opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+        self.sched = torch.optim.lr_scheduler.CosineAnnealingLR(self.opt, T_max=tc.steps)
+        self.ema = EMA(model, tc.ema_decay)
+        self.step, self.rows, self.elapsed = 0, [], 0.0
+        self.g = torch.Generator().manual_seed(tc.seed * 1000 + rank)
+        if state is not None:
+            model.load_state_dict(state["model"])
+            self.ema.model.load_state_dict(state["ema"])
+            self.opt.load_state_dict(state["optimizer"])
+            self.sched.load_state_dict(state["scheduler"])
+            self.step, self.elapsed = int(state["step"]), float(state.get("seconds", 0.0))
+            self.g.set_state(state["rng"][rank] if rank < len(state["rng"]) else state["rng"][0])
+            rows = read_log(self.log_path) if self.log_path.exists() else []
+            done = self.step + (int(state["joint"]["step"]) if "joint" in state else 0)
+            self.rows = [r for r in rows if r["step"] <= done]
+        self.per_rank = tc.batch_size // world
+        out.mkdir(parents=True, exist_ok=True)
+        self.joint = None   # the joint stage's {"refiner", "module", "ema", "optimizer", "scheduler"} once it runs
+        self.jstage: Stage | None = None
+        self.t_last = time.time()
 
-    def draw_batch():
-        idx = torch.randint(0, len(fit), (per_rank,), generator=g).numpy()
-        gm, route = draw_conditions(fit, idx, config.modalities, g)
+    # ------------------------------------------------------------------ the two stages
+    def planner_stage(self) -> Stage:
+        """The planner alone for `steps` (its epsilon loss), a log row and checkpoint every `eval_every` steps."""
+        net = self.model if self.world == 1 else torch.nn.parallel.DistributedDataParallel(
+            self.model, find_unused_parameters=True)
+        loss = (lambda: {"loss": net.loss(self.draw_batch(), self.g)}) if self.world == 1 else (
+            lambda: {"loss": _ddp_loss(net, self.draw_batch(), self.g)})
+        self.t_last = time.time()
+
+        def on_log(at, records, lr):
+            self.step = at
+            self.log_row(at, records, lr, {})
+
+        return Stage("train", self.model, loss, self.opt, self.sched, self.tc.steps, self.step, self.tc.clip,
+                     emas=[(self.ema, self.model, 0)], log_every=self.tc.eval_every, on_log=on_log)
+
+    def joint_stage(self) -> Stage:
+        """Planner and refiner together for `refiner_steps` (`train.joint`), log rows past the planner's steps."""
+        self.joint = j = _joint_stage(self.model, self.tc, self.state)
+        jnet = j["module"] if self.world == 1 else torch.nn.parallel.DistributedDataParallel(
+            j["module"], find_unused_parameters=True)
+        self.t_last = time.time()
+
+        def on_log(at, records, lr):
+            self.log_row(self.step + at, records, lr, {"noise": "refiner_noise", "collision": "refiner_collision"})
+
+        self.jstage = Stage("joint", j["module"], lambda: jnet(self.draw_batch(), self.g), j["optimizer"],
+                            j["scheduler"], self.tc.refiner_steps, j["step"], self.tc.clip,
+                            emas=[(self.ema, self.model, self.step), (j["ema"], j["refiner"], 0)],
+                            record={"planner": "loss", "noise": "noise", "collision": "collision"},
+                            log_every=self.tc.eval_every, on_log=on_log)
+        return self.jstage
+
+    def draw_batch(self) -> dict:
+        fit = self.fit
+        idx = torch.randint(0, len(fit), (self.per_rank,), generator=self.g).numpy()
+        gm, route = draw_conditions(fit, idx, self.config.modalities, self.g)
         keep = (gm.sum(1) > 0).numpy()
         if not keep.all():   # samples whose episode has none of the trained modalities
             idx, gm, route = idx[keep], gm[keep], route[keep]
         return fit.batch(idx, gm, route)
 
-    def log_row(at: int, losses: list, lr: float, extra: dict):
+    # ------------------------------------------------------------------ log and checkpoint
+    def log_row(self, at: int, losses: list, lr: float, extra: dict):
         """Append the row of step `at` (held-out metrics of the planner's EMA, means over ranks) and save."""
-        nonlocal elapsed, t_last
         now = time.time()
-        elapsed += now - t_last
-        hl, hc = heldout_metrics(ema.model, held, tc.heldout_samples, config.modalities) if held else (math.nan,) * 2
+        self.elapsed += now - self.t_last
+        held, tc = self.held, self.tc
+        hl, hc = (heldout_metrics(self.ema.model, held, tc.heldout_samples, self.config.modalities) if held
+                  else (math.nan,) * 2)
         means = {k: float(np.mean([x[k] for x in losses])) if losses else math.nan for k in ("loss", *extra)}
-        if world > 1:
+        if self.world > 1:
             import torch.distributed as dist
 
             m = torch.tensor([means[k] for k in means])
             dist.all_reduce(m)
-            means = {k: float(v) / world for k, v in zip(means, m)}
-        rows.append({"step": at, "loss": means["loss"], "heldout_loss": hl, "heldout_cosine": hc, "lr": lr,
-                     "seconds": round(elapsed, 1), **{v: means[k] for k, v in extra.items()}})
-        save()
-        t_last = time.time()
+            means = {k: float(v) / self.world for k, v in zip(means, m)}
+        self.rows.append({"step": at, "loss": means["loss"], "heldout_loss": hl, "heldout_cosine": hc, "lr": lr,
+                          "seconds": round(self.elapsed, 1), **{v: means[k] for k, v in extra.items()}})
+        self.save()
+        self.t_last = time.time()
 
-    bar = tqdm(total=tc.steps, initial=step, desc="train", unit="step", disable=not progress or rank != 0)
-    losses, t_last = [], time.time()
-    while step < tc.steps:
-        model.train()
-        b = draw_batch()
-        loss = net.loss(b, g) if world == 1 else _ddp_loss(net, b, g)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), tc.clip)
-        opt.step()
-        sched.step()
-        step += 1
-        ema.update(model, step)
-        losses.append({"loss": loss.item()})
-        bar.update(1)
-        bar.set_postfix(loss=f"{np.mean([x['loss'] for x in losses[-20:]]):.3f}")
-        if step % tc.eval_every == 0 or step == tc.steps:
-            log_row(step, losses, sched.get_last_lr()[0], {})
-            losses = []
-    bar.close()
+    def save(self):
+        """The checkpoint (every rank's generator gathered) and the log, written by rank 0."""
+        if self.world > 1:
+            import torch.distributed as dist
 
-    jstep, last = 0, {}
-    if tc.refiner_steps > 0 or (state is not None and "joint" in state):
-        del net   # its DDP hooks must not see the joint stage's backward passes
-        joint = _joint_stage(model, tc, state)
-        jstep = joint["step"]
-    if tc.refiner_steps > jstep:
-        jnet = joint["module"]
-        if world > 1:
-            jnet = torch.nn.parallel.DistributedDataParallel(jnet, find_unused_parameters=True)
-        jopt, jsched, refiner = joint["optimizer"], joint["scheduler"], joint["refiner"]
-        params = list(joint["module"].parameters())
-        bar = tqdm(total=tc.refiner_steps, initial=jstep, desc="joint", unit="step",
-                   disable=not progress or rank != 0)
-        losses, t_last = [], time.time()
-        while jstep < tc.refiner_steps:
-            model.train()
-            refiner.train()
-            parts = jnet(draw_batch(), g)
-            jopt.zero_grad(set_to_none=True)
-            parts["loss"].backward()
-            torch.nn.utils.clip_grad_norm_(params, tc.clip)
-            jopt.step()
-            jsched.step()
-            jstep += 1
-            joint["step"] = jstep
-            ema.update(model, step + jstep)
-            joint["ema"].update(refiner, jstep)
-            losses.append({k: parts[k].item() for k in ("planner", "noise", "collision")})
-            losses[-1]["loss"] = losses[-1].pop("planner")
-            bar.update(1)
-            bar.set_postfix(loss=f"{np.mean([x['loss'] for x in losses[-20:]]):.3f}",
-                            noise=f"{np.mean([x['noise'] for x in losses[-20:]]):.3f}",
-                            collision=f"{np.mean([x['collision'] for x in losses[-20:]]):.3f}")
-            if jstep % tc.eval_every == 0 or jstep == tc.refiner_steps:
-                log_row(step + jstep, losses, jsched.get_last_lr()[0],
-                        {"noise": "refiner_noise", "collision": "refiner_collision"})
-                losses = []
-        bar.close()
-    if joint is not None:
-        last = next((r for r in reversed(rows) if not math.isnan(r.get("refiner_noise", math.nan))), {})
-    if world > 1:
-        import torch.distributed as dist
+            rngs = [None] * self.world
+            dist.all_gather_object(rngs, self.g.get_state())
+        else:
+            rngs = [self.g.get_state()]
+        if self.rank != 0:
+            return
+        extra, j = {}, self.joint
+        if j is not None:
+            jstep = self.jstage.step
+            log = [{"step": int(r["step"]), "noise": r["refiner_noise"], "collision": r["refiner_collision"]}
+                   for r in self.rows if not math.isnan(r.get("refiner_noise", math.nan))]
+            extra = {"refiner": refiner_state(j["ema"].model, None, None, jstep, log),
+                     "joint": {"step": jstep, "refiner": j["refiner"].state_dict(),
+                               "optimizer": j["optimizer"].state_dict(), "scheduler": j["scheduler"].state_dict()}}
+        save_checkpoint(self.ckpt_path, {"config": self.config.to_dict(), "train": asdict(self.tc), "step": self.step,
+                                         "model": self.model.state_dict(), "ema": self.ema.model.state_dict(),
+                                         "optimizer": self.opt.state_dict(), "scheduler": self.sched.state_dict(),
+                                         "rng": rngs, "seconds": self.elapsed, **extra})
+        _write_log(self.log_path, self.rows)
 
-        dist.barrier()
-    return {"step": step + jstep, "planner_step": step, "joint_step": jstep, "checkpoint": ckpt_path,
-            "log": log_path, "seconds": elapsed, "prepare_seconds": prep_s, "train_samples": len(fit),
-            "recovery_samples": fit.n_recovery, "heldout_samples": len(held) if held else 0, "rank": rank,
-            "refiner_noise": last.get("refiner_noise", math.nan),
-            "refiner_collision": last.get("refiner_collision", math.nan)}
+    def finish(self) -> dict:
+        """What `train` returns (after a barrier under DDP)."""
+        jstep = self.jstage.step if self.jstage is not None else 0
+        last = {}
+        if self.joint is not None:
+            last = next((r for r in reversed(self.rows) if not math.isnan(r.get("refiner_noise", math.nan))), {})
+        if self.world > 1:
+            import torch.distributed as dist
+
+            dist.barrier()
+        return {"step": self.step + jstep, "planner_step": self.step, "joint_step": jstep,
+                "checkpoint": self.ckpt_path, "log": self.log_path, "seconds": self.elapsed,
+                "prepare_seconds": self.prep_s, "train_samples": len(self.fit), "recovery_samples": self.fit.n_recovery,
+                "heldout_samples": len(self.held) if self.held else 0, "rank": self.rank,
+                "refiner_noise": last.get("refiner_noise", math.nan),
+                "refiner_collision": last.get("refiner_collision", math.nan)}
 
 
 def _joint_stage(planner: ThreeDiffPlanner, tc: TrainConfig, state: dict | None) -> dict:
