@@ -24,7 +24,8 @@ from .geometry.astar import plan_path, resample_path
 from .geometry.floorplan import FloorPlan, FloorPlanConfig, estimate_levels, floor_plan, floor_plans
 from .geometry.navmap import NavMap, NavMapConfig, navigable_map
 from .geometry.objectgoals import ObjectGoalConfig, object_goals
-from .geometry.sceneio import Part, Scene, SceneObject, load_mesh, load_scene, save_scene
+from .geometry.meshfile import load_mesh
+from .geometry.sceneio import Part, Scene, SceneObject, load_scene, save_scene
 from .geometry.scenes import ApartmentConfig, generate_apartment
 from .notebook import setup_notebook
 from .sim.episode import Episode

@@ -47,6 +47,6 @@ def load_real_house(visual: bool = True):
     glb = REAL_HOUSE / ("small_house_visual.glb" if visual else "small_house_collision.glb")
     if not glb.is_file():
         raise SceneError(f"the real house {glb} is missing; it ships in data_samples/real_house of the kit")
-    from .geometry.sceneio import load_mesh
+    from .geometry.meshfile import load_mesh
 
     return load_mesh(glb, objects=REAL_HOUSE / "small_house_objects.json")

@@ -18,7 +18,8 @@ from floverse_lite.data.episodes import EpisodeConfig
 from floverse_lite.errors import EpisodeError, FloorPlanError, MeshError, OutputError, SceneError
 from floverse_lite.geometry.floorplan import FloorPlanConfig, floor_plan
 from floverse_lite.geometry.navmap import NavMapConfig, navigable_map
-from floverse_lite.geometry.sceneio import _UP_ROTATIONS, detect_up, load_mesh, load_scene
+from floverse_lite.geometry.meshfile import _UP_ROTATIONS, detect_up, load_mesh
+from floverse_lite.geometry.sceneio import load_scene
 from floverse_lite.samples import sample_scene_dir
 from floverse_lite.sim.simulator import SimConfig
 

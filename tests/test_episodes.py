@@ -113,7 +113,7 @@ def test_object_goal_spl_uses_the_instance_reached(maps):
 
 
 def test_episodes_on_the_real_house(house_dir):
-    from floverse_lite.geometry.sceneio import load_mesh
+    from floverse_lite.geometry.meshfile import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb", objects=house_dir / "small_house_objects.json")
     maps = LevelMaps.build(house, 0)

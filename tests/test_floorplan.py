@@ -207,7 +207,7 @@ def test_two_storey_apartment_gives_two_plans():
 
 
 def test_real_house_plan(house_dir):
-    from floverse_lite.geometry.sceneio import load_mesh
+    from floverse_lite.geometry.meshfile import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb")
     st = floor_plan_stages(house)

@@ -108,7 +108,7 @@ def test_simplified_copy_is_drawn_and_the_full_mesh_kept_for_maps(house_dir, tmp
 def test_one_large_mesh_file_through_import_floorplan_and_collect(house_dir, tmp_path, capsys):
     """The README's commands on the issue's reproduction: both copies of the visual mesh as one mesh."""
     from floverse_lite.data.collect import load_episode_npz
-    from floverse_lite.geometry.sceneio import load_mesh
+    from floverse_lite.geometry.meshfile import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb")
     v, f = house.arrays()

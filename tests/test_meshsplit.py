@@ -17,7 +17,7 @@ COLOR = np.array([190, 170, 150, 255], np.uint8)
 @pytest.fixture(scope="module")
 def house_twice(house_dir):
     """(one part of both copies, the same geometry as the house's 2 x 85 small parts), one colour."""
-    from floverse_lite.geometry.sceneio import load_mesh
+    from floverse_lite.geometry.meshfile import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb", objects=house_dir / "small_house_objects.json")
     v, f = house.arrays()

@@ -186,7 +186,7 @@ def test_generated_apartment_doors_are_navigable(apartments):
 
 
 def test_real_house(house_dir):
-    from floverse_lite.geometry.sceneio import load_mesh
+    from floverse_lite.geometry.meshfile import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb")
     # README: faces in the 0.3-2.0 m band at 5 cm leave ~157 m^2 free, 150 m^2 in one region

@@ -136,7 +136,7 @@ def test_generated_apartment_goals(apartments):
 
 
 def test_real_house_goals(house_dir):
-    from floverse_lite.geometry.sceneio import load_mesh
+    from floverse_lite.geometry.meshfile import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb", objects=house_dir / "small_house_objects.json")
     nav = navigable_map(house, config=NavMapConfig(resolution=0.02))

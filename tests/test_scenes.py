@@ -8,7 +8,8 @@ from scipy import ndimage
 from floverse_lite.errors import MeshError, SceneError
 from floverse_lite.geometry.catalogue import CATALOGUE, FLOOR_COLOR, WALL_COLOR, category_color
 from floverse_lite.geometry.furniture import _aabb
-from floverse_lite.geometry.sceneio import load_mesh, load_scene, save_scene
+from floverse_lite.geometry.meshfile import load_mesh
+from floverse_lite.geometry.sceneio import load_scene, save_scene
 from floverse_lite.geometry.scenes import generate_apartment
 
 

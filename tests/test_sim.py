@@ -6,7 +6,8 @@ import pytest
 import trimesh
 
 from floverse_lite.errors import SceneError
-from floverse_lite.geometry.sceneio import Part, Scene, load_mesh
+from floverse_lite.geometry.meshfile import load_mesh
+from floverse_lite.geometry.sceneio import Part, Scene
 from floverse_lite.sim.simulator import SimConfig, Simulator
 
 GREY, RED, GREEN = (200, 200, 200, 255), (220, 40, 40, 255), (40, 200, 60, 255)

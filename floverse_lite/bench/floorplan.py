@@ -72,7 +72,7 @@ def main(argv=None) -> int:
 
     glb = args.house / "small_house_visual.glb"
     if glb.is_file():
-        from floverse_lite.geometry.sceneio import load_mesh
+        from floverse_lite.geometry.meshfile import load_mesh
         from floverse_lite.geometry.navmap import navigable_map
         from floverse_lite.geometry.objectgoals import object_goals
 

@@ -114,7 +114,7 @@ def main(argv=None) -> None:
     else:
         print("floverse_lite.geometry.scenes is not available: no generated apartments measured")
 
-    from ..geometry.sceneio import load_mesh
+    from ..geometry.meshfile import load_mesh
 
     from ..geometry.simplify import simplify_parts
 

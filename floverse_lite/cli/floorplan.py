@@ -18,7 +18,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from .. import validate
     from ..geometry.floorplan import FloorPlanConfig
-    from ..geometry.sceneio import load_mesh, load_scene
+    from ..geometry.meshfile import load_mesh
+    from ..geometry.sceneio import load_scene
 
     src = Path(args.path)
     out = validate.writable_dir(args.out, create=False)   # made once the input has loaded

@@ -4,11 +4,12 @@ Nothing here knows of the simulator or of torch. In reading order:
 
 - `grid`: `GridFrame`, the pixel <-> world correspondence of every top-down raster;
 - `frames`: the agent frame (x forward, y left) and back;
-- `sceneio`: the `Scene` type, scene folders, loading a mesh you bring;
+- `sceneio`: the `Scene` type and scene folders; `meshfile`: loading a mesh you bring;
 - `catalogue`: furniture categories, sizes and colours; which rooms hold what;
 - `rooms`, `walls`, `furniture`, `scenes`: procedural apartments (footprint and
   rooms, doors and walls, furniture placement, the whole apartment);
-- `floorplan`: floor plans from meshes (Algorithm A1); `plan_accuracy`: a plan
+- `floorplan`: floor plans from meshes (Algorithm A1; `meshslice`: the mesh cut into
+  contours); `plan_accuracy`: a plan
   against a generated scene's ground truth;
 - `navmap`: navigable maps (supp. B); `objectgoals`: object goals and their
   viewpoints (§3.2, supp. C); `astar`: A* on occupancy grids (§3.3).

@@ -34,6 +34,7 @@ erosions as dilations) that closes gaps up to 0.3 m, and keep door openings
 (0.8 m and wider) open; `FloorPlanConfig.paper()` holds the paper's pixel
 numbers at a stated resolution, one argument away.
 
+Steps 2 and 3 live in `geometry.meshslice` (with the mesh input, `MeshFaces`).
 `floverse_lite.geometry.plan_accuracy` measures a plan against a generated
 scene's ground-truth walls and doors.
 """
@@ -46,8 +47,10 @@ from pathlib import Path
 import numpy as np
 
 from .. import validate
-from ..errors import FloorPlanError, MeshError
+from ..errors import FloorPlanError
 from .grid import GridFrame, load_raster, save_raster
+from .meshslice import MeshFaces as _Geometry
+from .meshslice import segment_length_in_box, cut_segments, trace_contours  # noqa: F401 (this module's API)
 
 FLOOR_PLAN_FORMAT = "floverse-lite-floorplan/1"
 MAX_PLAN_PIXELS = 50_000_000      # a larger plan is refused (a mesh in centimetres, or a city block)
@@ -224,7 +227,7 @@ def _clusters(geo: "_Geometry", cfg: FloorPlanConfig) -> list[HeightCluster]:
     out = []
     for h, idx in groups:
         footprint, free_area, box = cov.free_above(idx, h)
-        wall = _segment_length_in_box(cut_segments(geo, h + cfg.cut_height), box) if free_area > 0 else 0.0
+        wall = segment_length_in_box(cut_segments(geo, h + cfg.cut_height), box) if free_area > 0 else 0.0
         floor_like = (free_area >= cfg.min_free_fraction * footprint and free_area >= cfg.min_level_area
                     and wall >= cfg.min_wall_length)
         out.append(HeightCluster(round(h, 6), float(area[idx].sum()), footprint, free_area, wall, bool(floor_like)))
@@ -316,97 +319,6 @@ def _triangle_cells(tri_xy: np.ndarray, frame: GridFrame) -> tuple[np.ndarray, n
 
 def _edge(a, b, p):
     return (b[:, 0] - a[:, 0]) * (p[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (p[:, 0] - a[:, 0])
-
-
-# ----------------------------------------------------------------------------- 2. slicing
-
-
-def cut_segments(mesh_or_scene, height: float) -> np.ndarray:
-    """Intersect every face with the plane z = `height` (m): (S, 2, 2) segments, world (x, y), m.
-
-    Vectorised: a face is cut when its vertices lie on both sides of the plane (a vertex exactly
-    on the plane counts as above, so each cut face has exactly two crossing edges).
-    """
-    geo = _Geometry.of(mesh_or_scene)
-    near = (geo.zmin <= height) & (geo.zmax >= height)                # (F,) faces the plane can meet
-    tri = geo.tri[near]                                              # (N, 3, 3)
-    d = tri[:, :, 2] - height                                        # (N, 3) signed heights
-    above = d >= 0
-    cut = above.any(1) & ~above.all(1)
-    tri, d, above = tri[cut], d[cut], above[cut]
-    i, j = np.array([0, 1, 2]), np.array([1, 2, 0])                  # the three edges (i -> j)
-    crosses = above[:, i] != above[:, j]                             # (N, 3), two True per row
-    di, dj = d[:, i], d[:, j]
-    t = di / np.where(crosses, di - dj, 1.0)                         # (N, 3) edge parameter of the crossing
-    pts = tri[:, i, :2] + t[..., None] * (tri[:, j, :2] - tri[:, i, :2])  # (N, 3, 2)
-    return pts[crosses].reshape(-1, 2, 2)                            # (N, 2, 2)
-
-
-def _segment_length_in_box(seg: np.ndarray, box) -> float:
-    if len(seg) == 0:
-        return 0.0
-    mid = seg.mean(1)
-    inside = (mid[:, 0] >= box[0]) & (mid[:, 0] <= box[2]) & (mid[:, 1] >= box[1]) & (mid[:, 1] <= box[3])
-    return float(np.linalg.norm(seg[inside, 1] - seg[inside, 0], axis=1).sum())
-
-
-# ----------------------------------------------------------------------------- 3. contours
-
-
-def trace_contours(segments: np.ndarray, tol: float = 1e-6) -> list[np.ndarray]:
-    """Join segments that share end points into polylines (Alg. A1 line 7).
-
-    segments: (S, 2, 2) world (x, y), m; end points closer than `tol` m are the same point.
-    End points become graph nodes and segments edges; the graph's connected components (the
-    breadth-first search of Alg. A1) are walked into chains that end where the graph branches
-    or stops (degree != 2) or close on themselves.
-    Returns a list of (K, 2) polylines, world (x, y), m; a closed one repeats its first point.
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    if len(segments) == 0:
-        return []
-    keys = np.round(segments.reshape(-1, 2) / tol).astype(np.int64)   # (2S, 2) quantised end points
-    uniq, node = np.unique(keys, axis=0, return_inverse=True)
-    node = node.reshape(-1, 2)                                        # (S, 2) node ids per segment
-    node = node[node[:, 0] != node[:, 1]]                             # drop zero-length segments
-    node = np.unique(np.sort(node, axis=1), axis=0)                   # a shared edge of two faces once
-    pts = uniq * tol                                                  # (N, 2) node positions, m
-    n = len(pts)
-    adj = coo_matrix((np.ones(2 * len(node)), (node.ravel(), node[:, ::-1].ravel())), shape=(n, n)).tocsr()
-    n_comp, comp = connected_components(adj, directed=False)         # (N,) component of each node
-    deg = np.diff(adj.indptr)                                         # (N,) segments at each node
-    # Chains start at dead ends and branches; a component with neither is a loop: start anywhere.
-    starts = np.flatnonzero(deg != 2)
-    loop = np.ones(n_comp, bool)
-    loop[comp[starts]] = False
-    first = np.unique(comp, return_index=True)[1]                     # (n_comp,) first node of each
-    starts = np.concatenate([starts, first[loop]])
-    starts = starts[np.argsort(comp[starts], kind="stable")]          # contours grouped by component
-    used: set = set()
-    out = []
-    for s in starts.tolist():
-        for t in adj.indices[adj.indptr[s]:adj.indptr[s + 1]].tolist():
-            if (min(s, t), max(s, t)) not in used:
-                out.append(pts[_walk(adj, deg, used, s, t)])
-    return out
-
-
-def _walk(adj, deg, used: set, s: int, t: int) -> list[int]:
-    """Follow the chain s -> t -> ... until a branch, a dead end or back at s; marks edges used."""
-    chain, prev, cur = [s, t], s, t
-    used.add((min(s, t), max(s, t)))
-    while deg[cur] == 2 and cur != s:
-        nbrs = adj.indices[adj.indptr[cur]:adj.indptr[cur + 1]]
-        nxt = int(nbrs[0] if nbrs[0] != prev else nbrs[1])
-        e = (min(cur, nxt), max(cur, nxt))
-        if e in used:
-            break
-        used.add(e)
-        chain.append(nxt)
-        prev, cur = cur, nxt
-    return chain
 
 
 # ----------------------------------------------------------------------------- 4. raster
@@ -600,64 +512,6 @@ def _stages(geo, levels, clusters, index, cfg) -> FloorPlanStages:
     plan = FloorPlan(images["final"], frame, int(index), float(lv.height), float(cfg.cut_height), geo.name)
     z, area = geo.horizontal(cfg)
     return FloorPlanStages(_histogram(z, area, cfg.height_bin), clusters, levels, lv, seg, contours, images, plan)
-
-
-# ----------------------------------------------------------------------------- mesh input
-
-
-class _Geometry:
-    """Vertex and face arrays of any accepted input, with per-face data computed once."""
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, name: str):
-        self.name = name
-        self.vertices = vertices                                     # (V, 3) world, m
-        self.faces = faces                                           # (F, 3) int64
-        self.tri = vertices[faces]                                   # (F, 3, 3)
-        cross = np.cross(self.tri[:, 1] - self.tri[:, 0], self.tri[:, 2] - self.tri[:, 0])
-        norm = np.linalg.norm(cross, axis=1)
-        self.area = norm / 2                                         # (F,) m^2
-        self.nz = cross[:, 2] / np.maximum(norm, 1e-300)             # (F,) z of the unit normal
-        self.zmin = self.tri[:, :, 2].min(1)                         # (F,)
-        self.zmax = self.tri[:, :, 2].max(1)
-        self._cache: dict = {}
-
-    @staticmethod
-    def of(x) -> "_Geometry":
-        if isinstance(x, _Geometry):
-            return x
-        name = "mesh"
-        if hasattr(x, "parts"):  # a Scene: concatenate its parts without building a trimesh
-            name = getattr(x, "name", name)
-            if not x.parts:
-                raise MeshError(f"scene {name!r} has no parts (an empty mesh); nothing to make a plan of")
-            v, f = x.arrays()
-        elif hasattr(x, "vertices") and hasattr(x, "faces"):
-            v, f = np.asarray(x.vertices, float), np.asarray(x.faces, np.int64)
-        elif isinstance(x, (tuple, list)) and len(x) == 2:
-            v, f = np.asarray(x[0], float), np.asarray(x[1], np.int64)
-        else:
-            raise MeshError(f"expected a Scene, a trimesh.Trimesh or (vertices, faces), got {type(x).__name__}")
-        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
-            raise MeshError(f"mesh {name!r} needs vertices (V, 3) and faces (F, 3), got {v.shape} and {f.shape}")
-        if len(f) == 0 or len(v) == 0:
-            raise MeshError(f"mesh {name!r} is empty (no faces); nothing to make a plan of")
-        if f.min() < 0 or f.max() >= len(v):
-            raise MeshError(f"mesh {name!r} has face indices outside 0..{len(v) - 1}")
-        if not np.isfinite(v).all():
-            raise MeshError(f"mesh {name!r} has {int((~np.isfinite(v)).any(1).sum())} NaN or infinite "
-                            "vertices; repair the mesh (e.g. trimesh's remove_infinite_values) first")
-        return _Geometry(v, f, name)
-
-    def horizontal_mask(self, cfg: FloorPlanConfig) -> np.ndarray:
-        key = ("h", cfg.horizontal_tol_deg)
-        if key not in self._cache:
-            self._cache[key] = (np.abs(self.nz) >= np.cos(np.radians(cfg.horizontal_tol_deg))) & (self.area > 0)
-        return self._cache[key]
-
-    def horizontal(self, cfg: FloorPlanConfig) -> tuple[np.ndarray, np.ndarray]:
-        """(H,) centroid heights (m) and (H,) areas (m^2) of the horizontal faces."""
-        m = self.horizontal_mask(cfg)
-        return self.tri[m][:, :, 2].mean(1), self.area[m]
 
 
 def _px(metres: float, res: float) -> int:

@@ -1,7 +1,7 @@
 """Bring your own building: turn a user's mesh (GLB, OBJ, PLY, ...) into a kit scene folder.
 
 `import_building(mesh, out)` (the library side of `python -m floverse_lite import`)
-loads the mesh (`sceneio.load_mesh`: world frame, metres, its up axis found from
+loads the mesh (`meshfile.load_mesh`: world frame, metres, its up axis found from
 the geometry or given), finds its floors (`floorplan.estimate_levels`, Algorithm A1 lines
 1-4) and stores their heights as the scene's `levels`, puts every listed
 object on the level it stands on, and writes `mesh.glb` + `scene.json`: the
@@ -26,7 +26,8 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .sceneio import Scene, load_mesh, save_scene
+from .meshfile import load_mesh
+from .sceneio import Scene, save_scene
 
 LEVEL_TOLERANCE = 0.5   # m: an object whose box bottom is at most this far below a floor stands on it
 
@@ -84,8 +85,8 @@ def import_building(mesh: str | os.PathLike, out: str | os.PathLike, objects=Non
                     navmap_config=None) -> ImportReport:
     """Write the kit scene folder `out` for the mesh file `mesh`; return what was found.
 
-    objects: an optional object list (JSON file or list of dicts; see `sceneio.load_mesh`).
-    up: "auto" (found from the geometry, `sceneio.detect_up`), "z", "y" or "x": the file's up axis. name: the scene's name (default: the folder's name,
+    objects: an optional object list (JSON file or list of dicts; see `meshfile.load_mesh`).
+    up: "auto" (found from the geometry, `meshfile.detect_up`), "z", "y" or "x": the file's up axis. name: the scene's name (default: the folder's name,
     as for generated scenes). simplify: a face budget for the drawn copy (None: draw the full mesh).
     Raises MeshError / SceneError for unreadable input, FloorPlanError when no floor is found,
     ValueError for bad arguments (an `out` that holds other files than a scene's).

@@ -3,7 +3,7 @@
 The paper records "the agent's pose and RGBD observations" at every expert
 waypoint (§3.3) and counts collisions during evaluation (§4, §6). This module
 does both for any kit `Scene` (generated apartments or a real mesh loaded with
-`floverse_lite.geometry.sceneio.load_mesh`) with pybullet in DIRECT mode, rendering
+`floverse_lite.geometry.meshfile.load_mesh`) with pybullet in DIRECT mode, rendering
 on the CPU with its TinyRenderer:
 
 - `Simulator.render(x, y, yaw)` -> `Observation(rgb, depth, seg)` from a
