@@ -102,3 +102,24 @@ def test_truncated_episode_file_is_named(tmp_path, small_dataset):
         load_episode_npz(bad)
     with pytest.raises(EpisodeError, match="does not exist"):
         load_episode_npz(tmp_path / "missing.npz")
+
+
+def test_floorplan_command_writes_the_maps_collect_and_evaluate_use(tmp_path, small_dataset):
+    """`floorplan` on a scene folder writes byte for byte the plan, navigable map and object goals that `collect`
+    stores, and those are the maps the evaluator builds (`LevelMaps.build`)."""
+    from floverse_lite.cli import main
+    from floverse_lite.data.episodes import LevelMaps
+    from floverse_lite.geometry.sceneio import load_scene
+
+    scenes, root, _ = small_dataset
+    assert main(["floorplan", str(scenes / "apartment_0003"), "--out", str(tmp_path)]) == 0
+    stored = root / "scenes" / "apartment_0003"
+    names = ["floorplan_0.png", "floorplan_0.json", "navmap_0.png", "navmap_0.json", "navmap_0_raw.png",
+             "navmap_0_raw.json", "objects_0.json"]
+    for n in names:
+        assert (tmp_path / n).read_bytes() == (stored / n).read_bytes(), n
+    m = LevelMaps.build(load_scene(scenes / "apartment_0003"), 0)             # as evaluation.runner builds them
+    m.navmap.save(tmp_path / "eval" / "navmap_0.png")
+    m.floorplan.save(tmp_path / "eval" / "floorplan_0.png")
+    for n in names[:6]:
+        assert (tmp_path / "eval" / n).read_bytes() == (stored / n).read_bytes(), n

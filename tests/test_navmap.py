@@ -196,3 +196,28 @@ def test_real_house(house_dir):
     assert 150 < raw.free_area < 165 and 143 < areas[0] < 157
     nav = navigable_map(house)                                        # kit default: 1 cm/px, r = 0.18 m
     assert 115 < nav.free_area < 135 and len(nav.regions()[1]) == 1
+
+
+def test_map_is_stable_under_a_floor_height_moved_by_a_millimetre():
+    """Door lintels sit at exactly the band's top (2.0 m): measured from a floor height 0.4 mm too high (the
+    floor plan's estimate for this apartment) they closed doorways, and 3.4 % of the map differed. The band
+    now stands on the floor's own surface, so a millimetre either way gives the same map."""
+    from floverse_lite.geometry.floorplan import floor_plan
+    from floverse_lite.geometry.navmap import floor_surface, mesh_triangles
+    from floverse_lite.geometry.scenes import ApartmentConfig, generate_apartment
+
+    scene = generate_apartment(90002, ApartmentConfig(appearance="varied"))   # a development apartment
+    estimate = floor_plan(scene, 0).level_height
+    assert scene.levels == [0.0] and 0 < estimate < 1e-3
+    tri = mesh_triangles(scene)
+    assert np.isclose(tri[..., 2].min(1), 2.0, atol=1e-9).sum() > 0          # faces starting exactly at 2.0 m
+    ref = navigable_map(scene, 0)
+    for h in (estimate, 0.001, -0.001):
+        other = navigable_map(scene, 0, level_height=h)
+        assert np.array_equal(other.free, ref.free) and np.array_equal(other.occupied, ref.occupied), h
+        assert other.level_height == h                                        # the level height asked for, kept
+    # the rule itself: the area-weighted median height of the floor faces near the level height
+    z = np.array([0.0, 0.0, 0.01, 0.3, 1.0])
+    area, nz = np.array([5.0, 3.0, 1.0, 2.0, 9.0]), np.array([1.0, 1.0, 1.0, 1.0, 0.0])
+    assert floor_surface(z, z, nz, area, 0.004) == 0.0 and floor_surface(z, z, nz, area, 0.2) == 0.2
+    assert floor_surface(z, z, nz, np.array([1.0, 1.0, 5.0, 2.0, 9.0]), 0.004) == 0.01

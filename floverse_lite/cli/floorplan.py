@@ -39,31 +39,24 @@ def run(args) -> int:
 def write_level_maps(scene, out: Path, plan_config=None, verbose: bool = True) -> list:
     """Per level L: floorplan_L, navmap_L (PNG + JSON), objects_L.json and overview_L.png in `out`.
 
-    Returns [(plan, navmap, goals), ...] for the levels, lowest first.
+    Returns [(plan, navmap, goals), ...] for the levels, lowest first: `geometry.level.build_level`'s maps,
+    those `collect` writes and `evaluate` runs on.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..fileio import atomic_write_json
-    from ..geometry.floorplan import FloorPlanConfig, estimate_levels, floor_plan
-    from ..geometry.navmap import navigable_map
-    from ..geometry.objectgoals import object_goals
+    from ..geometry.floorplan import FloorPlanConfig
+    from ..geometry.level import build_level, level_indices, save_level
     from ..plots import plot_overview
 
-    out.mkdir(parents=True, exist_ok=True)
     cfg = plan_config or FloorPlanConfig()
     result = []
-    for lv in estimate_levels(scene, cfg):
-        L = lv.index
-        plan = floor_plan(scene, L, cfg)
-        plan.save(out / f"floorplan_{L}.png")
-        nav = navigable_map(scene, L, level_height=plan.level_height)
-        nav.save(out / f"navmap_{L}.png")
-        goals = object_goals(scene, nav)
-        atomic_write_json(out / f"objects_{L}.json", {"level": L, "kept": goals.to_json(),
-                                                       "counts": goals.counts()})
+    for L in level_indices(scene, cfg):
+        maps = build_level(scene, L, cfg)            # the maps collect and evaluate use (geometry.level)
+        save_level(out, maps)
+        plan, nav, goals = maps.plan, maps.navmap, maps.goals
         fig, ax = plt.subplots(figsize=(9, 7))
         plot_overview(plan, nav, goals, ax=ax)
         c = goals.counts()

@@ -51,6 +51,7 @@ from .. import validate
 from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write, atomic_write_json
 from ..geometry.catalogue import UNSEEN_CATEGORIES
+from ..geometry.level import LevelGeometry, save_level
 from ..geometry.sceneio import load_scene
 from ..sim.episode import GOAL_TYPES, Episode
 from ..sim.simulator import SimConfig, Simulator
@@ -253,10 +254,7 @@ def collect_scene(scene_path, out_dir, split: str, cfg: CollectConfig) -> dict:
     maps = {}
     for level in range(n_levels):
         m = LevelMaps.build(scene, level, cfg.episode, seed=cfg.seed)
-        m.floorplan.save(out / f"floorplan_{level}.png")
-        m.navmap.save(out / f"navmap_{level}.png")
-        atomic_write_json(out / f"objects_{level}.json", {"level": level, "kept": m.goals.to_json(),
-                                                          "counts": m.goals.counts()})
+        save_level(out, LevelGeometry(level, m.floorplan, m.navmap, m.goals))   # as the `floorplan` command
         maps[level] = m
     sim_cfg = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
     sims = {}

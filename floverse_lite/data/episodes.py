@@ -41,10 +41,11 @@ from .. import validate
 from ..errors import EpisodeError, PlanningError
 from ..geometry.astar import MOVE_LENGTHS, MOVES, allowed_moves, downsample_free, plan_path, resample_path
 from ..geometry.catalogue import UNSEEN_CATEGORIES
-from ..geometry.floorplan import FloorPlan, floor_plan
+from ..geometry.floorplan import FloorPlan
 from ..geometry.grid import GridFrame
-from ..geometry.navmap import NavMap, NavMapConfig, navigable_map
-from ..geometry.objectgoals import ObjectGoalSet, object_goals
+from ..geometry.level import build_level
+from ..geometry.navmap import NavMap, NavMapConfig
+from ..geometry.objectgoals import ObjectGoalSet
 from ..sim.episode import GOAL_TYPES, Episode
 
 
@@ -105,12 +106,14 @@ class LevelMaps:
     @staticmethod
     def build(scene, level: int = 0, config: EpisodeConfig | None = None, seed: int = 0,
               navmap: NavMap | None = None, plan: FloorPlan | None = None) -> "LevelMaps":
-        """Navigable map, object goals, floor plan and planning grid of `scene`'s level `level`.
+        """Navigable map, object goals, floor plan (`geometry.level.build_level`, as every caller builds them)
+        and planning grid of `scene`'s level `level`.
 
         navmap, plan: maps already built for this level (built here when not given).
         """
         cfg = config or EpisodeConfig()
-        nav = navmap if navmap is not None else navigable_map(scene, level, cfg.navmap)
+        lv = build_level(scene, level, navmap_config=cfg.navmap, seed=seed, navmap=navmap, plan=plan)
+        nav = lv.navmap
         free, frame = downsample_free(nav.free, nav.frame, cfg.plan_cell)
         # clearance of a coarse cell: the smallest clearance of its fine pixels (conservative)
         k = int(round(cfg.plan_cell / nav.frame.resolution))
@@ -118,9 +121,7 @@ class LevelMaps:
         clr[:nav.frame.shape[0], :nav.frame.shape[1]] = nav.clearance
         clr = clr.reshape(free.shape[0], k, free.shape[1], k).min(axis=(1, 3))
         cost = clearance_cost(clr, nav.agent_radius, cfg.margin, cfg.margin_weight)
-        goals = object_goals(scene, nav, seed=seed)
-        plan = plan if plan is not None else floor_plan(scene, level)
-        return LevelMaps(scene.name, level, nav, free, frame, cost, goals, plan, cfg)
+        return LevelMaps(scene.name, level, nav, free, frame, cost, lv.goals, lv.plan, cfg)
 
     @cached_property
     def graph(self) -> csr_matrix:

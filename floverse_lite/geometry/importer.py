@@ -92,8 +92,7 @@ def import_building(mesh: str | os.PathLike, out: str | os.PathLike, objects=Non
     ValueError for bad arguments (an `out` that holds other files than a scene's).
     """
     from .floorplan import estimate_levels
-    from .navmap import NavMapConfig, navigable_map
-    from .objectgoals import object_goals
+    from .level import build_level
     from .simplify import simplify_parts
 
     out = Path(out)
@@ -106,15 +105,14 @@ def import_building(mesh: str | os.PathLike, out: str | os.PathLike, objects=Non
     scene.levels = [float(lv.height) for lv in levels]
     for o in scene.objects:
         o.level = object_level(o, scene.levels)
-    nav_cfg = navmap_config or NavMapConfig()
     reports = []
     for lv in levels:
-        nav = navigable_map(scene, lv.index, nav_cfg)
-        goals = object_goals([o for o in scene.objects if o.level == lv.index], nav)
-        cats = {o.id: o.category for o in scene.objects}
-        reports.append(LevelReport(lv.index, float(lv.height), float(nav.free_area),
-                                   Counter(g.object.category for g in goals.goals),
-                                   {r: Counter(cats[i] for i in ids) for r, ids in goals.dropped.items()}))
+        maps = build_level(scene, lv.index, navmap_config=navmap_config, with_plan=False)   # as collect does
+        goals = maps.goals
+        cats = {o.id: o.category for o in scene.objects if o.level == lv.index}   # each reported on its level
+        dropped = {r: Counter(cats[i] for i in ids if i in cats) for r, ids in goals.dropped.items()}
+        reports.append(LevelReport(lv.index, float(lv.height), float(maps.navmap.free_area),
+                                   Counter(g.object.category for g in goals.goals), dropped))
     render_faces = None
     if simplify is not None:
         scene.render_parts = simplify_parts(scene.parts, simplify)

@@ -7,7 +7,7 @@ door frames and overhangs that would cut doorways shut. The kit does that in
 five steps a student can follow:
 
 1. **Band faces**: every face whose height range meets the open band
-   (floor + 0.3, floor + 2.0) m, clipped to the band (only the part of a
+   (floor + 0.3, floor + 2.0) m, floor = the floor's own surface near the level height (`floor_surface`), clipped to the band (only the part of a
    slanted face inside the band blocks; vertical faces are unchanged).
 2. **Projection, one triangle at a time**: each clipped face is drawn into a
    top-down raster (1 cm/px in the paper) as its filled 2-D triangle *and* its
@@ -44,6 +44,12 @@ RAW_OCCUPIED, RAW_NO_FLOOR, RAW_WALKABLE = 0, 128, 255  # pixel values of the sa
 
 
 MAX_NAVMAP_PIXELS = 50_000_000    # a larger map is refused, as a floor plan is (a mesh in centimetres)
+# The band is measured from the floor's own surface: the area-weighted median height of the near-horizontal
+# faces within this many metres of the level height. Door lintels sit at exactly band_high (2.0 m doors)
+# above the floor: measured from a level height a fraction of a millimetre too high (a floor plan's own
+# estimate, 0.4 mm above the scene's level in one apartment), their sides entered the band, closed every
+# doorway and cut whole rooms off the map (tests/test_navmap.py).
+FLOOR_SNAP = 0.02                 # m
 
 
 def _name(scene_or_mesh) -> str:
@@ -226,17 +232,19 @@ def navigable_map(scene_or_mesh, level: int = 0, config: NavMapConfig | None = N
                              "is too large; is the mesh in metres? (else set a coarser NavMapConfig.resolution)")
 
     # 1-2. faces meeting the open band, clipped to it, projected one triangle at a time
-    lo, hi = h + cfg.band_low, h + cfg.band_high
     zmin, zmax = _min3(tri[..., 2]), _max3(tri[..., 2])                 # (F,) metres
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    nz = np.abs(n[:, 2]) / np.maximum(norm, 1e-12)                       # (F,) |z| of the unit normal
+    base = floor_surface(zmin, zmax, nz, norm / 2, h, cfg.floor_min_normal_z)   # the floor the band stands on
+    lo, hi = base + cfg.band_low, base + cfg.band_high
     band = tri[(zmin < hi) & (zmax > lo)]                                # (B, 3, 3)
     band_xy = clip_to_slab(band, lo, hi) if cfg.clip_to_band else band[..., :2]
     occupied = rasterize_triangles(band_xy, frame)                       # (H, W) bool
 
     # 3. floor support: near-horizontal faces at floor level
     if cfg.require_floor:
-        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        nz = np.abs(n[:, 2]) / np.maximum(np.linalg.norm(n, axis=1), 1e-12)
-        floor = (nz >= cfg.floor_min_normal_z) & (zmin >= h - cfg.floor_below) & (zmax <= lo)
+        floor = (nz >= cfg.floor_min_normal_z) & (zmin >= base - cfg.floor_below) & (zmax <= lo)
         support = rasterize_triangles(tri[floor][..., :2], frame)
     else:
         support = np.ones(frame.shape, bool)
@@ -256,6 +264,23 @@ def navigable_map(scene_or_mesh, level: int = 0, config: NavMapConfig | None = N
     # 5. connected regions
     nav.free = _keep_regions(eroded, keep, nav, where)
     return nav
+
+
+def floor_surface(zmin, zmax, nz, area, level_height: float, min_normal_z: float = 0.7) -> float:
+    """The height (m) of the floor surface at a level: the area-weighted median height of the near-horizontal
+    faces (|n_z| >= min_normal_z) lying within FLOOR_SNAP of `level_height`; `level_height` when none do.
+
+    zmin, zmax, nz, area: (F,) per face, world metres, |z| of the unit normal, m^2. A level height off by a
+    few millimetres (an estimate) gives the same surface, so the same map.
+    """
+    z = 0.5 * (zmin + zmax)
+    near = (nz >= min_normal_z) & (area > 0) & (np.abs(z - level_height) <= FLOOR_SNAP) & (zmax - zmin <= FLOOR_SNAP)
+    if not near.any():
+        return float(level_height)
+    z, w = z[near], area[near]
+    order = np.argsort(z, kind="stable")
+    cum = np.cumsum(w[order])
+    return float(z[order][np.searchsorted(cum, 0.5 * cum[-1])])
 
 
 def mesh_triangles(scene_or_mesh) -> np.ndarray:
