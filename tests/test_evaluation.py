@@ -14,7 +14,7 @@ from floverse_lite.evaluation.metrics import (
     summarize,
     wilson_interval,
 )
-from floverse_lite.evaluation.occupancy import camera_rays, depth_obstacles
+from floverse_lite.evaluation.occupancy import depth_obstacles
 from floverse_lite.evaluation.perturb import transform_plan
 from floverse_lite.evaluation.protocol import ProtocolConfig, ProtocolEnv, run_episode
 from floverse_lite.geometry.floorplan import floor_plan
@@ -235,7 +235,7 @@ def test_safest_prefers_the_sample_nearest_the_mean_when_all_are_clear():
 def test_camera_rays_match_the_simulator_and_depth_finds_the_wall():
     scene = room()
     with Simulator(scene, CAM) as sim:
-        np.testing.assert_allclose(camera_rays(CAM), sim.pixel_rays())
+        np.testing.assert_allclose(CAM.camera.rays(), sim.pixel_rays())
         obs = sim.render(5.0, 2.0, 0.0)                       # facing the east wall at x = 10
     pts = depth_obstacles(obs.depth, [5.0, 2.0, 0.0], CAM, max_range=8.0)
     on_wall = (np.abs(pts[:, 0] - 10.0) < 0.02) | (np.abs(pts[:, 1]) < 0.02) | (np.abs(pts[:, 1] - 4.0) < 0.02)

@@ -24,12 +24,12 @@ The grid convention (`BEVGrid`), used by everything that touches the local map
 - Defaults: 20 rows x 50 columns at 0.1 m (2 m ahead x 5 m wide), the paper's
   text; `BEVGrid.released()` gives the authors' released 40 x 50 (4 m x 5 m).
 
-Occupancy rule. Every depth pixel closer than the far plane is turned back
-into a 3-D point with the simulator's own camera model
-(`floverse_lite.sim.simulator.pixel_rays`: z-depth, the rays TinyRenderer
-samples). A point whose height above the floor lies in the agent's body band
-[agent_bottom, agent_top] (0.10-1.50 m: what the agent's cylinder would hit;
-the floor and door lintels are not obstacles) marks its cell 0 (obstacle).
+Occupancy rule. Every depth pixel that saw something (`Camera.saw`: closer than
+the far plane) is turned back into a 3-D point with the simulator's own camera
+model (`floverse_lite.geometry.camera.Camera`: z-depth, the rays TinyRenderer
+samples). A point in the agent's body band (`Camera.in_body`, 0.10-1.50 m above
+the floor: what the agent's cylinder would hit; the floor and door lintels are
+not obstacles) marks its cell 0 (obstacle).
 **Every other cell is 1 (free), seen or not**: cells outside the camera's
 view (the wedge behind 45 degrees either side, the strip under the camera's
 lower field of view) and cells hidden behind an obstacle are unknown to the
@@ -41,12 +41,12 @@ the camera's view wedge for plots.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from ..sim.simulator import SimConfig, pixel_rays
+from ..geometry.camera import Camera, as_camera
 
 
 @dataclass(frozen=True)
@@ -142,43 +142,42 @@ def _as_batch(depth) -> torch.Tensor:
     return d
 
 
-def camera_rays(camera: SimConfig, height: int, width: int) -> torch.Tensor:
-    """(H, W, 3) float32 rays of the simulator's camera for an H x W depth image (agent frame, per metre)."""
-    if (height, width) != (camera.height, camera.width):
-        # Same field of view at another resolution (e.g. a policy that resized its input).
-        camera = replace(camera, height=height, width=width)
-    return torch.from_numpy(pixel_rays(camera)).float()
+def camera_rays(camera, height: int, width: int) -> torch.Tensor:
+    """(H, W, 3) float32 rays of the camera (a `Camera` or a `SimConfig`) for an H x W depth image (agent frame,
+    per metre); another size than the camera's keeps its field of view (e.g. a policy that resized its input)."""
+    return torch.from_numpy(as_camera(camera).rays(height, width)).float()
 
 
-def depth_points(depth, camera: SimConfig | None = None) -> torch.Tensor:
+def depth_points(depth, camera: Camera | None = None) -> torch.Tensor:
     """Metric z-depth -> (B, H, W, 3) points: agent-frame x (forward), y (left), z above the floor, metres."""
-    camera = camera or SimConfig()
+    camera = as_camera(camera)
     d = _as_batch(depth)
     rays = camera_rays(camera, d.shape[-2], d.shape[-1])           # (H, W, 3)
     pts = d[..., None] * rays                                      # (B, H, W, 3) from the camera
     return torch.cat([pts[..., :2], pts[..., 2:] + camera.camera_height], dim=-1)
 
 
-def occupancy(depth, grid: BEVGrid | None = None, camera: SimConfig | None = None,
+def occupancy(depth, grid: BEVGrid | None = None, camera: Camera | None = None,
               z_min: float | None = None, z_max: float | None = None) -> torch.Tensor:
     """BEV occupancy (B, rows, cols) float32 of depth images: 1 free (or unseen), 0 obstacle.
 
     depth: (H, W), (B, H, W) or (B, 1, H, W) metric z-depth, metres, from the
-    simulator's camera `camera` (default SimConfig()). Pixels at or beyond the
-    far plane saw nothing. z_min, z_max: the height band above the floor that
-    counts as obstacle (default the agent's body, camera.agent_bottom ..
-    camera.agent_top). See the module docstring for the rule and the grid.
+    simulator's camera `camera` (a `Camera` or a `SimConfig`; default Camera()). Pixels
+    at the far plane saw nothing (`Camera.saw`). z_min, z_max: the height band above
+    the floor that counts as obstacle (default the agent's body, `Camera.in_body`).
+    See the module docstring for the rule and the grid.
     """
     grid = grid or BEVGrid()
-    camera = camera or SimConfig()
-    z_min = camera.agent_bottom if z_min is None else z_min
-    z_max = camera.agent_top if z_max is None else z_max
+    camera = as_camera(camera)
     d = _as_batch(depth)
     B = d.shape[0]
     pts = depth_points(d, camera)                                  # (B, H, W, 3)
     row = torch.floor((pts[..., 0] - grid.x0) / grid.cell).long()
     col = torch.floor((grid.half_width - pts[..., 1]) / grid.cell).long()
-    hit = ((d < camera.far * (1 - 1e-4)) & (pts[..., 2] >= z_min) & (pts[..., 2] <= z_max)
+    z = pts[..., 2]
+    band = camera.in_body(z) if z_min is None and z_max is None else (
+        (z >= (camera.agent_bottom if z_min is None else z_min)) & (z <= (camera.agent_top if z_max is None else z_max)))
+    hit = (camera.saw(d) & band
            & (row >= 0) & (row < grid.rows) & (col >= 0) & (col < grid.cols))
     b = torch.arange(B).view(B, 1, 1).expand_as(row)
     flat = (b * grid.rows + row) * grid.cols + col                 # (B, H, W) index into the flat maps
@@ -187,13 +186,13 @@ def occupancy(depth, grid: BEVGrid | None = None, camera: SimConfig | None = Non
     return occ.view(B, grid.rows, grid.cols)
 
 
-def view_mask(grid: BEVGrid | None = None, camera: SimConfig | None = None) -> np.ndarray:
+def view_mask(grid: BEVGrid | None = None, camera: Camera | None = None) -> np.ndarray:
     """(rows, cols) bool: cells whose centre lies inside the camera's horizontal view wedge and range.
 
     Only for pictures: cells outside it are never seen and read free (module docstring).
     """
     grid = grid or BEVGrid()
-    camera = camera or SimConfig()
+    camera = as_camera(camera)
     rows, cols = np.meshgrid(np.arange(grid.rows), np.arange(grid.cols), indexing="ij")
     xy = grid.centre(rows, cols)
     t = math.tan(math.radians(camera.hfov_deg) / 2)

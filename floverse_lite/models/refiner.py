@@ -38,7 +38,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from ..sim.simulator import SimConfig
+from ..geometry.camera import Camera
 from .bev import BEVGrid, occupancy
 from .diffusion import TrajectoryDiffusion, normalize_actions, unnormalize_actions
 from .sdf import SDFEncoder, collision_loss, read_sdf, signed_distance
@@ -59,18 +59,16 @@ class RefinerConfig:
     horizon: int = 16                 # T waypoints
     alpha: float = 0.1                # weight of the collision term (paper)
     lam: float = 1.0                  # lambda in exp(-lambda rho) (paper)
-    camera: dict = field(default_factory=lambda: asdict(SimConfig()))  # the depth camera (SimConfig fields)
+    camera: dict = field(default_factory=lambda: asdict(Camera()))  # the depth camera (`geometry.camera.Camera`)
 
     @property
     def grid(self) -> BEVGrid:
         return BEVGrid(self.rows, self.cols, self.cell)
 
     @property
-    def sim_config(self) -> SimConfig:
-        cam = dict(self.camera)
-        if "light_direction" in cam:
-            cam["light_direction"] = tuple(cam["light_direction"])
-        return SimConfig(**cam)
+    def camera_model(self) -> Camera:
+        """The depth camera the BEV is built with."""
+        return Camera.from_dict(self.camera)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -82,11 +80,8 @@ class RefinerConfig:
         d = dict(d)
         d["down_dims"] = tuple(d.get("down_dims", cls.down_dims))
         d.setdefault("unet_blocks", 2)      # refiners written before the option had two blocks per level
-        if "camera" in d:
-            cam = dict(d["camera"])
-            if "light_direction" in cam:
-                cam["light_direction"] = tuple(cam["light_direction"])
-            d["camera"] = cam
+        if "camera" in d:   # refiners written before the camera model stored the simulator's settings: keep the camera
+            d["camera"] = Camera.from_dict(d["camera"]).to_dict()
         return cls(**d)
 
 
@@ -97,7 +92,7 @@ class TrajectoryRefiner(nn.Module):
         super().__init__()
         self.config = cfg = config or RefinerConfig()
         self.grid = cfg.grid
-        self.camera = cfg.sim_config
+        self.camera = cfg.camera_model
         self.sdf_encoder = SDFEncoder(cfg.embed_dim)
         self.cond_dim = cfg.embed_dim + 5 * cfg.horizon
         self.unet = ConditionalUnet1D(2, self.cond_dim, cfg.down_dims, blocks=cfg.unet_blocks)

@@ -59,6 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SceneError
+from ..geometry.camera import Camera, as_camera
 from ..geometry.sceneio import Scene
 from .meshsplit import MAX_VERTICES, split_mesh, split_triangles
 
@@ -107,8 +108,13 @@ class SimConfig:
     @property
     def vfov_deg(self) -> float:
         """Vertical field of view, degrees, from the horizontal one and the aspect W/H."""
-        half = math.atan(math.tan(math.radians(self.hfov_deg) / 2) * self.height / self.width)
-        return math.degrees(2 * half)
+        return self.camera.vfov_deg
+
+    @property
+    def camera(self) -> Camera:
+        """The depth camera and body band of these settings (`geometry.camera`: rays, far plane, band)."""
+        return Camera(self.width, self.height, self.hfov_deg, self.camera_height, self.near, self.far,
+                      self.agent_bottom, self.agent_top)
 
 
 @dataclass(frozen=True)
@@ -349,24 +355,11 @@ class Simulator:
         self._shown = visible.copy()
 
 
-def pixel_rays(config: SimConfig) -> np.ndarray:
-    """(H, W, 3) float64 direction of each pixel per metre of depth, agent frame (x forward, y left, z up).
-
-    A pixel with depth d sees the point camera + d * pixel_rays(config)[r, c]
-    (x component 1: depth is z-depth). These are the rays TinyRenderer really
-    samples: column c at c pixels from the left image edge and row r at r + 1
-    pixels from the top (measured here; not the pixel centres c + 0.5, r + 0.5).
-    A function of the camera alone (no pybullet), so models can back-project depth.
-    """
-    cfg = config
-    th = math.tan(math.radians(cfg.hfov_deg) / 2)
-    tv = math.tan(math.radians(cfg.vfov_deg) / 2)
-    left = (1.0 - np.arange(cfg.width) / (cfg.width / 2)) * th           # (W,)
-    up = (1.0 - (np.arange(cfg.height) + 1.0) / (cfg.height / 2)) * tv   # (H,)
-    rays = np.ones((cfg.height, cfg.width, 3))
-    rays[..., 1] = left[None, :]
-    rays[..., 2] = up[:, None]
-    return rays
+def pixel_rays(config) -> np.ndarray:
+    """(H, W, 3) float64 direction of each pixel per metre of depth, agent frame (x forward, y left, z up):
+    `geometry.camera.Camera.rays` of the config's camera (a SimConfig or a Camera). A pixel with depth d
+    sees the point camera + d * pixel_rays(config)[r, c]; no pybullet needed."""
+    return as_camera(config).rays()
 
 
 def import_pybullet():
