@@ -44,8 +44,6 @@ def test_train_refiner_logs_both_terms_and_resumes(small_dataset, tmp_path):
     assert ckpt2["step"] == 6 and [e["step"] for e in ckpt2["log"]] == [2, 4, 6]
     assert any("resuming" in m for m in msgs)
     sdf = signed_distance(np.ones((2, 20, 50), np.float32), r2.grid)
-    rep = clearance_report(r2, sdf, torch.zeros(2, 16, 2), torch.Generator().manual_seed(0))
-    assert rep["refined"].shape == (2, 16, 2) and rep["hit_before"] == 0.0
 
     # the shipped form: weights only; it loads, refines the same, and refuses to resume
     exp = export_refiner(out, tmp_path / "weights.pt")
@@ -68,3 +66,37 @@ def test_load_refiner_rejects_other_files(tmp_path):
     torch.save({"state_dict": {}}, p)
     with pytest.raises(FloverseError, match="not a floverse-lite"):
         load_refiner(p)
+
+
+def _box_ahead(refiner, n=8):
+    """SDFs (n, 20, 50) of a box 0.8-1.1 m ahead across the heading, and n straight 1.6 m plans through it."""
+    occ = np.ones((n, 20, 50), np.float32)
+    occ[:, 8:11, 23:27] = 0
+    x = 0.1 * torch.arange(1, 17, dtype=torch.float32)
+    return signed_distance(occ, refiner.grid), torch.stack([x, torch.zeros(16)], -1).expand(n, 16, 2).clone()
+
+
+def test_clearance_report_sees_a_refiner_move_a_plan_off_an_obstacle():
+    """The bundled refiner moves plans that run through a box away from it; a refiner that returns its input
+    does not, and the report says so (numbers checked against the SDF read directly)."""
+    from floverse_lite.models.checkpoint import load_refiner as load
+    from floverse_lite.samples import SAMPLES_DIR
+
+    trained, _ = load(SAMPLES_DIR / "checkpoints" / "refiner.pt")
+    sdf, coarse = _box_ahead(trained)
+    rep = clearance_report(trained, sdf, coarse, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(rep["min_clear_before"], read_sdf(sdf, coarse, trained.grid).amin(-1))
+    torch.testing.assert_close(rep["min_clear_after"], read_sdf(sdf, rep["refined"], trained.grid).amin(-1))
+    assert rep["hit_before"] == 1.0 and rep["hit_after"] < 1.0                      # every plan hit; fewer do
+    assert rep["min_clear_after"].mean() > rep["min_clear_before"].mean() + 0.02
+
+    class Unchanged(TrajectoryRefiner):
+        def refine(self, coarse, sdf, generator=None):
+            return coarse.clone()
+
+    same = clearance_report(Unchanged(SMALL), sdf, coarse, torch.Generator().manual_seed(0))
+    assert same["hit_after"] == same["hit_before"] == 1.0
+    torch.testing.assert_close(same["min_clear_after"], same["min_clear_before"])
+    clear = coarse.clone()
+    clear[..., 1] = 1.5                                                             # 1.5 m to the left of the box
+    assert clearance_report(Unchanged(SMALL), sdf, clear, torch.Generator())["hit_before"] == 0.0

@@ -38,7 +38,7 @@ from ..data.episodes import LevelMaps, clearance_cost
 from ..errors import PlanningError
 from ..geometry.astar import PLANNING_CELL, plan_path, resample_path
 from ..geometry.frames import to_agent_frame
-from ..geometry.grid import GridFrame
+from ..geometry.grid import GridFrame, any_pool
 from ..sim.simulator import SimConfig
 from .agent import Task
 from .occupancy import ObstacleGrid, depth_obstacles
@@ -145,12 +145,8 @@ def plan_blocked(plan, cell: float = PLANNING_CELL) -> tuple[np.ndarray, GridFra
     """
     res = plan.frame.resolution
     k = max(1, int(round(cell / res)))
-    H, W = plan.image.shape
-    rows, cols = -(-H // k), -(-W // k)
-    walls = np.zeros((rows * k, cols * k), bool)
-    walls[:H, :W] = plan.image == 0
-    blocked = walls.reshape(rows, k, cols, k).any(axis=(1, 3))
-    return blocked, GridFrame(k * res, plan.frame.origin, (rows, cols))
+    blocked = any_pool(plan.image == 0, k)                   # beyond the plan: not a wall (the agent may stand there)
+    return blocked, GridFrame(k * res, plan.frame.origin, blocked.shape)
 
 
 def _clear_disc(free: np.ndarray, frame: GridFrame, xy, radius: float) -> None:

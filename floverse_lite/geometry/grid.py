@@ -108,3 +108,16 @@ def load_raster(png: str | os.PathLike) -> tuple[np.ndarray, GridFrame, dict]:
     if img.ndim == 3:
         img = img[..., ::-1].copy()
     return img, frame, meta
+
+
+def any_pool(mask: np.ndarray, k: int, pad: bool = False) -> np.ndarray:
+    """(ceil(H / k), ceil(W / k)) bool: a coarse cell is True when any of the k x k pixels of `mask` (H, W) under it
+    is; pixels beyond the mask's edge (the last row and column of cells may overhang it) read `pad`.
+
+    E.g. the cells of a floor plan holding any wall pixel (`mask = plan.image == 0`)."""
+    H, W = mask.shape
+    h, w = -(-H // k), -(-W // k)
+    full = np.full((h * k, w * k), bool(pad))
+    full[:H, :W] = mask
+    return full.reshape(h, k, w, k).any(axis=(1, 3))
+

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..geometry.floorplan import FloorPlan
 from ..geometry.frames import to_agent_frame
+from ..geometry.grid import any_pool
 
 PLAN_VIEWS = ("global", "egocentric", "route", "none")
 ROUTE_CELL = 0.10          # m, cell of the route field
@@ -113,11 +114,8 @@ class RouteField:
         f = plan.frame
         k = max(1, int(round(cell / f.resolution)))
         self.cell = k * f.resolution
-        H, W = f.shape
-        h, w = -(-H // k), -(-W // k)
-        wall = np.ones((h * k, w * k), bool)                     # padding outside the plan is wall
-        wall[:H, :W] = plan.image == 0
-        blocked = wall.reshape(h, k, w, k).any(axis=(1, 3))      # (h, w) a cell with any wall pixel
+        blocked = any_pool(plan.image == 0, k, pad=True)         # (h, w) a cell with any wall pixel; outside: wall
+        h, w = blocked.shape
         free = ~blocked
         clearance = ndimage.distance_transform_edt(free) * self.cell
         cost = 1.0 + 3.0 * np.clip(1.0 - clearance / ROUTE_CLEARANCE, 0.0, 1.0)   # (h, w) per metre
