@@ -1,7 +1,7 @@
 """Bring your own building: turn a user's mesh (GLB, OBJ, PLY, ...) into a kit scene folder.
 
 `import_building(mesh, out)` (the library side of `python -m floverse_lite import`)
-loads the mesh (`sceneio.load_mesh`: world frame, metres, its up axis found from
+loads the mesh (`meshfile.load_mesh`: world frame, metres, its up axis found from
 the geometry or given), finds its floors (`floorplan.estimate_levels`, Algorithm A1 lines
 1-4) and stores their heights as the scene's `levels`, puts every listed
 object on the level it stands on, and writes `mesh.glb` + `scene.json`: the
@@ -26,7 +26,8 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .sceneio import Scene, load_mesh, save_scene
+from .meshfile import load_mesh
+from .sceneio import Scene, save_scene
 
 LEVEL_TOLERANCE = 0.5   # m: an object whose box bottom is at most this far below a floor stands on it
 
@@ -84,15 +85,14 @@ def import_building(mesh: str | os.PathLike, out: str | os.PathLike, objects=Non
                     navmap_config=None) -> ImportReport:
     """Write the kit scene folder `out` for the mesh file `mesh`; return what was found.
 
-    objects: an optional object list (JSON file or list of dicts; see `sceneio.load_mesh`).
-    up: "auto" (found from the geometry, `sceneio.detect_up`), "z", "y" or "x": the file's up axis. name: the scene's name (default: the folder's name,
+    objects: an optional object list (JSON file or list of dicts; see `meshfile.load_mesh`).
+    up: "auto" (found from the geometry, `meshfile.detect_up`), "z", "y" or "x": the file's up axis. name: the scene's name (default: the folder's name,
     as for generated scenes). simplify: a face budget for the drawn copy (None: draw the full mesh).
     Raises MeshError / SceneError for unreadable input, FloorPlanError when no floor is found,
     ValueError for bad arguments (an `out` that holds other files than a scene's).
     """
     from .floorplan import estimate_levels
-    from .navmap import NavMapConfig, navigable_map
-    from .objectgoals import object_goals
+    from .level import build_level
     from .simplify import simplify_parts
 
     out = Path(out)
@@ -105,15 +105,14 @@ def import_building(mesh: str | os.PathLike, out: str | os.PathLike, objects=Non
     scene.levels = [float(lv.height) for lv in levels]
     for o in scene.objects:
         o.level = object_level(o, scene.levels)
-    nav_cfg = navmap_config or NavMapConfig()
     reports = []
     for lv in levels:
-        nav = navigable_map(scene, lv.index, nav_cfg)
-        goals = object_goals([o for o in scene.objects if o.level == lv.index], nav)
-        cats = {o.id: o.category for o in scene.objects}
-        reports.append(LevelReport(lv.index, float(lv.height), float(nav.free_area),
-                                   Counter(g.object.category for g in goals.goals),
-                                   {r: Counter(cats[i] for i in ids) for r, ids in goals.dropped.items()}))
+        maps = build_level(scene, lv.index, navmap_config=navmap_config, with_plan=False)   # as collect does
+        goals = maps.goals
+        cats = {o.id: o.category for o in scene.objects if o.level == lv.index}   # each reported on its level
+        dropped = {r: Counter(cats[i] for i in ids if i in cats) for r, ids in goals.dropped.items()}
+        reports.append(LevelReport(lv.index, float(lv.height), float(maps.navmap.free_area),
+                                   Counter(g.object.category for g in goals.goals), dropped))
     render_faces = None
     if simplify is not None:
         scene.render_parts = simplify_parts(scene.parts, simplify)

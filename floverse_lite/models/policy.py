@@ -19,31 +19,18 @@ in half of training); `none` gives nothing.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from ..geometry.floorplan import FloorPlan
 from ..geometry.frames import to_agent_frame
-from ..sim.episode import GOAL_TYPES
-from .checkpoint import CheckpointError, load_checkpoint
+from ..sim.episode import GOAL_TYPES, Task
+from .checkpoint import load_planner, load_refiner
 from .labels import EMBED_DIM, LabelEmbeddings
 from .planner import PlannerConfig, ThreeDiffPlanner
 from .planviews import EgocentricView, RouteField, global_view
-from .refiner import TrajectoryRefiner, load_refiner, refiner_from_state
+from .refiner import TrajectoryRefiner
 from .sdf import LocalSDF
-
-
-@dataclass
-class Task:
-    """What the agent is given at the start of an episode (CONTRACT)."""
-
-    goal_type: str                      # "point" | "object" | "image"
-    floor_plan: FloorPlan               # the level's floor plan
-    goal_xy: np.ndarray | None = None   # (2,) world m; always for point goals; object/image only if "goal position given"
-    category: str | None = None         # object goals
-    goal_image: np.ndarray | None = None  # (H, W, 3) uint8, image goals
 
 
 def _resize(img: np.ndarray, size: int) -> np.ndarray:
@@ -75,20 +62,10 @@ class PlannerPolicy:
         planner's samples with; None uses the one stored in the planner checkpoint under "refiner",
         if any (then `sample(..., refine=True)` returns refined trajectories).
         """
-        state = load_checkpoint(path, map_location="cpu")
-        try:
-            config = PlannerConfig.from_dict(state["config"])
-        except (TypeError, ValueError) as e:
-            raise CheckpointError(f"{path}: its config cannot be read ({e})") from e
-        model = ThreeDiffPlanner(config)
-        weights = {k: v.float() if v.is_floating_point() else v for k, v in state["ema"].items()}
-        try:
-            model.load_state_dict(weights)
-        except RuntimeError as e:
-            raise CheckpointError(f"{path}: its weights do not fit its config ({str(e)[:300]})") from e
-        if refiner is None and state.get("refiner") is not None:
-            refiner = refiner_from_state(state["refiner"], f"the refiner stored in {path}")
-        elif refiner is not None and not isinstance(refiner, TrajectoryRefiner):
+        model, stored = load_planner(path)
+        if refiner is None:
+            refiner = stored
+        elif not isinstance(refiner, TrajectoryRefiner):
             refiner, _ = load_refiner(refiner)
         return cls(model, device, refiner)
 

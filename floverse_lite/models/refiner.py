@@ -32,17 +32,13 @@ the network through eps_pred. The denoising target is the expert trajectory.
 """
 from __future__ import annotations
 
-import io
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from ..errors import FloverseError
-from ..fileio import atomic_write
-from ..sim.simulator import SimConfig
+from ..geometry.camera import Camera
 from .bev import BEVGrid, occupancy
 from .diffusion import TrajectoryDiffusion, normalize_actions, unnormalize_actions
 from .sdf import SDFEncoder, collision_loss, read_sdf, signed_distance
@@ -63,18 +59,16 @@ class RefinerConfig:
     horizon: int = 16                 # T waypoints
     alpha: float = 0.1                # weight of the collision term (paper)
     lam: float = 1.0                  # lambda in exp(-lambda rho) (paper)
-    camera: dict = field(default_factory=lambda: asdict(SimConfig()))  # the depth camera (SimConfig fields)
+    camera: dict = field(default_factory=lambda: asdict(Camera()))  # the depth camera (`geometry.camera.Camera`)
 
     @property
     def grid(self) -> BEVGrid:
         return BEVGrid(self.rows, self.cols, self.cell)
 
     @property
-    def sim_config(self) -> SimConfig:
-        cam = dict(self.camera)
-        if "light_direction" in cam:
-            cam["light_direction"] = tuple(cam["light_direction"])
-        return SimConfig(**cam)
+    def camera_model(self) -> Camera:
+        """The depth camera the BEV is built with."""
+        return Camera.from_dict(self.camera)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -86,11 +80,8 @@ class RefinerConfig:
         d = dict(d)
         d["down_dims"] = tuple(d.get("down_dims", cls.down_dims))
         d.setdefault("unet_blocks", 2)      # refiners written before the option had two blocks per level
-        if "camera" in d:
-            cam = dict(d["camera"])
-            if "light_direction" in cam:
-                cam["light_direction"] = tuple(cam["light_direction"])
-            d["camera"] = cam
+        if "camera" in d:   # refiners written before the camera model stored the simulator's settings: keep the camera
+            d["camera"] = Camera.from_dict(d["camera"]).to_dict()
         return cls(**d)
 
 
@@ -101,7 +92,7 @@ class TrajectoryRefiner(nn.Module):
         super().__init__()
         self.config = cfg = config or RefinerConfig()
         self.grid = cfg.grid
-        self.camera = cfg.sim_config
+        self.camera = cfg.camera_model
         self.sdf_encoder = SDFEncoder(cfg.embed_dim)
         self.cond_dim = cfg.embed_dim + 5 * cfg.horizon
         self.unet = ConditionalUnet1D(2, self.cond_dim, cfg.down_dims, blocks=cfg.unet_blocks)
@@ -188,46 +179,3 @@ class TrajectoryRefiner(nn.Module):
         c = torch.as_tensor(coarse).float()
         refined = self.refine(c, sdf, generator)
         return refined.double().numpy(), LocalSDF(sdf[0], self.grid)
-
-
-def refiner_state(refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list) -> dict:
-    """The refiner checkpoint dict (kind "floverse-lite-refiner/1": config dict, weights, optimiser, schedule,
-    step, log), as `save_refiner` writes it and as a planner checkpoint embeds it under "refiner"."""
-    return {"kind": "floverse-lite-refiner/1", "config": refiner.config.to_dict(),
-            "state_dict": refiner.state_dict(),
-            "optimizer": optimizer.state_dict() if optimizer is not None else None,
-            "scheduler": scheduler.state_dict() if scheduler is not None else None,
-            "step": int(step), "log": log}
-
-
-def save_refiner(path, refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list) -> Path:
-    """Write a refiner checkpoint atomically (`refiner_state`)."""
-    buf = io.BytesIO()
-    torch.save(refiner_state(refiner, optimizer, scheduler, step, log), buf)
-    return atomic_write(path, buf.getvalue())
-
-
-def refiner_from_state(state: dict, source="a checkpoint") -> TrajectoryRefiner:
-    """A refiner (eval mode) from a checkpoint dict of `save_refiner` (also as embedded in a planner checkpoint)."""
-    if not isinstance(state, dict) or state.get("kind") != "floverse-lite-refiner/1":
-        got = state.get("kind") if isinstance(state, dict) else type(state).__name__
-        raise FloverseError(f"{source} is not a refiner checkpoint (kind {got!r}, expected 'floverse-lite-refiner/1')")
-    try:
-        refiner = TrajectoryRefiner(RefinerConfig.from_dict(state["config"]))
-        refiner.load_state_dict(state["state_dict"])
-    except (KeyError, TypeError, ValueError, RuntimeError) as e:
-        raise FloverseError(f"{source}: its refiner config or weights cannot be read ({str(e)[:300]})") from e
-    return refiner.eval()
-
-
-def load_refiner(path, device="cpu") -> tuple[TrajectoryRefiner, dict]:
-    """A refiner from a checkpoint written by `save_refiner` (read with weights_only) and the checkpoint dict."""
-    path = Path(path)
-    if not path.is_file():
-        raise FloverseError(f"refiner checkpoint {path} does not exist; train one with "
-                            "`python -m floverse_lite train-refiner --data DIR --out PATH`")
-    try:
-        ckpt = torch.load(path, map_location=device, weights_only=True)
-    except Exception as e:   # truncated, corrupt, not a torch file
-        raise FloverseError(f"{path} is not a readable refiner checkpoint ({type(e).__name__}: {str(e)[:200]})") from e
-    return refiner_from_state(ckpt, str(path)).to(device), ckpt
