@@ -11,13 +11,17 @@ from floverse_lite.evaluation.baselines import AStarAgent, StraightAgent, plan_b
 from floverse_lite.evaluation.metrics import (
     difficulty_bin,
     spl,
+    spl_reference,
     summarize,
     wilson_interval,
 )
 from floverse_lite.evaluation.occupancy import camera_rays, depth_obstacles
 from floverse_lite.evaluation.perturb import transform_plan
 from floverse_lite.evaluation.protocol import ProtocolConfig, ProtocolEnv, run_episode
+from floverse_lite.geometry.astar import resample_path
 from floverse_lite.geometry.floorplan import floor_plan
+from floverse_lite.geometry.frames import to_agent_frame
+from floverse_lite.geometry.grid import GridFrame
 from floverse_lite.geometry.navmap import NavMapConfig, navigable_map
 from floverse_lite.geometry.sceneio import Part, Scene
 from floverse_lite.sim.episode import Episode
@@ -75,14 +79,67 @@ def run(scene, agent, ep, config=ProtocolConfig(), trace=None, goal_xy=None):
 # ----------------------------------------------------------------------------- hand-made cases
 
 
-def test_straight_line_succeeds_in_41_steps_with_spl_one():
-    r = run(room(), StraightAgent(), point_episode([1.0, 2.0, 0.0], [6.05, 2.0], 5.05))
+class PolylineAgent:
+    """Walks a world polyline through `corners` in 10 cm waypoints (the next 16 from where it is)."""
+
+    name = "polyline"
+
+    def __init__(self, corners):
+        self.way = resample_path(np.asarray(corners, float), 0.10)            # (N, 2) world
+
+    def reset(self, task):
+        self.i = 0
+
+    def act(self, obs):
+        ahead = self.way[self.i + 1:self.i + 17]
+        ahead = np.vstack([ahead, np.repeat(self.way[-1:], 16 - len(ahead), axis=0)])
+        self.i += 10
+        return to_agent_frame(ahead, obs["pose"])
+
+
+def test_straight_line_succeeds_in_41_steps_and_spl_measures_to_the_success_region():
+    ep = point_episode([1.0, 2.0, 0.0], [6.05, 2.0], 5.05)
+    r = run(room(), StraightAgent(), ep)
     # 10 cm waypoints: after 41 of them the agent is at x = 5.1, 0.95 m from the goal (after 40: 1.05 m)
     assert r["success"] and r["failure"] == "" and r["collisions"] == 0
     assert r["steps"] == 41 and r["inferences"] == 5
     assert r["path_length"] == pytest.approx(4.1, abs=1e-6)
-    assert r["spl"] == pytest.approx(1.0)                  # p = 4.1 < l = 5.05: habitat's SPL is 1
     assert r["positions"][-1] == pytest.approx([5.1, 2.0], abs=1e-3)
+    # l is the shortest path to the region within d = 1 m of the goal: 5.05 - 1 = 4.05 m, not the geodesic 5.05
+    assert r["spl_reference"] == pytest.approx(4.05, abs=1e-6) and r["geodesic"] == pytest.approx(5.05)
+    assert r["spl"] == pytest.approx(4.05 / 4.1) and r["spl"] >= 0.98    # the shortest path scores ~1
+    assert spl(True, r["geodesic"], r["path_length"]) == 1.0             # the old l: 1.0, p < l
+
+
+def test_a_detour_of_known_length_scores_its_ratio_where_the_old_spl_gave_one():
+    ep = point_episode([1.0, 2.0, 0.0], [6.05, 2.0], 5.05)
+    corners = [[1.0, 2.0], [3.5, 3.0], [6.05, 2.0]]                     # up 1 m on the way: a detour
+    r = run(room(), PolylineAgent(corners), ep)
+    # its known length: the 10 cm waypoints walked until the first within 1 m of the goal
+    way = resample_path(np.asarray(corners, float), 0.10)
+    first = int(np.argmax(np.linalg.norm(way - ep.goal, axis=1) <= 1.0))
+    known = float(np.linalg.norm(np.diff(way[:first + 1], axis=0), axis=1).sum())
+    assert r["success"] and r["collisions"] == 0 and r["path_length"] == pytest.approx(known, abs=1e-4)
+    assert 4.3 < known < 4.6                                             # ~ 2.69 m + 1.74 m to the region
+    assert r["spl"] == pytest.approx(4.05 / known, abs=1e-4) and r["spl"] < 0.95
+    assert known < r["geodesic"] and spl(True, r["geodesic"], known) == 1.0   # the old l: 1.0 here too
+
+
+def test_spl_reference_on_a_grid_goes_round_a_wall_and_is_inf_when_cut_off():
+    # 5 cm grid 4 m x 2 m; a wall at x 2.0-2.1 from y 0 up to 1.5 (a gap above)
+    frame = GridFrame(origin=(0.0, 2.0), resolution=0.05, shape=(40, 80))
+    free = np.ones(frame.shape, bool)
+    free[10:, 40:42] = False                                              # rows 10.. are y < 1.5
+    start, goal = frame.index_to_world(np.array([35, 10])), frame.index_to_world(np.array([35, 70]))
+    straight = float(np.linalg.norm(goal - start))                        # 3.0 m
+    l_point = spl_reference(free, frame, start, goal[None], 1e-6)         # the geodesic to the goal point itself
+    l_region = spl_reference(free, frame, start, goal[None], 1.0)
+    assert l_point > straight + 1.0                                       # round the wall
+    assert l_point - 1.2 < l_region < l_point - 0.5                       # the region starts ~1 m before the goal
+    both = spl_reference(free, frame, start, np.stack([goal, frame.index_to_world(np.array([35, 20]))]), 1.0)
+    assert both == pytest.approx(0.0)                                     # the start is in the second region
+    free[:, 40:42] = False                                                # the wall closes: nothing reachable
+    assert spl_reference(free, frame, start, goal[None], 1.0) == math.inf
 
 
 def test_detour_straight_fails_by_collisions_and_astar_on_the_plan_goes_round():
@@ -96,7 +153,8 @@ def test_detour_straight_fails_by_collisions_and_astar_on_the_plan_goes_round():
     a = run(scene, AStarAgent("plan", camera=CAM), ep)
     assert a["success"] and a["collisions"] == 0
     assert max(p[1] for p in a["positions"]) > 2.8           # went through the gap
-    assert a["spl"] == pytest.approx(min(1.0, 8.6 / a["path_length"]))
+    # A* on the plan walks about the shortest way round: SPL near 1, against l to the success region
+    assert a["spl"] == pytest.approx(a["spl_reference"] / a["path_length"], abs=1e-4) and 0.9 < a["spl"] < 1.0
     assert a["path_length"] > np.hypot(6.0, 0.0) - 1.0       # longer than the straight line
 
 
@@ -121,18 +179,19 @@ def test_failure_by_steps_counts_waypoints_not_inferences():
     assert ProtocolConfig().execute == 10 and ProtocolConfig().predict == 16 and ProtocolConfig().n_samples == 30
 
 
-def test_objectnav_any_instance_and_spl_against_the_instance_reached():
+def test_objectnav_any_instance_and_spl_against_the_nearest_success_region():
     # two instances of the category: A 3 m west of the start, B 4.5 m east
     start, a_xy, b_xy = [5.0, 2.0, 0.0], [2.0, 2.0], [9.5, 2.0]
     ep = Episode("obj", "handmade", 0, "object", start, a_xy, [a_xy, b_xy], 3.0, goal_view=[2.0, 2.0, 0.0],
                  category="chair", success_ids=[1, 2], success_geodesic=[3.0, 4.5])
     to_b = run(room(), StraightAgent(), ep, goal_xy=np.array(b_xy))
     assert to_b["success"] and to_b["positions"][-1][0] > 8.0    # succeeded at B, the farther instance
-    assert to_b["spl_reference"] == pytest.approx(4.5)           # SPL against B's shortest path, not A's 3 m
-    assert to_b["spl"] == pytest.approx(min(1.0, 4.5 / to_b["path_length"]))
+    # l: the shortest path into any instance's success region, A's (3 m - d), as where success is declared
+    assert to_b["spl_reference"] == pytest.approx(2.0, abs=0.05)
+    assert to_b["spl"] == pytest.approx(to_b["spl_reference"] / to_b["path_length"]) and to_b["spl"] < 0.7
     assert to_b["geodesic"] == pytest.approx(3.0)                # the nearest instance, for the record
     to_a = run(room(), StraightAgent(), ep, goal_xy=np.array(a_xy))
-    assert to_a["success"] and to_a["spl_reference"] == pytest.approx(3.0)
+    assert to_a["success"] and to_a["spl_reference"] == to_b["spl_reference"] and to_a["spl"] > 0.97
 
 
 def test_oracle_fallback_is_off_by_default_and_labelled_when_on():

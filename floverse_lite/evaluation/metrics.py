@@ -1,10 +1,29 @@
 """SR and SPL with 95% intervals, and the splits every table is shown by (paper §6.1).
 
 SPL follows Anderson et al. 2018 ("On Evaluation of Embodied Navigation
-Agents"), habitat's definition: SPL_i = S_i * l_i / max(p_i, l_i), with S_i
-success, l_i the shortest-path (geodesic) distance from the start to the goal
-(ObjectNav: to the instance reached, `Episode.spl_reference`) and p_i the length
-of the path the agent walked. SR and SPL are the means over episodes.
+Agents"): SPL_i = S_i * l_i / max(p_i, l_i), with S_i success, p_i the length
+of the path the agent walked and l_i the shortest-path length from the start
+to where success is declared. SR and SPL are the means over episodes.
+
+The kit's l (`spl_reference`, stored in every episode record as
+`spl_reference`): the shortest path from the start to the *success region*,
+every navigable point within d (`success_distance`, 1 m) of a success
+position: the goal point, or for object goals any viewpoint of any instance
+(exactly where the evaluator declares success). It is measured on the grid
+the geodesic is measured on (the 5 cm planning grid, 8-connected, no corner
+cutting: `data.episodes.grid_graph`), from the start's cell to the nearest
+free cell whose centre is within d of a success position.
+
+Why not the geodesic to the goal point, habitat's PointNav l: habitat's
+success radius is 0.2 m, where the difference is small; with d = 1 m an agent
+that walks the shortest way stops about 1 m short of the goal, so p < l and
+it scores 1.0 whatever its detours up to ~1 m: in the kit's first results not
+one success of ThreeDiff or of A* on the plan had SPL below 1, and the SPL
+column repeated SR. With l to the region, the shortest path scores ~1 and a
+path twice as long 0.5. (The 8-connected grid overestimates a straight line
+by up to 8% at 22.5 degrees off an axis, as it does for the geodesic, so an
+agent walking the straight line can still reach 1.0; that is a path about
+as short as there is, not a saturation.)
 
 Intervals (95%):
 - SR: the Wilson score interval (exact-coverage behaviour near 0 and 1, where
@@ -35,12 +54,78 @@ Z95 = 1.959963984540054
 DIFFICULTY_BINS = ((1.0, 1.1, "easy (<1.1)"), (1.1, 1.5, "medium (1.1-1.5)"), (1.5, math.inf, "hard (>=1.5)"))
 
 
-def spl(success: bool, geodesic: float, path_length: float) -> float:
-    """S * l / max(p, l) (Anderson et al. 2018). geodesic l and path_length p in metres."""
+def spl(success: bool, reference: float, path_length: float) -> float:
+    """S * l / max(p, l) (Anderson et al. 2018). reference l (`spl_reference`) and path_length p in metres."""
     if not success:
         return 0.0
-    m = max(float(path_length), float(geodesic))
-    return 1.0 if m <= 0 else float(geodesic) / m
+    m = max(float(path_length), float(reference))
+    return 1.0 if m <= 0 else float(reference) / m
+
+
+def success_region(free: np.ndarray, frame, success_xy, success_distance: float) -> np.ndarray:
+    """(h, w) bool: the free cells of the grid whose centre is within `success_distance` (m) of any of
+    `success_xy` ((K, 2) world, metres): where the evaluator declares success, on the planning grid."""
+    region = np.zeros(free.shape, bool)
+    d = float(success_distance)
+    for xy in np.asarray(success_xy, float).reshape(-1, 2):
+        # only the window around each position is looked at (K viewpoints x a 2d-wide square)
+        lo = frame.world_to_index(xy + [-d, d])          # (row, col) of the top-left corner
+        hi = frame.world_to_index(xy + [d, -d]) + 1      # exclusive bottom-right
+        r0, c0 = np.maximum(lo, 0)
+        r1, c1 = np.minimum(hi, free.shape)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        centres = frame.index_to_world(np.stack([rr, cc], -1))                    # (h', w', 2) world
+        region[r0:r1, c0:c1] |= np.linalg.norm(centres - xy, axis=-1) <= d + 1e-9
+    return region & free
+
+
+def spl_reference(free: np.ndarray, frame, start_xy, success_xy, success_distance: float,
+                  graph=None) -> float:
+    """The l of SPL (see the module docstring), metres; inf when no success cell can be reached.
+
+    free: (h, w) bool planning grid on `frame` (GridFrame), the one the geodesic is measured on;
+    start_xy: world (x, y) (started from the nearest free cell when its own cell is not free);
+    success_xy: (K, 2) world success positions; graph: `data.episodes.grid_graph(free)` when built already.
+    """
+    from ..data.episodes import geodesic_field
+
+    region = success_region(free, frame, success_xy, success_distance)
+    if not region.any():
+        return math.inf
+    rc = frame.world_to_index(np.asarray(start_xy, float)[:2])
+    if not (frame.contains(rc) and free[rc[0], rc[1]]):
+        cells = np.argwhere(free)
+        rc = cells[int(np.argmin(np.linalg.norm(frame.index_to_world(cells) - np.asarray(start_xy, float)[:2],
+                                                axis=1)))]
+    field = geodesic_field(graph if graph is not None else _graph(free), free.shape, [tuple(rc)], frame.resolution)
+    return float(field[region].min())
+
+
+def episode_spl_reference(episode, free: np.ndarray, frame, graph=None) -> float:
+    """`spl_reference` of an `Episode` (start, success_xy, success_distance) on the planning grid, metres.
+
+    Where the grid finds no way into the region (a success cell cut off by the 5 cm downsampling), the
+    episode's geodesic distance, the l the kit used before.
+    """
+    ref = spl_reference(free, frame, episode.start[:2], episode.success_xy, episode.success_distance, graph)
+    return ref if math.isfinite(ref) else float(episode.geodesic_distance)
+
+
+_GRAPHS: dict = {}   # the graph of the last grid, by content: an evaluation scores many episodes on one grid
+
+
+def _graph(free: np.ndarray):
+    import hashlib
+
+    from ..data.episodes import grid_graph
+
+    key = (free.shape, hashlib.blake2b(np.packbits(free).tobytes(), digest_size=16).digest())
+    if key not in _GRAPHS:
+        _GRAPHS.clear()
+        _GRAPHS[key] = grid_graph(free)
+    return _GRAPHS[key]
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:

@@ -68,7 +68,7 @@ from ..geometry.frames import to_agent_frame, to_world_frame, wrap_angle
 from ..sim.env import FloVerseEnv
 from ..sim.episode import Episode
 from .agent import Agent, Task
-from .metrics import difficulty
+from .metrics import difficulty, episode_spl_reference, spl
 
 
 @dataclass(frozen=True)
@@ -303,11 +303,11 @@ def record(env: ProtocolEnv, ep: Episode, task: Task, config: ProtocolConfig, su
     """One line of episodes.jsonl: what happened in the episode, and what the agent was given."""
     straight = float(np.linalg.norm(ep.goal - ep.start[:2]))
     r3 = lambda a: [round(float(v), 3) for v in a]  # noqa: E731 - millimetres are plenty
+    reference = episode_spl_reference(ep, *env._planning_grid())   # l: to the success region (metrics)
     return {"episode_id": ep.episode_id, "scene": ep.scene, "level": int(ep.level), "goal_type": ep.goal_type,
             "category": ep.category, "category_seen": ep.category_seen,
-            "success": bool(success), "spl": float(env.spl()) if success else 0.0,
-            "geodesic": round(float(ep.geodesic_distance), 4),
-            "spl_reference": round(float(ep.spl_reference(env.pose[:2])), 4),
+            "success": bool(success), "spl": spl(success, reference, env.path_length),
+            "geodesic": round(float(ep.geodesic_distance), 4), "spl_reference": round(reference, 4),
             "straight": round(straight, 4), "difficulty": round(difficulty(ep.geodesic_distance, straight), 4),
             "path_length": round(float(env.path_length), 4), "collisions": int(env.collisions),
             "steps": int(env.steps), "inferences": int(inferences), "recoveries": int(recoveries),
