@@ -134,7 +134,7 @@ def test_spl_reference_on_a_grid_goes_round_a_wall_and_is_inf_when_cut_off():
     straight = float(np.linalg.norm(goal - start))                        # 3.0 m
     l_point = spl_reference(free, frame, start, goal[None], 1e-6)         # the geodesic to the goal point itself
     l_region = spl_reference(free, frame, start, goal[None], 1.0)
-    assert l_point > straight + 1.0                                       # round the wall
+    assert l_point > straight + 0.8                                       # round the wall
     assert l_point - 1.2 < l_region < l_point - 0.5                       # the region starts ~1 m before the goal
     both = spl_reference(free, frame, start, np.stack([goal, frame.index_to_world(np.array([35, 20]))]), 1.0)
     assert both == pytest.approx(0.0)                                     # the start is in the second region

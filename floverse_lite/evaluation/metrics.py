@@ -10,20 +10,23 @@ The kit's l (`spl_reference`, stored in every episode record as
 every navigable point within d (`success_distance`, 1 m) of a success
 position: the goal point, or for object goals any viewpoint of any instance
 (exactly where the evaluator declares success). It is measured on the grid
-the geodesic is measured on (the 5 cm planning grid, 8-connected, no corner
-cutting: `data.episodes.grid_graph`), from the start's cell to the nearest
-free cell whose centre is within d of a success position.
+the geodesic is measured on (the level's 5 cm planning grid), from the
+start's cell to the nearest free cell whose centre is within d of a success
+position, over moves to cells up to 3 cells away (`reference_graph`): the
+geodesic's 8 moves overestimate a straight line by up to 8.2%, so an agent
+walking straight would score 1.0 by construction; the 32 moves leave at most
+1.3%.
 
 Why not the geodesic to the goal point, habitat's PointNav l: habitat's
 success radius is 0.2 m, where the difference is small; with d = 1 m an agent
 that walks the shortest way stops about 1 m short of the goal, so p < l and
 it scores 1.0 whatever its detours up to ~1 m: in the kit's first results not
-one success of ThreeDiff or of A* on the plan had SPL below 1, and the SPL
-column repeated SR. With l to the region, the shortest path scores ~1 and a
-path twice as long 0.5. (The 8-connected grid overestimates a straight line
-by up to 8% at 22.5 degrees off an axis, as it does for the geodesic, so an
-agent walking the straight line can still reach 1.0; that is a path about
-as short as there is, not a saturation.)
+one PointNav success of ThreeDiff or of A* on the plan had SPL below 1, and
+the SPL column repeated SR. With l to the region, the shortest path scores ~1
+and a path twice as long 0.5. The region is Euclidean, as success is: where
+the goal is less than d from the far side of a wall, the region reaches
+there, and an agent that walks round to the goal point scores what that
+detour costs.
 
 Intervals (95%):
 - SR: the Wilson score interval (exact-coverage behaviour near 0 and 1, where
@@ -87,7 +90,7 @@ def spl_reference(free: np.ndarray, frame, start_xy, success_xy, success_distanc
 
     free: (h, w) bool planning grid on `frame` (GridFrame), the one the geodesic is measured on;
     start_xy: world (x, y) (started from the nearest free cell when its own cell is not free);
-    success_xy: (K, 2) world success positions; graph: `data.episodes.grid_graph(free)` when built already.
+    success_xy: (K, 2) world success positions; graph: `reference_graph(free)` when built already.
     """
     from ..data.episodes import geodesic_field
 
@@ -113,18 +116,46 @@ def episode_spl_reference(episode, free: np.ndarray, frame, graph=None) -> float
     return ref if math.isfinite(ref) else float(episode.geodesic_distance)
 
 
+# The graph l is measured on: the planning grid's cells, joined to every cell up to 3 rows and 3 columns away
+# along a primitive direction (32 moves), a move allowed when the whole block of cells it spans is free (for
+# the 8 moves of `data.episodes.grid_graph` that is its rule: no corner cutting). The 8-connected graph
+# overestimates a straight line by up to 8.2% (at 22.5 degrees off an axis): an agent walking straight to the
+# region would score 1.0 by construction; these 32 directions leave at most 1.3% (half of the widest gap
+# between them, 18.4 degrees: 1 / cos(9.2 deg) - 1), about what the 10 cm waypoints overshoot the region by.
+MOVES32 = tuple((dr, dc) for dr in range(-3, 4) for dc in range(-3, 4) if math.gcd(dr, dc) == 1)
+
 _GRAPHS: dict = {}   # the graph of the last grid, by content: an evaluation scores many episodes on one grid
+
+
+def reference_graph(free: np.ndarray):
+    """scipy csr_matrix over flat cells (i = row * w + col) of (h, w) bool `free`, edge lengths in cells (see
+    MOVES32); shortest distances on it are the l of SPL in cells."""
+    from scipy.sparse import csr_matrix
+
+    H, W = free.shape
+    S = np.pad(free.astype(np.int32).cumsum(0).cumsum(1), ((1, 0), (1, 0)))   # integral image
+    flat = np.arange(H * W).reshape(H, W)
+    rows, cols, lens = [], [], []
+    for dr, dc in MOVES32:
+        h, w = abs(dr) + 1, abs(dc) + 1
+        if h > H or w > W:
+            continue
+        ok = (S[h:, w:] - S[:-h, w:] - S[h:, :-w] + S[:-h, :-w]) == h * w   # block at its top-left is all free
+        R, C = np.nonzero(ok)
+        r, c = R + max(0, -dr), C + max(0, -dc)                               # the move's source cell
+        rows.append(flat[r, c])
+        cols.append(flat[r + dr, c + dc])
+        lens.append(np.full(len(r), math.hypot(dr, dc)))
+    return csr_matrix((np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))), shape=(H * W, H * W))
 
 
 def _graph(free: np.ndarray):
     import hashlib
 
-    from ..data.episodes import grid_graph
-
     key = (free.shape, hashlib.blake2b(np.packbits(free).tobytes(), digest_size=16).digest())
     if key not in _GRAPHS:
         _GRAPHS.clear()
-        _GRAPHS[key] = grid_graph(free)
+        _GRAPHS[key] = reference_graph(free)
     return _GRAPHS[key]
 
 
