@@ -96,3 +96,29 @@ def test_reproduce_runs_trainings_in_parallel_and_stops_at_a_failure(tmp_path):
     with pytest.raises(subprocess.CalledProcessError, match="broken"):
         run_parallel({"slow": slow, "broken": bad}, tmp_path, 2, said.append)
     assert not (tmp_path / "broken" / "done").exists() and not (tmp_path / "slow" / "done").exists()
+
+
+def test_evaluate_console_shows_every_label_that_differs_from_its_default():
+    from floverse_lite.cli.evaluate import shown_labels
+    from floverse_lite.evaluation.protocol import ProtocolConfig
+
+    defaults = {**ProtocolConfig().labels(), "privileged_map": False, "plan": "kit", "plan_shift": 0.0,
+                "plan_rotate": 0.0, "plan_scale": 1.0}
+    assert shown_labels(defaults) == {}
+    # True == 1 == 1.0 in Python: each of these was hidden by `v not in (False, 0, 0.0, 1.0, ...)`
+    for key, value in (("goal_position_given", True), ("oracle_recovery", True), ("privileged_map", True),
+                       ("plan_shift", 1.0), ("plan_rotate", 1.0), ("pose_noise_xy", 1.0), ("plan_scale", 0.0),
+                       ("aggregation", "safest"), ("plan", "paper")):
+        assert shown_labels({**defaults, key: value}) == {key: value}, key
+
+
+def test_evaluate_bad_shard_and_missing_agent_are_one_error_line_with_status_2(tmp_path, capsys):
+    from floverse_lite.samples import sample_scene_dir
+
+    base = ["evaluate", "--scenes", str(sample_scene_dir("apartment_0003").parent), "--out", str(tmp_path / "o")]
+    for extra, says in ((["--agent", "straight", "--shard", "abc"], "--shard must look like i/N"),
+                        (["--agent", str(tmp_path / "nope.pt")], "is neither a baseline")):
+        assert main(base + extra) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: ") and says in err[0], err
+    assert not (tmp_path / "o").exists()                     # refused before anything was written

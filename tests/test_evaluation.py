@@ -406,8 +406,7 @@ def test_evaluate_writes_resumes_refuses_other_settings_and_shards(tmp_path):
 
     assert main(["evaluate", "--agent", "straight", "--scenes", str(scenes), "--out", str(out),
                  "--episodes-per-scene", "2", "--resolution", "32"]) == 0
-    with pytest.raises(SystemExit, match="neither a baseline"):
-        main(["evaluate", "--agent", "no-such-agent", "--scenes", str(scenes), "--out", str(tmp_path / "x")])
+    assert main(["evaluate", "--agent", "no-such-agent", "--scenes", str(scenes), "--out", str(tmp_path / "x")]) == 2
     # more episodes per scene adds only the new ones (one per scene); fewer is refused
     more = evaluate("straight", scenes, out, EvalConfig(episodes_per_scene=3, resolution=32), progress=False)
     grown = read_records(out / "episodes.jsonl")

@@ -49,26 +49,42 @@ def config_from_args(args):
                       plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
 
 
+def shown_labels(labels: dict) -> dict:
+    """The labels that differ from their defaults (privileged information, noise, a wrong plan), for the console.
+
+    Each is compared with its own default: `True in (False, 0, 0.0, 1.0)` is true in Python, so a test against
+    a list of "default-looking" values hid goal_position_given, oracle_recovery, privileged_map and a 1 m shift.
+    """
+    from ..evaluation.runner import EvalConfig
+
+    base = EvalConfig()
+    defaults = {**base.protocol.labels(), "privileged_map": False, "plan": base.plan, "plan_shift": base.plan_shift,
+                "plan_rotate": base.plan_rotate, "plan_scale": base.plan_scale}
+    return {k: v for k, v in labels.items()
+            if k not in defaults or isinstance(v, bool) != isinstance(defaults[k], bool) or v != defaults[k]}
+
+
 def run(args) -> int:
     from pathlib import Path
 
     from ..evaluation.baselines import BASELINES
     from ..evaluation.runner import evaluate
 
+    # bad arguments are ValueErrors: the command line's one `error: ...` line and exit status 2
     try:
         i, n = (int(v) for v in args.shard.split("/"))
     except ValueError:
-        raise SystemExit(f"--shard must look like i/N (e.g. 0/4), not {args.shard!r}")
+        raise ValueError(f"--shard must look like i/N (e.g. 0/4), not {args.shard!r}") from None
     cfg = config_from_args(args)
     agent = args.agent
     if agent not in BASELINES:
         if not Path(agent).is_file():
-            raise SystemExit(f"--agent {agent!r} is neither a baseline ({', '.join(BASELINES)}) nor a checkpoint file")
+            raise ValueError(f"--agent {agent!r} is neither a baseline ({', '.join(BASELINES)}) nor a checkpoint file")
         from ..evaluation.learned import learned_factory
 
         agent = learned_factory(agent, refine=not args.no_refiner)
     summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=(i, n))
-    labels = {k: v for k, v in summary["labels"].items() if v not in (False, 0, 0.0, 1.0, "kit", "mean")}
+    labels = shown_labels(summary["labels"])
     print(f"{summary['agent']}: {summary['episodes']} episodes ({summary['not_made']} could not be drawn)"
           + (f"; labels {labels}" if labels else ""))
     for g, s in summary["by_goal_type"].items():
