@@ -33,11 +33,15 @@ def test_floorplan_command_names_a_bad_mesh(tmp_path, capsys):
     assert "junk.glb could not be read" in capsys.readouterr().err
 
 
-def test_demo_writes_its_pictures(tmp_path):
+def test_demo_writes_its_pictures(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
     for f in ("apartment_topdown.png", "apartment_3d.png", "floorplan_0.png", "navmap_0.png", "objects_0.json",
-              "overview_0.png", "expert_episodes.png", "apartment_0000/scene.json"):
+              "overview_0.png", "expert_episodes.png", "closed_loop_pointnav.png", "apartment_0000/scene.json"):
         assert (tmp_path / f).is_file(), f
+    # the closed-loop episode: ThreeDiff and A* on plan + depth, each with its outcome and SPL against l
+    lines = [s for s in capsys.readouterr().out.splitlines() if s.startswith("closed loop, ")]
+    assert [s.split(":")[0] for s in lines] == ["closed loop, ThreeDiff", "closed loop, A* on plan + depth"]
+    assert all(" SPL " in s and "shortest" in s for s in lines)
 
 
 def test_collect_command_rejects_a_bad_shard(tmp_path, capsys):

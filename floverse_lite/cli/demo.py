@@ -1,4 +1,5 @@
-"""`demo`: the main job on a sample apartment (scene, floor plan, navigable map, object goals, experts)."""
+"""`demo`: the main job on a sample apartment (scene, floor plan, navigable map, object goals, experts), then
+the method itself: one closed-loop PointNav episode of the bundled ThreeDiff beside A* on plan + depth."""
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +15,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    """The main job, on a sample apartment: scene, floor plan, navigable map, object goals, expert episodes."""
+    """The main job, on a sample apartment: scene, floor plan, navigable map, object goals, expert episodes,
+    and ThreeDiff in closed loop (`closed_loop`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -54,6 +56,8 @@ def run(args) -> int:
     with Simulator(scene, SimConfig(segmentation=False)) as sim:
         for row, goal_type in enumerate(("point", "object", "image")):
             ep, poses = sample_episode(maps, goal_type, episode_rng(args.seed, scene.name, 0, row), goal_type)
+            if goal_type == "point":
+                point_episode, point_expert = ep, poses
             ax = axes[row, 0]
             plot_overview(maps.floorplan, maps.navmap, ax=ax)
             ax.plot(poses[:, 0], poses[:, 1], "-", color="#c0392b", lw=1.5)
@@ -77,6 +81,86 @@ def run(args) -> int:
     fig.tight_layout()
     fig.savefig(out / "expert_episodes.png", dpi=110)
     plt.close(fig)
+    # 4. the method (§5, §6.1): ThreeDiff in closed loop on the PointNav episode above, beside A* on plan + depth
+    closed_loop(scene, maps, point_episode, out / "closed_loop_pointnav.png", args.seed, point_expert)
     print(f"wrote {out / scene.name}/, apartment_topdown.png, apartment_3d.png, floorplan_0.png, navmap_0.png, "
-          f"objects_0.json, overview_0.png, expert_episodes.png in {out}")
+          f"objects_0.json, overview_0.png, expert_episodes.png, closed_loop_pointnav.png in {out}")
     return 0
+
+
+def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]:
+    """Run `episode` (PointNav) under the §6.1 protocol with the bundled ThreeDiff (data_samples/
+    planner_lite_route.pt, 30 samples averaged, refiner on) and with A* on plan + depth; draw both on the
+    plan the agents get (executed path, the trajectory chosen at each inference, collisions, the 1 m success
+    circle, and the expert's path `expert` (N, 3) world when given) with success and SPL in the titles.
+    The agents' randomness is the evaluator's for episode 0 of this scene and seed. Returns the two records."""
+    import matplotlib.pyplot as plt
+
+    from ..data.episodes import episode_rng
+    from ..evaluation.baselines import make_baseline
+    from ..evaluation.learned import learned_factory
+    from ..evaluation.perturb import agent_plan
+    from ..evaluation.protocol import ProtocolEnv, run_episode
+    from ..evaluation.runner import EvalConfig, make_task
+    from ..plots import plot_episode
+    from ..samples import SAMPLES_DIR
+    from ..sim.simulator import SimConfig
+
+    cfg = EvalConfig()                               # the evaluation's settings: 96 px, 30 samples, mean, d = 1 m
+    camera = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
+    env = ProtocolEnv(scene, maps.level, cfg.protocol, sim_config=camera, floor_plan=maps.floorplan,
+                      navmap=maps.navmap)
+    hits: list = []                                  # where each collision stopped the agent (the record has none)
+    step = env.step
+
+    def step_and_mark(action):
+        result = step(action)
+        if result[4]["collided"]:
+            hits[-1].append(env.pose[:2].copy())
+        return result
+
+    env.step = step_and_mark
+    plan = agent_plan(scene, maps, cfg)
+    agents = (("ThreeDiff", learned_factory(SAMPLES_DIR / "planner_lite_route.pt")(maps, camera, cfg)),
+              ("A* on plan + depth", make_baseline("astar-plan-depth", camera, maps, cfg.protocol.predict)))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 6.2))
+    records = []
+    try:
+        for ax, (name, agent) in zip(axes, agents):
+            hits.append([])
+            trace: list = []
+            r = run_episode(env, agent, episode, make_task(episode, maps, plan, None, cfg), cfg.protocol,
+                            episode_rng(seed + 1, scene.name, maps.level, 0), trace=trace)
+            records.append(r)
+            plot_episode(r, plan, ax=ax, trace=trace)
+            if expert is not None:
+                ax.plot(expert[:, 0], expert[:, 1], "--", color="0.45", lw=1.0, zorder=2)
+            if hits[-1]:
+                xy = np.asarray(hits[-1])
+                ax.plot(xy[:, 0], xy[:, 1], "x", color="#d35400", mew=2, ms=9, zorder=6)
+            verdict = "success" if r["success"] else f"failure ({r['failure']})"
+            ax.set_title(f"{name}: {verdict}, SR {100 * r['success']:.0f}, SPL {r['spl']:.2f}\n"
+                         f"{r['collisions']} collisions, walked {r['path_length']:.1f} m, "
+                         f"shortest to the success region l = {r['spl_reference']:.1f} m", fontsize=9)
+            print(f"closed loop, {name}: {verdict}, SPL {r['spl']:.3f} (walked {r['path_length']:.2f} m, shortest "
+                  f"{r['spl_reference']:.2f} m to within 1 m of the goal), {r['collisions']} collisions, "
+                  f"{r['steps']} steps, {r['inferences']} inferences, {r['seconds']:.1f} s")
+    finally:
+        env.close()
+    x0, x1, y0, y1 = plan.frame.extent()
+    for ax in axes:                                  # the same window on both: the whole level
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+    handles = [plt.Line2D([], [], color="tab:red", lw=1.5, marker="o", ms=5, label="executed path (dot: start)"),
+               plt.Line2D([], [], color="tab:blue", lw=1, label="trajectory chosen at each inference"),
+               plt.Line2D([], [], color="#d35400", ls="", marker="x", mew=2, ms=8, label="collision (agent sent back)"),
+               plt.Line2D([], [], color="tab:green", ls="", marker="o", mfc="none", ms=10,
+                          label="goal and its 1 m success region"),
+               plt.Line2D([], [], color="0.45", ls="--", lw=1, label="expert (A* on the true map)")]
+    fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
+    fig.suptitle(f"{scene.name}: the demo's PointNav episode ({episode.geodesic_distance:.1f} m geodesic) in "
+                 "closed loop under the §6.1 protocol", fontsize=10)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return records
