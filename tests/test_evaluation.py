@@ -179,6 +179,29 @@ def test_failure_by_steps_counts_waypoints_not_inferences():
     assert ProtocolConfig().execute == 10 and ProtocolConfig().predict == 16 and ProtocolConfig().n_samples == 30
 
 
+def test_reference_graph_measures_a_straight_line_within_1_3_percent_and_never_cuts_a_corner():
+    from floverse_lite.data.episodes import geodesic_field, grid_graph
+    from floverse_lite.evaluation.metrics import MOVES32, reference_graph
+
+    assert len(MOVES32) == 32
+    free = np.ones((120, 120), bool)
+    fine, coarse = reference_graph(free), grid_graph(free)
+    worst8 = worst32 = 0.0
+    for deg in np.arange(0.0, 46.0, 1.0):                  # straight lines from one corner, 0-45 degrees off an axis
+        end = (119 - int(round(100 * math.sin(math.radians(deg)))), int(round(100 * math.cos(math.radians(deg)))))
+        euclid = math.hypot(119 - end[0], end[1])
+        d32 = geodesic_field(fine, free.shape, [(119, 0)], 1.0)[end]
+        d8 = geodesic_field(coarse, free.shape, [(119, 0)], 1.0)[end]
+        assert euclid - 1e-9 <= d32 <= d8 + 1e-9
+        worst8, worst32 = max(worst8, d8 / euclid - 1), max(worst32, d32 / euclid - 1)
+    assert 0.07 < worst8 < 0.083 and worst32 < 0.014          # the 8 moves: up to 8.2%; the 32: 1.3%
+    # a wall one cell thick with a one-cell gap: no move jumps it or squeezes past its end diagonally
+    free = np.ones((9, 9), bool)
+    free[:8, 4] = False                                       # the gap is at row 8
+    d = geodesic_field(reference_graph(free), free.shape, [(0, 0)], 1.0)
+    assert d[0, 8] >= 2 * math.hypot(8, 4) - 1e-9 and np.isinf(d[free == False]).all()  # noqa: E712
+
+
 def test_objectnav_any_instance_and_spl_against_the_nearest_success_region():
     # two instances of the category: A 3 m west of the start, B 4.5 m east
     start, a_xy, b_xy = [5.0, 2.0, 0.0], [2.0, 2.0], [9.5, 2.0]
