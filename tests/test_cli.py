@@ -33,11 +33,15 @@ def test_floorplan_command_names_a_bad_mesh(tmp_path, capsys):
     assert "junk.glb could not be read" in capsys.readouterr().err
 
 
-def test_demo_writes_its_pictures(tmp_path):
+def test_demo_writes_its_pictures(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
     for f in ("apartment_topdown.png", "apartment_3d.png", "floorplan_0.png", "navmap_0.png", "objects_0.json",
-              "overview_0.png", "expert_episodes.png", "apartment_0000/scene.json"):
+              "overview_0.png", "expert_episodes.png", "closed_loop_pointnav.png", "apartment_0000/scene.json"):
         assert (tmp_path / f).is_file(), f
+    # the closed-loop episode: ThreeDiff and A* on plan + depth, each with its outcome and SPL against l
+    lines = [s for s in capsys.readouterr().out.splitlines() if s.startswith("closed loop, ")]
+    assert [s.split(":")[0] for s in lines] == ["closed loop, ThreeDiff", "closed loop, A* on plan + depth"]
+    assert all(" SPL " in s and "shortest" in s for s in lines)
 
 
 def test_collect_command_rejects_a_bad_shard(tmp_path, capsys):
@@ -96,3 +100,29 @@ def test_reproduce_runs_trainings_in_parallel_and_stops_at_a_failure(tmp_path):
     with pytest.raises(subprocess.CalledProcessError, match="broken"):
         run_parallel({"slow": slow, "broken": bad}, tmp_path, 2, said.append)
     assert not (tmp_path / "broken" / "done").exists() and not (tmp_path / "slow" / "done").exists()
+
+
+def test_evaluate_console_shows_every_label_that_differs_from_its_default():
+    from floverse_lite.cli.evaluate import shown_labels
+    from floverse_lite.evaluation.protocol import ProtocolConfig
+
+    defaults = {**ProtocolConfig().labels(), "privileged_map": False, "plan": "kit", "plan_shift": 0.0,
+                "plan_rotate": 0.0, "plan_scale": 1.0}
+    assert shown_labels(defaults) == {}
+    # True == 1 == 1.0 in Python: each of these was hidden by `v not in (False, 0, 0.0, 1.0, ...)`
+    for key, value in (("goal_position_given", True), ("oracle_recovery", True), ("privileged_map", True),
+                       ("plan_shift", 1.0), ("plan_rotate", 1.0), ("pose_noise_xy", 1.0), ("plan_scale", 0.0),
+                       ("aggregation", "safest"), ("plan", "paper")):
+        assert shown_labels({**defaults, key: value}) == {key: value}, key
+
+
+def test_evaluate_bad_shard_and_missing_agent_are_one_error_line_with_status_2(tmp_path, capsys):
+    from floverse_lite.samples import sample_scene_dir
+
+    base = ["evaluate", "--scenes", str(sample_scene_dir("apartment_0003").parent), "--out", str(tmp_path / "o")]
+    for extra, says in ((["--agent", "straight", "--shard", "abc"], "--shard must look like i/N"),
+                        (["--agent", str(tmp_path / "nope.pt")], "is neither a baseline")):
+        assert main(base + extra) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: ") and says in err[0], err
+    assert not (tmp_path / "o").exists()                     # refused before anything was written
