@@ -509,7 +509,9 @@ def test_variant_registry_and_paper_tables():
     rows = {"astar-plan": {"by_goal_type": {"point": s}}, "point_only": {"by_goal_type": {"point": s}},
             "threediff-no-refiner": {"by_goal_type": {"point": s}}}
     assert learned_names(rows) == ["point_only", "threediff"]
-    t2, t3, t4, t6 = paper_tables(rows)[:4]
+    tables = paper_tables(rows)
+    assert list(tables)[:4] == ["table2", "table3", "table4", "table6"] and "tried" not in tables
+    t2, t3, t4, t6 = (tables[k] for k in ("table2", "table3", "table4", "table6"))
     assert "| Point-only | 50.0 [10-90] / 25.0 (n=4) |" in t3 and "Point-only" not in t2
     assert "| A* on the floor plan | 50.0" in t4 and "| Straight line to the goal | - |" in t4
     assert "| w/o refiner | 50.0" in t6 and "| ThreeDiff | - | - | - |" in t6

@@ -238,7 +238,7 @@ def _write_results(out: Path, rows: dict, curves: dict, names: list[str], second
     from ..evaluation.sweeps import UNITS
     from ..evaluation.tables import paper_tables
     from ..fileio import atomic_write
-    from ..plots import plot_sweep
+    from ..plots import plot_sweeps
 
     if getattr(args, "tables_only", False):
         parts = ["# floverse-lite results", "",
@@ -252,15 +252,12 @@ def _write_results(out: Path, rows: dict, curves: dict, names: list[str], second
                  f"({os.cpu_count()} CPUs), Python {platform.python_version()}.", ""]
     if not names:
         parts += ["No checkpoint was found, so the learned rows are empty (`-`).", ""]
-    parts += paper_tables(rows, names, out / "eval")
+    parts += paper_tables(rows, names, out / "eval").values()
     atomic_write(out / "results.md", "\n".join(parts).encode())
     if not curves:
         return
-    fig, axes = plt.subplots(1, max(1, len(curves)), figsize=(4.2 * max(1, len(curves)), 3.2), squeeze=False)
-    for ax, (sweep, by_agent) in zip(axes[0], curves.items()):
-        plot_sweep({n: [r for r in rs if r["goal_type"] == "point"] for n, rs in by_agent.items()}, ax, sweep,
-                   UNITS[sweep])
-    fig.tight_layout()
+    fig = plot_sweeps({sweep: {n: [r for r in rs if r["goal_type"] == "point"] for n, rs in by_agent.items()}
+                       for sweep, by_agent in curves.items()}, UNITS)
     import io
 
     buf = io.BytesIO()

@@ -160,10 +160,14 @@ def learned_names(agents) -> list[str]:
     return sorted({a[:-len(NO_REFINER)] if a.endswith(NO_REFINER) else a for a in agents} - base)
 
 
-def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> list[str]:
-    """Every table of results.md, as Markdown strings in order: Tables 2, 3, 4, 6, what was tried (when more
-    than ThreeDiff ran), the plan views, difficulty, outcomes, categories, then (with `eval_dir`) the
-    paired comparisons against ThreeDiff.
+def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> dict[str, str]:
+    """Every table of results.md, as {key: Markdown string} in the order results.md shows them.
+
+    Keys: "table2", "table3", "table4", "table6", "tried" (only when more than ThreeDiff ran), "views",
+    "difficulty", "outcomes", "categories", then (with `eval_dir`) "paired_point", "paired_image",
+    "paired_object" (each only where ThreeDiff and another agent ran that goal type): the comparisons
+    against ThreeDiff on the same episodes. Notebook 10 shows them one by one with a reading after each;
+    `reproduce` writes them all in order.
 
     rows: {agent label: {"by_goal_type": {goal: summary}, "labels": ...}}, e.g. `rows_from_folder(eval_dir)`;
         labels are classical agents (BASELINE_ROWS), variant names (`variants.VARIANTS`, `EXTRA_ROWS`) and
@@ -178,35 +182,37 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> l
     # Table 6's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
     no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(n + NO_REFINER))
               for n in names if n == "threediff" or rows.get(n + NO_REFINER)]
-    parts = [results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]),
-             results_table("table3", [(n, learned.get(n)) for n in
-                                      ("Point-only", "Image-only", "Object-only", "ThreeDiff")]),
-             results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))], goals=(("point", "PointNav"),)),
-             results_table("table6", no_ref + [("ThreeDiff", learned.get("ThreeDiff"))])]
+    parts = {"table2": results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]),
+             "table3": results_table("table3", [(n, learned.get(n)) for n in
+                                                ("Point-only", "Image-only", "Object-only", "ThreeDiff")]),
+             "table4": results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))],
+                                     goals=(("point", "PointNav"),)),
+             "table6": results_table("table6", no_ref + [("ThreeDiff", learned.get("ThreeDiff"))])}
     tried = [(n, learned.get(n)) for n in ("ThreeDiff", *EXTRA_ROWS.values()) if learned.get(n)]
     if len(tried) > 1:
-        parts.append(results_table("tried", tried, goals=(("point", "PointNav"),)))
-    parts.append(results_table("views", [(n, learned.get(n)) for n in ("ThreeDiff", "ThreeDiff, global plan view",
-                                                                        "ThreeDiff, egocentric plan view",
-                                                                        "ThreeDiff w/o F")]))
+        parts["tried"] = results_table("tried", tried, goals=(("point", "PointNav"),))
+    parts["views"] = results_table("views", [(n, learned.get(n)) for n in
+                                             ("ThreeDiff", "ThreeDiff, global plan view",
+                                              "ThreeDiff, egocentric plan view", "ThreeDiff w/o F")])
     every = [(k, v) for k, v in named + list(learned.items()) + no_ref if v]
-    parts += [difficulty_table(every), failure_table(every), category_table(every)]
+    parts.update(difficulty=difficulty_table(every), outcomes=failure_table(every), categories=category_table(every))
     if eval_dir is not None:
         titles = {**dict(BASELINE_ROWS), **{n: title(n) for n in names}, "threediff" + NO_REFINER: "w/o refiner"}
-        parts += paired_tables(eval_dir, titles)
+        parts.update(paired_tables(eval_dir, titles))
     return parts
 
 
 def paired_tables(eval_dir, titles: dict) -> list[str]:
     """Every agent against ThreeDiff on the episodes both ran, per goal type (`paired_table`), from the
-    records under eval_dir/<goal>/<agent>/; titles: {agent label: row name} (default the label)."""
+    records under eval_dir/<goal>/<agent>/; titles: {agent label: row name} (default the label).
+    Returns {"paired_<goal>": Markdown} for the goal types where ThreeDiff and another agent ran."""
     from .runner import folder_records
 
-    eval_dir, out = Path(eval_dir), []
+    eval_dir, out = Path(eval_dir), {}
     for goal, _ in GOALS:
         ref = folder_records(eval_dir / goal / "threediff")
         others = sorted(p.name for p in (eval_dir / goal).glob("*") if p.is_dir() and p.name != "threediff")
         pairs = [(titles.get(a, a), folder_records(eval_dir / goal / a), "ThreeDiff", ref) for a in others]
         if ref and pairs:
-            out.append(paired_table(pairs, goal=goal))
+            out[f"paired_{goal}"] = paired_table(pairs, goal=goal)
     return out
