@@ -14,6 +14,7 @@ from floverse_lite.data.episodes import (
 )
 from floverse_lite.errors import EpisodeError, PlanningError
 from floverse_lite.geometry.catalogue import UNSEEN_CATEGORIES
+from floverse_lite.geometry.pathlength import spl_reference
 from floverse_lite.samples import load_sample_scene
 
 
@@ -93,7 +94,7 @@ def test_bad_inputs(maps):
         sample_episode(maps, "teleport", np.random.default_rng(0), "x")
 
 
-def test_object_goal_spl_uses_the_instance_reached(maps):
+def test_object_goal_spl_reference_is_the_path_into_the_nearest_instance_region(maps):
     for k in range(40):
         ep, _ = sample_episode(maps, "object", episode_rng(0, "spl", 0, k), "spl")
         if len(set(ep.success_ids.tolist())) > 1:
@@ -101,15 +102,18 @@ def test_object_goal_spl_uses_the_instance_reached(maps):
     else:
         pytest.skip("no multi-instance object goal sampled")
     assert ep.success_geodesic.min() == pytest.approx(ep.geodesic_distance)
-    far_id = ep.success_ids[np.argmax(np.where(np.isfinite(ep.success_geodesic), ep.success_geodesic, -1))]
-    far = ep.success_xy[ep.success_ids == far_id][0]
-    near = ep.success_xy[np.argmin(ep.success_geodesic)]
-    assert ep.spl_reference(near) == pytest.approx(ep.geodesic_distance)
-    assert ep.spl_reference(far) > ep.geodesic_distance           # farther instance, longer reference path
-    assert ep.spl_reference(far) == pytest.approx(ep.success_geodesic[ep.success_ids == far_id].min())
+    free, frame = maps.plan_free, maps.plan_frame
+    l = ep.spl_reference(free, frame)
+    # l is the path into the region within d of any instance's viewpoints: the nearest instance's region
+    per_instance = {int(i): spl_reference(free, frame, ep.start, ep.success_xy[ep.success_ids == i],
+                                          ep.success_distance) for i in set(ep.success_ids.tolist())}
+    assert l == min(per_instance.values()) and len(set(per_instance.values())) > 1
+    # the region begins before the success positions: l is shorter than the geodesic to the nearest one
+    assert 0 < l < ep.geodesic_distance - 0.5
     back = type(ep).from_json(ep.to_json())
     np.testing.assert_array_equal(back.success_ids, ep.success_ids)
     np.testing.assert_allclose(back.success_geodesic, ep.success_geodesic, atol=1e-4)
+    assert back.spl_reference(free, frame) == pytest.approx(l, abs=1e-3)
 
 
 def test_episodes_on_the_real_house(house_dir):

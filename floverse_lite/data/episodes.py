@@ -21,8 +21,9 @@ The kit follows it step by step:
    with `margin` > 0 the expert pays extra for cells closer than
    `agent_radius + margin` to an obstacle (a distance-transform cost), so it
    keeps that clearance wherever a passage allows and still goes through narrow
-   ones. `margin = 0` is the paper's plain shortest path; the geodesic distance
-   for SPL is always the plain one.
+   ones. `margin = 0` is the paper's plain shortest path; the episode's
+   geodesic distance, and SPL's l (the plain shortest path to the success
+   region, `geometry.pathlength.spl_reference`), never see the margin.
 4. `expert_poses`: waypoints every 10 cm, each with the heading of the path.
 
 Frames: world (x, y) metres, yaw radians counter-clockwise from +x.
@@ -35,17 +36,17 @@ from functools import cached_property
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from .. import validate
 from ..errors import EpisodeError, PlanningError
-from ..geometry.astar import MOVE_LENGTHS, MOVES, allowed_moves, downsample_free, plan_path, resample_path
+from ..geometry.astar import downsample_free, plan_path, resample_path
 from ..geometry.catalogue import UNSEEN_CATEGORIES
 from ..geometry.floorplan import FloorPlan
 from ..geometry.grid import GridFrame
 from ..geometry.level import build_level
 from ..geometry.navmap import NavMap, NavMapConfig
 from ..geometry.objectgoals import ObjectGoalSet
+from ..geometry.pathlength import geodesic_field, grid_graph  # noqa: F401 - re-exported: the episodes' geodesic
 from ..sim.episode import GOAL_TYPES, Episode
 
 
@@ -233,30 +234,6 @@ def _sample_goal(maps: LevelMaps, goal_type: str, rng, split: str) -> dict:
     owner = np.concatenate([[g.object.id] * len(g.viewpoints) for g in inst])
     return {"category": cat, "object_id": -1, "seen": cat not in UNSEEN_CATEGORIES, "views": views,
             "success_xy": views[:, :2], "view_index": np.arange(len(views)), "view_object": owner}
-
-
-def grid_graph(free: np.ndarray) -> csr_matrix:
-    """The graph A* searches, as a sparse matrix over flat cells (i = row * w + col).
-
-    8-connected, no corner cutting, edge lengths 1 and sqrt 2 in cells; so
-    shortest distances on it equal A*'s path lengths between cell centres.
-    """
-    H, W = free.shape
-    bits = allowed_moves(free)
-    rows, cols, lens = [], [], []
-    flat = np.arange(H * W).reshape(H, W)
-    for k, ((dr, dc), length) in enumerate(zip(MOVES, MOVE_LENGTHS)):
-        r, c = np.nonzero((bits >> k) & 1)
-        rows.append(flat[r, c])
-        cols.append(flat[r + dr, c + dc])
-        lens.append(np.full(len(r), length))
-    return csr_matrix((np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))), shape=(H * W, H * W))
-
-
-def geodesic_field(graph: csr_matrix, shape: tuple[int, int], sources_rc, cell: float) -> np.ndarray:
-    """(h, w) geodesic distance in metres from the nearest of `sources_rc` ((row, col) cells); inf if unreachable."""
-    src = [int(r) * shape[1] + int(c) for r, c in sources_rc]
-    return dijkstra(graph, directed=True, indices=src, min_only=True).reshape(shape) * cell
 
 
 # ----------------------------------------------------------------------------- 3-4. the expert

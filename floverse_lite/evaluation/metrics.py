@@ -16,6 +16,11 @@ position, over moves to cells up to 3 cells away (`reference_graph`): the
 geodesic's 8 moves overestimate a straight line by up to 8.2%, so an agent
 walking straight would score 1.0 by construction; the 32 moves leave at most
 1.3%.
+It lives in `geometry.pathlength` (`spl_reference`, `success_region`,
+`reference_graph`, `MOVES32`, re-exported here) and `sim.episode`
+(`Episode.spl_reference`, with the fallback of `episode_spl_reference`), so
+that the simulator's `FloVerseEnv.spl()` / `info["spl"]` and the evaluator's
+records give the same SPL.
 
 Why not the geodesic to the goal point, habitat's PointNav l: habitat's
 success radius is 0.2 m, where the difference is small; with d = 1 m an agent
@@ -53,110 +58,19 @@ from collections import Counter
 
 import numpy as np
 
+# The l of SPL is computed in the geometry layer, so that the simulator's env (`info["spl"]`) and the
+# evaluator measure one and the same l; these names are the evaluator's view of it.
+from ..geometry.pathlength import MOVES32, reference_graph, spl, spl_reference, success_region  # noqa: F401
+from ..geometry.pathlength import cached_reference_graph as _graph  # noqa: F401
+
 Z95 = 1.959963984540054
 DIFFICULTY_BINS = ((1.0, 1.1, "easy (<1.1)"), (1.1, 1.5, "medium (1.1-1.5)"), (1.5, math.inf, "hard (>=1.5)"))
 
 
-def spl(success: bool, reference: float, path_length: float) -> float:
-    """S * l / max(p, l) (Anderson et al. 2018). reference l (`spl_reference`) and path_length p in metres."""
-    if not success:
-        return 0.0
-    m = max(float(path_length), float(reference))
-    return 1.0 if m <= 0 else float(reference) / m
-
-
-def success_region(free: np.ndarray, frame, success_xy, success_distance: float) -> np.ndarray:
-    """(h, w) bool: the free cells of the grid whose centre is within `success_distance` (m) of any of
-    `success_xy` ((K, 2) world, metres): where the evaluator declares success, on the planning grid."""
-    region = np.zeros(free.shape, bool)
-    d = float(success_distance)
-    for xy in np.asarray(success_xy, float).reshape(-1, 2):
-        # only the window around each position is looked at (K viewpoints x a 2d-wide square)
-        lo = frame.world_to_index(xy + [-d, d])          # (row, col) of the top-left corner
-        hi = frame.world_to_index(xy + [d, -d]) + 1      # exclusive bottom-right
-        r0, c0 = np.maximum(lo, 0)
-        r1, c1 = np.minimum(hi, free.shape)
-        if r0 >= r1 or c0 >= c1:
-            continue
-        rr, cc = np.mgrid[r0:r1, c0:c1]
-        centres = frame.index_to_world(np.stack([rr, cc], -1))                    # (h', w', 2) world
-        region[r0:r1, c0:c1] |= np.linalg.norm(centres - xy, axis=-1) <= d + 1e-9
-    return region & free
-
-
-def spl_reference(free: np.ndarray, frame, start_xy, success_xy, success_distance: float,
-                  graph=None) -> float:
-    """The l of SPL (see the module docstring), metres; inf when no success cell can be reached.
-
-    free: (h, w) bool planning grid on `frame` (GridFrame), the one the geodesic is measured on;
-    start_xy: world (x, y) (started from the nearest free cell when its own cell is not free);
-    success_xy: (K, 2) world success positions; graph: `reference_graph(free)` when built already.
-    """
-    from ..data.episodes import geodesic_field
-
-    region = success_region(free, frame, success_xy, success_distance)
-    if not region.any():
-        return math.inf
-    rc = frame.world_to_index(np.asarray(start_xy, float)[:2])
-    if not (frame.contains(rc) and free[rc[0], rc[1]]):
-        cells = np.argwhere(free)
-        rc = cells[int(np.argmin(np.linalg.norm(frame.index_to_world(cells) - np.asarray(start_xy, float)[:2],
-                                                axis=1)))]
-    field = geodesic_field(graph if graph is not None else _graph(free), free.shape, [tuple(rc)], frame.resolution)
-    return float(field[region].min())
-
-
 def episode_spl_reference(episode, free: np.ndarray, frame, graph=None) -> float:
-    """`spl_reference` of an `Episode` (start, success_xy, success_distance) on the planning grid, metres.
-
-    Where the grid finds no way into the region (a success cell cut off by the 5 cm downsampling), the
-    episode's geodesic distance, the l the kit used before.
-    """
-    ref = spl_reference(free, frame, episode.start[:2], episode.success_xy, episode.success_distance, graph)
-    return ref if math.isfinite(ref) else float(episode.geodesic_distance)
-
-
-# The graph l is measured on: the planning grid's cells, joined to every cell up to 3 rows and 3 columns away
-# along a primitive direction (32 moves), a move allowed when the whole block of cells it spans is free (for
-# the 8 moves of `data.episodes.grid_graph` that is its rule: no corner cutting). The 8-connected graph
-# overestimates a straight line by up to 8.2% (at 22.5 degrees off an axis): an agent walking straight to the
-# region would score 1.0 by construction; these 32 directions leave at most 1.3% (half of the widest gap
-# between them, 18.4 degrees: 1 / cos(9.2 deg) - 1), about what the 10 cm waypoints overshoot the region by.
-MOVES32 = tuple((dr, dc) for dr in range(-3, 4) for dc in range(-3, 4) if math.gcd(dr, dc) == 1)
-
-_GRAPHS: dict = {}   # the graph of the last grid, by content: an evaluation scores many episodes on one grid
-
-
-def reference_graph(free: np.ndarray):
-    """scipy csr_matrix over flat cells (i = row * w + col) of (h, w) bool `free`, edge lengths in cells (see
-    MOVES32); shortest distances on it are the l of SPL in cells."""
-    from scipy.sparse import csr_matrix
-
-    H, W = free.shape
-    S = np.pad(free.astype(np.int32).cumsum(0).cumsum(1), ((1, 0), (1, 0)))   # integral image
-    flat = np.arange(H * W).reshape(H, W)
-    rows, cols, lens = [], [], []
-    for dr, dc in MOVES32:
-        h, w = abs(dr) + 1, abs(dc) + 1
-        if h > H or w > W:
-            continue
-        ok = (S[h:, w:] - S[:-h, w:] - S[h:, :-w] + S[:-h, :-w]) == h * w   # block at its top-left is all free
-        R, C = np.nonzero(ok)
-        r, c = R + max(0, -dr), C + max(0, -dc)                               # the move's source cell
-        rows.append(flat[r, c])
-        cols.append(flat[r + dr, c + dc])
-        lens.append(np.full(len(r), math.hypot(dr, dc)))
-    return csr_matrix((np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))), shape=(H * W, H * W))
-
-
-def _graph(free: np.ndarray):
-    import hashlib
-
-    key = (free.shape, hashlib.blake2b(np.packbits(free).tobytes(), digest_size=16).digest())
-    if key not in _GRAPHS:
-        _GRAPHS.clear()
-        _GRAPHS[key] = reference_graph(free)
-    return _GRAPHS[key]
+    """`spl_reference` of an `Episode` on the planning grid, metres: `Episode.spl_reference`, the one the
+    simulator's env gives too (falls back to the episode's geodesic where the grid finds no way in)."""
+    return episode.spl_reference(free, frame, graph)
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:

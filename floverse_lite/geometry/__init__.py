@@ -12,5 +12,6 @@ Nothing here knows of the simulator or of torch. In reading order:
   contours); `plan_accuracy`: a plan
   against a generated scene's ground truth;
 - `navmap`: navigable maps (supp. B); `objectgoals`: object goals and their
-  viewpoints (§3.2, supp. C); `astar`: A* on occupancy grids (§3.3).
+  viewpoints (§3.2, supp. C); `astar`: A* on occupancy grids (§3.3);
+- `pathlength`: geodesic distance fields and the l of SPL on the planning grid (§6).
 """

@@ -18,11 +18,13 @@ as the paper's "IO episodes" do (supp. D).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import EpisodeError
+from ..geometry.pathlength import spl_reference
 
 if TYPE_CHECKING:
     from ..geometry.floorplan import FloorPlan
@@ -53,8 +55,8 @@ class Episode:
     success_geodesic: (K,) metres, plain shortest path from the start to each success
         position (inf where unreachable).
     geodesic_distance: metres, the plain shortest path (no clearance margin) from the start
-        to the nearest success position: the `l` of SPL (§6) for point and image goals;
-        for object goals SPL uses the instance reached (`spl_reference`).
+        to the nearest success position (on A*'s 8-connected grid). SPL's l is not this but
+        the path to within `success_distance` of a success position (`spl_reference`).
     expert_length: metres, length of the expert path (with the clearance margin).
     """
 
@@ -105,19 +107,18 @@ class Episode:
         """Within the success distance of a success position (§4: d = 1 m)."""
         return self.distance_to_goal(xy) <= self.success_distance
 
-    def spl_reference(self, xy) -> float:
-        """The `l` of SPL for an agent that ended at world `xy` (§6).
+    def spl_reference(self, free: np.ndarray, frame, graph=None) -> float:
+        """The `l` of SPL (§6), metres: the shortest path from the start to the success region, every free
+        cell of the planning grid within `success_distance` of a success position (for object goals: of
+        any instance), as `geometry.pathlength.spl_reference` measures it (the evaluator's l, see
+        `evaluation.metrics`). It costs one Dijkstra on the grid: callers keep it per episode.
 
-        For an object goal, the shortest path to the instance reached: the
-        instance of the success position nearest `xy`. Otherwise (and when that
-        is unknown) `geodesic_distance`.
+        free: (h, w) bool planning grid on `frame` (GridFrame), the 5 cm grid the geodesic is measured
+        on; graph: its `reference_graph` when built already. Where the grid finds no way into the
+        region (a success cell cut off by the 5 cm downsampling), `geodesic_distance`.
         """
-        d = np.linalg.norm(self.success_xy - np.asarray(xy, float)[None, :2], axis=1)
-        if self.goal_type != "object":
-            return float(self.geodesic_distance)
-        inst = self.success_ids[int(np.argmin(d))]
-        best = float(np.min(self.success_geodesic[self.success_ids == inst]))
-        return best if np.isfinite(best) else float(self.geodesic_distance)
+        ref = spl_reference(free, frame, self.start[:2], self.success_xy, self.success_distance, graph)
+        return ref if math.isfinite(ref) else float(self.geodesic_distance)
 
     def to_json(self) -> dict:
         r = lambda a: [round(float(v), 4) for v in a]  # noqa: E731 - millimetre-level rounding for files
