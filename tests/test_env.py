@@ -85,9 +85,13 @@ def test_expert_replay_succeeds(env, goal_type):
         done = terminated or truncated
     assert terminated and info["success"] and info["collisions"] <= 1
     assert info["distance_to_goal"] <= ep.success_distance
-    # it stops within d of the goal, so it walks at most the expert's path, and SPL is near l / expert length
+    # it stops within d of the goal, so it walks at most the expert's path
     assert info["path_length"] <= ep.expert_length + 1e-6
-    assert ep.geodesic_distance / ep.expert_length - 0.01 <= info["spl"] <= 1.0
+    # l is the path into the success region, not to the goal point: the expert, heading for the goal point
+    # with a clearance margin, walks more than l and scores below 1 (the old l, the geodesic, gave 1.0)
+    l = env.spl_reference()
+    assert l < ep.geodesic_distance - 0.5 and l < info["path_length"] < ep.geodesic_distance
+    assert info["spl"] == pytest.approx(l / info["path_length"]) and 0.7 < info["spl"] < 0.95
     assert np.allclose(obs["pose"][:2], env.pose[:2], atol=1e-4) and len(env.path_xy) > 1
 
 

@@ -217,6 +217,20 @@ def test_objectnav_any_instance_and_spl_against_the_nearest_success_region():
     assert to_a["success"] and to_a["spl_reference"] == to_b["spl_reference"] and to_a["spl"] > 0.97
 
 
+@pytest.mark.parametrize("corners", [None, [[1.0, 2.0], [3.5, 3.0], [6.05, 2.0]]])
+def test_the_env_gives_the_spl_and_l_the_evaluator_records(corners):
+    # one SPL in the kit: the simulator's info["spl"] / env.spl() is the record's, on the shortest way and a detour
+    ep = point_episode([1.0, 2.0, 0.0], [6.05, 2.0], 5.05)
+    env, plan = make_env(room(), ProtocolConfig())
+    try:
+        agent = StraightAgent() if corners is None else PolylineAgent(corners)
+        r = run_episode(env, agent, ep, Task("point", plan, ep.goal), ProtocolConfig(), np.random.default_rng(0))
+        assert r["success"] and env.spl() == r["spl"] and round(env.spl_reference(), 4) == r["spl_reference"]
+        assert env.spl_reference() == ep.spl_reference(*env._planning_grid()) < ep.geodesic_distance - 0.9
+    finally:
+        env.close()
+
+
 def test_oracle_fallback_is_off_by_default_and_labelled_when_on():
     scene = room(((4.9, 0.0, 0.0), (5.1, 2.8, 2.5)))
     ep = point_episode([2.0, 1.0, 0.0], [8.0, 1.0], 8.6)

@@ -40,9 +40,13 @@ after `max_steps` (T_max = 500) steps. There is no stop action: reaching the
 goal ends the episode.
 
 SPL (Anderson et al. 2018, "On Evaluation of Embodied Navigation Agents";
-paper §6): S * l / max(p, l), S = 1 on success else 0, l = the plain A*
-shortest path from the start to the goal (for ObjectNav: to the instance the
-agent reached, `Episode.spl_reference`), p = the path the agent walked.
+paper §6): S * l / max(p, l), S = 1 on success else 0, p = the path the agent
+walked, l = the shortest path from the start to the success region, every
+free cell of the 5 cm planning grid within d of a success position (for
+ObjectNav: of any instance), `Episode.spl_reference`: the evaluator's l
+(`evaluation.metrics` says why not the path to the goal point, with which
+every shortest-way success scored 1.0). It costs a Dijkstra on the grid, so
+it is measured once per episode, when first asked for (`spl_reference()`).
 `info["spl"]` is given on the last step.
 
 Reward (the paper trains by imitation; this is for one's own RL experiments):
@@ -70,6 +74,7 @@ from ..geometry.floorplan import FloorPlan
 from ..geometry.floorplan import floor_plan as build_floor_plan
 from ..geometry.frames import to_agent_frame, to_world_frame, wrap_angle  # noqa: F401 - to_agent_frame re-exported
 from ..geometry.navmap import NavMap, NavMapConfig, navigable_map
+from ..geometry.pathlength import spl
 from ..geometry.sceneio import Scene, load_scene
 from .episode import GOAL_TYPES, Episode
 from .simulator import SimConfig, Simulator
@@ -222,7 +227,8 @@ class FloVerseEnv(gym.Env):
         self.episode: Episode | None = None
         self.pose = np.zeros(3)                 # (3,) world [x, y, yaw], float64
         self.path_xy = np.zeros((0, 2))         # (N, 2) world positions visited this episode
-        self._plan_grid = None                  # (free (h, w) bool, GridFrame) for random episodes, lazily
+        self._plan_grid = None                  # (free (h, w) bool, GridFrame): random episodes and SPL, lazily
+        self._spl_reference = None              # metres, the episode's l, lazily (one Dijkstra)
         self._done = False
 
     # ------------------------------------------------------------------------- reset
@@ -245,6 +251,7 @@ class FloVerseEnv(gym.Env):
         self.path_xy = self.pose[None, :2].copy()
         self.collisions, self.steps, self.path_length = 0, 0, 0.0
         self._done, self._success = False, False
+        self._spl_reference = None
 
         # Goals (fixed for the episode): which modalities, and the goal image if given.
         own = GOAL_TYPES.index(ep.goal_type)
@@ -394,11 +401,19 @@ class FloVerseEnv(gym.Env):
 
     # ------------------------------------------------------------------------- metrics and views
 
+    def spl_reference(self) -> float:
+        """The episode's l of SPL, metres: the shortest path from its start to the success region on the
+        planning grid (`Episode.spl_reference`), measured on the first call of the episode."""
+        if self.episode is None:
+            raise EpisodeError("spl_reference() was called before reset(); call reset() to start an episode")
+        if self._spl_reference is None:
+            self._spl_reference = self.episode.spl_reference(*self._planning_grid())
+        return self._spl_reference
+
     def spl(self) -> float:
-        """Success weighted by path length, S * l / max(p, l) (Anderson et al. 2018; §6), so far."""
-        s, p = float(self._success), self.path_length
-        l = self.episode.spl_reference(self.pose[:2])   # ObjectNav: the path to the instance reached
-        return s if max(p, l) <= 0 else s * l / max(p, l)
+        """Success weighted by path length, S * l / max(p, l) (Anderson et al. 2018; §6), so far; l is
+        `spl_reference()`, the evaluator's (0 without computing l when the agent has not succeeded)."""
+        return spl(True, self.spl_reference(), self.path_length) if self._success else 0.0
 
     def _observation(self) -> dict:
         v = self._view
