@@ -62,6 +62,9 @@ class TrajectoryDiffusion:
         self.scheduler = DDPMScheduler(num_train_timesteps=self.num_steps, beta_schedule="squaredcos_cap_v2",
                                        clip_sample=True, clip_sample_range=1.0, prediction_type="epsilon")
         self.alphas_cumprod = self.scheduler.alphas_cumprod.clone()      # (K,) abar_k, float32
+        self.scheduler.set_timesteps(self.num_steps)
+        self.timesteps = self.scheduler.timesteps.clone()                 # (K,) long, K-1 .. 0
+        self._steps = [_step_coefficients(self.scheduler, int(k)) for k in self.timesteps]
 
     def random_timesteps(self, n: int, generator: torch.Generator | None = None, device="cpu") -> torch.Tensor:
         """(n,) long steps drawn uniformly from [0, K)."""
@@ -98,13 +101,55 @@ class TrajectoryDiffusion:
         if cond.shape[0] not in (1, n):
             raise ValueError(f"cond must have 1 or n={n} rows, got {cond.shape[0]}")
         device = cond.device
-        sched = self.scheduler
-        sched.set_timesteps(self.num_steps)
-        x = torch.randn((n, self.horizon, self.action_dim), generator=generator).to(device)
-        steps = [x]
-        for k in sched.timesteps:
-            t = torch.tensor(int(k), dtype=torch.long, device=device)
-            eps = model_fn(x, t, cond)
-            x = sched.step(eps, int(k), x, generator=generator).prev_sample
+        steps = []
+
+        def eps_fn(x, i):
             steps.append(x)
+            return model_fn(x, torch.tensor(int(self.timesteps[i]), dtype=torch.long, device=device), cond)
+
+        x = self.sample_groups(eps_fn, n, [generator], device)
+        steps.append(x)
         return (x, steps) if return_steps else x
+
+    @torch.no_grad()
+    def sample_groups(self, eps_fn: Callable, n: int, generators: list, device="cpu") -> torch.Tensor:
+        """G groups of n trajectories denoised together: (G * n, T, D) normalised actions, group g in rows
+        g n .. (g + 1) n - 1.
+
+        eps_fn(x_t (G n, T, D), i) -> eps (G n, T, D) at the i-th step of `timesteps`. generators: G CPU
+        generators (None: torch's global one); group g's initial and per-step noise come from its own, in
+        the order a one-group call draws them, so a group's samples do not depend on the other groups.
+        The reverse step is `diffusers.DDPMScheduler.step` with its coefficients computed once (at
+        construction, from the scheduler itself: `_step_coefficients`), the same arithmetic in the same order.
+        """
+        if n < 1 or not generators:
+            raise ValueError(f"need n >= 1 and at least one generator, got n={n}, {len(generators)} generators")
+        shape = (n, self.horizon, self.action_dim)
+        x = torch.cat([torch.randn(shape, generator=g) for g in generators]).to(device)
+        for i, (sqrt_beta, sqrt_alpha, c_x0, c_x, sigma) in enumerate(self._steps):
+            eps = eps_fn(x, i)
+            x0 = ((x - sqrt_beta * eps) / sqrt_alpha).clamp(-1.0, 1.0)          # clip_sample, range 1
+            x = c_x0 * x0 + c_x * x
+            if sigma is not None:
+                noise = torch.cat([torch.randn(shape, generator=g, dtype=eps.dtype) for g in generators])
+                x = x + sigma * noise.to(device)
+        return x
+
+
+def _step_coefficients(sched, t: int) -> tuple:
+    """The numbers `DDPMScheduler.step` computes for step t (epsilon prediction, fixed_small variance):
+    (sqrt(1 - abar_t), sqrt(abar_t), coefficient of the clipped x0, of x_t, noise std or None at t = 0),
+    as 0-d float32 tensors computed by the scheduler's own expressions."""
+    if sched.config.prediction_type != "epsilon" or sched.config.thresholding or sched.variance_type != "fixed_small":
+        raise ValueError("the precomputed reverse step covers epsilon prediction with fixed_small variance only")
+    prev_t = sched.previous_timestep(t)
+    alpha_prod_t = sched.alphas_cumprod[t]
+    alpha_prod_t_prev = sched.alphas_cumprod[prev_t] if prev_t >= 0 else sched.one
+    beta_prod_t = 1 - alpha_prod_t
+    beta_prod_t_prev = 1 - alpha_prod_t_prev
+    current_alpha_t = alpha_prod_t / alpha_prod_t_prev
+    current_beta_t = 1 - current_alpha_t
+    c_x0 = (alpha_prod_t_prev ** (0.5) * current_beta_t) / beta_prod_t
+    c_x = current_alpha_t ** (0.5) * beta_prod_t_prev / beta_prod_t
+    sigma = sched._get_variance(t) ** 0.5 if t > 0 else None
+    return beta_prod_t ** (0.5), alpha_prod_t ** (0.5), c_x0, c_x, sigma

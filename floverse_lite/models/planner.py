@@ -238,5 +238,23 @@ class ThreeDiffPlanner(nn.Module):
         return unnormalize_actions(out, self.config.step_scale)
 
 
+    @torch.no_grad()
+    def sample_actions_batch(self, cond: torch.Tensor, n: int, generators: list) -> torch.Tensor:
+        """n trajectories for each of G conditions (G, C) in one U-Net pass per step: (G, n, T, 2) metres.
+
+        generators: G CPU generators, one per condition (episode): row g equals
+        `sample_actions(cond[g:g+1], n, generators[g])`, whatever the other rows (bit for bit at n = 30;
+        see `PlannerPolicy.sample_batch`). The step
+        embeddings and every block's FiLM for the K steps are computed once (`ConditionalUnet1D.film_table`).
+        """
+        G = cond.shape[0]
+        if len(generators) != G:
+            raise ValueError(f"{G} conditions need {G} generators, got {len(generators)}")
+        films = self.unet.film_table(self.diffusion.timesteps.to(cond.device), cond)
+        x = self.diffusion.sample_groups(lambda x, i: self.unet.forward_films(x, films[i]), n, generators,
+                                         cond.device)
+        return unnormalize_actions(x, self.config.step_scale).view(G, n, *x.shape[1:])
+
+
 def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())

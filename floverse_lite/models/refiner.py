@@ -176,6 +176,23 @@ class TrajectoryRefiner(nn.Module):
         return unnormalize_actions(x)
 
     @torch.no_grad()
+    def refine_batch(self, coarse: torch.Tensor, sdf: torch.Tensor, generators: list) -> torch.Tensor:
+        """G episodes' samples refined in one U-Net pass per step: coarse (G, n, T, 2) metres, sdf (G, rows,
+        cols) metres, one map per episode, generators: G -> refined (G, n, T, 2) metres.
+
+        Row g equals `refine(coarse[g], sdf[g:g+1], generators[g])` (bit for bit at n = 30; each episode's condition
+        is computed on its own, the FiLM of every step at once: `ConditionalUnet1D.film_table`).
+        """
+        G, n = coarse.shape[:2]
+        if sdf.shape[0] != G or len(generators) != G:
+            raise ValueError(f"{G} episodes need {G} SDFs and generators, got {sdf.shape[0]} and {len(generators)}")
+        cond = torch.cat([self.condition(coarse[g].float(), sdf[g:g + 1].float()) for g in range(G)])  # (G n, C)
+        films = self.unet.film_table(self.diffusion.timesteps.to(cond.device), cond, per_row=True, groups=G)
+        x = self.diffusion.sample_groups(lambda x, i: self.unet.forward_films(x, films[i]), n, generators,
+                                         cond.device)
+        return unnormalize_actions(x).view(G, n, *x.shape[1:])
+
+    @torch.no_grad()
     def refine_frame(self, coarse, depth, generator: torch.Generator | None = None):
         """One inference step of §5.2 for a policy: (refined (n, T, 2) float64 numpy, the frame's `LocalSDF`).
 

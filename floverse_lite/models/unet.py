@@ -88,18 +88,36 @@ class ConditionalResidualBlock1D(nn.Module):
         self.cond_encoder = nn.Sequential(Mish(), nn.Linear(cond_dim, 2 * c_out))
         self.residual = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
 
-    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, cond: torch.Tensor | None = None, film: torch.Tensor | None = None
+                ) -> torch.Tensor:
+        """x (B, c_in, T); cond (B or 1, cond_dim), or `film` (G, 2, c_out, 1) precomputed by
+        `ConditionalUnet1D.film_table` (G = 1, B, or G groups of B / G consecutive rows each)."""
         h = self.blocks[0](x)                                                       # (B, c_out, T)
-        film = self.cond_encoder(cond).view(-1, 2, self.c_out, 1)                   # (B or 1, 2, c_out, 1)
-        h = film[:, 0] * h + film[:, 1]                                             # FiLM
+        if film is None:
+            film = self.cond_encoder(cond).view(-1, 2, self.c_out, 1)               # (B or 1, 2, c_out, 1)
+        h = apply_film(h, film)                                                     # FiLM
         h = self.blocks[1](h)
         return h + self.residual(x)
 
 
-def _pair(res1: nn.Module, res2: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+def apply_film(h: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+    """scale * h + bias: h (B, c, T), film (G, 2, c, 1) with G = 1, B, or G groups of B / G rows each.
+
+    The same multiply and add per element whatever G (so a group's result does not depend on the others).
+    """
+    G, B = film.shape[0], h.shape[0]
+    if G in (1, B):
+        return film[:, 0] * h + film[:, 1]
+    if B % G:
+        raise ValueError(f"{B} rows cannot be cut into {G} FiLM groups")
+    hv = h.view(G, B // G, *h.shape[1:])
+    return (film[:, None, 0] * hv + film[:, None, 1]).view(h.shape)
+
+
+def _pair(res1: nn.Module, res2: nn.Module, x: torch.Tensor, res) -> torch.Tensor:
     """A level's residual blocks: res1, then res2 unless it is the Identity of a one-block U-Net."""
-    x = res1(x, cond)
-    return x if isinstance(res2, nn.Identity) else res2(x, cond)
+    x = res(res1, x)
+    return x if isinstance(res2, nn.Identity) else res(res2, x)
 
 
 class ConditionalUnet1D(nn.Module):
@@ -143,6 +161,59 @@ class ConditionalUnet1D(nn.Module):
         self.final = nn.Sequential(Conv1dBlock(down_dims[0], down_dims[0], kernel_size, n_groups),
                                    nn.Conv1d(down_dims[0], input_dim, 1))
 
+    def residual_blocks(self) -> list:
+        """The conditional residual blocks in the order `forward` runs them."""
+        out = []
+        for res1, res2, _ in self.down:
+            out += [res1] + ([] if isinstance(res2, nn.Identity) else [res2])
+        out += list(self.mid)
+        for res1, res2, _ in self.up:
+            out += [res1] + ([] if isinstance(res2, nn.Identity) else [res2])
+        return out
+
+    def film_table(self, timesteps: torch.Tensor, global_cond: torch.Tensor, per_row: bool = False,
+                   groups: int = 1) -> list:
+        """Every block's FiLM for K diffusion steps and G conditions, computed once per sampling call.
+
+        timesteps (K,) long, the steps a sampling call runs; global_cond (G, C). Returns a list of K lists
+        (one per step), each holding one (G, 2, c_out, 1) tensor per block of `residual_blocks()`.
+
+        Why the products are arranged so: BLAS rounds a row of a matrix product differently depending on
+        how many rows the product has and where the row falls (measured: a row of a 6-row Linear differs
+        from the same row alone by ~1e-7), so a FiLM computed for a batch of episodes would depend on
+        the batch. per_row=False (one condition per group of samples, as the planner's n samples of an
+        episode; `forward` applied each step's FiLM Linear to that single row): every row is a one-row
+        product (`torch.bmm` over rows, which BLAS evaluates as a one-row product), the numbers of
+        `forward` bit for bit. per_row=True (a condition per sample, as the refiner): the G rows are cut
+        into `groups` equal groups (episodes) and each group's K steps are one product of its own, so a
+        group's FiLM never depends on the other groups.
+        """
+        K, G = len(timesteps), global_cond.shape[0]
+        if per_row:
+            if G % groups:
+                raise ValueError(f"{G} condition rows cannot be cut into {groups} groups")
+            emb = self.step_encoder(timesteps)                                      # (K, e)
+        else:
+            emb = torch.cat([self.step_encoder(t.reshape(1)) for t in timesteps])   # (K, e), one row each
+        rows = torch.cat([emb[:, None].expand(K, G, -1), global_cond[None].expand(K, G, -1)], -1)  # (K, G, e+C)
+        n = G // groups
+        table = []
+        for blk in self.residual_blocks():
+            mish, lin = blk.cond_encoder[0], blk.cond_encoder[1]
+            if per_row:
+                f = torch.cat([lin(mish(rows[:, j * n:(j + 1) * n].reshape(K * n, -1))).view(K, n, -1)
+                               for j in range(groups)], 1)                           # (K, G, 2c)
+            else:
+                m = mish(rows.reshape(K * G, -1))
+                f = torch.bmm(m[:, None], lin.weight.t().expand(K * G, -1, -1))[:, 0] + lin.bias
+            table.append(f.reshape(K, G, 2, blk.c_out, 1))
+        return [[f[k] for f in table] for k in range(K)]
+
+    def forward_films(self, sample: torch.Tensor, films: list) -> torch.Tensor:
+        """The predicted noise (B, T, D) of sample (B, T, D) with one step's FiLM (a `film_table` entry)."""
+        it = iter(films)
+        return self._trunk(sample, lambda blk, h: blk(h, film=next(it)))
+
     def forward(self, sample: torch.Tensor, timestep, global_cond: torch.Tensor) -> torch.Tensor:
         """sample (B, T, D), timestep (B,) or scalar, global_cond (B, C) or (1, C) -> predicted noise (B, T, D).
 
@@ -162,15 +233,19 @@ class ConditionalUnet1D(nn.Module):
         t = t.reshape(1) if shared else (t.expand(B) if t.dim() == 0 else t)        # (1,) or (B,)
         g = global_cond if shared else global_cond.expand(B, -1)
         cond = torch.cat([self.step_encoder(t), g], dim=-1)                         # (1 or B, e + C)
+        return self._trunk(sample, lambda blk, h: blk(h, cond))
+
+    def _trunk(self, sample: torch.Tensor, res) -> torch.Tensor:
+        """The U-Net on sample (B, T, D) -> (B, T, D); res(block, h) runs one conditional residual block."""
         x = sample.transpose(1, 2)                                                  # (B, D, T)
         skips = []
         for res1, res2, downsample in self.down:                                    # T -> T/2 -> T/4
-            x = _pair(res1, res2, x, cond)
+            x = _pair(res1, res2, x, res)
             skips.append(x)
             x = downsample(x)
-        for res in self.mid:
-            x = res(x, cond)
+        for blk in self.mid:
+            x = res(blk, x)
         for res1, res2, upsample in self.up:                                        # T/4 -> T/2 -> T
             x = torch.cat([x, skips.pop()], dim=1)
-            x = upsample(_pair(res1, res2, x, cond))
+            x = upsample(_pair(res1, res2, x, res))
         return self.final(x).transpose(1, 2)                                        # (B, T, D)

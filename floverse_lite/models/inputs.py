@@ -1,0 +1,73 @@
+"""The planner's inputs from a frame, a pose, a history and a goal: one builder for training and inference.
+
+`train.samples.PlannerSamples` (a training sample at waypoint t of an expert episode) and
+`models.policy.PlannerPolicy` (a closed-loop step in the evaluator) both build what
+`ThreeDiffPlanner` reads with these functions, so a sample's condition and the one the
+policy computes from the same frame, pose, history and goal are the same numbers
+(`tests/test_inputs_parity.py`). Shapes (S = image_size, L = history):
+
+- `image_input(rgb, S)`: (H, W, 3) uint8 -> (S, S, 3) uint8, INTER_AREA;
+- `depth_input(depth, S)`: (H, W) or (H, W, 1) metres -> (S, S) float32, INTER_AREA
+  (training stores the result as float16 to save memory: at most 0.05 % of the depth);
+- `history_input(poses, k, L, pose)`: the k <= L frames' world poses (k, 3), oldest first ->
+  (indices (L,) into them, the front padded with the oldest; mask (L,) bool, False on the
+  padding; poses (L, 3) in the agent frame at `pose`);
+- `goal_point_input(goal_xy, pose)`: (2,) world -> (2,) agent frame (zeros for None);
+- `route_input(route, pose, lookahead)`: [sub-goal x, y (agent frame, m), 1] or zeros (3,)
+  when there is no route field.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry.frames import to_agent_frame
+
+
+def _resize(img: np.ndarray, size: int) -> np.ndarray:
+    import cv2
+
+    if img.shape[0] == size and img.shape[1] == size:
+        return img
+    return cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def image_input(rgb, size: int) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (size, size, 3) uint8 (area interpolation)."""
+    return _resize(np.asarray(rgb).astype(np.uint8, copy=False), size)
+
+
+def depth_input(depth, size: int) -> np.ndarray:
+    """(H, W) or (H, W, 1) depth, metres -> (size, size) float32 metres (area interpolation)."""
+    d = np.asarray(depth, np.float32)
+    return _resize(d[..., 0] if d.ndim == 3 else d, size)
+
+
+def history_input(poses: np.ndarray, L: int, pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The history of the current frame from the world poses (k, 3) of its k <= L frames, oldest first
+    (the last one the current frame, at `pose`).
+
+    Returns (index (L,) int into the k frames, the front padded with the oldest; mask (L,) bool, False on
+    the padding; agent-frame poses (L, 3) float64 at `pose`), as training masks a history that starts
+    before the episode.
+    """
+    poses = np.asarray(poses, float).reshape(-1, 3)
+    k = len(poses)
+    if not 1 <= k <= L:
+        raise ValueError(f"a history holds 1 to {L} frames, got {k}")
+    index = np.concatenate([np.zeros(L - k, np.int64), np.arange(k)])
+    mask = np.arange(L) >= L - k
+    return index, mask, to_agent_frame(poses[index], np.asarray(pose, float).reshape(3))
+
+
+def goal_point_input(goal_xy, pose) -> np.ndarray:
+    """(2,) the goal point in the agent frame at world `pose` (3,); zeros when there is none."""
+    if goal_xy is None:
+        return np.zeros(2)
+    return to_agent_frame(np.asarray(goal_xy, float).reshape(1, 2), np.asarray(pose, float).reshape(3))[0]
+
+
+def route_input(route, pose, lookahead: float) -> np.ndarray:
+    """(3,) [x, y, 1]: the route field's agent-frame sub-goal at `pose` (m), or zeros without a route."""
+    if route is None:
+        return np.zeros(3)
+    return np.append(route.subgoal(np.asarray(pose, float), lookahead), 1.0)

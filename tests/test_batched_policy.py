@@ -1,0 +1,113 @@
+"""Per-episode states and batched sampling (issue 19 items 1-2): the precomputed reverse step is the
+scheduler's, a batch of episodes samples what each would alone, episodes never share a history."""
+import numpy as np
+import pytest
+import torch
+
+from floverse_lite.geometry.floorplan import FloorPlan
+from floverse_lite.models.policy import PlannerPolicy, Task
+from floverse_lite.models.unet import ConditionalUnet1D
+from floverse_lite.samples import SAMPLES_DIR
+
+CKPT = SAMPLES_DIR / "planner_lite_route.pt"
+
+
+def _scheduler_sample(diff, model_fn, cond, n, g):
+    """The reverse process as written before the precomputed step: `DDPMScheduler.step` at every step."""
+    sched = diff.scheduler
+    sched.set_timesteps(diff.num_steps)
+    x = torch.randn((n, diff.horizon, diff.action_dim), generator=g)
+    for k in sched.timesteps:
+        eps = model_fn(x, torch.tensor(int(k), dtype=torch.long), cond)
+        x = sched.step(eps, int(k), x, generator=g).prev_sample
+    return x
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return PlannerPolicy.load(CKPT)
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return FloorPlan.load(SAMPLES_DIR / "dataset" / "scenes" / "apartment_0000" / "floorplan_0.png")
+
+
+def _frames(seed, k):
+    rng = np.random.default_rng(seed)
+    return [(rng.integers(0, 255, (96, 96, 3), dtype=np.uint8), rng.uniform(0.3, 5.0, (96, 96)).astype(np.float32))
+            for _ in range(k)]
+
+
+def test_precomputed_step_and_film_table_are_the_schedulers_bit_for_bit(policy):
+    torch.manual_seed(0)
+    with torch.no_grad():
+        for net, cond, per_row in ((policy.model, torch.randn(1, 256), False),
+                                   (policy.refiner, torch.randn(7, policy.refiner.cond_dim), True)):
+            ref = _scheduler_sample(net.diffusion, net.unet, cond, 7, torch.Generator().manual_seed(3))
+            assert torch.equal(net.diffusion.sample(net.unet, cond, 7, torch.Generator().manual_seed(3)), ref)
+            films = net.unet.film_table(net.diffusion.timesteps, cond, per_row=per_row)
+            fast = net.diffusion.sample_groups(lambda x, i: net.unet.forward_films(x, films[i]), 7,
+                                               [torch.Generator().manual_seed(3)])
+            assert torch.equal(fast, ref)
+
+
+def test_film_groups_apply_each_condition_to_its_own_rows():
+    torch.manual_seed(1)
+    net = ConditionalUnet1D(2, 8, (8, 16), n_groups=4, blocks=2).eval()
+    cond, x = torch.randn(3, 8), torch.randn(12, 16, 2)
+    with torch.no_grad():
+        films = net.film_table(torch.tensor([4, 2]), cond)
+        out = net.forward_films(x, films[1])
+        for g in range(3):
+            alone = net(x[4 * g:4 * g + 4], torch.tensor(2), cond[g:g + 1])
+            assert torch.equal(out[4 * g:4 * g + 4], alone)
+        with pytest.raises(ValueError, match="FiLM groups"):
+            net.forward_films(x[:10], films[0])
+
+
+@pytest.mark.parametrize("N", [30, 6])
+def test_an_episodes_samples_do_not_depend_on_its_batch_mates(policy, plan, N):
+    """Bit for bit at the protocol's 30 samples; at other sample counts oneDNN's convolutions may round a
+    batch's rows differently (measured ~1e-7 at 6 and 8 samples per episode), so there only closely."""
+    same = np.testing.assert_array_equal if N == 30 else (
+        lambda a, b: np.testing.assert_allclose(a, b, rtol=0, atol=1e-5))
+    goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
+    tasks = [Task("point", plan, goal), Task("point", plan, goal + [0.5, -0.3]),
+             Task("image", plan, None, None, _frames(9, 1)[0][0])]
+    poses = [np.array([goal[0] - 2.0, goal[1], 0.0]), np.array([goal[0] - 1.0, goal[1] + 0.5, 1.0]),
+             np.array([goal[0], goal[1] - 1.0, -2.0])]
+    frames = [_frames(10 + b, 2) for b in range(3)]
+    for refine in (True, False):
+        # alone: each episode by itself, two steps (so the history is used)
+        alone = []
+        for b in range(3):
+            st, g = policy.reset(tasks[b]), torch.Generator().manual_seed(100 + b)
+            alone.append([policy.sample(*frames[b][i], poses[b], N, g, refine=refine, state=st) for i in range(2)])
+        # together, the three in one batch, then episodes 2 and 0 with a new mate in place of episode 1
+        states = [policy.reset(t) for t in tasks]
+        gens = [torch.Generator().manual_seed(100 + b) for b in range(3)]
+        first = policy.sample_batch(states, [(*frames[b][0], poses[b]) for b in range(3)], N, gens, refine)
+        mate = policy.reset(Task("point", plan, goal - [1.0, 0.0]))
+        second = policy.sample_batch([states[2], mate, states[0]],
+                                     [(*frames[2][1], poses[2]), (*frames[1][1], poses[1]), (*frames[0][1], poses[0])],
+                                     N, [gens[2], torch.Generator().manual_seed(5), gens[0]], refine)
+        for b in range(3):
+            same(first[b], alone[b][0])
+        same(second[0], alone[2][1])
+        same(second[2], alone[0][1])
+        assert not np.array_equal(first[0], first[1])
+
+
+def test_episode_states_never_share_a_history(policy, plan):
+    goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
+    a, b = policy.reset(Task("point", plan, goal)), policy.reset(Task("point", plan, goal))
+    (rgb, depth), = _frames(3, 1)
+    pose = np.array([goal[0] - 2.0, goal[1], 0.0])
+    policy.sample(rgb, depth, pose, 2, torch.Generator().manual_seed(0), state=a)
+    assert len(a.frames) == 1 and len(b.frames) == 0 and b.depth is None
+    with pytest.raises(ValueError, match="same episode state twice"):
+        policy.sample_batch([a, a], [(rgb, depth, pose)] * 2, 2, [torch.Generator(), torch.Generator()])
+    with pytest.raises(RuntimeError, match="sample"):
+        policy.sdf(b)
+    assert policy.sdf(a).values.shape == tuple(policy.refiner.grid.shape)
