@@ -1,36 +1,63 @@
-"""Benchmark: one inference step of the planner (paper §6: 30 samples per step; REFERENCE §3: 0.09 s per stage on a GPU).
+"""Benchmark: one inference step of the planner per episode, one episode at a time and B episodes in one call.
 
-One step = a new 96 x 96 RGB-D frame resized and encoded (its features join the cache),
-the condition, and N = 30 trajectories drawn in one batch by K = 10 denoising steps,
-through `PlannerPolicy.sample` exactly as the evaluator calls it. Random weights (the
-time does not depend on them), a point goal with the route view on a bundled floor plan
-for lite, the global view for paper. Goal for lite: at most 45 ms per step on a laptop CPU.
-Prints the best and the median of `--repeats` steps per config, and the parameter counts.
+One step of B episodes = each episode's new 96 x 96 RGB-D frame resized and encoded (its features
+join that episode's cache), B conditions, and B x N trajectories (N = 30 per episode, paper §6)
+drawn by K = 10 denoising steps in one U-Net pass per step (`PlannerPolicy.sample_batch`, as the
+lock-step evaluator calls it); with the refiner also each episode's depth -> BEV -> SDF and the
+B x N refinements (10 steps of the refiner's U-Net, one pass each). Prints, per batch size, the
+median time of one call divided by B: the cost of one inference step per episode, as this process's
+CPU time (one thread: the wall time it would take with a core to itself, what a shared 2-core machine
+cannot give) and as wall time.
 
-With the bundled refiner (data_samples/checkpoints/refiner.pt, §5.2; `--no-refiner` to skip) each step
-also refines the N samples (depth -> BEV -> SDF, 10 denoising steps of the refiner's U-Net) and the
-refiner's time and the two stages together are printed (goal for lite: at most 90 ms per step).
+Default: the bundled planner data_samples/planner_lite_route.pt (refiner inside, two U-Net blocks
+per level); a point goal with the route view on a bundled floor plan. Goals (issue 19): at batch 8,
+at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
+`--configs lite,paper` times random-weight planners of those configs instead (no refiner).
 
-Run: python -m floverse_lite.bench planner [--configs lite,paper] [--samples 30] [--repeats 10] [--threads N]
+Run: python -m floverse_lite.bench planner [--batches 1,8,16] [--samples 30] [--repeats 5] [--threads 1]
 """
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 
 
+def _frames(rng, B):
+    return [(rng.integers(0, 255, (96, 96, 3), dtype=np.uint8), rng.uniform(0.3, 5.0, (96, 96)).astype(np.float32))
+            for _ in range(B)]
+
+
+def time_batch(policy, task, pose, B: int, n: int, repeats: int, refine: bool, rng) -> tuple[float, float]:
+    """(CPU seconds, wall seconds): the medians of one `sample_batch` call of B episodes (after one warm-up
+    call), divided by B. CPU time is this process's: on a shared machine it is what the wall time would
+    be with a core to itself (one thread)."""
+    import torch
+
+    states = [policy.reset(task) for _ in range(B)]
+    gens = [torch.Generator().manual_seed(b) for b in range(B)]
+    cpu, wall = [], []
+    for i in range(repeats + 1):
+        frames = [(rgb, depth, pose) for rgb, depth in _frames(rng, B)]
+        t, c = time.perf_counter(), time.process_time()
+        out = policy.sample_batch(states, frames, n, gens, refine=refine)
+        if i:
+            cpu.append(time.process_time() - c)
+            wall.append(time.perf_counter() - t)
+    assert len(out) == B and out[0].shape == (n, policy.config.horizon, 2)
+    return float(np.median(cpu)) / B, float(np.median(wall)) / B
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="floverse_lite.bench planner", description=__doc__.splitlines()[0])
-    ap.add_argument("--configs", default="lite,paper")
+    ap.add_argument("--checkpoint", default=None, help="planner checkpoint (default the bundled route planner)")
+    ap.add_argument("--configs", default=None, help="time random-weight planners of these configs instead")
+    ap.add_argument("--batches", default="1,8,16", help="episodes per call")
     ap.add_argument("--samples", type=int, default=30)
-    ap.add_argument("--repeats", type=int, default=10)
-    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    ap.add_argument("--no-refiner", action="store_true", help="time the planner alone")
-    ap.add_argument("--refiner", default=None,
-                    help="refiner to time: a refiner checkpoint, or a planner checkpoint that holds one "
-                         "(default data_samples/checkpoints/refiner.pt)")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the evaluator)")
     args = ap.parse_args(argv)
 
     import torch
@@ -38,53 +65,38 @@ def main(argv=None) -> None:
     from ..geometry.floorplan import FloorPlan
     from ..models.planner import PlannerConfig, ThreeDiffPlanner, count_parameters
     from ..models.policy import PlannerPolicy, Task
-    from ..models.refiner import load_refiner, refiner_from_state
     from ..samples import SAMPLES_DIR
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    torch.set_num_threads(args.threads)
     plan = FloorPlan.load(SAMPLES_DIR / "dataset" / "scenes" / "apartment_0000" / "floorplan_0.png")
     goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
-    rng = np.random.default_rng(0)
-    refiner = None
-    src = args.refiner or SAMPLES_DIR / "checkpoints" / "refiner.pt"
-    if not args.no_refiner and (args.refiner or (SAMPLES_DIR / "checkpoints" / "refiner.pt").is_file()):
-        state = torch.load(src, map_location="cpu", weights_only=True)
-        if isinstance(state, dict) and isinstance(state.get("refiner"), dict):      # a planner checkpoint
-            refiner = refiner_from_state(state["refiner"], f"the refiner stored in {src}")
-        else:
-            refiner, _ = load_refiner(src)
-    print(f"torch threads {torch.get_num_threads()}; {args.samples} samples x 10 denoising steps, new 96x96 frame")
-    for name in args.configs.split(","):
+    pose = np.array([goal[0] - 2.0, goal[1], 0.0])
+    if args.configs:
         torch.manual_seed(0)
-        cfg = PlannerConfig.named(name)
-        pol = PlannerPolicy(ThreeDiffPlanner(cfg))
-        pol.reset(Task("point", plan, goal))
-        g = torch.Generator().manual_seed(0)
-        pose = np.array([goal[0] - 2.0, goal[1], 0.0])
-        times, rtimes = [], []
-        for i in range(args.repeats + 1):
-            rgb = rng.integers(0, 255, (96, 96, 3), dtype=np.uint8)
-            depth = rng.uniform(0.3, 5.0, (96, 96)).astype(np.float32)
-            t = time.perf_counter()
-            out = pol.sample(rgb, depth, pose, args.samples, g, refine=False)
-            tp = time.perf_counter() - t
-            if refiner is not None:   # the second stage on this step's samples, timed on its own
-                t = time.perf_counter()
-                refiner.refine_frame(out, depth, g)
-                rtimes.append(time.perf_counter() - t)
-            if i:    # the first call warms up
-                times.append(tp)
-        rtimes = rtimes[1:]
-        assert out.shape == (args.samples, cfg.horizon, 2)
-        print(f"{name:6s} ({cfg.encoder}, {cfg.image_size}px, history {cfg.history}, U-Net {list(cfg.down_dims)} x "
-              f"{cfg.unet_blocks} block(s), "
-              f"{count_parameters(pol.model) / 1e6:.2f} M params): best {1000 * min(times):.0f} ms, "
-              f"median {1000 * float(np.median(times)):.0f} ms per step")
-        if refiner is not None:
-            rc = refiner.config
-            both = np.array(times) + np.array(rtimes)
-            print(f"       + refiner (grid {rc.rows} x {rc.cols}, U-Net {list(rc.down_dims)} x {rc.unet_blocks} block(s), "
-                  f"{count_parameters(refiner) / 1e6:.2f} M params): best {1000 * min(rtimes):.0f} ms, "
-                  f"median {1000 * float(np.median(rtimes)):.0f} ms per step; planner + refiner: "
-                  f"best {1000 * both.min():.0f} ms, median {1000 * float(np.median(both)):.0f} ms per step")
+        policies = [(n, PlannerPolicy(ThreeDiffPlanner(PlannerConfig.named(n)))) for n in args.configs.split(",")]
+    else:
+        ckpt = args.checkpoint or SAMPLES_DIR / "planner_lite_route.pt"
+        policies = [(str(ckpt), PlannerPolicy.load(ckpt))]
+    batches = [int(b) for b in args.batches.split(",")]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"torch threads {torch.get_num_threads()}; {args.samples} samples per episode x 10 denoising steps, "
+          f"new 96x96 frame per episode; median of {args.repeats} calls; load average {load:.2f} at start")
+    for name, pol in policies:
+        c = pol.config
+        ref = pol.refiner
+        print(f"{name}: {c.name} ({c.encoder}, {c.image_size}px, history {c.history}, U-Net {list(c.down_dims)} x "
+              f"{c.unet_blocks} block(s), {count_parameters(pol.model) / 1e6:.2f} M params)"
+              + (f"; refiner U-Net {list(ref.config.down_dims)} x {ref.config.unet_blocks} block(s), "
+                 f"{count_parameters(ref) / 1e6:.2f} M params" if ref is not None else "; no refiner"))
+        rng = np.random.default_rng(0)
+        task = Task("point", plan, goal)
+        for B in batches:
+            tp, wp = time_batch(pol, task, pose, B, args.samples, args.repeats, False, rng)
+            line = f"  batch {B:3d}: planner {1000 * tp:6.1f} ms"
+            if ref is not None:
+                tr, wr = time_batch(pol, task, pose, B, args.samples, args.repeats, True, rng)
+                line += f", planner + refiner {1000 * tr:6.1f} ms"
+            print(line + f" CPU per episode-step (wall {1000 * wp:.1f}" + (f" / {1000 * wr:.1f}" if ref else "")
+                  + " ms)")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average {load:.2f} at the end (2 cores: above ~1 the figures include waiting for a core)")

@@ -14,6 +14,9 @@ def register(sub) -> None:
     p.add_argument("--episodes-per-scene", type=int, default=10, help="episodes per scene (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episodes and of every random choice")
     p.add_argument("--workers", type=int, default=1, help="parallel processes")
+    p.add_argument("--batch", type=int, default=8,
+                   help="learned agents: episodes per job run in lock-step, one batched inference for all "
+                        "(the same records as --batch 1; default 8, measured fastest)")
     p.add_argument("--shard", default="0/1", help="i/N: evaluate every N-th scene starting at i (job arrays)")
     p.add_argument("--resolution", type=int, default=96, help="image width and height, pixels (default 96)")
     p.add_argument("--samples", type=int, default=30, help="sampled trajectories per inference (learned agents)")
@@ -67,7 +70,9 @@ def run(args) -> int:
         from ..evaluation.learned import learned_factory
 
         agent = learned_factory(agent, refine=not args.no_refiner)
-    summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=(i, n))
+    if args.batch < 1:
+        raise SystemExit(f"--batch must be >= 1, not {args.batch}")
+    summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=(i, n), batch=args.batch)
     labels = {k: v for k, v in summary["labels"].items() if v not in (False, 0, 0.0, 1.0, "kit", "mean")}
     print(f"{summary['agent']}: {summary['episodes']} episodes ({summary['not_made']} could not be drawn)"
           + (f"; labels {labels}" if labels else ""))

@@ -25,13 +25,19 @@ _POLICIES: dict = {}   # one loaded policy per (checkpoint, process): jobs reuse
 
 
 class LearnedAgent:
-    """Wraps a `PlannerPolicy`-like object (`floverse_lite.models.policy`: reset(task), sample(rgb, depth, pose, n, generator)) as an `Agent`."""
+    """Wraps a `PlannerPolicy`-like object (`floverse_lite.models.policy`: reset(task), sample(rgb, depth, pose, n, generator)) as an `Agent`.
+
+    The agent owns its episode: `reset` keeps the `EpisodeState` the policy returns, and every
+    inference passes it, so many agents can share one loaded policy (`act_batch`: one batched
+    inference for several of them) without sharing a history.
+    """
 
     def __init__(self, policy, config: ProtocolConfig, refine: bool = True, name: str = "learned"):
         self.policy, self.config, self.refine, self.name = policy, config, refine, name
         self.privileged = False
         self._rng = np.random.default_rng(0)
         self._generator = None
+        self.state = None
 
     def seed(self, seed: int) -> None:
         """Seed the policy's sampling and the "sample" aggregation (the protocol calls it per episode)."""
@@ -43,14 +49,42 @@ class LearnedAgent:
     def reset(self, task: Task) -> None:
         if self._generator is None:
             self.seed(0)
-        self.policy.reset(_policy_task(task))
+        self.state = self.policy.reset(_policy_task(task))
 
     def act(self, obs: dict) -> np.ndarray:
+        return act_batch([self], [obs])[0]
+
+    def _samples(self, obs: dict) -> np.ndarray:
+        """(n, 16, 2) samples of this agent alone (a policy without `sample_batch`)."""
         cfg = self.config
-        samples = np.asarray(self.policy.sample(obs["rgb"], obs["depth"], obs["pose"], cfg.n_samples,
-                                                self._generator, refine=self.refine), float)   # (n, 16, 2)
-        sdf = _sdf_function(self.policy) if cfg.aggregation == "safest" else None
-        return aggregate(samples, cfg.aggregation, rng=self._rng, sdf=sdf, execute=cfg.execute)
+        kw = {} if self.state is None else {"state": self.state}
+        return np.asarray(self.policy.sample(obs["rgb"], obs["depth"], obs["pose"], cfg.n_samples, self._generator,
+                                             refine=self.refine, **kw), float)
+
+    def _aggregate(self, samples: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        sdf = _sdf_function(self.policy, self.state) if cfg.aggregation == "safest" else None
+        return aggregate(np.asarray(samples, float), cfg.aggregation, rng=self._rng, sdf=sdf, execute=cfg.execute)
+
+
+def act_batch(agents: list, observations: list) -> list:
+    """Each agent's answer to its observation, with one batched inference where they share a policy.
+
+    agents: `LearnedAgent`s (one per episode) of the same policy, refine flag and sample count;
+    observations: their requests (`protocol.episode_steps`). The answers are those each agent's `act`
+    gives alone (each episode samples with its own generator: `PlannerPolicy.sample_batch`).
+    """
+    if not agents:
+        return []
+    a0 = agents[0]
+    same = all(a.policy is a0.policy and a.refine == a0.refine and a.config.n_samples == a0.config.n_samples
+               for a in agents)
+    if not same or not hasattr(a0.policy, "sample_batch") or any(a.state is None for a in agents):
+        return [a._aggregate(a._samples(o)) for a, o in zip(agents, observations)]
+    samples = a0.policy.sample_batch([a.state for a in agents],
+                                     [(o["rgb"], o["depth"], o["pose"]) for o in observations],
+                                     a0.config.n_samples, [a._generator for a in agents], refine=a0.refine)
+    return [a._aggregate(s) for a, s in zip(agents, samples)]
 
 
 def _policy_task(task: Task) -> Task:
@@ -58,13 +92,13 @@ def _policy_task(task: Task) -> Task:
     return task
 
 
-def _sdf_function(policy):
+def _sdf_function(policy, state=None):
     """A function (M, 2) agent-frame points -> (M,) metres from what `policy.sdf()` returns.
 
     A `models.sdf.LocalSDF` (what `PlannerPolicy.sdf()` returns: read with its `clearance`), a
     function already, or an SDF map the policy's refiner reads (`refiner.clearance(sdf, xy)`).
     """
-    s = policy.sdf()
+    s = policy.sdf() if state is None else policy.sdf(state)
     if hasattr(s, "clearance"):
         return s.clearance
     if callable(s):

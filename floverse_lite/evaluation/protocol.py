@@ -55,6 +55,7 @@ agent is returned, then driven `execute` waypoints along the true shortest path
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Mapping
@@ -125,6 +126,21 @@ class ProtocolEnv(FloVerseEnv):
 
     def _observation(self):
         return _LazyObservation(super()._observation)
+
+    def fork(self) -> "ProtocolEnv":
+        """Another environment on the same simulator, with its own episode state (pose, counters, path).
+
+        For running several episodes of a level at once (`evaluation.lockstep`): the simulator's
+        queries (render, collision checks) are pure functions of the pose they are given, and every
+        per-episode attribute is rebound, never changed in place, by reset and step. Close only the original.
+        """
+        other = copy.copy(self)
+        other.episode, other._done = None, False
+        return other
+
+    def check_episode(self, ep: Episode) -> None:
+        """Raise EpisodeError when `ep` cannot run here (e.g. the agent at its start touches scene geometry)."""
+        self._check_episode(ep)
 
     def return_to(self, pose) -> dict:
         """Put the agent back at world pose (3,) [x, y, yaw] (the safety mechanism); returns the observation.
@@ -200,6 +216,27 @@ def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, co
     rng: the episode's generator (pose noise; an agent with a `seed(int)` method is seeded from it). trace: when a list, one dict per
     inference is appended (rgb, depth, true and believed pose, the chosen
     trajectory in world coordinates) for an image strip of the episode.
+    The protocol itself is `episode_steps`; this drives it with `agent.act`.
+    """
+    steps = episode_steps(env, agent, episode, task, config, rng, trace)
+    try:
+        obs = next(steps)
+        while True:
+            obs = steps.send(agent.act(obs))
+    except StopIteration as end:
+        return end.value
+
+
+def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, config: ProtocolConfig,
+                  rng: np.random.Generator, trace: list | None = None):
+    """The protocol of one episode as a generator: it yields each inference request, the observation
+    {"rgb", "depth" (H, W) m, "pose" believed (3,)} the agent must answer, and is sent the agent's
+    (K, 2) waypoints; it returns the episode's record (`StopIteration.value`).
+
+    Written once for both drivers: `run_episode` (one episode, `agent.act`) and the lock-step driver
+    of `evaluation.lockstep` (B episodes, one batched inference for all of them). The agent is seeded
+    and reset here; the generator never calls `agent.act`. The time in the record is the episode's
+    wall time from its reset to its end (with a lock-step driver, including its batch mates' turns).
     """
     ep = replace(episode, success_distance=config.success_distance)
     obs, info = env.reset(options={"episode": ep})
@@ -212,7 +249,8 @@ def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, co
     while not done:
         true_pose = env.pose.copy()
         believed = believed_pose(true_pose, config, rng)
-        traj = np.asarray(agent.act({"rgb": obs["rgb"], "depth": obs["depth"][..., 0], "pose": believed}), float)
+        traj = yield {"rgb": obs["rgb"], "depth": obs["depth"][..., 0], "pose": believed}
+        traj = np.asarray(traj, float)
         inferences += 1
         if traj.ndim != 2 or traj.shape[-1] != 2 or len(traj) == 0 or not np.isfinite(traj).all():
             failure = "invalid_action"

@@ -83,17 +83,21 @@ class EvalConfig:
 
 def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, workers: int = 1,
              shard: tuple[int, int] = (0, 1), progress: bool = True, label: str | None = None,
-             on_job=None) -> dict:
+             on_job=None, batch: int = 1) -> dict:
     """Run (or finish) an evaluation; returns the summary written to OUT/summary.json.
 
     agent: a baseline name or a factory (see the module docstring); label: its name in
     the outputs (default: the baseline name, or the factory's `label` attribute).
     on_job: called with the records of each finished job (e.g. to log memory).
+    batch: episodes a learned agent runs in lock-step per job (`lockstep`; the same records as one at
+    a time, faster); written in run.json. Baselines always run one episode at a time.
     """
     cfg = config or EvalConfig()
     i, n = shard
     if not (n >= 1 and 0 <= i < n):
         raise ValueError(f"shard must be i/N with 0 <= i < N, got {i}/{n}")
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
     if isinstance(agent, str) and agent not in BASELINES:
         raise ValueError(f"unknown agent {agent!r}: a baseline ({', '.join(BASELINES)}) or a checkpoint file")
     name = label or (agent if isinstance(agent, str) else getattr(agent, "label", "agent"))
@@ -106,6 +110,8 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
     run = json.loads(json.dumps({"format": RUN_FORMAT, "agent": name, "config": cfg.to_json(),
                                  "labels": _labels(agent, cfg)}))
     _check_run(out / "run.json", run)
+    if not isinstance(agent, str):
+        run["batch"] = int(batch)            # how it ran (not compared on a rerun: it does not change records)
     atomic_write_json(out / "run.json", run)
 
     scenes = find_scenes(scenes_dir)[i::n]
@@ -116,7 +122,7 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
     jobs = []
     for sp in scenes:
         todo = [k for k in range(cfg.episodes_per_scene) if _episode_id(sp.name, k, cfg) not in done]
-        jobs += [(str(sp), todo[j:j + cfg.chunk], agent, name, cfg) for j in range(0, len(todo), cfg.chunk)]
+        jobs += [(str(sp), todo[j:j + cfg.chunk], agent, name, cfg, batch) for j in range(0, len(todo), cfg.chunk)]
     total = sum(len(j[1]) for j in jobs)
     bar = _progress(total, progress, name)
     t0 = time.perf_counter()
@@ -197,37 +203,86 @@ def make_task(ep, maps: LevelMaps, plan, goal_image, cfg: EvalConfig) -> Task:
                 goal_image if ep.goal_type == "image" else None)
 
 
+MAX_REDRAWS = 5   # draws after the first when the simulator refuses an episode (its start touches geometry)
+
+
 def run_job(job) -> tuple[list[dict], list[dict]]:
-    """Run one chunk of one scene's episodes; returns (records, episodes not made)."""
+    """Run one chunk of one scene's episodes; returns (records, episodes not made).
+
+    job: (scene_path, indices, agent, name, cfg[, batch]). A learned agent with batch > 1 runs
+    `batch` episodes in lock-step (`lockstep.run_lockstep`: one batched inference for all of them,
+    a slot refilled when its episode ends); baselines and batch 1 run one episode at a time. An
+    episode the simulator refuses (`ProtocolEnv.check_episode`: the agent at its start touches
+    scene geometry, ...) is drawn again, up to MAX_REDRAWS times, from the same episode generator
+    continued (so still a pure function of seed, scene, level and index); one never made goes to
+    not_made.jsonl with the reason, and the job goes on. Records come back in index order.
+    """
+    from .lockstep import run_lockstep
     from .perturb import agent_plan
 
-    scene_path, indices, agent, name, cfg = job
+    scene_path, indices, agent, name, cfg = job[:5]
+    batch = job[5] if len(job) > 5 else 1
     scene = load_scene(scene_path)
     n_levels = max(1, len(scene.levels))
     maps = {lv: LevelMaps.build(scene, lv, EpisodeConfig(), seed=cfg.seed) for lv in range(n_levels)}
     camera = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
-    records, failures, envs = [], [], {}
+    records, failures, envs, runs = [], [], {}, []
     try:
         for k, ep, reason in draw_episodes(maps, scene.name, indices, cfg):
+            if ep is not None:
+                level = ep.level
+                if level not in envs:
+                    m = maps[level]
+                    envs[level] = (ProtocolEnv(scene, level, cfg.protocol, sim_config=camera, floor_plan=m.floorplan,
+                                               navmap=m.navmap), agent_plan(scene, m, cfg))
+                ep, reason = _usable(envs[level][0], maps, scene.name, k, ep, cfg)
             if ep is None:
                 failures.append({"episode_id": _episode_id(scene.name, k, cfg), "scene": scene.name, "reason": reason})
                 continue
             m = maps[ep.level]
-            if ep.level not in envs:
-                envs[ep.level] = (ProtocolEnv(scene, ep.level, cfg.protocol, sim_config=camera, floor_plan=m.floorplan,
-                                              navmap=m.navmap), agent_plan(scene, m, cfg))
             env, plan = envs[ep.level]
-            a = make_baseline(agent, camera, m, cfg.protocol.predict) if isinstance(agent, str) else agent(m, camera,
-                                                                                                           cfg)
-            rng = episode_rng(cfg.seed + 1, scene.name, ep.level, k)
             goal_image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
-            r = run_episode(env, a, ep, make_task(ep, m, plan, goal_image, cfg), cfg.protocol, rng)
+            runs.append((k, ep, env, make_task(ep, m, plan, goal_image, cfg), episode_rng(cfg.seed + 1, scene.name,
+                                                                                           ep.level, k)))
+
+        def make_agent(ep):
+            m = maps[ep.level]
+            return make_baseline(agent, camera, m, cfg.protocol.predict) if isinstance(agent, str) else agent(m, camera,
+                                                                                                               cfg)
+        lockstep = batch > 1 and not isinstance(agent, str)
+        for k, r in run_lockstep(runs, make_agent, cfg.protocol, batch if lockstep else 1):
+            if "reason" in r:
+                failures.append({"episode_id": _episode_id(scene.name, k, cfg), "scene": scene.name, **r})
+                continue
             r["agent"] = name
-            records.append(r)
+            records.append((k, r))
     finally:
         for env, _ in envs.values():
             env.close()
-    return records, failures
+    return [r for _, r in sorted(records, key=lambda kr: kr[0])], failures
+
+
+def _usable(env: ProtocolEnv, maps: dict, scene_name: str, k: int, ep, cfg: EvalConfig):
+    """(episode, "") the simulator accepts: `ep`, or one drawn again (see `run_job`); else (None, reason)."""
+    try:
+        env.check_episode(ep)
+        return ep, ""
+    except EpisodeError as e:
+        first = str(e)
+    rng = episode_rng(cfg.seed, scene_name, ep.level, k)
+    eid = _episode_id(scene_name, k, cfg)
+    try:
+        sample_episode(maps[ep.level], ep.goal_type, rng, eid, "eval")       # the first draw, refused
+        for _ in range(MAX_REDRAWS):
+            again, _ = sample_episode(maps[ep.level], ep.goal_type, rng, eid, "eval")
+            try:
+                env.check_episode(again)
+                return again, ""
+            except EpisodeError:
+                continue
+    except EpisodeError as e:
+        return None, f"{first}; drawing it again failed: {e}"
+    return None, f"{first}; {MAX_REDRAWS} more draws were refused too"
 
 
 JOBS_PER_PROCESS = 4   # a worker process is replaced after this many jobs (see _run_jobs)

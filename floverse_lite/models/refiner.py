@@ -136,6 +136,19 @@ class TrajectoryRefiner(nn.Module):
         probe = self._probe(sdf, coarse)                                              # (B, T, 3)
         return torch.cat([f, normalize_actions(coarse).flatten(1), probe.flatten(1)], dim=-1)
 
+    def condition_batch(self, coarse: torch.Tensor, sdf: torch.Tensor) -> torch.Tensor:
+        """`condition` of G episodes at once: coarse (G, n, T, 2) metres, sdf (G, rows, cols) -> (G n, cond_dim).
+
+        The same numbers as G calls of `condition(coarse[g], sdf[g:g+1])`: f_SDF is encoded per map
+        (its Linear would round a G-row batch differently), the read-outs and the normalisation are
+        per point, done for all G at once.
+        """
+        G, n, T = coarse.shape[:3]
+        f = torch.cat([self.sdf_encoder(sdf[g:g + 1]) for g in range(G)])              # (G, E)
+        probe = self._probe(sdf, coarse.reshape(G, n * T, 2)).reshape(G * n, T, 3)       # (G n, T, 3)
+        return torch.cat([f.repeat_interleave(n, 0), normalize_actions(coarse.reshape(G * n, T, 2)).flatten(1),
+                          probe.flatten(1)], dim=-1)
+
     # ------------------------------------------------------------------ training (§5.2 loss)
 
     def loss(self, target: torch.Tensor, coarse: torch.Tensor, sdf: torch.Tensor,
@@ -186,7 +199,7 @@ class TrajectoryRefiner(nn.Module):
         G, n = coarse.shape[:2]
         if sdf.shape[0] != G or len(generators) != G:
             raise ValueError(f"{G} episodes need {G} SDFs and generators, got {sdf.shape[0]} and {len(generators)}")
-        cond = torch.cat([self.condition(coarse[g].float(), sdf[g:g + 1].float()) for g in range(G)])  # (G n, C)
+        cond = self.condition_batch(coarse.float(), sdf.float())                         # (G n, C)
         films = self.unet.film_table(self.diffusion.timesteps.to(cond.device), cond, per_row=True, groups=G)
         x = self.diffusion.sample_groups(lambda x, i: self.unet.forward_films(x, films[i]), n, generators,
                                          cond.device)

@@ -55,9 +55,14 @@ class Mish(nn.Module):
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        n = torch.exp(x.clamp(max=20.0))
-        m = n * (n + 2.0)
-        return x * m / (m + 2.0)
+        if torch.is_grad_enabled() and x.requires_grad:
+            n = torch.exp(x.clamp(max=20.0))
+            m = n * (n + 2.0)
+            return x * m / (m + 2.0)
+        # the same operations in the same order, in place where a temporary allows (inference: fewer allocations)
+        n = x.clamp(max=20.0).exp_()
+        m = (n + 2.0).mul_(n)
+        return (x * m).div_(m.add_(2.0))
 
 
 class Conv1dBlock(nn.Module):

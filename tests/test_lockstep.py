@@ -1,0 +1,104 @@
+"""Lock-step evaluation (issue 19 item 3) and unusable starts (item 5): the protocol written once as a
+generator, classical records as before, learned records with batch B equal to batch 1."""
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from floverse_lite.evaluation import runner
+from floverse_lite.evaluation.protocol import ProtocolConfig
+from floverse_lite.evaluation.runner import EvalConfig, evaluate, read_records
+from floverse_lite.samples import SAMPLES_DIR
+
+REFERENCE = Path(__file__).parent / "data" / "classical_records_apartment_0000.json"
+
+
+@pytest.fixture()
+def scenes(tmp_path):
+    root = tmp_path / "scenes"
+    root.mkdir()
+    shutil.copytree(SAMPLES_DIR / "scenes" / "apartment_0000", root / "apartment_0000")
+    return root
+
+
+def _records(out):
+    recs = read_records(Path(out) / "episodes.jsonl")
+    for r in recs:
+        r.pop("seconds")
+    return recs
+
+
+def test_classical_agents_give_the_records_of_the_code_before_the_generator_protocol(scenes, tmp_path):
+    """tests/data/classical_records_apartment_0000.json was written by the evaluator before the protocol
+    became a generator (`run_episode` calling `agent.act` itself), with the same command."""
+    ref = json.loads(REFERENCE.read_text())
+    for agent in ("astar-plan", "straight"):
+        cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=120))
+        evaluate(agent, scenes, tmp_path / agent, cfg, progress=False, batch=4)     # batch: learned agents only
+        assert _records(tmp_path / agent) == ref[agent]
+        assert "batch" not in json.loads((tmp_path / agent / "run.json").read_text())
+
+
+def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_path):
+    from floverse_lite.evaluation.learned import learned_factory
+
+    factory = learned_factory(SAMPLES_DIR / "planner_lite_route.pt")
+    cfg = EvalConfig(episodes_per_scene=3, resolution=32, protocol=ProtocolConfig(max_steps=40))
+    evaluate(factory, scenes, tmp_path / "b1", cfg, progress=False, batch=1)
+    evaluate(factory, scenes, tmp_path / "b2", cfg, progress=False, batch=2)     # a slot is refilled
+    one, two = _records(tmp_path / "b1"), _records(tmp_path / "b2")
+    assert len(one) == 3 and one == two
+    assert len({json.dumps(r["positions"]) for r in one}) == 3
+    assert json.loads((tmp_path / "b2" / "run.json").read_text())["batch"] == 2
+    assert json.loads((tmp_path / "b1" / "run.json").read_text())["batch"] == 1
+
+
+def _wall_start(scenes):
+    """(x, y) in apartment_0000 inside the mapped area where the agent touches scene geometry."""
+    from floverse_lite.data.episodes import EpisodeConfig, LevelMaps
+    from floverse_lite.evaluation.protocol import ProtocolEnv
+    from floverse_lite.geometry.sceneio import load_scene
+
+    scene = load_scene(scenes / "apartment_0000")
+    m = LevelMaps.build(scene, 0, EpisodeConfig(), seed=0)
+    env = ProtocolEnv(scene, 0, ProtocolConfig(), floor_plan=m.floorplan, navmap=m.navmap)
+    try:
+        x0, x1, y0, y1 = env.bounds
+        for x in np.linspace(x0 + 0.5, x1 - 0.5, 40):
+            for y in np.linspace(y0 + 0.5, y1 - 0.5, 40):
+                if env.sim.collides(x, y):
+                    return float(x), float(y)
+    finally:
+        env.close()
+    raise AssertionError("no wall found")
+
+
+@pytest.mark.parametrize("redraws", [runner.MAX_REDRAWS, 0])
+def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, tmp_path, monkeypatch, redraws):
+    wall = _wall_start(scenes)
+    draw = runner.draw_episodes
+
+    def against_the_wall(maps, scene_name, indices, cfg):
+        out = draw(maps, scene_name, indices, cfg)
+        k, ep, reason = out[0]
+        out[0] = (k, type(ep)(**{**ep.__dict__, "start": np.array([wall[0], wall[1], 0.0])}), reason)
+        return out
+
+    monkeypatch.setattr(runner, "draw_episodes", against_the_wall)
+    monkeypatch.setattr(runner, "MAX_REDRAWS", redraws)
+    cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=20))
+    summary = evaluate("straight", scenes, tmp_path / "out", cfg, progress=False)
+    recs = read_records(tmp_path / "out" / "episodes.jsonl")
+    not_made = read_records(tmp_path / "out" / "not_made.jsonl")
+    ids = {r["episode_id"] for r in recs}
+    assert "apartment_0000_0001_point" in ids                    # the other episode ran
+    if redraws:
+        assert len(recs) == 2 and not not_made and summary["episodes"] == 2
+        first = next(r for r in recs if r["episode_id"] == "apartment_0000_0000_point")
+        assert np.hypot(first["start"][0] - wall[0], first["start"][1] - wall[1]) > 0.05    # a new start
+    else:
+        assert len(recs) == 1 and summary["not_made"] == 1
+        assert not_made[0]["episode_id"] == "apartment_0000_0000_point"
+        assert "touches scene geometry" in not_made[0]["reason"]
