@@ -102,3 +102,12 @@ def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, t
         assert len(recs) == 1 and summary["not_made"] == 1
         assert not_made[0]["episode_id"] == "apartment_0000_0000_point"
         assert "touches scene geometry" in not_made[0]["reason"]
+
+
+def test_lockstep_jobs_join_scene_chunks_to_keep_the_batch_full():
+    parts = [(f"s{i}", list(range(5))) for i in range(8)]                 # 8 scenes x 5 episodes
+    assert runner._group_parts(parts, 1, 2) == [[p] for p in parts]       # one chunk per job
+    jobs = runner._group_parts(parts, 4, 2)                              # up to 16 episodes, >= 2 jobs
+    assert [sum(len(ix) for _, ix in j) for j in jobs] == [15, 15, 10]
+    assert [p for j in jobs for p in j] == parts
+    assert len(runner._group_parts(parts, 16, 2)) == 2                  # no fewer jobs than workers

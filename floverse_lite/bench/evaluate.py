@@ -7,6 +7,13 @@ processes replaced every few jobs) and prints, after each job, the resident
 memory of this process and the peak of any worker so far: neither may grow
 with the number of episodes. It also prints the mean time per inference and per executed
 waypoint (simulator step: motion check and render) from the records.
+
+`python -m floverse_lite.bench evaluate --agent CKPT` (a planner checkpoint) instead times learned
+episodes: the same PointNav episodes (development apartments 70000+, `--episodes` in all, 10 per
+apartment) evaluated twice with `--workers` processes (default 2, both cores), once one episode at
+a time (`--batch 1`, what the evaluator did before lock-step) and once `--batch B` episodes in
+lock-step per job; prints episodes per minute of each, their ratio (goal: >= 5x) and whether the
+records are the same (they must be). The load average is printed with the figures.
 """
 from __future__ import annotations
 
@@ -15,6 +22,8 @@ import resource
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def rss_mb() -> float:
@@ -31,9 +40,13 @@ def rss_mb() -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench evaluate")
     ap.add_argument("--episodes", type=int, default=100, help="episodes in all")
-    ap.add_argument("--agent", default="straight", help="a baseline name")
+    ap.add_argument("--agent", default="straight", help="a baseline name, or a planner checkpoint (learned mode)")
     ap.add_argument("--resolution", type=int, default=96)
+    ap.add_argument("--batch", type=int, default=8, help="learned mode: episodes in lock-step per job")
+    ap.add_argument("--workers", type=int, default=2, help="learned mode: worker processes")
     args = ap.parse_args(argv)
+    if Path(args.agent).is_file():
+        return learned(args)
 
     from floverse_lite.evaluation import runner
     from floverse_lite.evaluation.runner import EvalConfig, read_records
@@ -73,4 +86,44 @@ def main(argv=None) -> int:
     print(f"from episode {samples[k][0]} to {samples[-1][0]}: this process {samples[-1][1] - samples[k][1]:+.1f} MB; "
           f"{worker} (workers are replaced every {runner.JOBS_PER_PROCESS} jobs); "
           f"SR {100 * s['by_goal_type']['point']['sr']:.1f}")
+    return 0
+
+
+def learned(args) -> int:
+    """Learned episodes per minute, one at a time and in lock-step (see the module docstring)."""
+    import os
+
+    from floverse_lite.evaluation import runner
+    from floverse_lite.evaluation.learned import learned_factory
+    from floverse_lite.evaluation.runner import EvalConfig, read_records
+    from floverse_lite.geometry.sceneio import save_scene
+    from floverse_lite.geometry.scenes import generate_apartment
+
+    per_scene = 10
+    n_scenes = -(-args.episodes // per_scene)
+    factory = learned_factory(args.agent)
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(n_scenes):
+            s = generate_apartment(70000 + i)
+            save_scene(s, Path(tmp) / "scenes" / s.name)
+        cfg = EvalConfig(episodes_per_scene=min(per_scene, args.episodes), resolution=args.resolution)
+        for batch in (args.batch, 1):
+            load0 = os.getloadavg()[0]
+            t0 = time.perf_counter()
+            runner.evaluate(factory, Path(tmp) / "scenes", Path(tmp) / f"b{batch}", cfg, workers=args.workers,
+                            progress=False, batch=batch)
+            dt = time.perf_counter() - t0
+            recs = read_records(Path(tmp) / f"b{batch}" / "episodes.jsonl")
+            out[batch] = (dt, recs)
+            inf = sum(r["inferences"] for r in recs)
+            print(f"batch {batch:2d}: {len(recs)} episodes in {dt:.0f} s = {60 * len(recs) / dt:.1f} episodes per "
+                  f"minute ({args.workers} workers, {inf} inferences, {dt / max(inf, 1) * 1e3 * args.workers:.0f} ms "
+                  f"per inference per worker incl. simulation); load average {load0:.1f} -> {os.getloadavg()[0]:.1f}")
+    (tb, rb), (t1, r1) = out[args.batch], out[1]
+    key = lambda r: r["episode_id"]  # noqa: E731
+    same = [{k: v for k, v in r.items() if k != "seconds"} for r in sorted(rb, key=key)] == \
+           [{k: v for k, v in r.items() if k != "seconds"} for r in sorted(r1, key=key)]
+    print(f"lock-step batch {args.batch} vs one episode at a time: {t1 / tb:.2f}x the episodes per minute "
+          f"(goal >= 5x); records identical: {same}; SR {100 * np.mean([r['success'] for r in rb]):.1f}")
     return 0

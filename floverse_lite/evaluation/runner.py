@@ -11,7 +11,9 @@
 2. Jobs. The episodes of a scene are cut into chunks of `chunk` episodes; a
    job loads its scene, builds the level maps and one simulator, runs its
    episodes with a fresh agent per episode and closes everything, so memory
-   does not grow with the number of episodes; jobs run in spawned worker
+   does not grow with the number of episodes (a learned agent in lock-step, `batch` > 1, gets
+   jobs of several consecutive chunks, up to LOCKSTEP_JOB batches: `_group_parts`, `lockstep`);
+   jobs run in spawned worker
    processes, each replaced after a few jobs (`_run_jobs` says why), `workers`
    of them at once; `shard=(i, n)` takes every n-th scene from the i-th.
 3. Output, written by this process only. OUT/episodes.jsonl (with shards,
@@ -119,11 +121,13 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
     done = {r["episode_id"] for r in read_records(path, repair=True)}
     skipped = out / "not_made.jsonl"
     done |= {r["episode_id"] for r in read_records(skipped, repair=True)}
-    jobs = []
+    parts = []
     for sp in scenes:
         todo = [k for k in range(cfg.episodes_per_scene) if _episode_id(sp.name, k, cfg) not in done]
-        jobs += [(str(sp), todo[j:j + cfg.chunk], agent, name, cfg, batch) for j in range(0, len(todo), cfg.chunk)]
-    total = sum(len(j[1]) for j in jobs)
+        parts += [(str(sp), todo[j:j + cfg.chunk]) for j in range(0, len(todo), cfg.chunk)]
+    jobs = [(group, agent, name, cfg, batch) for group in _group_parts(parts, batch if not isinstance(agent, str)
+                                                                       else 1, workers)]
+    total = sum(len(ix) for _, ix in parts)
     bar = _progress(total, progress, name)
     t0 = time.perf_counter()
     with open(path, "a") as fh, open(skipped, "a") as fs:
@@ -207,59 +211,80 @@ MAX_REDRAWS = 5   # draws after the first when the simulator refuses an episode 
 
 
 def run_job(job) -> tuple[list[dict], list[dict]]:
-    """Run one chunk of one scene's episodes; returns (records, episodes not made).
+    """Run one job: chunks of scenes' episodes; returns (records, episodes not made).
 
-    job: (scene_path, indices, agent, name, cfg[, batch]). A learned agent with batch > 1 runs
-    `batch` episodes in lock-step (`lockstep.run_lockstep`: one batched inference for all of them,
-    a slot refilled when its episode ends); baselines and batch 1 run one episode at a time. An
-    episode the simulator refuses (`ProtocolEnv.check_episode`: the agent at its start touches
-    scene geometry, ...) is drawn again, up to MAX_REDRAWS times, from the same episode generator
-    continued (so still a pure function of seed, scene, level and index); one never made goes to
-    not_made.jsonl with the reason, and the job goes on. Records come back in index order.
+    job: (parts, agent, name, cfg, batch) with parts [(scene_path, indices), ...] (a lock-step job may
+    span scenes, so that its batch stays full), or (scene_path, indices, agent, name, cfg[, batch]).
+    A learned agent with batch > 1 runs `batch` episodes in lock-step (`lockstep.run_lockstep`: one
+    batched inference for all of them, a slot refilled when its episode ends); baselines and batch 1
+    run one episode at a time. An episode the simulator refuses (`ProtocolEnv.check_episode`: the
+    agent at its start touches scene geometry, ...) is drawn again, up to MAX_REDRAWS times, from the
+    same episode generator continued (so still a pure function of seed, scene, level and index); one
+    never made goes to not_made.jsonl with the reason, and the job goes on. Records come back in
+    (scene, index) order.
     """
     from .lockstep import run_lockstep
-    from .perturb import agent_plan
 
-    scene_path, indices, agent, name, cfg = job[:5]
-    batch = job[5] if len(job) > 5 else 1
-    scene = load_scene(scene_path)
-    n_levels = max(1, len(scene.levels))
-    maps = {lv: LevelMaps.build(scene, lv, EpisodeConfig(), seed=cfg.seed) for lv in range(n_levels)}
+    if isinstance(job[0], (str, Path)):
+        job = ([(job[0], job[1])], *job[2:5], job[5] if len(job) > 5 else 1)
+    parts, agent, name, cfg, batch = job
     camera = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
-    records, failures, envs, runs = [], [], {}, []
+    records, failures, closers, runs, maps_of = [], [], [], [], {}
     try:
-        for k, ep, reason in draw_episodes(maps, scene.name, indices, cfg):
-            if ep is not None:
-                level = ep.level
-                if level not in envs:
-                    m = maps[level]
-                    envs[level] = (ProtocolEnv(scene, level, cfg.protocol, sim_config=camera, floor_plan=m.floorplan,
-                                               navmap=m.navmap), agent_plan(scene, m, cfg))
-                ep, reason = _usable(envs[level][0], maps, scene.name, k, ep, cfg)
-            if ep is None:
-                failures.append({"episode_id": _episode_id(scene.name, k, cfg), "scene": scene.name, "reason": reason})
-                continue
-            m = maps[ep.level]
-            env, plan = envs[ep.level]
-            goal_image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
-            runs.append((k, ep, env, make_task(ep, m, plan, goal_image, cfg), episode_rng(cfg.seed + 1, scene.name,
-                                                                                           ep.level, k)))
+        for p, (scene_path, indices) in enumerate(parts):
+            scene_runs, scene_failures, maps, envs = _prepare_scene(scene_path, indices, cfg, camera)
+            closers += [env for env, _ in envs.values()]
+            failures += scene_failures
+            runs += [((p, k), ep, env, task, rng) for k, ep, env, task, rng in scene_runs]
+            for _, ep, _, _, _ in scene_runs:
+                maps_of[ep.scene] = maps
 
         def make_agent(ep):
-            m = maps[ep.level]
+            m = maps_of[ep.scene][ep.level]
             return make_baseline(agent, camera, m, cfg.protocol.predict) if isinstance(agent, str) else agent(m, camera,
                                                                                                                cfg)
         lockstep = batch > 1 and not isinstance(agent, str)
-        for k, r in run_lockstep(runs, make_agent, cfg.protocol, batch if lockstep else 1):
+        for (p, k), r in run_lockstep(runs, make_agent, cfg.protocol, batch if lockstep else 1):
             if "reason" in r:
-                failures.append({"episode_id": _episode_id(scene.name, k, cfg), "scene": scene.name, **r})
+                sc = Path(parts[p][0]).name
+                failures.append({"episode_id": _episode_id(sc, k, cfg), "scene": sc, **r})
                 continue
             r["agent"] = name
-            records.append((k, r))
+            records.append(((p, k), r))
     finally:
-        for env, _ in envs.values():
+        for env in closers:
             env.close()
     return [r for _, r in sorted(records, key=lambda kr: kr[0])], failures
+
+
+def _prepare_scene(scene_path, indices, cfg: EvalConfig, camera: SimConfig):
+    """One scene's part of a job: (runs [(k, episode, env, task, rng)], not made, level maps, envs by level)."""
+    from .perturb import agent_plan
+
+    scene = load_scene(scene_path)
+    n_levels = max(1, len(scene.levels))
+    maps = {lv: LevelMaps.build(scene, lv, EpisodeConfig(), seed=cfg.seed) for lv in range(n_levels)}
+    runs, failures, envs = [], [], {}
+    try:
+        for k, ep, reason in draw_episodes(maps, scene.name, indices, cfg):
+            if ep is not None:
+                if ep.level not in envs:
+                    m = maps[ep.level]
+                    envs[ep.level] = (ProtocolEnv(scene, ep.level, cfg.protocol, sim_config=camera,
+                                                  floor_plan=m.floorplan, navmap=m.navmap), agent_plan(scene, m, cfg))
+                ep, reason = _usable(envs[ep.level][0], maps, scene.name, k, ep, cfg)
+            if ep is None:
+                failures.append({"episode_id": _episode_id(scene.name, k, cfg), "scene": scene.name, "reason": reason})
+                continue
+            env, plan = envs[ep.level]
+            goal_image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
+            runs.append((k, ep, env, make_task(ep, maps[ep.level], plan, goal_image, cfg),
+                         episode_rng(cfg.seed + 1, scene.name, ep.level, k)))
+    except BaseException:
+        for env, _ in envs.values():
+            env.close()
+        raise
+    return runs, failures, maps, envs
 
 
 def _usable(env: ProtocolEnv, maps: dict, scene_name: str, k: int, ep, cfg: EvalConfig):
@@ -286,6 +311,27 @@ def _usable(env: ProtocolEnv, maps: dict, scene_name: str, k: int, ep, cfg: Eval
 
 
 JOBS_PER_PROCESS = 4   # a worker process is replaced after this many jobs (see _run_jobs)
+
+
+LOCKSTEP_JOB = 4   # a lock-step job holds about this many batches of episodes (see _group_parts)
+
+
+def _group_parts(parts: list, batch: int, workers: int) -> list:
+    """Jobs from scene chunks [(scene_path, indices)]: one chunk per job, or with batch > 1 consecutive
+    chunks together up to LOCKSTEP_JOB x batch episodes (but no fewer jobs than workers), so that
+    a lock-step batch stays full instead of draining at the end of every scene's few episodes."""
+    if batch <= 1:
+        return [[p] for p in parts]
+    total = sum(len(ix) for _, ix in parts)
+    size = max(1, min(LOCKSTEP_JOB * batch, -(-total // max(1, workers))))
+    jobs, current, n = [], [], 0
+    for p in parts:
+        if current and n + len(p[1]) > size:
+            jobs.append(current)
+            current, n = [], 0
+        current.append(p)
+        n += len(p[1])
+    return jobs + ([current] if current else [])
 
 
 def _run_jobs(jobs, workers: int):

@@ -6,6 +6,8 @@ with what `ThreeDiffPlanner` reads (see `models.planner` for the batch layout):
 - the frames t, t - s, ..., t - (L-1) s (s = `history_stride`; before the episode start
   the history is masked), RGB and depth resized to the config's image size (INTER_AREA),
   their poses in the agent frame at t;
+  all built by the functions the policy uses in closed loop (`models.inputs`), so a sample's
+  condition is the one the evaluator computes from the same frames, poses and goal;
 - the target: the next T = 16 positions p_{t+1} .. p_{t+16} in the agent frame at t
   (past the end of the episode the goal repeats, so the planner learns to stop);
 - the goal point (agent frame), the goal image (object and image episodes), the label
@@ -31,6 +33,7 @@ from ..data.collect import load_episode_npz
 from ..errors import EpisodeError
 from ..geometry.floorplan import FloorPlan
 from ..geometry.frames import to_agent_frame
+from ..models.inputs import depth_input, goal_point_input, history_input, image_input, route_input
 from ..models.labels import EMBED_DIM, LabelEmbeddings
 from ..models.planner import PlannerConfig
 from ..models.planviews import EgocentricView, RouteField, global_view
@@ -56,14 +59,6 @@ def held_out_scenes(scenes: list[str], every: int = 10) -> list[str]:
     s = sorted(scenes)
     out = [n for i, n in enumerate(s) if i % every == every - 1]
     return out or (s[-1:] if len(s) >= 2 else [])
-
-
-def _resize(img: np.ndarray, size: int) -> np.ndarray:
-    import cv2
-
-    if img.shape[0] == size and img.shape[1] == size:
-        return img
-    return cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
 
 
 class PlannerSamples:
@@ -108,8 +103,8 @@ class PlannerSamples:
             keep = np.arange(0, n, STRIDE)                                  # waypoints whose frames are kept
             first = len(rgb)
             for i in keep:
-                rgb.append(_resize(a["rgb"][i], S))
-                depth.append(_resize(a["depth"][i].astype(np.float32) / 1000.0, S).astype(np.float16))
+                rgb.append(image_input(a["rgb"][i], S))
+                depth.append(depth_input(a["depth"][i].astype(np.float32) / 1000.0, S).astype(np.float16))
             key = (ep.scene, ep.level)
             if key not in plan_index:
                 plan = FloorPlan.load(root / "scenes" / ep.scene / f"floorplan_{ep.level}.png")
@@ -121,18 +116,18 @@ class PlannerSamples:
             ego = EgocentricView(plan, c.plan_size, c.ego_resolution) if c.plan_view == "egocentric" else None
             has_img = "goal_rgb" in a
             if has_img:
-                goal_images.append(_resize(a["goal_rgb"], S))
+                goal_images.append(image_input(a["goal_rgb"], S))
             ep_goal_image.append(len(goal_images) - 1 if has_img else 0)
             ep_avail.append([True, bool(ep.category), has_img])
             ep_label.append(labels.vector(ep.category) if ep.category else np.zeros(EMBED_DIM, np.float32))
             for t in range(0, max(n - 1, 1), STRIDE):
                 here = poses[t]
                 hist = t - s * np.arange(L - 1, -1, -1)                     # (L,) oldest first
-                mask = hist >= 0
-                hist = np.clip(hist, 0, n - 1)
-                cols["frames"].append(first + hist // STRIDE)
+                hist = hist[hist >= 0]                                       # the frames the episode has
+                index, mask, rel = history_input(poses[hist], L, here)       # padded as at inference
+                cols["frames"].append(first + hist[index] // STRIDE)
                 cols["hist_mask"].append(mask)
-                cols["hist_pose"].append(to_agent_frame(poses[hist], here))
+                cols["hist_pose"].append(rel)
                 fut = np.clip(np.arange(t + 1, t + 1 + c.horizon), 0, n - 1)
                 cols["target"].append(to_agent_frame(poses[fut, :2], here))
                 _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
@@ -140,11 +135,12 @@ class PlannerSamples:
             for j in range(0 if rec is None else len(rec["poses"])):
                 here = rec["poses"][j].astype(np.float64)
                 f = len(rgb)
-                rgb.append(_resize(rec["rgb"][j], S))
-                depth.append(_resize(rec["depth"][j].astype(np.float32) / 1000.0, S).astype(np.float16))
+                rgb.append(image_input(rec["rgb"][j], S))
+                depth.append(depth_input(rec["depth"][j].astype(np.float32) / 1000.0, S).astype(np.float16))
+                index, mask, rel = history_input(here[None], L, here)        # only the current frame
                 cols["frames"].append(np.full(L, f))
-                cols["hist_mask"].append(np.arange(L) == L - 1)              # only the current frame
-                cols["hist_pose"].append(np.zeros((L, 3)))
+                cols["hist_mask"].append(mask)
+                cols["hist_pose"].append(rel)
                 cols["target"].append(to_agent_frame(rec["targets"][j].astype(np.float64), here))
                 _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
                 n_recovery += 1
@@ -205,8 +201,8 @@ def _add_goal_and_plan(cols: dict, here, goal_xy, route, ego, lookahead: float, 
     """Append the goal and floor-plan columns of one sample at world pose `here` (3,): the point goal in
     its agent frame, the route sub-goal (or zeros), the egocentric crop (when that view is used), the
     plan's index and the episode's."""
-    cols["goal_point"].append(to_agent_frame(np.asarray(goal_xy)[None], here)[0])
-    cols["route"].append(np.append(route.subgoal(here, lookahead), 1.0) if route else np.zeros(3))
+    cols["goal_point"].append(goal_point_input(goal_xy, here))
+    cols["route"].append(route_input(route, here, lookahead))
     if ego is not None:
         cols["ego"].append((ego.crop(here) * 255).astype(np.uint8))
     cols["plan"].append(plan_index)
