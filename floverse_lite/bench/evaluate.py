@@ -110,20 +110,29 @@ def learned(args) -> int:
         cfg = EvalConfig(episodes_per_scene=min(per_scene, args.episodes), resolution=args.resolution)
         for batch in (args.batch, 1):
             load0 = os.getloadavg()[0]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _cpu()
             runner.evaluate(factory, Path(tmp) / "scenes", Path(tmp) / f"b{batch}", cfg, workers=args.workers,
                             progress=False, batch=batch)
-            dt = time.perf_counter() - t0
+            dt, cpu = time.perf_counter() - t0, _cpu() - c0
             recs = read_records(Path(tmp) / f"b{batch}" / "episodes.jsonl")
-            out[batch] = (dt, recs)
+            out[batch] = (dt, cpu, recs)
             inf = sum(r["inferences"] for r in recs)
             print(f"batch {batch:2d}: {len(recs)} episodes in {dt:.0f} s = {60 * len(recs) / dt:.1f} episodes per "
-                  f"minute ({args.workers} workers, {inf} inferences, {dt / max(inf, 1) * 1e3 * args.workers:.0f} ms "
-                  f"per inference per worker incl. simulation); load average {load0:.1f} -> {os.getloadavg()[0]:.1f}")
-    (tb, rb), (t1, r1) = out[args.batch], out[1]
+                  f"minute ({args.workers} workers, {inf} inferences); CPU {cpu:.0f} s = {60 * len(recs) / cpu:.1f} "
+                  f"episodes per CPU-minute, {cpu / max(inf, 1) * 1e3:.0f} ms per inference incl. simulation and "
+                  f"job set-up; load average {load0:.1f} -> {os.getloadavg()[0]:.1f}")
+    (tb, cb, rb), (t1, c1, r1) = out[args.batch], out[1]
     key = lambda r: r["episode_id"]  # noqa: E731
     same = [{k: v for k, v in r.items() if k != "seconds"} for r in sorted(rb, key=key)] == \
            [{k: v for k, v in r.items() if k != "seconds"} for r in sorted(r1, key=key)]
     print(f"lock-step batch {args.batch} vs one episode at a time: {t1 / tb:.2f}x the episodes per minute "
-          f"(goal >= 5x); records identical: {same}; SR {100 * np.mean([r['success'] for r in rb]):.1f}")
+          f"(goal >= 5x), {c1 / cb:.2f}x per CPU-second (what the wall ratio would be on an idle machine); "
+          f"records identical: {same}; SR {100 * np.mean([r['success'] for r in rb]):.1f}")
+    return 0
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished children (the worker processes)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
     return 0
