@@ -7,9 +7,14 @@
 
 What the policy is given (and nothing else): the task (goal type, the level's floor plan,
 the goal position only when `Task.goal_xy` is set, the category or the goal image) and, per
-step, the RGB-D view and the agent's world pose. It keeps its own history: each step's frame
-is encoded once and its features cached (`history` frames, oldest dropped), so a step costs
-one frame's encoders plus N samples of K = 10 denoising steps in one batch.
+step, the RGB-D view and the agent's world pose. Each episode's history lives in its own
+`EpisodeState`, which `reset` returns and the caller owns: each step's frame is encoded once
+and its features cached there (`history` frames, oldest dropped), so a step costs one frame's
+encoders plus N samples of K = 10 denoising steps in one batch. One loaded policy serves any
+number of episodes: `sample_batch(states, frames, n, generators)` answers B episodes' steps in
+one U-Net pass per denoising step (what the lock-step evaluator calls), and `sample(...,
+state=)` one of them; without `state`, `sample` uses the last `reset`'s episode, as above.
+The inputs are built by `models.inputs`, the functions training samples are built with.
 
 Floor-plan views at inference (`models.planviews`): `global` encodes the resized plan once per
 task; `egocentric` crops it at each pose; `route` needs `Task.goal_xy` (point goals always; object and
