@@ -29,6 +29,7 @@ from pathlib import Path
 from ..evaluation.variants import VARIANTS, checkpoint_name
 
 EVAL_SEED = 50000
+LEARNED_BATCH = 8     # learned agents' episodes in lock-step (evaluate --batch's default; the same records)
 
 
 def register(sub) -> None:
@@ -201,7 +202,8 @@ def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, 
             for goal in goal_types(name, refine, quick):
                 cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig(),
                               episodes_per_scene=learned_per_scene or per_scene)
-                s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False)
+                s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False,
+                             batch=LEARNED_BATCH)
                 rows.setdefault(f.label, {"by_goal_type": {}, "labels": s["labels"]})["by_goal_type"].update(
                     s["by_goal_type"])
             say(f"{f.label}: " + ", ".join(f"{g} SR {100 * t['sr']:.1f}" for g, t in
@@ -220,7 +222,7 @@ def _sweeps(checkpoints, scenes, out: Path, base, points, workers: int, say, qui
     for sweep, values in (points or SWEEPS).items():
         for agent, name in agents:
             curves.setdefault(sweep, {})[name] = run_sweep(agent, scenes, out / name.replace(" ", "_"), sweep,
-                                                           base, values, workers)
+                                                           base, values, workers, batch=LEARNED_BATCH)
         say(f"sweep {sweep}: " + "; ".join(f"{n} " + " ".join(f"{r['value']:g}:{100 * r['sr']:.0f}"
                                                              for r in rs) for n, rs in curves[sweep].items()))
     return curves

@@ -51,13 +51,15 @@ def sweep_config(base: EvalConfig, sweep: str, value: float) -> EvalConfig:
 
 
 def run_sweep(agent, scenes_dir, out_dir, sweep: str, base: EvalConfig | None = None, values=None,
-              workers: int = 1, progress: bool = False, label: str | None = None) -> list[dict]:
-    """Evaluate `agent` at every value of `sweep`; returns the curve (one row per value)."""
+              workers: int = 1, progress: bool = False, label: str | None = None, batch: int = 1) -> list[dict]:
+    """Evaluate `agent` at every value of `sweep`; returns the curve (one row per value).
+
+    batch: episodes a learned agent runs in lock-step (`runner.evaluate`; the same records, faster)."""
     base = base or EvalConfig()
     rows = []
     for v in values if values is not None else SWEEPS[sweep]:
         s = evaluate(agent, scenes_dir, Path(out_dir) / sweep / f"{v:g}", sweep_config(base, sweep, v),
-                     workers=workers, progress=progress, label=label)
+                     workers=workers, progress=progress, label=label, batch=batch)
         for g, t in s["by_goal_type"].items():
             rows.append({"sweep": sweep, "value": v, "goal_type": g, "n": t["n"], "sr": t["sr"],
                          "sr_ci95": t["sr_ci95"], "spl": t["spl"], "collisions_mean": t["collisions_mean"],
