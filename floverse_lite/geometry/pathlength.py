@@ -45,11 +45,14 @@ MOVES32 = tuple((dr, dc) for dr in range(-3, 4) for dc in range(-3, 4) if math.g
 _GRAPHS: dict = {}   # the reference graph of the last grid, by content: an evaluation scores many episodes on one
 
 
-def grid_graph(free: np.ndarray) -> csr_matrix:
+def grid_graph(free: np.ndarray, cost: np.ndarray | None = None, scale: float = 1.0) -> csr_matrix:
     """The graph A* searches, as a sparse matrix over flat cells (i = row * w + col).
 
     8-connected, no corner cutting, edge lengths 1 and sqrt 2 in cells; so
     shortest distances on it equal A*'s path lengths between cell centres.
+    cost: (h, w) per-cell cost per unit length (the floor-plan route's keep-off-walls cost,
+    `models.planviews.RouteField`): an edge then weighs the mean of its two cells' costs x
+    `scale` x its length; None: plain lengths in cells.
     """
     H, W = free.shape
     bits = allowed_moves(free)
@@ -59,7 +62,8 @@ def grid_graph(free: np.ndarray) -> csr_matrix:
         r, c = np.nonzero((bits >> k) & 1)
         rows.append(flat[r, c])
         cols.append(flat[r + dr, c + dc])
-        lens.append(np.full(len(r), length))
+        lens.append(np.full(len(r), length) if cost is None
+                    else 0.5 * (cost[r, c] + cost[r + dr, c + dc]) * scale * length)
     return csr_matrix((np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))), shape=(H * W, H * W))
 
 

@@ -108,8 +108,9 @@ class RouteField:
 
     def __init__(self, plan: FloorPlan, goal_xy, cell: float = ROUTE_CELL):
         from scipy import ndimage
-        from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import dijkstra
+
+        from ..geometry.pathlength import grid_graph
 
         f = plan.frame
         k = max(1, int(round(cell / f.resolution)))
@@ -120,27 +121,10 @@ class RouteField:
         clearance = ndimage.distance_transform_edt(free) * self.cell
         cost = 1.0 + 3.0 * np.clip(1.0 - clearance / ROUTE_CLEARANCE, 0.0, 1.0)   # (h, w) per metre
         self.origin, self.shape, self.free = f.origin, (h, w), free
-        idx = np.arange(h * w).reshape(h, w)
-        rows, cols, wts = [], [], []
-        for dr, dc in _NEIGHBOURS:
-            a = free[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)]
-            b = free[max(0, dr):h - max(0, -dr) or None, max(0, dc):w - max(0, -dc) or None]
-            ia = idx[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)]
-            ib = idx[max(0, dr):h + min(0, dr) or None, max(0, dc):w + min(0, dc) or None]
-            ca = cost[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)]
-            cb = cost[max(0, dr):h + min(0, dr) or None, max(0, dc):w + min(0, dc) or None]
-            ok = a & b
-            if dr and dc:   # no corner cutting: both side cells free
-                s1 = free[max(0, -dr) + dr:h - max(0, dr) + dr or None, max(0, -dc):w - max(0, dc)]
-                s2 = free[max(0, -dr):h - max(0, dr), max(0, -dc) + dc:w - max(0, dc) + dc or None]
-                ok &= s1 & s2
-            rows.append(ia[ok])
-            cols.append(ib[ok])
-            wts.append(0.5 * (ca[ok] + cb[ok]) * self.cell * math.hypot(dr, dc))
-        g = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w))
+        g = grid_graph(free, cost, self.cell)                    # A*'s moves, each weighted by its cells' cost
         self.goal_xy = np.asarray(goal_xy, float).reshape(2)
         src = self._nearest_free(self._cell_of(self.goal_xy))
-        self.distance = dijkstra(g.tocsr(), indices=int(idx[src]), directed=True).reshape(h, w)
+        self.distance = dijkstra(g, indices=int(src[0] * w + src[1]), directed=True).reshape(h, w)
 
     def _cell_of(self, xy) -> tuple[int, int]:
         r = int(math.floor((self.origin[1] - xy[1]) / self.cell))
