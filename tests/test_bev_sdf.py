@@ -151,10 +151,18 @@ def test_collision_loss_matches_the_paper_formula():
 
 def test_sdf_encoder_shapes_and_both_grids():
     torch.manual_seed(0)
-    enc = SDFEncoder(embed_dim=64)
+    enc = SDFEncoder(embed_dim=64).eval()
     for g in (BEVGrid(), BEVGrid.released()):
-        out = enc(signed_distance(np.ones((3, *g.shape)), g))
+        occ = np.ones((3, *g.shape), np.float32)
+        occ[1, 8:11, 20:24] = 0                       # an obstacle ahead on the left ...
+        occ[2, 8:11, g.shape[1] - 24:g.shape[1] - 20] = 0   # ... and the same one on the right
+        out = enc(signed_distance(occ, g))
         assert out.shape == (3, 64) and torch.isfinite(out).all()
+        # f_SDF sees the obstacle and where it is: three maps, three different embeddings
+        assert (out[0] - out[1]).abs().max() > 1e-3 and (out[1] - out[2]).abs().max() > 1e-3
+        # and each row is its own map's alone (the released code leaked SDFs across a batch, REFERENCE §6)
+        alone = enc(signed_distance(occ[1:2], g))
+        torch.testing.assert_close(alone[0], out[1], rtol=1e-5, atol=1e-6)
 
 
 def box(name, lo, hi):

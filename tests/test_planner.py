@@ -119,6 +119,10 @@ def test_planner_loss_and_samples(view):
     grads = [p.grad for p in net.unet.parameters()]
     assert all(g is not None and torch.isfinite(g).all() for g in grads)
     cond = net.condition_from_batch({k: v[:1] for k, v in b.items()})
+    # the plan reaches the condition through the chosen view only: w/o F ignores it, the others read it
+    other = {**{k: v[:1] for k, v in b.items()}, "plan": 1 - b["plan"][:1], "route": torch.tensor([[-1.0, -0.5, 1.0]])}
+    moved = (net.condition_from_batch(other) - cond).abs().max().item()
+    assert moved == 0.0 if view == "none" else moved > 1e-4
     a = net.sample_actions(cond, 5, torch.Generator().manual_seed(1))
     assert a.shape == (5, 16, 2)
     # one step is at most step_scale per axis (the clip of normalised samples)
