@@ -23,6 +23,16 @@ def _scheduler_sample(diff, model_fn, cond, n, g):
     return x
 
 
+@pytest.fixture(autouse=True)
+def one_thread():
+    """The evaluator samples with one torch thread (`evaluation.learned`); bit-for-bit equality is its claim.
+    With more threads a convolution may split its reductions by batch shape and round otherwise."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def policy():
     return PlannerPolicy.load(CKPT)
