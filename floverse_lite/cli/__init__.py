@@ -9,6 +9,7 @@ Commands, one module each in this package:
 - recovery    add recovery samples (perturbed poses, re-planned targets) to a dataset
 - train       train the ThreeDiff planner on a collected dataset
 - train-refiner  the depth-based refiner alone, on stand-in coarse plans
+- develop     train a variant and compare it with the bundled planner on the development apartments
 - evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
 - reproduce   the whole pipeline to the paper-style tables (resumable; --quick on the samples)
 
@@ -26,9 +27,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, evaluate, floorplan, importmesh, recovery, reproduce, scenes, train, train_refiner
+from . import collect, demo, develop, evaluate, floorplan, importmesh, recovery, reproduce, scenes, train, train_refiner
 
-COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, train, train_refiner, evaluate, reproduce)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, train, train_refiner, develop, evaluate, reproduce)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,6 +5,12 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("train", help="train the ThreeDiff planner on a collected dataset (rerun to resume)")
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_arguments(p) -> None:
+    """train's options on parser `p` (the `develop` command takes them too)."""
     p.add_argument("--data", required=True, help="dataset folder written by `collect`")
     p.add_argument("--out", required=True, help="run folder: checkpoint.pt and log.csv (rerun to resume)")
     p.add_argument("--config", default="lite", choices=("lite", "paper"), help="model sizes (default lite)")
@@ -28,7 +34,6 @@ def register(sub) -> None:
                    help="share of joint-stage rows whose coarse plan is the stand-in (the expert turned towards "
                         "an obstacle) instead of the planner's own; default 0, the paper")
     p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=run)
 
 
 def run(args) -> int:

@@ -1,0 +1,79 @@
+"""`develop`: train a variant (the `train` command, resumable) and compare it in closed loop with the bundled
+planner on the development apartments (seeds 70000+, never the evaluation set; see
+`floverse_lite.evaluation.development`). Writes RUN/dev_report.md and prints it."""
+from __future__ import annotations
+
+from . import train
+
+
+def register(sub) -> None:
+    p = sub.add_parser("develop", help="train a variant and compare it with the bundled planner on the "
+                                       "development apartments (closed loop; rerun to resume)")
+    train.add_arguments(p)
+    trained_with = tuple(a.dest for a in p._actions if a.dest not in ("help", "out"))   # train's own options
+    p.add_argument("--checkpoint", default=None, help="evaluate this checkpoint as the variant, without training")
+    p.add_argument("--dev-scenes", default=None,
+                   help="development scene folder (default RUN/../dev_scenes; the apartments are generated "
+                        "there when missing); evaluation apartments (seeds 50000-50039) are refused")
+    p.add_argument("--dev-n", type=int, default=20, help="development apartments generated, seeds 70000 on "
+                                                         "(default 20)")
+    p.add_argument("--episodes-per-scene", type=int, default=2, help="episodes per scene and goal type (default 2)")
+    p.add_argument("--goal-types", default="point,object,image", help="comma-separated, each evaluated apart")
+    p.add_argument("--baseline", default="data_samples/planner_lite_route.pt",
+                   help="checkpoint compared against (default the bundled planner); its records are cached in "
+                        "RUN/../dev_eval/ and reused by every variant")
+    p.add_argument("--eval-seed", type=int, default=0, help="seed of the development episodes (default 0)")
+    p.add_argument("--samples", type=int, default=30, help="sampled trajectories per inference (default 30)")
+    p.add_argument("--resolution", type=int, default=96, help="image width and height, pixels (default 96)")
+    p.add_argument("--max-steps", type=int, default=500, help="executed waypoints per episode (default 500, §6.1)")
+    p.add_argument("--batch", type=int, default=8, help="episodes run in lock-step per job (default 8)")
+    p.add_argument("--workers", type=int, default=1, help="parallel evaluation processes")
+    p.set_defaults(func=run, train_options=trained_with)
+
+
+def run(args) -> int:
+    import json
+    from pathlib import Path
+
+    from .. import validate
+    from ..evaluation.development import develop_scenes, development_report, run_development
+    from ..evaluation.protocol import ProtocolConfig
+    from ..evaluation.runner import EvalConfig
+    from ..fileio import atomic_write
+
+    out = Path(args.out)
+    baseline = Path(args.baseline)
+    if not baseline.is_file():
+        raise ValueError(f"--baseline {baseline} is not a checkpoint file")
+    for flag, v in (("--batch", args.batch), ("--workers", args.workers), ("--dev-n", args.dev_n)):
+        validate.positive_int(flag, v)
+    cfg = EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
+                     episodes_per_scene=args.episodes_per_scene, seed=args.eval_seed, resolution=args.resolution,
+                     protocol=ProtocolConfig(n_samples=args.samples, max_steps=args.max_steps))
+    scenes = Path(args.dev_scenes) if args.dev_scenes else out.parent / "dev_scenes"
+    if not (scenes.is_dir() and any(scenes.glob("*/scene.json"))):
+        develop_scenes(scenes, args.dev_n, progress=True)
+    if args.checkpoint:
+        variant = Path(args.checkpoint)
+        if not variant.is_file():
+            raise ValueError(f"--checkpoint {variant} is not a checkpoint file")
+    else:
+        variant = out / "checkpoint.pt"
+        # train resumes by itself; a finished run with the same options is not even re-prepared
+        done = out / "develop_train.json"
+        if not (variant.is_file() and done.is_file() and json.loads(done.read_text()) == _train_options(args)):
+            train.run(args)
+            atomic_write(done, json.dumps(_train_options(args), indent=1).encode())
+    result = run_development(variant, baseline, scenes, out / "dev_eval", out.parent / "dev_eval", cfg,
+                             variant_name=out.name, workers=args.workers, batch=args.batch)
+    report = development_report(result, title=f"Development apartments ({scenes})")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "dev_report.md", report.encode())
+    print(report)
+    print(f"wrote {out / 'dev_report.md'}")
+    return 0
+
+
+def _train_options(args) -> dict:
+    """The options of `train` given to this run (what its finished checkpoint was trained with)."""
+    return {k: getattr(args, k) for k in args.train_options}

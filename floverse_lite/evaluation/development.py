@@ -1,0 +1,119 @@
+"""The closed-loop development set: a variant and the baseline planner on the same development episodes.
+
+Choices about the learned planner are measured here, in closed loop, and never on the 40 evaluation
+apartments (seeds 50000-50039, touched only for the README's final rows). The development apartments are
+procedural apartments with their own seeds (DEV_SEED = 70000 onwards, varied appearance); `develop_scenes`
+generates the missing ones and `check_not_evaluation` refuses a folder that holds an evaluation apartment.
+
+`run_development` evaluates two checkpoints (the variant and the baseline, by default the bundled planner)
+per goal type with one `runner.EvalConfig`, so both run the same episodes; the baseline's records are cached
+in a folder named by the baseline and a digest of the config and the scene folder, so they are made once
+and reused by every variant. `development_report` is the Markdown of the comparison, made of the kit's own
+tables (`tables.results_table`, `failure_table`, `paired_table`).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from dataclasses import replace
+from pathlib import Path
+
+from ..data.collect import find_scenes
+from ..errors import FloverseError
+from .learned import learned_factory
+from .runner import EvalConfig, evaluate, folder_records
+from .tables import GOALS, failure_table, paired_table, results_table
+
+DEV_SEED = 70000                       # the first development apartment
+EVAL_SEEDS = range(50000, 50040)       # the evaluation apartments: never used for development
+_EVAL_NAME = re.compile(r"apartment_500[0-3]\d(\D|$)")
+
+
+def check_not_evaluation(scenes_dir) -> None:
+    """Raise FloverseError when a scene of `scenes_dir` is an evaluation apartment.
+
+    A scene is one when its scene.json says it was generated with a seed in EVAL_SEEDS (`meta.seed`),
+    or, where it does not say, when its folder is named apartment_50000 .. apartment_50039.
+    """
+    for sp in find_scenes(scenes_dir):
+        meta = json.loads((sp / "scene.json").read_text()).get("meta") or {}
+        seed = meta.get("seed") if "generate_apartment" in str(meta.get("generator", "")) else None
+        if (seed is not None and int(seed) in EVAL_SEEDS) or (seed is None and _EVAL_NAME.match(sp.name)):
+            raise FloverseError(f"{sp} is an evaluation apartment (seeds {EVAL_SEEDS.start}-{EVAL_SEEDS.stop - 1}): "
+                                f"develop on the development apartments (seeds {DEV_SEED}+), never on the "
+                                "evaluation set; give another --dev-scenes")
+
+
+def develop_scenes(folder, n: int = 20, seed: int = DEV_SEED, progress: bool = False) -> Path:
+    """The development apartments seed .. seed + n - 1 (varied appearance) in `folder`; writes the missing ones.
+
+    Returns the folder. A seed range that touches EVAL_SEEDS is refused.
+    """
+    from ..geometry.sceneio import save_scene
+    from ..geometry.scenes import ApartmentConfig, generate_apartment
+
+    if n < 1:
+        raise ValueError(f"the development set needs at least one apartment, not {n}")
+    if seed < EVAL_SEEDS.stop and seed + n > EVAL_SEEDS.start:
+        raise FloverseError(f"seeds {seed}-{seed + n - 1} overlap the evaluation apartments "
+                            f"({EVAL_SEEDS.start}-{EVAL_SEEDS.stop - 1})")
+    out = Path(folder)
+    cfg = ApartmentConfig(appearance="varied")
+    for s in range(seed, seed + n):
+        name = f"apartment_{s:04d}"                      # generate_apartment's name for one storey
+        if not (out / name / "scene.json").is_file():
+            save_scene(generate_apartment(s, cfg), out / name)
+            if progress:
+                print(f"wrote development apartment {out / name}")
+    return out
+
+
+def config_digest(cfg: EvalConfig, scenes_dir) -> str:
+    """8 hex digits naming (config, scene folder): the baseline cache of one development setting."""
+    key = json.dumps({"config": cfg.to_json(), "scenes": str(Path(scenes_dir).resolve())}, sort_keys=True)
+    return hashlib.sha1(key.encode()).hexdigest()[:8]
+
+
+def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, cfg: EvalConfig,
+                    variant_name: str = "variant", workers: int = 1, batch: int = 8,
+                    progress: bool = True) -> dict:
+    """Evaluate checkpoints `variant` and `baseline` on the same episodes, one evaluation per goal type.
+
+    cfg: the episodes and protocol; its goal_types are run one at a time (each with episodes_per_scene
+    episodes per scene). Records go to variant_dir/<goal>/ and cache_dir/<baseline stem>_<digest>/<goal>/
+    (reused when already complete: `evaluate` resumes). Returns {"variant": (name, records),
+    "baseline": (name, records), "summaries": {name: {"by_goal_type": ..., "labels": ...}}}.
+    """
+    check_not_evaluation(scenes_dir)
+    base_name = Path(baseline).stem
+    base_dir = Path(cache_dir) / f"{base_name}_{config_digest(cfg, scenes_dir)}"
+    agents = ((variant_name, variant, Path(variant_dir)), (base_name, baseline, base_dir))
+    if variant_name == base_name:
+        raise ValueError(f"the variant and the baseline are both named {base_name!r}: give the variant another name")
+    out = {"summaries": {}}
+    for key, (name, ckpt, where) in zip(("variant", "baseline"), agents):
+        factory = learned_factory(ckpt, label=name)
+        row = out["summaries"].setdefault(name, {"by_goal_type": {}, "labels": {}})
+        records = []
+        for goal in cfg.goal_types:
+            s = evaluate(factory, scenes_dir, where / goal, replace(cfg, goal_types=(goal,)), workers=workers,
+                         progress=progress, batch=batch)
+            row["by_goal_type"].update(s["by_goal_type"])
+            row["labels"] = s["labels"]
+            records += folder_records(where / goal)
+        out[key] = (name, records)
+    return out
+
+
+def development_report(result: dict, title: str = "Development apartments") -> str:
+    """Markdown per goal type: SR [95%] / SPL, outcomes by failure cause with collisions per episode, and the
+    variant against the baseline on the same episodes (McNemar p), from `run_development`'s result."""
+    (na, ra), (nb, rb) = result["variant"], result["baseline"]
+    rows = [(na, result["summaries"][na]), (nb, result["summaries"][nb])]
+    goals = [(g, t) for g, t in GOALS if any(g in s["by_goal_type"] for _, s in rows)]
+    parts = [f"# {title}: {na} against {nb}", ""]
+    for g, t in goals:
+        parts += [f"## {t}", "", results_table(f"{t}: SR [95%] / SPL", rows, goals=((g, t),)),
+                  failure_table(rows, g), paired_table([(na, ra, nb, rb)], goal=g)]
+    return "\n".join(parts)
