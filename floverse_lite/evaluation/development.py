@@ -33,13 +33,13 @@ _EVAL_NAME = re.compile(r"apartment_500[0-3]\d(\D|$)")
 def check_not_evaluation(scenes_dir) -> None:
     """Raise FloverseError when a scene of `scenes_dir` is an evaluation apartment.
 
-    A scene is one when its scene.json says it was generated with a seed in EVAL_SEEDS (`meta.seed`),
-    or, where it does not say, when its folder is named apartment_50000 .. apartment_50039.
+    A scene is one when its scene.json says it was generated with a seed in EVAL_SEEDS (`meta.seed`), or
+    when its folder is named apartment_50000 .. apartment_50039 (a copy or an imported scene that kept the name).
     """
     for sp in find_scenes(scenes_dir):
         meta = json.loads((sp / "scene.json").read_text()).get("meta") or {}
         seed = meta.get("seed") if "generate_apartment" in str(meta.get("generator", "")) else None
-        if (seed is not None and int(seed) in EVAL_SEEDS) or (seed is None and _EVAL_NAME.match(sp.name)):
+        if (seed is not None and int(seed) in EVAL_SEEDS) or _EVAL_NAME.match(sp.name):
             raise FloverseError(f"{sp} is an evaluation apartment (seeds {EVAL_SEEDS.start}-{EVAL_SEEDS.stop - 1}): "
                                 f"develop on the development apartments (seeds {DEV_SEED}+), never on the "
                                 "evaluation set; give another --dev-scenes")

@@ -1,0 +1,57 @@
+"""`develop`: a variant against the bundled planner on the development apartments, never the evaluation set."""
+import json
+import shutil
+
+from floverse_lite.cli import main
+from floverse_lite.samples import PLANNER_CHECKPOINT, SAMPLES_DIR, sample_scene_dir
+
+TINY = ["--checkpoint", str(PLANNER_CHECKPOINT), "--dev-n", "1", "--episodes-per-scene", "1", "--goal-types", "point,object",
+        "--resolution", "32", "--max-steps", "5", "--samples", "2", "--batch", "1"]
+
+
+def test_develop_reports_the_variant_against_the_baseline_on_the_same_episodes(tmp_path, capsys):
+    data = str(SAMPLES_DIR / "dataset")
+    run = tmp_path / "variant"
+    assert main(["develop", "--data", data, "--out", str(run), *TINY]) == 0
+    # the development apartment was generated beside the run, with its own seed
+    meta = json.loads((tmp_path / "dev_scenes" / "apartment_70000" / "scene.json").read_text())["meta"]
+    assert meta["seed"] == 70000 and meta["config"]["storeys"] == 1
+    report = (run / "dev_report.md").read_text()
+    assert report in capsys.readouterr().out
+    for goal in ("PointNav", "ObjectNav"):
+        assert f"## {goal}" in report and f"**{goal}, on the same episodes**" in report
+    assert "## ImageNav" not in report
+    assert "| variant | 1 |" in report and "| planner_lite_route | 1 |" in report       # outcomes of both
+    paired = [line for line in report.splitlines() if line.startswith("| variant | planner_lite_route | 1 |")]
+    assert len(paired) == 2                                                               # one per goal type
+    # the same checkpoint on the same episodes: the same outcome, so no discordant episode and p = 1
+    assert all(line.endswith("| 0 | 0 | 1.00 |") for line in paired)
+    # the baseline ran once, cached beside the run, and both ran the same episode ids
+    [cache] = (tmp_path / "dev_eval").iterdir()
+    assert cache.name.startswith("planner_lite_route_")
+    for goal in ("point", "object"):
+        ids = [{json.loads(s)["episode_id"] for s in open(d / goal / "episodes.jsonl")}
+               for d in (run / "dev_eval", cache)]
+        assert ids[0] == ids[1] and len(ids[0]) == 1
+    # a second variant reuses the baseline's records (its episodes file is not appended to)
+    before = (cache / "point" / "episodes.jsonl").read_text()
+    assert main(["develop", "--data", data, "--out", str(tmp_path / "other"), *TINY]) == 0
+    assert (cache / "point" / "episodes.jsonl").read_text() == before
+    assert len(list((tmp_path / "dev_eval").iterdir())) == 1
+
+
+def test_develop_refuses_the_evaluation_apartments(tmp_path, capsys):
+    data = str(SAMPLES_DIR / "dataset")
+    named = tmp_path / "by_name"
+    shutil.copytree(sample_scene_dir("apartment_0000"), named / "apartment_50003")
+    seeded = tmp_path / "by_seed"
+    shutil.copytree(sample_scene_dir("apartment_0000"), seeded / "apartment_0000")
+    path = seeded / "apartment_0000" / "scene.json"
+    scene = json.loads(path.read_text())
+    scene["meta"]["seed"] = 50039
+    path.write_text(json.dumps(scene))
+    for folder in (named, seeded):
+        assert main(["develop", "--data", data, "--out", str(tmp_path / "run"), "--dev-scenes", str(folder),
+                     *TINY]) == 2
+        assert "is an evaluation apartment" in capsys.readouterr().err
+    assert not (tmp_path / "run" / "dev_report.md").exists()
