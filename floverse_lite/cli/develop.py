@@ -3,13 +3,14 @@ planner on the development apartments (seeds 70000+, never the evaluation set; s
 `floverse_lite.evaluation.development`). Writes RUN/dev_report.md and prints it."""
 from __future__ import annotations
 
-from . import train
+from .train import add_arguments as add_train_arguments
+from .train import run as train
 
 
 def register(sub) -> None:
     p = sub.add_parser("develop", help="train a variant and compare it with the bundled planner on the "
                                        "development apartments (closed loop; rerun to resume)")
-    train.add_arguments(p)
+    add_train_arguments(p)
     trained_with = tuple(a.dest for a in p._actions if a.dest not in ("help", "out"))   # train's own options
     p.add_argument("--checkpoint", default=None, help="evaluate this checkpoint as the variant, without training")
     p.add_argument("--dev-scenes", default=None,
@@ -63,7 +64,7 @@ def run(args) -> int:
         # train resumes by itself; a finished run with the same options is not even re-prepared
         done = out / "develop_train.json"
         if not (variant.is_file() and done.is_file() and json.loads(done.read_text()) == _train_options(args)):
-            train.run(args)
+            train(args)
             atomic_write(done, json.dumps(_train_options(args), indent=1).encode())
     result = run_development(variant, baseline, scenes, out / "dev_eval", out.parent / "dev_eval", cfg,
                              variant_name=out.name, workers=args.workers, batch=args.batch)
