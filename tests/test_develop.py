@@ -5,8 +5,10 @@ import shutil
 from floverse_lite.cli import main
 from floverse_lite.samples import PLANNER_CHECKPOINT, SAMPLES_DIR, sample_scene_dir
 
-TINY = ["--checkpoint", str(PLANNER_CHECKPOINT), "--dev-n", "1", "--episodes-per-scene", "1", "--goal-types", "point,object",
-        "--resolution", "32", "--max-steps", "5", "--samples", "2", "--batch", "1"]
+# one development apartment, one episode per goal type, 5 waypoints of small images: the loop, not the figures
+SMALL = ["--dev-n", "1", "--episodes-per-scene", "1", "--resolution", "32", "--max-steps", "5", "--samples", "2",
+         "--batch", "1"]
+TINY = ["--checkpoint", str(PLANNER_CHECKPOINT), "--goal-types", "point,object", *SMALL]
 
 
 def test_develop_reports_the_variant_against_the_baseline_on_the_same_episodes(tmp_path, capsys):
@@ -55,3 +57,20 @@ def test_develop_refuses_the_evaluation_apartments(tmp_path, capsys):
                      *TINY]) == 2
         assert "is an evaluation apartment" in capsys.readouterr().err
     assert not (tmp_path / "run" / "dev_report.md").exists()
+
+
+def test_develop_trains_with_train_options_then_skips_a_finished_run(tmp_path, capsys):
+    import torch
+
+    run = tmp_path / "short"
+    argv = ["develop", "--data", str(SAMPLES_DIR / "dataset"), "--out", str(run), "--steps", "2", "--batch-size",
+            "4", "--eval-every", "2", "--threads", "1", "--goal-types", "point", *SMALL]
+    assert main(argv) == 0
+    assert "2 steps on" in capsys.readouterr().out
+    assert torch.load(run / "checkpoint.pt", weights_only=True)["step"] == 2
+    assert json.loads((run / "develop_train.json").read_text())["steps"] == 2
+    stamp = (run / "checkpoint.pt").stat().st_mtime_ns
+    assert main(argv) == 0                               # finished with the same options: no training again
+    out = capsys.readouterr().out
+    assert "steps on" not in out and "| short | planner_lite_route | 1 |" in out
+    assert (run / "checkpoint.pt").stat().st_mtime_ns == stamp

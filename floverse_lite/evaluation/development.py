@@ -70,8 +70,11 @@ def develop_scenes(folder, n: int = 20, seed: int = DEV_SEED, progress: bool = F
 
 
 def config_digest(cfg: EvalConfig, scenes_dir) -> str:
-    """8 hex digits naming (config, scene folder): the baseline cache of one development setting."""
-    key = json.dumps({"config": cfg.to_json(), "scenes": str(Path(scenes_dir).resolve())}, sort_keys=True)
+    """8 hex digits naming (config, scene folder): the baseline cache of one development setting.
+
+    The goal types are left out: each is evaluated alone (its own sub-folder), and its episodes do not
+    depend on which other goal types a run asks for."""
+    key = json.dumps({"config": replace(cfg, goal_types=("point",)).to_json(), "scenes": str(Path(scenes_dir).resolve())}, sort_keys=True)
     return hashlib.sha1(key.encode()).hexdigest()[:8]
 
 
