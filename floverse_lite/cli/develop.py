@@ -16,8 +16,9 @@ def register(sub) -> None:
     p.add_argument("--dev-scenes", default=None,
                    help="development scene folder (default RUN/../dev_scenes; the apartments are generated "
                         "there when missing); evaluation apartments (seeds 50000-50039) are refused")
-    p.add_argument("--dev-n", type=int, default=20, help="development apartments generated, seeds 70000 on "
-                                                         "(default 20)")
+    p.add_argument("--dev-n", type=int, default=20,
+                   help="development apartments generated (the missing ones), seeds 70000 on (default 20); "
+                        "every scene of the folder is evaluated")
     p.add_argument("--episodes-per-scene", type=int, default=2, help="episodes per scene and goal type (default 2)")
     p.add_argument("--goal-types", default="point,object,image", help="comma-separated, each evaluated apart")
     p.add_argument("--baseline", default=None,
@@ -37,7 +38,8 @@ def run(args) -> int:
     from pathlib import Path
 
     from .. import validate
-    from ..evaluation.development import develop_scenes, development_report, run_development
+    from ..evaluation.development import (check_not_evaluation, develop_scenes, development_report,
+                                             run_development)
     from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig
     from ..fileio import atomic_write
@@ -53,8 +55,9 @@ def run(args) -> int:
                      episodes_per_scene=args.episodes_per_scene, seed=args.eval_seed, resolution=args.resolution,
                      protocol=ProtocolConfig(n_samples=args.samples, max_steps=args.max_steps))
     scenes = Path(args.dev_scenes) if args.dev_scenes else out.parent / "dev_scenes"
-    if not (scenes.is_dir() and any(scenes.glob("*/scene.json"))):
-        develop_scenes(scenes, args.dev_n, progress=True)
+    if args.dev_scenes is None or not any(scenes.glob("*/scene.json")):
+        develop_scenes(scenes, args.dev_n, progress=True)      # only the missing ones are written
+    check_not_evaluation(scenes)                    # before any training: the evaluation set is never used here
     if args.checkpoint:
         variant = Path(args.checkpoint)
         if not variant.is_file():
