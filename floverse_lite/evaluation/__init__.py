@@ -14,4 +14,5 @@ Modules, one concept each:
 - `variants`    the planner variants of the ablations: names, `train` options, goal types, table titles
 - `tables`      Markdown tables in the layout of the paper's Tables 2, 3, 4, 6, beside its numbers (`paper_tables`)
 - `qualitative` the mean initial trajectories of §6.2's figure
+- `development` a variant against the bundled planner on the development apartments (the `develop` command)
 """
