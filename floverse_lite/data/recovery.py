@@ -50,8 +50,9 @@ from .episodes import EpisodeConfig, LevelMaps, expert_poses
 HORIZON = 16
 
 
-def recovery_path(root, ep: Episode) -> Path:
-    return Path(root) / "scenes" / ep.scene / "recovery" / f"{ep.episode_id}.npz"
+def recovery_path(root, ep: Episode, folder: str = "recovery") -> Path:
+    """DS/scenes/<scene>/<folder>/<episode_id>.npz (folder "recovery", or a DAgger round's "dagger_<K>")."""
+    return Path(root) / "scenes" / ep.scene / folder / f"{ep.episode_id}.npz"
 
 
 def _rng(seed: int, episode_id: str) -> np.random.Generator:
@@ -81,6 +82,67 @@ def contact_pose(sim: Simulator, start_xy, goal_xy, rng: np.random.Generator, re
     return xy, yaw + float(rng.normal(0.0, yaw_noise))
 
 
+def expert_sample(maps: LevelMaps, sim: Simulator, goal_xy, xy, yaw: float) -> dict | None:
+    """One labelled sample at world pose (xy (2,), yaw rad), or None where the agent cannot stand or the
+    expert finds no way: {"rgb" (H, W, 3) u8, "depth" (H, W) u16 mm, "poses" [x, y, yaw], "targets" (16, 2)
+    world positions of the next 16 waypoints of the A* expert (`expert_poses`, with its clearance margin)
+    re-planned from xy to goal_xy, the last one repeated past the goal}."""
+    if sim.collides(*xy):
+        return None
+    try:
+        path, _, _ = expert_poses(maps, xy, np.asarray(goal_xy, float))
+    except FloverseError:
+        return None              # off the planning grid, in an obstacle, or cut off from the goal
+    if len(path) < 2:
+        return None
+    fut = np.clip(np.arange(1, HORIZON + 1), 0, len(path) - 1)
+    view = sim.render(float(xy[0]), float(xy[1]), yaw, segmentation=False)
+    return {"rgb": view.rgb, "depth": np.clip(np.round(view.depth * 1000.0), 0, 65535).astype(np.uint16),
+            "poses": [xy[0], xy[1], yaw], "targets": path[fut, :2]}
+
+
+def save_samples(path, arrays: dict) -> None:
+    """Write `arrays` as a compressed .npz, atomically and byte-for-byte reproducibly (fixed zip times)."""
+    import zipfile
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for key, value in arrays.items():
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    atomic_write(path, buf.getvalue())
+
+
+def train_split(root) -> tuple[dict, int, EpisodeConfig, list[str]]:
+    """(dataset.json, its image resolution px, the expert's EpisodeConfig (its clearance margin), the sorted
+    train-split scenes with episodes) of the dataset `root`."""
+    root = Path(root)
+    meta_path = root / "dataset.json"
+    if not meta_path.is_file():
+        raise EpisodeError(f"{root} is not a FloVerse-lite dataset (no dataset.json)")
+    meta = json.loads(meta_path.read_text())
+    res = int(meta["config"]["resolution"])
+    margin = float(meta["config"].get("episode", {}).get("margin", EpisodeConfig().margin))
+    names = sorted(s for s, sp in meta["splits"].items()
+                   if sp == "train" and (root / "scenes" / s / "episodes.jsonl").is_file())
+    return meta, res, EpisodeConfig(margin=margin), names
+
+
+def scene_episodes(root, name: str) -> list[Episode]:
+    """The episodes of scene `name` in the dataset `root` (its episodes.jsonl)."""
+    return [Episode.from_json(json.loads(line))
+            for line in (Path(root) / "scenes" / name / "episodes.jsonl").read_text().splitlines()]
+
+
+def dataset_level_maps(root, scene, level: int, cfg: EpisodeConfig, seed: int = 0) -> LevelMaps:
+    """The expert's maps of `scene`'s level, built from the navigable map and floor plan the dataset stored."""
+    d = Path(root) / "scenes" / scene.name
+    return LevelMaps.build(scene, level, cfg, seed=seed, navmap=NavMap.load(d / f"navmap_{level}.png"),
+                           plan=FloorPlan.load(d / f"floorplan_{level}.png"))
+
+
 def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.ndarray, k: int,
                      rng: np.random.Generator, position_sigma: float = 0.3, yaw_range: float = np.pi / 3,
                      max_tries: int = 40, contact_fraction: float = 0.0) -> dict | None:
@@ -90,9 +152,9 @@ def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.nda
     motion, facing the goal or the obstacle) instead of the Gaussian perturbation; 0 (the default)
     draws exactly what earlier versions drew.
     """
-    out = {"rgb": [], "depth": [], "poses": [], "targets": [], "source": []}
+    items, source = [], []
     tries = 0
-    while len(out["poses"]) < k and tries < max_tries:
+    while len(items) < k and tries < max_tries:
         tries += 1
         i = int(rng.integers(0, max(len(poses) - 1, 1)))
         if contact_fraction > 0 and rng.random() < contact_fraction:
@@ -103,26 +165,23 @@ def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.nda
         else:
             xy = poses[i, :2] + rng.normal(0.0, position_sigma, 2)
             yaw = float(poses[i, 2] + rng.uniform(-yaw_range, yaw_range))
-        if sim.collides(*xy):
+        got = expert_sample(maps, sim, ep.goal[:2], xy, yaw)
+        if got is None:
             continue
-        try:
-            path, _, _ = expert_poses(maps, xy, np.asarray(ep.goal[:2], float))
-        except FloverseError:
-            continue             # off the planning grid, in an obstacle, or cut off from the goal
-        if len(path) < 2:
-            continue
-        fut = np.clip(np.arange(1, HORIZON + 1), 0, len(path) - 1)
-        view = sim.render(float(xy[0]), float(xy[1]), yaw, segmentation=False)
-        out["rgb"].append(view.rgb)
-        out["depth"].append(np.clip(np.round(view.depth * 1000.0), 0, 65535).astype(np.uint16))
-        out["poses"].append([xy[0], xy[1], yaw])
-        out["targets"].append(path[fut, :2])
-        out["source"].append(i)
-    if not out["poses"]:
-        return None
-    return {"rgb": np.stack(out["rgb"]).astype(np.uint8), "depth": np.stack(out["depth"]),
-            "poses": np.asarray(out["poses"], np.float32), "targets": np.asarray(out["targets"], np.float32),
-            "source": np.asarray(out["source"], np.int64)}
+        items.append(got)
+        source.append(i)
+    return pack_samples(items, source) if items else None
+
+
+def pack_samples(items: list[dict], source, image_hw: tuple[int, int] | None = None) -> dict:
+    """The file's arrays (module docstring) from `expert_sample` results and their `source` indices;
+    image_hw (H, W) gives the image shape when `items` is empty (K = 0)."""
+    H, W = items[0]["depth"].shape if items else image_hw
+    stack = lambda key, shape, dt: (np.stack([it[key] for it in items]).astype(dt) if items  # noqa: E731
+                                    else np.zeros((0, *shape), dt))
+    return {"rgb": stack("rgb", (H, W, 3), np.uint8), "depth": stack("depth", (H, W), np.uint16),
+            "poses": stack("poses", (3,), np.float32), "targets": stack("targets", (HORIZON, 2), np.float32),
+            "source": np.asarray(source, np.int64).reshape(-1)}
 
 
 def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position_sigma: float = 0.3,
@@ -140,22 +199,13 @@ def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position
     if not 0.0 <= contact_fraction <= 1.0:
         raise ValueError(f"contact_fraction must lie in [0, 1], got {contact_fraction}")
     root, scenes_dir = Path(root), Path(scenes_dir)
-    meta_path = root / "dataset.json"
-    if not meta_path.is_file():
-        raise EpisodeError(f"{root} is not a FloVerse-lite dataset (no dataset.json)")
-    meta = json.loads(meta_path.read_text())
-    res = int(meta["config"]["resolution"])
-    margin = float(meta["config"].get("episode", {}).get("margin", EpisodeConfig().margin))
-    cfg = EpisodeConfig(margin=margin)
-    names = sorted(s for s, sp in meta["splits"].items()
-                   if sp == "train" and (root / "scenes" / s / "episodes.jsonl").is_file())
+    _, res, cfg, names = train_split(root)
     made = skipped = 0
     for name in tqdm(names, desc="recovery", unit="scene", disable=not progress):
         if not (scenes_dir / name / "scene.json").is_file():
             raise EpisodeError(f"scene folder {scenes_dir / name} not found: give --scenes the folder the dataset "
                                "was collected from")
-        eps = [Episode.from_json(json.loads(line))
-               for line in (root / "scenes" / name / "episodes.jsonl").read_text().splitlines()]
+        eps = scene_episodes(root, name)
         todo = [e for e in eps if not recovery_path(root, e).is_file()]
         if not todo:
             continue
@@ -165,12 +215,9 @@ def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position
             for ep in todo:
                 L = ep.level
                 if L not in maps:
-                    d = root / "scenes" / name
-                    nav = NavMap.load(d / f"navmap_{L}.png")
-                    maps[L] = LevelMaps.build(scene, L, cfg, seed=seed, navmap=nav,
-                                              plan=FloorPlan.load(d / f"floorplan_{L}.png"))
+                    maps[L] = dataset_level_maps(root, scene, L, cfg, seed)
                     sims[L] = Simulator(scene, SimConfig(width=res, height=res, segmentation=False), level=L,
-                                        level_height=nav.level_height)
+                                        level_height=maps[L].navmap.level_height)
                 poses = load_episode_npz(root / "scenes" / name / "episodes" / f"{ep.episode_id}.npz")["poses"]
                 r = recovery_samples(maps[L], sims[L], ep, poses.astype(float), per_episode,
                                      _rng(seed, ep.episode_id), position_sigma, yaw_range,
@@ -178,9 +225,7 @@ def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position
                 if r is None:
                     skipped += 1
                     continue
-                buf = io.BytesIO()
-                np.savez_compressed(buf, **r)
-                atomic_write(recovery_path(root, ep), buf.getvalue())
+                save_samples(recovery_path(root, ep), r)
                 made += len(r["poses"])
         finally:
             for s in sims.values():
@@ -188,9 +233,10 @@ def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position
     return {"scenes": len(names), "samples": made, "episodes_without": skipped}
 
 
-def load_recovery(root, ep: Episode) -> dict | None:
-    """The recovery samples of an episode, or None when it has none."""
-    p = recovery_path(root, ep)
+def load_recovery(root, ep: Episode, folder: str = "recovery") -> dict | None:
+    """The recovery samples of an episode (folder "recovery", or a DAgger round's "dagger_<K>"), or None
+    when it has none."""
+    p = recovery_path(root, ep, folder)
     if not p.is_file():
         return None
     try:
