@@ -7,6 +7,7 @@ Commands, one module each in this package:
 - collect     expert episodes and RGB-D for a folder of scenes (the dataset)
 - import      a user's mesh file as a kit scene folder (bring your own building)
 - recovery    add recovery samples (perturbed poses, re-planned targets) to a dataset
+- dagger      one DAgger round: the planner's closed-loop states in the train split, labelled by the expert
 - train       train the ThreeDiff planner on a collected dataset
 - train-refiner  the depth-based refiner alone, on stand-in coarse plans
 - evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
@@ -26,9 +27,9 @@ import argparse
 import sys
 
 from ..errors import FloverseError
-from . import collect, demo, evaluate, floorplan, importmesh, recovery, reproduce, scenes, train, train_refiner
+from . import collect, dagger, demo, evaluate, floorplan, importmesh, recovery, reproduce, scenes, train, train_refiner
 
-COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, train, train_refiner, evaluate, reproduce)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, dagger, train, train_refiner, evaluate, reproduce)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,6 +20,8 @@ def register(sub) -> None:
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
     p.add_argument("--recovery", action="store_true",
                    help="add the dataset's recovery samples (made by `python -m floverse_lite recovery`)")
+    p.add_argument("--dagger", type=int, default=0, metavar="K",
+                   help="add the dataset's DAgger rounds 1..K (made by `python -m floverse_lite dagger`)")
     p.add_argument("--refiner", action="store_true",
                    help="then train planner and refiner jointly (§5.3; the refiner is stored in the checkpoint)")
     p.add_argument("--refiner-steps", type=int, default=300,
@@ -41,16 +43,16 @@ def run(args) -> int:
     config = PlannerConfig.named(args.config, **kw)
     tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
                      max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
-                     recovery=args.recovery, refiner_steps=args.refiner_steps if args.refiner else 0,
-                     refiner_standin=args.refiner_standin)
+                     recovery=args.recovery, dagger=args.dagger,
+                     refiner_steps=args.refiner_steps if args.refiner else 0, refiner_standin=args.refiner_standin)
     r = train(args.data, args.out, config, tc)
     if r.get("rank", 0) == 0:
         joint = ""
         if r["joint_step"]:
             joint = (f" ({r['planner_step']} planner steps, then {r['joint_step']} joint steps with the refiner: "
                      f"last noise {r['refiner_noise']:.4f}, collision {r['refiner_collision']:.4f})")
-        print(f"{r['step']} steps{joint} on {r['train_samples']} samples ({r['recovery_samples']} of them recovery, "
-              f"{r['heldout_samples']} held out) in "
+        print(f"{r['step']} steps{joint} on {r['train_samples']} samples ({r['recovery_samples']} of them recovery "
+              f"or DAgger, {r['heldout_samples']} held out) in "
               f"{r['seconds']:.0f} s (+{r['prepare_seconds']:.0f} s preparing samples); wrote {r['checkpoint']} "
               f"and {r['log']}")
     return 0

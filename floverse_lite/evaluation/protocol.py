@@ -215,7 +215,7 @@ def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, co
 
     rng: the episode's generator (pose noise; an agent with a `seed(int)` method is seeded from it). trace: when a list, one dict per
     inference is appended (rgb, depth, true and believed pose, the chosen
-    trajectory in world coordinates) for an image strip of the episode.
+    trajectory in world coordinates, the step and the collisions so far) for an image strip of the episode.
     The protocol itself is `episode_steps`; this drives it with `agent.act`.
     """
     steps = episode_steps(env, agent, episode, task, config, rng, trace)
@@ -259,7 +259,8 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
         world = to_world_frame(chosen, true_pose)                         # (k, 2) where the body goes
         if trace is not None:
             trace.append({"rgb": obs["rgb"].copy(), "depth": obs["depth"][..., 0].copy(), "pose": true_pose,
-                          "believed": believed, "trajectory": world.copy(), "step": env.steps})
+                          "believed": believed, "trajectory": world.copy(), "step": env.steps,
+                          "collisions": env.collisions})
         for q in world:
             before = env.pose.copy()
             local = _bounded(to_agent_frame(q[None], env.pose), config.max_step_distance)   # (1, 2)

@@ -68,10 +68,12 @@ class PlannerSamples:
     max_episodes: use at most this many episodes (None: all). progress: a tqdm bar.
     recovery: add the episodes' recovery samples (`data.recovery`, written by `python -m floverse_lite
         recovery`): each a sample with only its current frame (history masked) and the re-planned target.
+    dagger: add DAgger rounds 1..dagger (`evaluation.dagger`, files in the recovery format under
+        dagger_<K>/, written by `python -m floverse_lite dagger`), read as recovery samples.
     """
 
     def __init__(self, root, scenes, config: PlannerConfig, max_episodes: int | None = None, progress=False,
-                 recovery: bool = False):
+                 recovery: bool = False, dagger: int = 0):
         from ..data.recovery import load_recovery
 
         from tqdm import tqdm
@@ -95,7 +97,15 @@ class PlannerSamples:
         cols = {k: [] for k in ("frames", "hist_pose", "hist_mask", "target", "goal_point", "route", "ego",
                                 "plan", "episode")}
         ep_avail, ep_label, ep_goal_image = [], [], []
-        n_recovery = 0
+        n_recovery = n_dagger = 0
+        folders = (["recovery"] if recovery else []) + [f"dagger_{k}" for k in range(1, dagger + 1)]
+        if dagger < 0:
+            raise ValueError(f"dagger must be >= 0 (the number of DAgger rounds to add), got {dagger}")
+        missing = [f for f in folders[int(recovery):]
+                   if not any((root / "scenes" / sc / f).is_dir() for sc in scenes)]
+        if missing:
+            raise EpisodeError(f"{root} has no {missing[0]}/ in these scenes: run `python -m floverse_lite dagger "
+                               f"--round {missing[0].split('_')[1]}` first, or add fewer rounds")
         for e, ep in enumerate(tqdm(episodes, desc="samples", unit="ep", disable=not progress)):
             a = load_episode_npz(root / "scenes" / ep.scene / "episodes" / f"{ep.episode_id}.npz")
             poses = a["poses"].astype(np.float64)
@@ -131,20 +141,14 @@ class PlannerSamples:
                 fut = np.clip(np.arange(t + 1, t + 1 + c.horizon), 0, n - 1)
                 cols["target"].append(to_agent_frame(poses[fut, :2], here))
                 _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
-            rec = load_recovery(root, ep) if recovery else None
-            for j in range(0 if rec is None else len(rec["poses"])):
-                here = rec["poses"][j].astype(np.float64)
-                f = len(rgb)
-                rgb.append(image_input(rec["rgb"][j], S))
-                depth.append(depth_input(rec["depth"][j].astype(np.float32) / 1000.0, S).astype(np.float16))
-                index, mask, rel = history_input(here[None], L, here)        # only the current frame
-                cols["frames"].append(np.full(L, f))
-                cols["hist_mask"].append(mask)
-                cols["hist_pose"].append(rel)
-                cols["target"].append(to_agent_frame(rec["targets"][j].astype(np.float64), here))
-                _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
-                n_recovery += 1
-        self.n_recovery = n_recovery                                        # recovery samples among them
+            for folder in folders:
+                rec = load_recovery(root, ep, folder)
+                m = 0 if rec is None else len(rec["poses"])
+                n_dagger += m if folder != "recovery" else 0
+                n_recovery += m
+                self._add_current_frame_samples(cols, rgb, depth, rec, m, ep, route, ego, pi, e)
+        self.n_recovery = n_recovery                                        # recovery (and DAgger) samples among them
+        self.n_dagger = n_dagger                                            # DAgger samples among those
         self.episodes = episodes
         self.rgb, self.depth = np.stack(rgb), np.stack(depth)               # (Nf, S, S, 3) u8, (Nf, S, S) f16
         self.goal_images = np.stack(goal_images)                            # (Ng, S, S, 3) u8
@@ -162,6 +166,23 @@ class PlannerSamples:
         self.available = np.asarray(ep_avail, bool)[self.episode]          # (N, 3)
         self.label = np.asarray(ep_label, np.float32)                       # (E, 384)
         self.goal_image_idx = np.asarray(ep_goal_image, np.int64)          # (E,)
+
+    def _add_current_frame_samples(self, cols, rgb, depth, rec, n, ep, route, ego, pi, e):
+        """Append the first n samples of a recovery-format file `rec` of episode ep (plan index pi, episode
+        index e) to the columns and frame lists: current frame only, the history masked."""
+        c = self.config
+        S, L = c.image_size, c.history
+        for j in range(n):
+            here = rec["poses"][j].astype(np.float64)
+            f = len(rgb)
+            rgb.append(image_input(rec["rgb"][j], S))
+            depth.append(depth_input(rec["depth"][j].astype(np.float32) / 1000.0, S).astype(np.float16))
+            index, mask, rel = history_input(here[None], L, here)        # only the current frame
+            cols["frames"].append(np.full(L, f))
+            cols["hist_mask"].append(mask)
+            cols["hist_pose"].append(rel)
+            cols["target"].append(to_agent_frame(rec["targets"][j].astype(np.float64), here))
+            _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
 
     def __len__(self) -> int:
         return len(self.target)

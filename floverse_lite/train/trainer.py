@@ -5,7 +5,8 @@ loop `train.stage.run_stage` (the refiner alone, `train.refiner.train_refiner`, 
 
 - samples from the dataset's train-split scenes (`train.samples`); every 10th of them is
   held out for the held-out loss and cosine similarity (eval-split scenes are never read);
-  `recovery=True` adds the recovery samples of `data.recovery` to the training (not the held-out) samples;
+  `recovery=True` adds the recovery samples of `data.recovery` to the training (not the held-out) samples,
+  `dagger=K` the on-policy samples of DAgger rounds 1..K (`evaluation.dagger`) the same way;
 - per sample one goal modality is drawn among those its episode has and the config trains
   (`models.goals.draw_modality`); object and image samples get the route sub-goal in half
   of the draws ("goal position given" or not);
@@ -77,6 +78,7 @@ class TrainConfig:
     seed: int = 0
     threads: int | None = None
     recovery: bool = False          # add the dataset's recovery samples (`data.recovery`) to the training samples
+    dagger: int = 0                 # add the dataset's DAgger rounds 1..dagger (`evaluation.dagger`) likewise
     refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
     joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
     refiner_standin: float = 0.0    # share of joint-stage rows refined from a stand-in plan (`train.joint`); 0: the paper
@@ -182,7 +184,8 @@ class _Run:
         held_names = held_out_scenes(scenes)
         fit_names = [s for s in scenes if s not in held_names]
         t0 = time.time()
-        self.fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=self.show, recovery=tc.recovery)
+        self.fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=self.show, recovery=tc.recovery,
+                                  dagger=tc.dagger)
         self.held = PlannerSamples(data, held_names, config, tc.max_episodes) if held_names else None
         self.prep_s = time.time() - t0
 

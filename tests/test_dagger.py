@@ -1,0 +1,109 @@
+"""DAgger (issue 18 item 3): the planner's closed-loop states in the train split, labelled by the A* expert."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from floverse_lite.cli import main
+from floverse_lite.data.recovery import (dataset_level_maps, expert_sample, load_recovery, recovery_path,
+                                         scene_episodes, train_split)
+from floverse_lite.errors import EpisodeError
+from floverse_lite.evaluation.dagger import dagger_round
+from floverse_lite.evaluation.protocol import ProtocolConfig
+from floverse_lite.geometry.sceneio import load_scene
+from floverse_lite.models.planner import PlannerConfig
+from floverse_lite.samples import SAMPLES_DIR
+from floverse_lite.sim.simulator import SimConfig, Simulator
+from floverse_lite.train.samples import PlannerSamples
+
+PLANNER = SAMPLES_DIR / "planner_lite_route.pt"
+SCENE = "apartment_0003"
+FAST = dict(per_episode=4, contact_share=0.5, batch=2, protocol=ProtocolConfig(n_samples=4, max_steps=40),
+            episodes_per_scene=2, progress=False)
+
+
+def _dataset(root):
+    """The bundled dataset cut to one train scene and its eval scene (as test_recovery)."""
+    src = SAMPLES_DIR / "dataset"
+    meta = json.loads((src / "dataset.json").read_text())
+    meta["splits"] = {SCENE: "train", "apartment_0012": "eval"}
+    (root / "scenes").mkdir(parents=True)
+    (root / "dataset.json").write_text(json.dumps(meta))
+    for name in meta["splits"]:
+        shutil.copytree(src / "scenes" / name, root / "scenes" / name)
+    return root
+
+
+def _files(root):
+    return {p.name: p.read_bytes() for p in sorted((root / "scenes" / SCENE / "dagger_1").glob("*.npz"))}
+
+
+def test_dagger_round(tmp_path):
+    a, b = _dataset(tmp_path / "a"), _dataset(tmp_path / "b")
+    # a: stopped after one episode, then resumed; b: in one go, through the command line
+    first = dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, max_episodes=1, **FAST)
+    assert first["episodes"] == 1
+    dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, **FAST)
+    assert main(["dagger", "--data", str(b), "--scenes", str(SAMPLES_DIR / "scenes"), "--checkpoint", str(PLANNER),
+                 "--round", "1", "--per-episode", "4", "--batch", "2", "--n-samples", "4", "--max-steps", "40",
+                 "--episodes-per-scene", "2"]) == 0
+    files = _files(a)
+    assert len(files) == 2 and files == _files(b)                        # resumed == uninterrupted, byte for byte
+    assert not (a / "scenes" / "apartment_0012" / "dagger_1").exists()    # eval split: none
+    summary = json.loads((a / "dagger_1.json").read_text())
+    assert summary["episodes"] == 2 and summary["kept"] > 0 and summary["visited"] >= summary["kept"]
+
+    # a rerun runs nothing and keeps the files
+    stamps = {p: p.stat().st_mtime_ns for p in (a / "scenes" / SCENE / "dagger_1").glob("*.npz")}
+    again = dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, **FAST)
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps and _files(a) == files
+    assert again["kept"] == summary["kept"]
+
+    # states recorded where the agent was; labels are the expert's re-planned trajectory from there
+    _, res, cfg, _ = train_split(a)
+    scene = load_scene(SAMPLES_DIR / "scenes" / SCENE)
+    maps = dataset_level_maps(a, scene, 0, cfg)
+    sim = Simulator(scene, SimConfig(width=res, height=res, segmentation=False), level=0,
+                    level_height=maps.navmap.level_height)
+    eps = scene_episodes(a, SCENE)[:2]
+    kept = contacts = 0
+    try:
+        for ep in eps:
+            d = load_recovery(a, ep, "dagger_1")
+            assert len(d["visited"]) >= 1 and np.allclose(d["visited"][0, :2], ep.start[:2], atol=1e-4)
+            assert len(d["poses"]) <= 4 and set(d["source"]) <= set(range(len(d["visited"])))
+            assert np.array_equal(d["poses"], d["visited"][d["source"]])
+            assert np.array_equal(d["contact"], d["visited_contact"][d["source"]])
+            assert d["visited_contact"].sum() <= int(d["collisions"])      # at most one per collision
+            assert maps.navmap.is_free(d["poses"][:, :2].astype(float)).all()
+            for pose, target, rgb in zip(d["poses"].astype(float), d["targets"], d["rgb"]):
+                want = expert_sample(maps, sim, ep.goal[:2], pose[:2], float(pose[2]))
+                assert want is not None
+                np.testing.assert_allclose(target, np.asarray(want["targets"], np.float32), atol=1e-6)
+                assert np.array_equal(rgb, want["rgb"])
+            kept += len(d["poses"])
+            contacts += int(d["contact"].sum())
+    finally:
+        sim.close()
+    assert kept == summary["kept"] > 0 and contacts == summary["kept_contact"]
+    assert summary["visited_contact"] > 0          # the bundled planner collides within 40 steps here
+    assert contacts > 0                            # and states after a collision are among the labelled
+
+    # the training-sample builder reads round 1
+    pc = PlannerConfig.lite()
+    plain = PlannerSamples(a, [SCENE], pc, max_episodes=2)
+    more = PlannerSamples(a, [SCENE], pc, max_episodes=2, dagger=1)
+    assert plain.n_dagger == 0 and more.n_dagger == kept == more.n_recovery
+    assert len(more) == len(plain) + kept and not more.hist_mask[-1, 0] and more.hist_mask[-1, -1]
+    with pytest.raises(EpisodeError, match="dagger_2"):
+        PlannerSamples(a, [SCENE], pc, max_episodes=2, dagger=2)
+
+
+def test_dagger_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="round"):
+        dagger_round(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", PLANNER, 0)
+    with pytest.raises(ValueError, match="contact_share"):
+        dagger_round(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", PLANNER, 1, contact_share=2.0)
+    assert not recovery_path(SAMPLES_DIR / "dataset", scene_episodes(SAMPLES_DIR / "dataset", SCENE)[0],
+                             "dagger_1").exists()
