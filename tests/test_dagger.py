@@ -8,7 +8,7 @@ import pytest
 from floverse_lite.cli import main
 from floverse_lite.data.recovery import (dataset_level_maps, expert_sample, load_recovery, recovery_path,
                                          scene_episodes, train_split)
-from floverse_lite.errors import EpisodeError
+from floverse_lite.errors import EpisodeError, FloverseError
 from floverse_lite.evaluation.dagger import dagger_round
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.geometry.sceneio import load_scene
@@ -59,6 +59,8 @@ def test_dagger_round(tmp_path):
     again = dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, **FAST)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps and _files(a) == files
     assert again["kept"] == summary["kept"]
+    with pytest.raises(FloverseError, match="other settings"):                # a round is one planner's
+        dagger_round(a, SAMPLES_DIR / "scenes", SAMPLES_DIR / "planner_lite_none.pt", 1, **FAST)
 
     # states recorded where the agent was; labels are the expert's re-planned trajectory from there
     _, res, cfg, _ = train_split(a)

@@ -32,13 +32,14 @@ and resumed, writes the same bytes (torch at one thread, as the evaluator sample
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
 
 from ..data.recovery import (dataset_level_maps, expert_sample, load_recovery, pack_samples, recovery_path,
                              save_samples, scene_episodes, train_split)
-from ..errors import EpisodeError
+from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write_json
 from ..geometry.sceneio import load_scene
 from ..sim.simulator import SimConfig
@@ -126,6 +127,10 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
     meta, res, ecfg, names = train_split(root)
     cfg = EvalConfig(resolution=res, protocol=protocol or ProtocolConfig(), seed=int(meta["config"].get("seed", 0)))
     folder = dagger_folder(round_)
+    settings = {"checkpoint": str(Path(checkpoint).resolve()), "seed": seed, "per_episode": per_episode,
+                "contact_share": contact_share, "protocol": cfg.protocol.to_json()}
+    _check_round(root / f"{folder}.json", settings)
+    write_round_summary(root, round_, names, episodes_per_scene, settings)     # its settings, before any file
     factory = learned_factory(checkpoint)
     left = max_episodes
     for name in tqdm(names, desc=f"dagger {round_}", unit="scene", disable=not progress):
@@ -142,9 +147,17 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
                    per_episode, contact_share, batch)
         if left is not None:
             left -= len(todo)
-    return write_round_summary(root, round_, names, episodes_per_scene,
-                               {"checkpoint": str(checkpoint), "seed": seed, "per_episode": per_episode,
-                                "contact_share": contact_share, "protocol": cfg.protocol.to_json()})
+    return write_round_summary(root, round_, names, episodes_per_scene, settings)
+
+
+def _check_round(path: Path, settings: dict) -> None:
+    """Refuse to continue a round made with other settings (its files would mix two planners or protocols)."""
+    if not path.is_file():
+        return
+    old = json.loads(path.read_text())
+    if any(old.get(k) != json.loads(json.dumps(v)) for k, v in settings.items()):
+        raise FloverseError(f"{path} was made with other settings (checkpoint, seed, per-episode, contact share or "
+                            "protocol); give another --round, or delete that round's files to start it over")
 
 
 def _run_scene(root, scene, todo, factory, cfg: EvalConfig, ecfg, folder: str, round_: int, seed: int,
