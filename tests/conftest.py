@@ -35,3 +35,27 @@ def small_dataset(tmp_path_factory):
     out = root / "ds"
     summary = collect(scenes, out, CollectConfig(episodes_per_scene=3, resolution=32), progress=False)
     return scenes, out, summary
+
+
+@pytest.fixture(scope="session")
+def cut_bundled_dataset():
+    """The function below: tests that write beside a dataset (recovery, DAgger) call it on their tmp folder."""
+    return _cut_bundled_dataset
+
+
+def _cut_bundled_dataset(root, train_scene: str = "apartment_0003", eval_scene: str = "apartment_0012"):
+    """A copy of the bundled dataset at `root` cut to one train scene and one eval scene (its dataset.json
+    says so); returns `root`. Used by the recovery and DAgger tests, which write beside a dataset."""
+    import json
+    import shutil
+
+    from floverse_lite.samples import SAMPLES_DIR
+
+    src = SAMPLES_DIR / "dataset"
+    meta = json.loads((src / "dataset.json").read_text())
+    meta["splits"] = {train_scene: "train", eval_scene: "eval"}
+    (root / "scenes").mkdir(parents=True)
+    (root / "dataset.json").write_text(json.dumps(meta))
+    for name in meta["splits"]:
+        shutil.copytree(src / "scenes" / name, root / "scenes" / name)
+    return root

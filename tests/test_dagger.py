@@ -1,6 +1,5 @@
 """DAgger (issue 18 item 3): the planner's closed-loop states in the train split, labelled by the A* expert."""
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -23,24 +22,13 @@ FAST = dict(per_episode=4, contact_share=0.5, batch=2, protocol=ProtocolConfig(n
             episodes_per_scene=2, progress=False)
 
 
-def _dataset(root):
-    """The bundled dataset cut to one train scene and its eval scene (as test_recovery)."""
-    src = SAMPLES_DIR / "dataset"
-    meta = json.loads((src / "dataset.json").read_text())
-    meta["splits"] = {SCENE: "train", "apartment_0012": "eval"}
-    (root / "scenes").mkdir(parents=True)
-    (root / "dataset.json").write_text(json.dumps(meta))
-    for name in meta["splits"]:
-        shutil.copytree(src / "scenes" / name, root / "scenes" / name)
-    return root
-
-
 def _files(root):
     return {p.name: p.read_bytes() for p in sorted((root / "scenes" / SCENE / "dagger_1").glob("*.npz"))}
 
 
-def test_dagger_round(tmp_path):
-    a, b = _dataset(tmp_path / "a"), _dataset(tmp_path / "b")
+def test_dagger_round(tmp_path, cut_bundled_dataset):
+    # the bundled dataset cut to one train scene and its eval scene, twice
+    a, b = cut_bundled_dataset(tmp_path / "a", SCENE), cut_bundled_dataset(tmp_path / "b", SCENE)
     # a: stopped after one episode, then resumed; b: in one go, through the command line
     first = dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, max_episodes=1, **FAST)
     assert first["episodes"] == 1

@@ -1,6 +1,5 @@
 """Recovery samples: perturbed poses with the view rendered there and the A* expert re-planned (issue 8 item 6)."""
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -13,17 +12,9 @@ from floverse_lite.train.samples import PlannerSamples
 
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
+def small(tmp_path_factory, cut_bundled_dataset):
     """The bundled dataset cut to one train scene (apartment_0003) and its eval scene."""
-    root = tmp_path_factory.mktemp("rec") / "ds"
-    src = SAMPLES_DIR / "dataset"
-    meta = json.loads((src / "dataset.json").read_text())
-    meta["splits"] = {"apartment_0003": "train", "apartment_0012": "eval"}
-    (root / "scenes").mkdir(parents=True)
-    (root / "dataset.json").write_text(json.dumps(meta))
-    for name in meta["splits"]:
-        shutil.copytree(src / "scenes" / name, root / "scenes" / name)
-    return root
+    return cut_bundled_dataset(tmp_path_factory.mktemp("rec") / "ds")
 
 
 def test_recovery_samples(small):
