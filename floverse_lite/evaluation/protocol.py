@@ -69,7 +69,7 @@ from ..geometry.frames import to_agent_frame, to_world_frame, wrap_angle
 from ..sim.env import FloVerseEnv
 from ..sim.episode import Episode
 from .agent import Agent, Task
-from .metrics import difficulty, episode_spl_reference, spl
+from .metrics import difficulty, spl
 
 
 @dataclass(frozen=True)
@@ -342,7 +342,7 @@ def record(env: ProtocolEnv, ep: Episode, task: Task, config: ProtocolConfig, su
     """One line of episodes.jsonl: what happened in the episode, and what the agent was given."""
     straight = float(np.linalg.norm(ep.goal - ep.start[:2]))
     r3 = lambda a: [round(float(v), 3) for v in a]  # noqa: E731 - millimetres are plenty
-    reference = episode_spl_reference(ep, *env._planning_grid())   # l: to the success region (metrics)
+    reference = env.spl_reference()      # l: to the success region (metrics), measured once per episode
     return {"episode_id": ep.episode_id, "scene": ep.scene, "level": int(ep.level), "goal_type": ep.goal_type,
             "category": ep.category, "category_seen": ep.category_seen,
             "success": bool(success), "spl": spl(success, reference, env.path_length),
