@@ -107,7 +107,7 @@ def test_route_goes_through_the_door():
     assert field.geodesic([1.0, 1.0]) > field.geodesic([4.0, 1.0])
 
 
-@pytest.mark.parametrize("view", ["route", "egocentric", "global", "none"])
+@pytest.mark.parametrize("view", ["route", "egocentric", "global", "ego_route", "none"])
 def test_planner_loss_and_samples(view):
     torch.manual_seed(0)
     cfg = PlannerConfig.lite(plan_view=view, **TINY)
@@ -156,3 +156,35 @@ def test_policy_caches_frames_and_samples():
     assert pol.sample(rgb, depth[..., 0], np.array([1.0, 1.0, 0.0]), 3, g).shape == (3, 16, 2)
     pol.reset(Task("image", plan, goal_image=rgb))
     assert pol.sample(rgb, depth, np.array([1.0, 1.0, 0.0]), 3, g).shape == (3, 16, 2)
+
+
+def test_ego_route_reads_both_the_crop_and_the_route_and_the_policy_gives_each_where_it_can():
+    torch.manual_seed(0)
+    cfg = PlannerConfig.lite(plan_view="ego_route", **TINY)
+    net = ThreeDiffPlanner(cfg)
+    b = {k: v[:1] for k, v in batch(cfg).items()}
+    cond = net.condition_from_batch(b)
+    for key, other in (("plan", 1 - b["plan"]), ("route", torch.tensor([[-1.0, -0.5, 1.0]]))):
+        assert (net.condition_from_batch({**b, key: other}) - cond).abs().max().item() > 1e-4, key
+    pol = PlannerPolicy(net)
+    plan = corridor_plan()
+    st = pol.reset(Task("point", plan, goal_xy=np.array([5.0, 1.0])))
+    assert st.route is not None and st.ego is not None
+    st = pol.reset(Task("object", plan, category="sofa"))
+    assert st.route is None and st.ego is not None             # no goal position: the crop only
+    out = pol.sample(np.zeros((96, 96, 3), np.uint8), np.ones((96, 96), np.float32), np.array([1.0, 1.0, 0.0]), 3,
+                     torch.Generator().manual_seed(0))
+    assert out.shape == (3, 16, 2) and np.isfinite(out).all()
+
+
+def test_planner_options_from_the_command_line_are_typed_and_checked():
+    c = PlannerConfig.lite().with_options(["image_size=64", "down_dims=32,64,128", "obs_rgb=false",
+                                           "route_lookahead=2", "modalities=point"])
+    assert (c.image_size, c.down_dims, c.obs_rgb, c.route_lookahead, c.modalities) == \
+        (64, (32, 64, 128), False, 2.0, ("point",))
+    with pytest.raises(ValueError, match="image_sise"):
+        PlannerConfig.lite().with_options(["image_sise=64"])
+    with pytest.raises(ValueError, match="not a valid bool"):
+        PlannerConfig.lite().with_options(["obs_rgb=maybe"])
+    with pytest.raises(ValueError, match="not a valid int"):
+        PlannerConfig.lite().with_options(["history=two"])

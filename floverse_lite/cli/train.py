@@ -14,10 +14,13 @@ def add_arguments(p) -> None:
     p.add_argument("--data", required=True, help="dataset folder written by `collect`")
     p.add_argument("--out", required=True, help="run folder: checkpoint.pt and log.csv (rerun to resume)")
     p.add_argument("--config", default="lite", choices=("lite", "paper"), help="model sizes (default lite)")
-    p.add_argument("--plan-view", default=None, choices=("global", "egocentric", "route", "none"),
+    p.add_argument("--plan-view", default=None, choices=("global", "egocentric", "route", "ego_route", "none"),
                    help="floor-plan view (default: lite route, paper global)")
     p.add_argument("--modalities", default="point,object,image",
                    help="goal modalities trained, comma-separated (one for a single-modality planner)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="planner_options",
+                   help="a planner config field (models.planner.PlannerConfig), e.g. --set image_size=64 "
+                        "--set down_dims=32,64,128 --set obs_rgb=false; repeat for more")
     p.add_argument("--steps", type=int, default=2000, help="optimiser steps")
     p.add_argument("--batch-size", type=int, default=64, help="samples per step (over all processes)")
     p.add_argument("--lr", type=float, default=1e-4, help="AdamW learning rate (cosine-annealed)")
@@ -45,7 +48,7 @@ def run(args) -> int:
     kw = {"modalities": tuple(m.strip() for m in args.modalities.split(",") if m.strip())}
     if args.plan_view:
         kw["plan_view"] = args.plan_view
-    config = PlannerConfig.named(args.config, **kw)
+    config = PlannerConfig.named(args.config, **kw).with_options(args.planner_options)   # ValueError: `error:`
     tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
                      max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
                      recovery=args.recovery, dagger=args.dagger,

@@ -14,7 +14,11 @@ policy computes from the same frame, pose, history and goal are the same numbers
   padding; poses (L, 3) in the agent frame at `pose`);
 - `goal_point_input(goal_xy, pose)`: (2,) world -> (2,) agent frame (zeros for None);
 - `route_input(route, pose, lookahead)`: [sub-goal x, y (agent frame, m), 1] or zeros (3,)
-  when there is no route field.
+  when there is no route field;
+- `path_input(positions, pose, K, spacing)`: the walked path as K points (K, 2), agent frame, at
+  arc lengths spacing, 2 spacing, ... K spacing back from the current position along the world
+  positions (k, 2) walked so far (oldest first, the last one the current position); before the
+  first position the first repeats (an episode's start, as a masked history).
 """
 from __future__ import annotations
 
@@ -71,3 +75,27 @@ def route_input(route, pose, lookahead: float) -> np.ndarray:
     if route is None:
         return np.zeros(3)
     return np.append(route.subgoal(np.asarray(pose, float), lookahead), 1.0)
+
+
+PATH_SPACING = 0.10   # m between the points of the path input (the expert's waypoint spacing)
+
+
+def path_input(positions: np.ndarray, pose, K: int, spacing: float = PATH_SPACING) -> np.ndarray:
+    """(K, 2) float64 agent-frame points of the walked path, nearest first (see the module docstring).
+
+    positions: (k, 2) world positions walked, oldest first, the last the current one (k >= 1). Training
+    passes the expert's waypoints (10 cm apart, so point j is waypoint t - j - 1); the policy passes
+    the poses it was called at (about 1 m apart), and the points are read off the straight segments
+    between them: the same arc-length rule either way.
+    """
+    p = np.asarray(positions, float).reshape(-1, 2)[::-1]                   # newest first
+    if len(p) == 0:
+        raise ValueError("path_input needs at least the current position")
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)                         # (k-1,)
+    s = np.concatenate([[0.0], np.cumsum(seg)])                              # arc length back from now
+    want = spacing * np.arange(1, K + 1)
+    if len(p) == 1 or s[-1] <= 0:
+        pts = np.repeat(p[:1], K, 0)
+    else:
+        pts = np.stack([np.interp(want, s, p[:, 0]), np.interp(want, s, p[:, 1])], -1)   # clamps to the oldest
+    return to_agent_frame(pts, np.asarray(pose, float).reshape(3))

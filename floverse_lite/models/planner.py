@@ -24,7 +24,9 @@ steps, which lie about one env step (8 waypoints) apart, so the lite spacing mat
 Batch layout (B samples, L = history, S = image_size, P = plan_size):
     rgb (B, L, 3, S, S) in [0, 1]; depth (B, L, 1, S, S) metres; hist_pose (B, L, 3) agent frame [x, y, yaw];
     hist_mask (B, L) bool; goal_point (B, 2) agent frame; goal_image (B, 3, S, S); goal_label (B, 384);
-    goal_mask (B, 3) float one-hot; plan (B, 1, P, P) for global/egocentric; route (B, 3) [x, y, flag];
+    goal_mask (B, 3) float one-hot; plan (B, 1, P, P) for global/egocentric/ego_route; route (B, 3) [x, y, flag]
+    for route/ego_route;
+    path (B, K, 2) agent frame, the walked path 10 cm apart (only with `path_points` = K > 0);
     target (B, T, 2) agent-frame positions p_{t+1} .. p_{t+T} (metres).
 """
 from __future__ import annotations
@@ -40,7 +42,7 @@ from .diffusion import STEP_SCALE, TrajectoryDiffusion, normalize_actions, unnor
 from .encoders import DEPTH_SCALE, make_encoder
 from .goals import GoalCondition
 from .labels import EMBED_DIM
-from .planviews import PLAN_VIEWS, ROUTE_LOOKAHEAD, check_plan_view
+from .planviews import PLAN_VIEWS, ROUTE_LOOKAHEAD, check_plan_view, plan_image_view, uses_route
 from .unet import ConditionalUnet1D
 
 
@@ -70,6 +72,9 @@ class PlannerConfig:
     horizon: int = 16                   # T waypoints
     diffusion_steps: int = 10
     step_scale: float = STEP_SCALE
+    obs_rgb: bool = True                # the observation tokens hold RGB features (False: depth and pose only;
+                                        # object and image goals still read the current view's RGB)
+    path_points: int = 0                # the walked path as this many points 10 cm apart, one feature (0: off)
 
     def __post_init__(self):
         check_plan_view(self.plan_view)
@@ -78,6 +83,8 @@ class PlannerConfig:
             raise ValueError(f"modalities must be a non-empty subset of {GOAL_TYPES}, got {self.modalities}")
         if self.history < 1 or self.history_stride < 1:
             raise ValueError("history and history_stride must be >= 1")
+        if self.path_points < 0:
+            raise ValueError(f"path_points must be >= 0, got {self.path_points}")
 
     @staticmethod
     def lite(**kw) -> "PlannerConfig":
@@ -96,6 +103,31 @@ class PlannerConfig:
         if name not in ("lite", "paper"):
             raise ValueError(f"config must be 'lite' or 'paper', not {name!r}")
         return PlannerConfig.lite(**kw) if name == "lite" else PlannerConfig.paper(**kw)
+
+    def with_options(self, options) -> "PlannerConfig":
+        """This config with `options` ("key=value" strings, e.g. "image_size=64", "down_dims=32,64,128",
+        "obs_rgb=false") applied; a key that is not a field or a value of the wrong type raises ValueError."""
+        kinds = {f.name: type(getattr(self, f.name)) for f in fields(self)}
+        kw = {}
+        for opt in options:
+            key, eq, value = str(opt).partition("=")
+            key = key.strip().replace("-", "_")
+            if not eq or key not in kinds:
+                raise ValueError(f"planner option {opt!r}: expected KEY=VALUE with KEY one of {sorted(kinds)}")
+            kind, value = kinds[key], value.strip()
+            try:
+                if kind is bool:
+                    if value.lower() not in ("true", "false", "1", "0"):
+                        raise ValueError(value)
+                    kw[key] = value.lower() in ("true", "1")
+                elif kind is tuple:
+                    items = [v.strip() for v in value.split(",") if v.strip()]
+                    kw[key] = tuple(int(v) for v in items) if key == "down_dims" else tuple(items)
+                else:
+                    kw[key] = kind(value)
+            except ValueError:
+                raise ValueError(f"planner option {opt!r}: {value!r} is not a valid {kind.__name__}") from None
+        return replace(self, **kw)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -127,28 +159,40 @@ class ThreeDiffPlanner(nn.Module):
         self.depth_encoder = make_encoder(c.encoder, 1, F, c.width)
         self.goal_image_encoder = make_encoder(c.encoder, 3, F, c.width)
         self.pose_proj = nn.Linear(4, 32)
-        self.token = nn.Linear(2 * F + 32, c.d_model)
+        self.token = nn.Linear((2 if c.obs_rgb else 1) * F + 32, c.d_model)
         self.pos = nn.Parameter(torch.zeros(c.history, c.d_model))
         layer = nn.TransformerEncoderLayer(c.d_model, c.attn_heads, 2 * c.d_model, dropout=0.0, batch_first=True,
                                            norm_first=True)
         self.attention = nn.TransformerEncoder(layer, c.attn_layers, enable_nested_tensor=False)
         self.goal = GoalCondition(F, c.label_dim, F)
         plan_dim = 0
-        if c.plan_view in ("global", "egocentric"):
+        if plan_image_view(c.plan_view):
             self.plan_encoder = make_encoder(c.encoder, 1, F, c.width)
-            plan_dim = F
-        elif c.plan_view == "route":
+            plan_dim += F
+        if uses_route(c.plan_view):
             self.route = nn.Sequential(nn.Linear(4, 64), nn.SiLU(), nn.Linear(64, F))
-            plan_dim = F
-        self.cond = nn.Sequential(nn.Linear(c.d_model + F + plan_dim, c.cond_dim), nn.SiLU(),
+            plan_dim += F
+        path_dim = 0
+        if c.path_points:
+            self.path = nn.Sequential(nn.Linear(2 * c.path_points, 128), nn.SiLU(), nn.Linear(128, F))
+            path_dim = F
+        self.cond = nn.Sequential(nn.Linear(c.d_model + F + plan_dim + path_dim, c.cond_dim), nn.SiLU(),
                                   nn.Linear(c.cond_dim, c.cond_dim))
         self.unet = ConditionalUnet1D(2, c.cond_dim, c.down_dims, blocks=c.unet_blocks)
         self.diffusion = TrajectoryDiffusion(c.diffusion_steps, c.horizon)
 
     # -- per-frame features (cached by the policy: each frame is encoded once)
     def encode_frames(self, rgb: torch.Tensor, depth: torch.Tensor) -> dict:
-        """rgb (N, 3, S, S) in [0, 1], depth (N, 1, S, S) metres -> {"rgb", "depth"}: (N, F) each."""
-        return {"rgb": self.rgb_encoder(rgb), "depth": self.depth_encoder(depth / DEPTH_SCALE)}
+        """rgb (N, 3, S, S) in [0, 1], depth (N, 1, S, S) metres -> {"rgb", "depth"}: (N, F) each.
+
+        A planner whose tokens hold no RGB (`obs_rgb=False`) and that has no object goals (the only other
+        reader of these RGB features) gets zeros for "rgb": its RGB encoder is never trained or run.
+        """
+        c = self.config
+        depth_feat = self.depth_encoder(depth / DEPTH_SCALE)
+        if not c.obs_rgb and "object" not in c.modalities:
+            return {"rgb": torch.zeros_like(depth_feat), "depth": depth_feat}
+        return {"rgb": self.rgb_encoder(rgb), "depth": depth_feat}
 
     def encode_goal_view(self, rgb: torch.Tensor) -> torch.Tensor:
         """(N, 3, S, S) current views -> (N, F): E(I_t), the goal-image encoder on the view (image goals only)."""
@@ -163,17 +207,19 @@ class ThreeDiffPlanner(nn.Module):
         return self.plan_encoder(plan)
 
     def condition(self, frames: dict, hist_pose, hist_mask, goal_point, goal_image_feat, goal_label, goal_mask,
-                  plan_feat=None, route=None) -> torch.Tensor:
+                  plan_feat=None, route=None, path=None) -> torch.Tensor:
         """The global condition c (B, cond_dim).
 
         frames: {"rgb", "depth"} each (B, L, F), the last entry the current frame.
         hist_pose (B, L, 3) agent frame; hist_mask (B, L) bool; goal_point (B, 2);
         goal_image_feat (B, 2F): [E(I_t), E(g_image)] (zeros where the image goal is masked);
-        goal_label (B, 384); goal_mask (B, 3); plan_feat (B, F) for global/egocentric; route (B, 3).
+        goal_label (B, 384); goal_mask (B, 3); plan_feat (B, F) for global/egocentric; route (B, 3);
+        path (B, K, 2) agent-frame walked path (`models.inputs.path_input`) when `path_points` = K > 0.
         """
         c = self.config
         pose = torch.cat([hist_pose[..., :2], hist_pose[..., 2:3].cos(), hist_pose[..., 2:3].sin()], -1)
-        tok = self.token(torch.cat([frames["rgb"], frames["depth"], self.pose_proj(pose)], -1))   # (B, L, d)
+        seen = [frames["rgb"], frames["depth"]] if c.obs_rgb else [frames["depth"]]
+        tok = self.token(torch.cat([*seen, self.pose_proj(pose)], -1))                           # (B, L, d)
         tok = tok + self.pos[None, -tok.shape[1]:]
         pad = ~hist_mask.bool()
         h = self.attention(tok, src_key_padding_mask=pad if pad.any() else None)                # (B, L, d)
@@ -183,12 +229,14 @@ class ThreeDiffPlanner(nn.Module):
         goal = self.goal(goal_point, goal_image_feat[:, :F], goal_image_feat[:, F:], frames["rgb"][:, -1],
                          goal_label, goal_mask)
         parts = [obs, goal]
-        if c.plan_view in ("global", "egocentric"):
+        if plan_image_view(c.plan_view):
             parts.append(plan_feat)
-        elif c.plan_view == "route":
+        if uses_route(c.plan_view):
             r = route[:, :2]
             parts.append(self.route(torch.cat([r / 2.0, r.norm(dim=-1, keepdim=True) / 2.0, route[:, 2:3]], -1)
                                     * route[:, 2:3]))
+        if c.path_points:
+            parts.append(self.path(path.reshape(path.shape[0], -1)))        # (B, 2K) metres, within 1 m or so
         return self.cond(torch.cat(parts, -1))
 
     def condition_from_batch(self, b: dict) -> torch.Tensor:
@@ -204,9 +252,9 @@ class ThreeDiffPlanner(nn.Module):
             both = torch.cat([self.encode_goal_view(b["rgb"][has_image, -1]),
                               self.encode_goal_image(b["goal_image"][has_image])], -1)
             gfeat = gfeat.index_put((has_image,), both)
-        plan_feat = self.encode_plan(b["plan"]) if self.config.plan_view in ("global", "egocentric") else None
+        plan_feat = self.encode_plan(b["plan"]) if plan_image_view(self.config.plan_view) else None
         return self.condition(frames, b["hist_pose"], b["hist_mask"], b["goal_point"], gfeat, b["goal_label"],
-                              b["goal_mask"], plan_feat, b.get("route"))
+                              b["goal_mask"], plan_feat, b.get("route"), b.get("path"))
 
     def forward(self, b: dict, generator: torch.Generator | None = None) -> torch.Tensor:
         """The training loss (so that DistributedDataParallel wraps `loss`)."""

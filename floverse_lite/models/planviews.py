@@ -16,6 +16,9 @@
   position: always for point goals; for image and object goals only when the
   evaluator gives the goal position (labelled "goal position given"); without it
   the flag is 0 and the sub-goal zeros.
+- ``ego_route``: both the egocentric crop and the route sub-goal. One planner for all three goal types
+  sees the plan around it for every goal (so an object or image goal without its position still gets
+  the plan), and the route where a goal point is given.
 - ``none``: no floor plan (the paper's "w/o F" ablation).
 
 The route field (`RouteField`): the plan is pooled to `cell` metres (a cell is
@@ -35,7 +38,7 @@ from ..geometry.floorplan import FloorPlan
 from ..geometry.frames import to_agent_frame
 from ..geometry.grid import any_pool
 
-PLAN_VIEWS = ("global", "egocentric", "route", "none")
+PLAN_VIEWS = ("global", "egocentric", "route", "ego_route", "none")
 ROUTE_CELL = 0.10          # m, cell of the route field
 ROUTE_CLEARANCE = 0.40     # m, clearance below which a cell costs more
 ROUTE_LOOKAHEAD = 1.5      # m, how far down the field the sub-goal lies
@@ -46,6 +49,16 @@ def check_plan_view(view: str) -> str:
     if view not in PLAN_VIEWS:
         raise ValueError(f"plan_view must be one of {PLAN_VIEWS}, not {view!r}")
     return view
+
+
+def plan_image_view(view: str):
+    """Which plan image the view encodes: "global", "egocentric" or None."""
+    return {"global": "global", "egocentric": "egocentric", "ego_route": "egocentric"}.get(check_plan_view(view))
+
+
+def uses_route(view: str) -> bool:
+    """Whether the view gives the route sub-goal."""
+    return check_plan_view(view) in ("route", "ego_route")
 
 
 def plan_free(plan: FloorPlan) -> np.ndarray:

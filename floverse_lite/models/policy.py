@@ -19,7 +19,7 @@ The inputs are built by `models.inputs`, the functions training samples are buil
 Floor-plan views at inference (`models.planviews`): `global` encodes the resized plan once per
 task; `egocentric` crops it at each pose; `route` needs `Task.goal_xy` (point goals always; object and
 image goals only when the evaluator gives the goal position, otherwise the route input is off, as
-in half of training); `none` gives nothing.
+in half of training); `ego_route` gives both the crop and, where it can, the route; `none` gives nothing.
 """
 from __future__ import annotations
 
@@ -31,10 +31,10 @@ import torch
 
 from ..sim.episode import GOAL_TYPES, Task
 from .checkpoint import load_planner, load_refiner
-from .inputs import depth_input, goal_point_input, history_input, image_input, route_input
+from .inputs import PATH_SPACING, depth_input, goal_point_input, history_input, image_input, path_input, route_input
 from .labels import EMBED_DIM, LabelEmbeddings
 from .planner import PlannerConfig, ThreeDiffPlanner
-from .planviews import EgocentricView, RouteField, global_view
+from .planviews import EgocentricView, RouteField, global_view, plan_image_view, uses_route
 from .refiner import TrajectoryRefiner
 from .sdf import LocalSDF
 
@@ -128,11 +128,13 @@ class PlannerPolicy:
                 plan_feat = self.model.encode_plan(p)
         state = EpisodeState(
             task=task, frames=deque(maxlen=c.history), poses=deque(maxlen=c.history),
+            walked=deque(maxlen=64),
             goal_mask=torch.tensor([[GOAL_TYPES.index(task.goal_type) == i for i in range(3)]],
                                    dtype=torch.float32, device=dev),
             goal_xy=goal_xy, label=label, goal_image_feat=goal_image_feat, plan_feat=plan_feat,
-            route=(RouteField(task.floor_plan, goal_xy) if c.plan_view == "route" and goal_xy is not None else None),
-            ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution) if c.plan_view == "egocentric"
+            route=(RouteField(task.floor_plan, goal_xy) if uses_route(c.plan_view) and goal_xy is not None else None),
+            ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution)
+                 if plan_image_view(c.plan_view) == "egocentric"
                  else None))
         self._state = state
         return state
@@ -154,7 +156,7 @@ class PlannerPolicy:
 
     @property
     def route(self) -> RouteField | None:
-        """The route field of the default episode (plan_view "route" with a known goal position), else None."""
+        """The route field of the default episode (plan_view "route" or "ego_route" with a known goal position), else None."""
         return None if self._state is None else self._state.route
 
     def route_subgoal(self, pose, state: "EpisodeState | None" = None) -> np.ndarray | None:
@@ -174,6 +176,7 @@ class PlannerPolicy:
         pose = np.asarray(pose, float).reshape(3)
         st.frames.append(m.encode_frames(r, d))
         st.poses.append(pose)
+        st.walked.append(pose[:2])
         feats, hist_pose, hist_mask = history_tensors(st.frames, st.poses, pose, c.history, dev)
         gp = goal_point_tensor(st.goal_xy if st.task.goal_type == "point" else None, pose, dev)
         gfeat = torch.zeros(1, 2 * c.feat_dim, device=dev)
@@ -182,9 +185,13 @@ class PlannerPolicy:
         plan_feat, route = st.plan_feat, None
         if st.ego is not None:
             plan_feat = m.encode_plan(torch.from_numpy(st.ego.crop(pose)).to(dev)[None, None])
-        if c.plan_view == "route":
+        if uses_route(c.plan_view):
             route = route_tensor(st.route, pose, c.route_lookahead, dev)
-        return m.condition(feats, hist_pose, hist_mask, gp, gfeat, st.label, st.goal_mask, plan_feat, route)
+        path = None
+        if c.path_points:
+            path = torch.from_numpy(path_input(np.stack(list(st.walked)), pose, c.path_points, PATH_SPACING)
+                                    .astype(np.float32)).to(dev)[None]
+        return m.condition(feats, hist_pose, hist_mask, gp, gfeat, st.label, st.goal_mask, plan_feat, route, path)
 
     @torch.no_grad()
     def sample(self, rgb, depth, pose, n: int, generator: torch.Generator, refine: bool = True,
@@ -254,7 +261,8 @@ class EpisodeState:
     """What one episode of a `PlannerPolicy` holds (`reset` makes it; the agent owns it).
 
     frames: per-frame features {"rgb", "depth"} (1, F) each of the last `history` frames, oldest first;
-    poses: their world poses (3,); the task's tensors (goal mask (1, 3), label (1, 384), goal-image
+    poses: their world poses (3,); walked: the world positions (2,) of the last calls, for the path input
+    (64: far more than the path input's K points 10 cm apart need); the task's tensors (goal mask (1, 3), label (1, 384), goal-image
     features (1, F) or None, global plan features or None) and floor-plan views (route field, egocentric
     view); depth / sdf: the last depth frame (H, W) metres and its SDF (for `PlannerPolicy.sdf`).
     """
@@ -262,6 +270,7 @@ class EpisodeState:
     task: Task
     frames: deque
     poses: deque
+    walked: deque
     goal_mask: torch.Tensor
     goal_xy: np.ndarray | None
     label: torch.Tensor

@@ -12,6 +12,7 @@ with what `ThreeDiffPlanner` reads (see `models.planner` for the batch layout):
   (past the end of the episode the goal repeats, so the planner learns to stop);
 - the goal point (agent frame), the goal image (object and image episodes), the label
   embedding of the category (object episodes), which modalities the episode has;
+- the walked path (`path_points` > 0): the expert's last waypoints as `models.inputs.path_input` reads them;
 - the floor-plan view: the route sub-goal (always computed: object and image samples
   get it only in half of the batches, as "goal position given"), the egocentric crop
   or the scene's global plan.
@@ -33,10 +34,10 @@ from ..data.collect import load_episode_npz
 from ..errors import EpisodeError
 from ..geometry.floorplan import FloorPlan
 from ..geometry.frames import to_agent_frame
-from ..models.inputs import depth_input, goal_point_input, history_input, image_input, route_input
+from ..models.inputs import depth_input, goal_point_input, history_input, image_input, path_input, route_input
 from ..models.labels import EMBED_DIM, LabelEmbeddings
 from ..models.planner import PlannerConfig
-from ..models.planviews import EgocentricView, RouteField, global_view
+from ..models.planviews import EgocentricView, RouteField, global_view, plan_image_view, uses_route
 from ..sim.episode import Episode
 
 STRIDE = 4   # waypoints between samples (supp. D)
@@ -95,7 +96,7 @@ class PlannerSamples:
         rgb, depth, plans, goal_images = [], [], [], [np.zeros((S, S, 3), np.uint8)]
         plan_index: dict = {}
         cols = {k: [] for k in ("frames", "hist_pose", "hist_mask", "target", "goal_point", "route", "ego",
-                                "plan", "episode")}
+                                "plan", "episode", "path")}
         ep_avail, ep_label, ep_goal_image = [], [], []
         n_recovery = n_dagger = 0
         folders = (["recovery"] if recovery else []) + [f"dagger_{k}" for k in range(1, dagger + 1)]
@@ -122,8 +123,9 @@ class PlannerSamples:
                 plans.append((global_view(plan, c.plan_size) * 255).astype(np.uint8) if c.plan_view == "global"
                              else None)
             pi, plan = plan_index[key]
-            route = RouteField(plan, ep.goal[:2]) if c.plan_view == "route" else None
-            ego = EgocentricView(plan, c.plan_size, c.ego_resolution) if c.plan_view == "egocentric" else None
+            route = RouteField(plan, ep.goal[:2]) if uses_route(c.plan_view) else None
+            ego = (EgocentricView(plan, c.plan_size, c.ego_resolution) if plan_image_view(c.plan_view) == "egocentric"
+                   else None)
             has_img = "goal_rgb" in a
             if has_img:
                 goal_images.append(image_input(a["goal_rgb"], S))
@@ -140,6 +142,7 @@ class PlannerSamples:
                 cols["hist_pose"].append(rel)
                 fut = np.clip(np.arange(t + 1, t + 1 + c.horizon), 0, n - 1)
                 cols["target"].append(to_agent_frame(poses[fut, :2], here))
+                cols["path"].append(path_input(poses[:t + 1, :2], here, c.path_points))
                 _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
             for folder in folders:
                 rec = load_recovery(root, ep, folder)
@@ -153,7 +156,7 @@ class PlannerSamples:
         self.rgb, self.depth = np.stack(rgb), np.stack(depth)               # (Nf, S, S, 3) u8, (Nf, S, S) f16
         self.goal_images = np.stack(goal_images)                            # (Ng, S, S, 3) u8
         self.global_plans = np.stack(plans) if c.plan_view == "global" else None
-        self.ego = np.stack(cols.pop("ego")) if c.plan_view == "egocentric" else None
+        self.ego = np.stack(cols.pop("ego")) if plan_image_view(c.plan_view) == "egocentric" else None
         cols.pop("ego", None)
         self.frames = np.stack(cols["frames"]).astype(np.int64)            # (N, L)
         self.hist_mask = np.stack(cols["hist_mask"])                        # (N, L) bool
@@ -161,6 +164,7 @@ class PlannerSamples:
         self.target = np.stack(cols["target"]).astype(np.float32)          # (N, T, 2)
         self.goal_point = np.stack(cols["goal_point"]).astype(np.float32)  # (N, 2)
         self.route = np.stack(cols["route"]).astype(np.float32)            # (N, 3)
+        self.path = np.stack(cols["path"]).astype(np.float32)              # (N, K, 2), K = path_points (may be 0)
         self.plan_idx = np.asarray(cols["plan"], np.int64)
         self.episode = np.asarray(cols["episode"], np.int64)
         self.available = np.asarray(ep_avail, bool)[self.episode]          # (N, 3)
@@ -182,6 +186,7 @@ class PlannerSamples:
             cols["hist_mask"].append(mask)
             cols["hist_pose"].append(rel)
             cols["target"].append(to_agent_frame(rec["targets"][j].astype(np.float64), here))
+            cols["path"].append(path_input(here[None, :2], here, c.path_points))   # no past, as the history
             _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
 
     def __len__(self) -> int:
@@ -206,14 +211,17 @@ class PlannerSamples:
              "goal_image": torch.from_numpy(self.goal_images[self.goal_image_idx[ep]]).permute(0, 3, 1, 2).float()
              / 255.0, "goal_mask": gm}
         c = self.config
-        if c.plan_view == "route":
+        if c.path_points:
+            b["path"] = torch.from_numpy(self.path[idx])
+        if uses_route(c.plan_view):
             r = torch.from_numpy(self.route[idx])
             if route_given is not None:
                 r = r * route_given.float()[:, None]
             b["route"] = r
-        elif c.plan_view == "global":
+        view = plan_image_view(c.plan_view)
+        if view == "global":
             b["plan"] = torch.from_numpy(self.global_plans[self.plan_idx[idx]]).float()[:, None] / 255.0
-        elif c.plan_view == "egocentric":
+        elif view == "egocentric":
             b["plan"] = torch.from_numpy(self.ego[idx]).float()[:, None] / 255.0
         return {k: v.to(device) for k, v in b.items()}
 
