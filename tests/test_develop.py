@@ -2,6 +2,10 @@
 import json
 import shutil
 
+import pytest
+
+from floverse_lite.errors import FloverseError
+
 from floverse_lite.cli import main
 from floverse_lite.samples import PLANNER_CHECKPOINT, SAMPLES_DIR, sample_scene_dir
 
@@ -74,3 +78,37 @@ def test_develop_trains_with_train_options_then_skips_a_finished_run(tmp_path, c
     out = capsys.readouterr().out
     assert "steps on" not in out and "| short | planner_lite_route | 1 |" in out
     assert (run / "checkpoint.pt").stat().st_mtime_ns == stamp
+
+
+def _run_folder(root, name, outcomes, seconds=None):
+    """A develop run folder with PointNav records: outcomes a string of s (success) / c (collisions) / t (steps)."""
+    import json
+
+    folder = root / name
+    (folder / "dev_eval" / "point").mkdir(parents=True)
+    lines = [json.dumps({"episode_id": f"e{i}", "goal_type": "point", "success": o == "s", "spl": 0.9 * (o == "s"),
+                         "collisions": {"s": 1, "c": 16, "t": 3}[o],
+                         "steps": 50, "failure": {"s": "", "c": "collisions", "t": "steps"}[o]})
+             for i, o in enumerate(outcomes)]
+    (folder / "dev_eval" / "point" / "episodes.jsonl").write_text("\n".join(lines) + "\n")
+    if seconds is not None:
+        (folder / "log.csv").write_text(f"step,loss,seconds\n100,0.1,{seconds / 2}\n200,0.1,{seconds}\n")
+    return folder
+
+
+def test_the_recipe_table_reads_runs_and_tests_each_against_its_reference(tmp_path):
+    from floverse_lite.evaluation.development import recipe_row, recipe_table
+
+    base = recipe_row(_run_folder(tmp_path, "base", "sccccctsss"))
+    new = recipe_row(_run_folder(tmp_path, "new", "ssssssscss", seconds=600))
+    assert base["train_minutes"] is None and new["train_minutes"] == 10.0
+    table = recipe_table([("base", "bundled", base, None), ("new", "depth only", new, "base")])
+    lines = table.splitlines()
+    assert lines[0].startswith("| variant | change | train min | PointNav SR / SPL (n) | collisions / ep")
+    assert lines[2] == "| base | bundled | - | 40.0 / 36.0 (10) | 8.7 | 5 of 6 | - | - |"
+    # new solves e1-e6 where base failed, base e7 where new failed: exact McNemar p = 2 * (1 + 7) / 2**7 = 0.125
+    assert lines[3] == "| new | depth only | 10 | 90.0 / 81.0 (10) | 2.5 | 1 of 1 | base | PointNav 6/1, 0.12 |"
+    with pytest.raises(ValueError, match="not a row"):
+        recipe_table([("new", "x", new, "nobody")])
+    with pytest.raises(FloverseError, match="no development records"):
+        recipe_row(tmp_path / "empty")

@@ -9,7 +9,8 @@ generates the missing ones and `check_not_evaluation` refuses a folder that hold
 per goal type with one `runner.EvalConfig`, so both run the same episodes; the baseline's records are cached
 in a folder named by the baseline and a digest of the config and the scene folder, so they are made once
 and reused by every variant. `development_report` is the Markdown of the comparison, made of the kit's own
-tables (`tables.results_table`, `failure_table`, `paired_table`).
+tables (`tables.results_table`, `failure_table`, `paired_table`). `recipe_row` and `recipe_table` gather
+many runs into the table of what was tried (the README's and notebook 07's).
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from pathlib import Path
 from ..data.collect import find_scenes
 from ..errors import FloverseError
 from .learned import learned_factory
+from .metrics import paired, summarize
 from .runner import EvalConfig, evaluate, folder_records
 from .tables import GOALS, failure_table, paired_table, results_table
 
@@ -120,3 +122,66 @@ def development_report(result: dict, title: str = "Development apartments") -> s
         parts += [f"## {t}", "", results_table(f"{t}: SR [95%] / SPL", rows, goals=((g, t),)),
                   failure_table(rows, g), paired_table([(na, ra, nb, rb)], goal=g)]
     return "\n".join(parts)
+
+
+def recipe_row(folder) -> dict:
+    """What one development run measured: {"records": [...], "train_minutes": float | None, "options": dict}.
+
+    folder: a `develop` run (RUN/dev_eval/<goal>/ records, RUN/log.csv, RUN/develop_train.json) or a bundled
+    copy of one (`data_samples/results/development/<name>/`, the same files). Minutes are the training log's
+    last `seconds` (the planner stage and the joint stage, the sample preparation left out).
+    """
+    import csv
+
+    folder = Path(folder)
+    records = [r for g in sorted((folder / "dev_eval").glob("*")) for r in folder_records(g)]
+    if not records:
+        raise FloverseError(f"{folder} has no development records (dev_eval/<goal>/episodes.jsonl): run `develop`")
+    minutes = None
+    log = folder / "log.csv"
+    if log.is_file():
+        rows = list(csv.DictReader(log.open()))
+        minutes = float(rows[-1]["seconds"]) / 60 if rows else None
+    opts = folder / "develop_train.json"
+    return {"records": records, "train_minutes": minutes,
+            "options": json.loads(opts.read_text()) if opts.is_file() else {}}
+
+
+def recipe_table(entries: list[tuple[str, str, dict, str | None]], goals=GOALS) -> str:
+    """The recipe search as Markdown: one row per variant, measured in closed loop on the development episodes.
+
+    entries: (name, what changed, `recipe_row(...)`, the name of the row it is compared with or None), in
+    the order tried. Columns: training minutes; per goal type run, SR / SPL (percent) and n; for PointNav
+    the mean collisions per episode and how many failures were the 16th collision; and the paired test
+    against the compared row on the shared episodes of each goal type (episodes only this one solved /
+    only the other, McNemar p).
+    """
+    present = [(g, t) for g, t in goals if any(r["goal_type"] == g for _, _, row, _ in entries for r in row["records"])]
+    head = ["variant", "change", "train min"]
+    for g, t in present:
+        head += [f"{t} SR / SPL (n)"] + (["collisions / ep", "failures: collisions"] if g == "point" else [])
+    head += ["vs", "only this / only that, p"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    by_name = {name: row for name, _, row, _ in entries}
+    for name, change, row, against in entries:
+        cells = [name, change, "-" if row["train_minutes"] is None else f"{row['train_minutes']:.0f}"]
+        for g, _ in present:
+            rs = [r for r in row["records"] if r["goal_type"] == g]
+            s = summarize(rs)
+            cells.append(f"{100 * s['sr']:.1f} / {100 * s['spl']:.1f} ({s['n']})" if s["n"] else "-")
+            if g == "point":
+                fails = [r for r in rs if not r["success"]]
+                cells += [f"{s['collisions_mean']:.1f}" if s["n"] else "-",
+                          f"{sum(r['failure'] == 'collisions' for r in fails)} of {len(fails)}" if s["n"] else "-"]
+        tests = []
+        if against is not None:
+            if against not in by_name:
+                raise ValueError(f"row {name!r} is compared with {against!r}, which is not a row of the table")
+            for g, t in present:
+                p = paired([r for r in row["records"] if r["goal_type"] == g],
+                           [r for r in by_name[against]["records"] if r["goal_type"] == g])
+                if p["n"]:
+                    tests.append(f"{t} {p['only_a']}/{p['only_b']}, {p['p']:.2g}")
+        cells += [against or "-", "; ".join(tests) or "-"]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
