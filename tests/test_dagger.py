@@ -97,3 +97,24 @@ def test_dagger_bad_arguments(tmp_path):
         dagger_round(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", PLANNER, 1, contact_share=2.0)
     assert not recovery_path(SAMPLES_DIR / "dataset", scene_episodes(SAMPLES_DIR / "dataset", SCENE)[0],
                              "dagger_1").exists()
+
+
+def test_a_point_only_planner_runs_object_and_image_episodes_as_point_goals(tmp_path, cut_bundled_dataset):
+    """The recipe search trains point-only planners; their DAgger round uses every episode, to its goal position."""
+    import torch
+
+    from floverse_lite.models.checkpoint import save
+    from floverse_lite.models.planner import ThreeDiffPlanner
+
+    torch.manual_seed(0)
+    cfg = PlannerConfig.lite(modalities=("point",), history=1, obs_rgb=False, path_points=8, width=4, feat_dim=16,
+                             d_model=16, attn_layers=1, cond_dim=32, down_dims=(8, 16), image_size=16)
+    net = ThreeDiffPlanner(cfg)
+    ckpt = save(tmp_path / "point_only.pt", {"config": cfg.to_dict(), "ema": net.state_dict(), "step": 0})
+    data = cut_bundled_dataset(tmp_path / "ds", SCENE)
+    r = dagger_round(data, SAMPLES_DIR / "scenes", ckpt, 1, **{**FAST, "episodes_per_scene": 3})
+    eps = scene_episodes(data, SCENE)[:3]
+    assert [e.goal_type for e in eps] == ["point", "object", "image"] and r["episodes"] == 3
+    for ep in eps:                                   # each ran (visited states) and was labelled towards its goal
+        rec = load_recovery(data, ep, "dagger_1")
+        assert rec is not None and len(rec["visited"]) >= 1 and len(rec["poses"]) >= 1, ep.episode_id

@@ -3,7 +3,9 @@
 One round (`dagger_round`, the `dagger` command):
 
 1. the planner of `checkpoint` runs every train-split episode of the dataset DS (the dataset's own
-   start, goal and goal type; `episodes_per_scene` limits it to the first episodes of each scene)
+   start, goal and goal type; an object or image episode of a planner not trained for that goal type
+   is run as a point goal to the same goal position; `episodes_per_scene` limits it to the first
+   episodes of each scene)
    under the §6.1 protocol (`protocol.episode_steps`, several episodes in lock-step with `batch` > 1,
    `lockstep.run_lockstep`), in the simulator at the dataset's resolution;
 2. the states it visits are the true poses at its inferences; a *contact* state is one right after a
@@ -33,6 +35,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +45,8 @@ from ..data.recovery import (dataset_level_maps, expert_sample, load_recovery, p
 from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write_json
 from ..geometry.sceneio import load_scene
+from ..models.checkpoint import peek
+from ..sim.episode import GOAL_TYPES
 from ..sim.simulator import SimConfig
 from .learned import learned_factory
 from .lockstep import run_lockstep
@@ -132,6 +137,7 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
     _check_round(root / f"{folder}.json", settings)
     write_round_summary(root, round_, names, episodes_per_scene, settings)     # its settings, before any file
     factory = learned_factory(checkpoint)
+    served = tuple(peek(checkpoint).config.get("modalities", GOAL_TYPES))
     left = max_episodes
     for name in tqdm(names, desc=f"dagger {round_}", unit="scene", disable=not progress):
         eps = scene_episodes(root, name)[:episodes_per_scene]
@@ -144,7 +150,7 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
             raise EpisodeError(f"scene folder {scenes_dir / name} not found: give --scenes the folder the dataset "
                                "was collected from")
         _run_scene(root, load_scene(scenes_dir / name), todo, factory, cfg, ecfg, folder, round_, seed,
-                   per_episode, contact_share, batch)
+                   per_episode, contact_share, batch, served)
         if left is not None:
             left -= len(todo)
     return write_round_summary(root, round_, names, episodes_per_scene, settings)
@@ -161,8 +167,11 @@ def _check_round(path: Path, settings: dict) -> None:
 
 
 def _run_scene(root, scene, todo, factory, cfg: EvalConfig, ecfg, folder: str, round_: int, seed: int,
-               per_episode: int, contact_share: float, batch: int) -> None:
-    """Run and label the episodes `todo` of one scene, writing each episode's file as it ends."""
+               per_episode: int, contact_share: float, batch: int, served=GOAL_TYPES) -> None:
+    """Run and label the episodes `todo` of one scene, writing each episode's file as it ends.
+
+    served: the planner's goal types; an episode of another type runs as a point goal to its goal position.
+    """
     from .perturb import agent_plan
 
     camera = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
@@ -175,6 +184,8 @@ def _run_scene(root, scene, todo, factory, cfg: EvalConfig, ecfg, folder: str, r
                 envs[L] = ProtocolEnv(scene, L, cfg.protocol, sim_config=camera, floor_plan=maps[L].floorplan,
                                       navmap=maps[L].navmap)
             env = envs[L]
+            if ep.goal_type not in served:
+                ep = replace(ep, goal_type="point")                     # the same start and goal position
             goal_image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
             run_rng, picks[k] = dagger_rngs(seed, round_, ep.episode_id)
             traces[k] = []
