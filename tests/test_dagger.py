@@ -118,3 +118,17 @@ def test_a_point_only_planner_runs_object_and_image_episodes_as_point_goals(tmp_
     for ep in eps:                                   # each ran (visited states) and was labelled towards its goal
         rec = load_recovery(data, ep, "dagger_1")
         assert rec is not None and len(rec["visited"]) >= 1 and len(rec["poses"]) >= 1, ep.episode_id
+    # a DAgger sample's walked path is the agent's own: the poses of its inferences up to that state
+    from floverse_lite.data.collect import load_episode_npz
+    from floverse_lite.models.inputs import path_input
+
+    samples = PlannerSamples(data, [SCENE], cfg, max_episodes=1, dagger=1)
+    ep = samples.episodes[0]
+    n = len(load_episode_npz(data / "scenes" / SCENE / "episodes" / f"{ep.episode_id}.npz")["poses"])
+    first = len(range(0, max(n - 1, 1), 4))          # the expert's samples come first, then the round's
+    rec = load_recovery(data, ep, "dagger_1")
+    assert samples.n_dagger == len(rec["poses"]) == len(samples) - first
+    for j, src in enumerate(rec["source"]):
+        want = path_input(rec["visited"][:src + 1, :2], rec["poses"][j], cfg.path_points)
+        np.testing.assert_allclose(samples.path[first + j], want, atol=1e-5)
+    assert any(src > 0 for src in rec["source"])     # some state has a past, so the check above reads one

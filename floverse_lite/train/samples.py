@@ -173,7 +173,8 @@ class PlannerSamples:
 
     def _add_current_frame_samples(self, cols, rgb, depth, rec, n, ep, route, ego, pi, e):
         """Append the first n samples of a recovery-format file `rec` of episode ep (plan index pi, episode
-        index e) to the columns and frame lists: current frame only, the history masked."""
+        index e) to the columns and frame lists: current frame only, the history masked; the walked path is
+        the closed-loop one for DAgger states (their file's `visited` poses), none for recovery samples."""
         c = self.config
         S, L = c.image_size, c.history
         for j in range(n):
@@ -186,7 +187,10 @@ class PlannerSamples:
             cols["hist_mask"].append(mask)
             cols["hist_pose"].append(rel)
             cols["target"].append(to_agent_frame(rec["targets"][j].astype(np.float64), here))
-            cols["path"].append(path_input(here[None, :2], here, c.path_points))   # no past, as the history
+            # the walked path: a DAgger state has the agent's own (the poses of its inferences up to this one, as
+            # the policy keeps them in closed loop); a recovery sample has none, as its history
+            walked = rec["visited"][:int(rec["source"][j]) + 1, :2] if "visited" in rec else here[None, :2]
+            cols["path"].append(path_input(walked, here, c.path_points))
             _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
 
     def __len__(self) -> int:
