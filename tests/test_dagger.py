@@ -132,3 +132,8 @@ def test_a_point_only_planner_runs_object_and_image_episodes_as_point_goals(tmp_
         want = path_input(rec["visited"][:src + 1, :2], rec["poses"][j], cfg.path_points)
         np.testing.assert_allclose(samples.path[first + j], want, atol=1e-5)
     assert any(src > 0 for src in rec["source"])     # some state has a past, so the check above reads one
+    # dagger_path="none": the current position repeated (zeros in the agent frame), as for recovery samples
+    flat = PlannerSamples(data, [SCENE], cfg, max_episodes=1, dagger=1, dagger_path="none")
+    assert np.allclose(flat.path[first:], 0, atol=1e-5) and np.array_equal(flat.path[:first], samples.path[:first])
+    with pytest.raises(ValueError, match="dagger_path"):
+        PlannerSamples(data, [SCENE], cfg, max_episodes=1, dagger=1, dagger_path="own")

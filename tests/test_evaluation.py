@@ -516,7 +516,8 @@ def test_variant_registry_and_paper_tables():
 
     assert goal_types("point_only") == ("point",) and goal_types("threediff", quick=True) == ("point", "image", "object")
     assert goal_types("threediff", refine=False, quick=True) == ("point",) and goal_types("unknown")[1] == "image"
-    assert checkpoint_name(Path("data_samples/planner_lite_none.pt")) == "threediff_wo_f"
+    assert checkpoint_name(Path("data_samples/planner_lite_none.pt")) == "threediff_r1_wo_f"
+    assert checkpoint_name(Path("data_samples/threediff.pt")) == "threediff"
     assert checkpoint_name(Path("run/point_only/checkpoint.pt")) == "point_only" and title("x") == "x"
     s = {"n": 4, "sr": 0.5, "spl": 0.25, "sr_ci95": (0.1, 0.9), "by_difficulty": {}, "failures": {"steps": 2},
          "collisions_mean": 1.0, "by_category": {}}

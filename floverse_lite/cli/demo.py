@@ -90,7 +90,7 @@ def run(args) -> int:
 
 def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]:
     """Run `episode` (PointNav) under the §6.1 protocol with the bundled ThreeDiff (data_samples/
-    planner_lite_route.pt, 30 samples averaged, refiner on) and with A* on plan + depth; draw both on the
+    threediff.pt, 30 samples averaged) and with A* on plan + depth; draw both on the
     plan the agents get (executed path, the trajectory chosen at each inference, collisions, the 1 m success
     circle, and the expert's path `expert` (N, 3) world when given) with success and SPL in the titles.
     The agents' randomness is the evaluator's for episode 0 of this scene and seed. Returns the two records."""
@@ -103,7 +103,7 @@ def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]
     from ..evaluation.protocol import ProtocolEnv, run_episode
     from ..evaluation.runner import EvalConfig, make_task
     from ..plots import plot_episode
-    from ..samples import SAMPLES_DIR
+    from ..samples import THREEDIFF_CHECKPOINT
     from ..sim.simulator import SimConfig
 
     cfg = EvalConfig()                               # the evaluation's settings: 96 px, 30 samples, mean, d = 1 m
@@ -121,7 +121,7 @@ def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]
 
     env.step = step_and_mark
     plan = agent_plan(scene, maps, cfg)
-    agents = (("ThreeDiff", learned_factory(SAMPLES_DIR / "planner_lite_route.pt")(maps, camera, cfg)),
+    agents = (("ThreeDiff", learned_factory(THREEDIFF_CHECKPOINT)(maps, camera, cfg)),
               ("A* on plan + depth", make_baseline("astar-plan-depth", camera, maps, cfg.protocol.predict)))
     fig, axes = plt.subplots(1, 2, figsize=(12, 6.2))
     records = []

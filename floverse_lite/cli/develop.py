@@ -1,5 +1,5 @@
 """`develop`: train a variant (the `train` command, resumable) and compare it in closed loop with the bundled
-planner on the development apartments (seeds 70000+, never the evaluation set; see
+ThreeDiff (data_samples/threediff.pt) on the development apartments (seeds 70000+, never the evaluation set; see
 `floverse_lite.evaluation.development`). Writes RUN/dev_report.md and prints it."""
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def register(sub) -> None:
     p.add_argument("--episodes-per-scene", type=int, default=2, help="episodes per scene and goal type (default 2)")
     p.add_argument("--goal-types", default="point,object,image", help="comma-separated, each evaluated apart")
     p.add_argument("--baseline", default=None,
-                   help="checkpoint compared against (default the bundled planner, data_samples/planner_lite_route.pt); its records are cached in "
+                   help="checkpoint compared against (default the bundled ThreeDiff, data_samples/threediff.pt); its records are cached in "
                         "RUN/../dev_eval/ and reused by every variant")
     p.add_argument("--eval-seed", type=int, default=0, help="seed of the development episodes (default 0)")
     p.add_argument("--samples", type=int, default=30, help="sampled trajectories per inference (default 30)")
@@ -43,10 +43,10 @@ def run(args) -> int:
     from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig
     from ..fileio import atomic_write
-    from ..samples import PLANNER_CHECKPOINT
+    from ..samples import THREEDIFF_CHECKPOINT
 
     out = Path(args.out)
-    baseline = Path(args.baseline) if args.baseline else PLANNER_CHECKPOINT
+    baseline = Path(args.baseline) if args.baseline else THREEDIFF_CHECKPOINT
     if not baseline.is_file():
         raise ValueError(f"--baseline {baseline} is not a checkpoint file")
     for flag, v in (("--batch", args.batch), ("--workers", args.workers), ("--dev-n", args.dev_n)):

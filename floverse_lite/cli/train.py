@@ -31,6 +31,9 @@ def add_arguments(p) -> None:
                    help="add the dataset's recovery samples (made by `python -m floverse_lite recovery`)")
     p.add_argument("--dagger", type=int, default=0, metavar="K",
                    help="add the dataset's DAgger rounds 1..K (made by `python -m floverse_lite dagger`)")
+    p.add_argument("--dagger-path", default="walked", choices=("walked", "none"),
+                   help="a DAgger state's walked-path input: its own (default), or none (the current position "
+                        "repeated), as the bundled ThreeDiff was trained")
     p.add_argument("--refiner", action="store_true",
                    help="then train planner and refiner jointly (§5.3; the refiner is stored in the checkpoint)")
     p.add_argument("--refiner-steps", type=int, default=300,
@@ -51,7 +54,7 @@ def run(args) -> int:
     config = PlannerConfig.named(args.config, **kw).with_options(args.planner_options)   # ValueError: `error:`
     tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
                      max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
-                     recovery=args.recovery, dagger=args.dagger,
+                     recovery=args.recovery, dagger=args.dagger, dagger_path=args.dagger_path,
                      refiner_steps=args.refiner_steps if args.refiner else 0, refiner_standin=args.refiner_standin)
     r = train(args.data, args.out, config, tc)
     if r.get("rank", 0) == 0:

@@ -5,7 +5,7 @@ apartments (seeds 50000-50039, touched only for the README's final rows). The de
 procedural apartments with their own seeds (DEV_SEED = 70000 onwards, varied appearance); `develop_scenes`
 generates the missing ones and `check_not_evaluation` refuses a folder that holds an evaluation apartment.
 
-`run_development` evaluates two checkpoints (the variant and the baseline, by default the bundled planner)
+`run_development` evaluates two checkpoints (the variant and the baseline, by default the bundled ThreeDiff)
 per goal type with one `runner.EvalConfig`, so both run the same episodes; the baseline's records are cached
 in a folder named by the baseline and a digest of the config and the scene folder, so they are made once
 and reused by every variant. `development_report` is the Markdown of the comparison, made of the kit's own

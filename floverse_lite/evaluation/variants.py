@@ -39,9 +39,13 @@ VARIANTS = {"threediff": Variant("ThreeDiff", (), ALL_GOALS),
 # row names of evaluation folders that are not trained variants (README, "Evaluation")
 EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample": "ThreeDiff, one sample",
               "threediff_joint_refiner": "ThreeDiff, joint refiner (§5.3)",
-              "threediff_recovery": "ThreeDiff, recovery samples"}
-# the bundled planners of data_samples/ (what `reproduce --quick` evaluates) and the variants they are
-BUNDLED = {"planner_lite_route": "threediff", "planner_lite_none": "threediff_wo_f"}
+              "threediff_recovery": "ThreeDiff, recovery samples",
+              "threediff_r1": "ThreeDiff, first recipe", "threediff_r1_wo_f": "ThreeDiff w/o F, first recipe"}
+# the bundled planners of data_samples/ (what `reproduce --quick` evaluates) and the variants they are: the second
+# recipe's ThreeDiff and w/o F, and the first recipe's (README, "The second recipe"; in data_samples/results/eval/
+# the first recipe's own tables name its planners threediff and threediff_wo_f, as they were made)
+BUNDLED = {"threediff": "threediff", "threediff_wo_f": "threediff_wo_f", "planner_lite_route": "threediff_r1",
+           "planner_lite_none": "threediff_r1_wo_f"}
 
 
 def title(name: str) -> str:

@@ -71,15 +71,22 @@ class PlannerSamples:
         recovery`): each a sample with only its current frame (history masked) and the re-planned target.
     dagger: add DAgger rounds 1..dagger (`evaluation.dagger`, files in the recovery format under
         dagger_<K>/, written by `python -m floverse_lite dagger`), read as recovery samples.
+    dagger_path: the walked-path input of a DAgger state (`path_points` > 0): "walked", the agent's own path
+        (the poses of its inferences up to the state, as the policy keeps them in closed loop), or "none",
+        the current position repeated as for recovery samples (how the bundled ThreeDiff was trained,
+        before the walked path was read; README, "The second recipe").
     """
 
     def __init__(self, root, scenes, config: PlannerConfig, max_episodes: int | None = None, progress=False,
-                 recovery: bool = False, dagger: int = 0):
+                 recovery: bool = False, dagger: int = 0, dagger_path: str = "walked"):
         from ..data.recovery import load_recovery
 
         from tqdm import tqdm
 
         self.config = c = config
+        if dagger_path not in ("walked", "none"):
+            raise ValueError(f"dagger_path must be 'walked' or 'none', not {dagger_path!r}")
+        self.dagger_path = dagger_path
         root = Path(root)
         S, L, s = c.image_size, c.history, c.history_stride
         if s % STRIDE:
@@ -189,7 +196,8 @@ class PlannerSamples:
             cols["target"].append(to_agent_frame(rec["targets"][j].astype(np.float64), here))
             # the walked path: a DAgger state has the agent's own (the poses of its inferences up to this one, as
             # the policy keeps them in closed loop); a recovery sample has none, as its history
-            walked = rec["visited"][:int(rec["source"][j]) + 1, :2] if "visited" in rec else here[None, :2]
+            own = "visited" in rec and self.dagger_path == "walked"
+            walked = rec["visited"][:int(rec["source"][j]) + 1, :2] if own else here[None, :2]
             cols["path"].append(path_input(walked, here, c.path_points))
             _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
 

@@ -79,6 +79,8 @@ class TrainConfig:
     threads: int | None = None
     recovery: bool = False          # add the dataset's recovery samples (`data.recovery`) to the training samples
     dagger: int = 0                 # add the dataset's DAgger rounds 1..dagger (`evaluation.dagger`) likewise
+    dagger_path: str = "walked"     # a DAgger state's walked-path input: "walked" (its own), "none" (the current
+                                    # position repeated, as the bundled ThreeDiff was trained; `train.samples`)
     refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
     joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
     refiner_standin: float = 0.0    # share of joint-stage rows refined from a stand-in plan (`train.joint`); 0: the paper
@@ -185,7 +187,7 @@ class _Run:
         fit_names = [s for s in scenes if s not in held_names]
         t0 = time.time()
         self.fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=self.show, recovery=tc.recovery,
-                                  dagger=tc.dagger)
+                                  dagger=tc.dagger, dagger_path=tc.dagger_path)
         self.held = PlannerSamples(data, held_names, config, tc.max_episodes) if held_names else None
         self.prep_s = time.time() - t0
 
