@@ -7,12 +7,12 @@ import pytest
 from floverse_lite.errors import FloverseError
 
 from floverse_lite.cli import main
-from floverse_lite.samples import PLANNER_CHECKPOINT, SAMPLES_DIR, sample_scene_dir
+from floverse_lite.samples import SAMPLES_DIR, THREEDIFF_CHECKPOINT, sample_scene_dir
 
 # one development apartment, one episode per goal type, 5 waypoints of small images: the loop, not the figures
 SMALL = ["--dev-n", "1", "--episodes-per-scene", "1", "--resolution", "32", "--max-steps", "5", "--samples", "2",
          "--batch", "1"]
-TINY = ["--checkpoint", str(PLANNER_CHECKPOINT), "--goal-types", "point,object", *SMALL]
+TINY = ["--checkpoint", str(THREEDIFF_CHECKPOINT), "--goal-types", "point,object", *SMALL]
 
 
 def test_develop_reports_the_variant_against_the_baseline_on_the_same_episodes(tmp_path, capsys):
@@ -27,14 +27,14 @@ def test_develop_reports_the_variant_against_the_baseline_on_the_same_episodes(t
     for goal in ("PointNav", "ObjectNav"):
         assert f"## {goal}" in report and f"**{goal}, on the same episodes**" in report
     assert "## ImageNav" not in report
-    assert "| variant | 1 |" in report and "| planner_lite_route | 1 |" in report       # outcomes of both
-    paired = [line for line in report.splitlines() if line.startswith("| variant | planner_lite_route | 1 |")]
+    assert "| variant | 1 |" in report and "| threediff | 1 |" in report       # outcomes of both
+    paired = [line for line in report.splitlines() if line.startswith("| variant | threediff | 1 |")]
     assert len(paired) == 2                                                               # one per goal type
     # the same checkpoint on the same episodes: the same outcome, so no discordant episode and p = 1
     assert all(line.endswith("| 0 | 0 | 1.00 |") for line in paired)
     # the baseline ran once, cached beside the run, and both ran the same episode ids
     [cache] = (tmp_path / "dev_eval").iterdir()
-    assert cache.name.startswith("planner_lite_route_")
+    assert cache.name.startswith("threediff_")
     for goal in ("point", "object"):
         ids = [{json.loads(s)["episode_id"] for s in open(d / goal / "episodes.jsonl")}
                for d in (run / "dev_eval", cache)]
@@ -76,7 +76,7 @@ def test_develop_trains_with_train_options_then_skips_a_finished_run(tmp_path, c
     stamp = (run / "checkpoint.pt").stat().st_mtime_ns
     assert main(argv) == 0                               # finished with the same options: no training again
     out = capsys.readouterr().out
-    assert "steps on" not in out and "| short | planner_lite_route | 1 |" in out
+    assert "steps on" not in out and "| short | threediff | 1 |" in out
     assert (run / "checkpoint.pt").stat().st_mtime_ns == stamp
 
 
