@@ -11,7 +11,8 @@ SMALL = RefinerConfig(down_dims=(16, 32), embed_dim=32)
 
 @pytest.mark.parametrize("name, kind, has_refiner", [
     ("planner_lite_route.pt", ck.PLANNER, True), ("planner_lite_none.pt", ck.PLANNER, True),
-    ("checkpoints/planner_lite_route_joint.pt", ck.PLANNER, True), ("checkpoints/refiner.pt", ck.REFINER, True)])
+    ("checkpoints/planner_lite_route_joint.pt", ck.PLANNER, True), ("checkpoints/refiner.pt", ck.REFINER, True),
+    ("threediff.pt", ck.PLANNER, False), ("threediff_wo_f.pt", ck.PLANNER, False)])
 def test_bundled_checkpoints_peek_and_load(name, kind, has_refiner, tmp_path):
     path = SAMPLES_DIR / name
     if name == "planner_lite_none.pt":         # the same planner without its refiner
@@ -23,7 +24,9 @@ def test_bundled_checkpoints_peek_and_load(name, kind, has_refiner, tmp_path):
     assert info.config == dict(ck.load(path, expect=kind)["config"])
     if kind == ck.PLANNER:
         planner, refiner = ck.load_planner(path)
-        assert planner.config.to_dict() == info.config and (refiner is not None) == has_refiner
+        # a checkpoint written before a config field existed loads with the field's default
+        stored = planner.config.to_dict()
+        assert {k: stored[k] for k in info.config} == info.config and (refiner is not None) == has_refiner
         with pytest.raises(ck.CheckpointError, match="not a floverse-lite refiner checkpoint"):
             ck.load(path, expect=ck.REFINER)
     if has_refiner:
