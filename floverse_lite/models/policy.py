@@ -156,7 +156,8 @@ class PlannerPolicy:
 
     @property
     def route(self) -> RouteField | None:
-        """The route field of the default episode (plan_view "route" or "ego_route" with a known goal position), else None."""
+        """The route field of the default episode (plan_view "route" or "ego_route" with a known goal position),
+        else None."""
         return None if self._state is None else self._state.route
 
     def route_subgoal(self, pose, state: "EpisodeState | None" = None) -> np.ndarray | None:
@@ -261,10 +262,11 @@ class EpisodeState:
     """What one episode of a `PlannerPolicy` holds (`reset` makes it; the agent owns it).
 
     frames: per-frame features {"rgb", "depth"} (1, F) each of the last `history` frames, oldest first;
-    poses: their world poses (3,); walked: the world positions (2,) of the last calls, for the path input
-    (64: far more than the path input's K points 10 cm apart need); the task's tensors (goal mask (1, 3), label (1, 384), goal-image
-    features (1, F) or None, global plan features or None) and floor-plan views (route field, egocentric
-    view); depth / sdf: the last depth frame (H, W) metres and its SDF (for `PlannerPolicy.sdf`).
+    poses: their world poses (3,); walked: the world positions (2,) of the last 64 calls, for the path
+    input (far more than its K points 10 cm apart need); the task's tensors (goal mask (1, 3), label
+    (1, 384), goal-image features (1, F) or None, global plan features or None) and floor-plan views (route
+    field, egocentric view); depth / sdf: the last depth frame (H, W) metres and its SDF (for
+    `PlannerPolicy.sdf`).
     """
 
     task: Task
