@@ -14,7 +14,9 @@ def add_arguments(p) -> None:
     p.add_argument("--data", required=True, help="dataset folder written by `collect`")
     p.add_argument("--out", required=True, help="run folder: checkpoint.pt and log.csv (rerun to resume)")
     p.add_argument("--config", default="lite", choices=("lite", "paper"), help="model sizes (default lite)")
-    p.add_argument("--plan-view", default=None, choices=("global", "egocentric", "route", "ego_route", "none"),
+    from ..models.planviews import PLAN_VIEWS     # numpy only: the CLI starts without torch
+
+    p.add_argument("--plan-view", default=None, choices=PLAN_VIEWS,
                    help="floor-plan view (default: lite route, paper global)")
     p.add_argument("--modalities", default="point,object,image",
                    help="goal modalities trained, comma-separated (one for a single-modality planner)")
