@@ -325,6 +325,37 @@ def test_safest_prefers_the_sample_nearest_the_mean_when_all_are_clear():
     assert np.allclose(got, s[np.argmin(spread)])
 
 
+def test_seen_keeps_the_mean_in_free_space_and_leaves_it_when_it_runs_into_a_seen_obstacle():
+    s = split_samples()
+    far = lambda p: np.full(len(p), 5.0)                      # noqa: E731 - nothing seen near
+    np.testing.assert_array_equal(aggregate(s, "seen", sdf=far, execute=10), s.mean(0))
+    post = lambda p: np.linalg.norm(np.asarray(p) - [1.0, 0.0], axis=-1) - 0.1   # noqa: E731 - a 0.1 m post
+    assert post(s.mean(0)).min() < 0                          # the two modes' mean runs into it
+    got = aggregate(s, "seen", sdf=post, radius=0.18)
+    assert post(got).min() >= 0.23 and any(np.allclose(got, x) for x in s)   # a clear sample, radius + margin
+    left_only = np.concatenate([s[:10], s[10:] * [1, 0]])     # ten pass on the left, ten run straight into it
+    np.testing.assert_allclose(aggregate(left_only, "seen", sdf=post), s[:10].mean(0))   # the clear ones' mean
+    straight = s * [1, 0]                                     # every sample into the post: the most clear one
+    np.testing.assert_array_equal(aggregate(straight, "seen", sdf=lambda p: post(p) + p[:, 0] * 0.01),
+                                  straight[0])
+    with pytest.raises(ValueError, match="clearance"):
+        aggregate(s, "seen")
+
+
+def test_obstacle_grid_clearance_is_the_distance_to_the_nearest_seen_cell():
+    from floverse_lite.geometry.grid import GridFrame
+    from floverse_lite.evaluation.occupancy import ObstacleGrid
+
+    g = ObstacleGrid(GridFrame(0.05, (0.0, 5.0), (100, 100)))  # 5 x 5 m, y from 5 down to 0
+    assert np.isinf(g.clearance([[1.0, 1.0]])).all()           # nothing seen yet
+    g.add(np.array([[2.025, 2.525]]))                         # one cell
+    d = g.clearance([[2.025, 2.525], [3.025, 2.525], [9.0, 9.0]])
+    np.testing.assert_allclose(d[:2], [-0.025, 0.975])
+    assert np.isinf(d[2])                                     # off the grid
+    g.add(np.array([[3.025, 2.525]]))
+    assert g.clearance([[3.025, 2.525]])[0] < 0               # the cache was dropped by add
+
+
 # ----------------------------------------------------------------------------- depth, plans
 
 
@@ -394,6 +425,13 @@ def test_learned_adapter_samples_n_seeds_per_episode_and_aggregates():
     assert runs[0]["success"] and runs[0]["aggregation"] == "mean" and runs[2]["aggregation"] == "safest"
     assert runs[0]["positions"] == runs[1]["positions"]             # seeded from the episode
     assert runs[2]["positions"] != runs[0]["positions"]             # one sample, not the mean
+    with pytest.raises(ValueError, match="camera"):
+        LearnedAgent(FakePolicy(), ProtocolConfig(aggregation="seen"))
+    cfg = ProtocolConfig(n_samples=7, aggregation="seen")
+    agent = LearnedAgent(FakePolicy(), cfg, refine=False, camera=CAM)
+    seen = run(room(), agent, ep, cfg)                              # open room: the mean, as "mean" walks it
+    assert seen["aggregation"] == "seen" and seen["positions"] == runs[0]["positions"]
+    assert agent.seen.seen.any()                                    # the room's walls were marked from depth
 
 
 # ----------------------------------------------------------------------------- the runner

@@ -5,6 +5,8 @@ import math
 
 
 def register(sub) -> None:
+    from ..evaluation.aggregation import AGGREGATIONS
+
     p = sub.add_parser("evaluate", help="evaluate an agent (a checkpoint or a classical baseline) in scenes")
     p.add_argument("--agent", required=True,
                    help="a checkpoint file written by `train`, or straight, astar-plan, astar-plan-depth, astar-oracle")
@@ -20,7 +22,7 @@ def register(sub) -> None:
     p.add_argument("--shard", default="0/1", help="i/N: evaluate every N-th scene starting at i (job arrays)")
     p.add_argument("--resolution", type=int, default=96, help="image width and height, pixels (default 96)")
     p.add_argument("--samples", type=int, default=30, help="sampled trajectories per inference (learned agents)")
-    p.add_argument("--aggregation", default="mean", choices=("mean", "sample", "safest"),
+    p.add_argument("--aggregation", default="mean", choices=AGGREGATIONS,
                    help="how the samples become one trajectory (learned agents)")
     p.add_argument("--no-refiner", action="store_true", help="learned agents: skip the refiner (w/o refiner)")
     p.add_argument("--goal-position-given", action="store_true",

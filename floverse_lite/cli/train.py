@@ -35,7 +35,7 @@ def add_arguments(p) -> None:
                    help="add the dataset's DAgger rounds 1..K (made by `python -m floverse_lite dagger`)")
     p.add_argument("--dagger-path", default="walked", choices=("walked", "none"),
                    help="a DAgger state's walked-path input: its own (default), or none (the current position "
-                        "repeated), as the bundled ThreeDiff was trained")
+                        "repeated), as the round-1 planner (README, the second recipe) was trained")
     p.add_argument("--refiner", action="store_true",
                    help="then train planner and refiner jointly (§5.3; the refiner is stored in the checkpoint)")
     p.add_argument("--refiner-steps", type=int, default=300,

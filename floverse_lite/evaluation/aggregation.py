@@ -12,12 +12,22 @@ side by side:
 - "sample": one sample, drawn with the episode's generator (what a single
             diffusion sample would do);
 - "safest": the sample whose smallest SDF value over its executed waypoints
-            is largest (the released code), ties broken by closeness to the mean.
+            is largest (the released code), ties broken by closeness to the mean;
+- "seen":   the kit's own, not the paper's: the mean, unless its executed
+            waypoints come within the agent's radius (+ a margin) of an obstacle
+            the agent has seen in depth so far in the episode (a memory like the
+            one A* on plan + depth keeps, `occupancy.ObstacleGrid`); then the mean
+            of the samples that keep clear of it when that mean does too, else the
+            clear sample nearest that mean, else the sample with the most clearance.
+            The mean of 30 samples is one trajectory, so after a collision the
+            protocol's reset leaves the agent sampling the same one into the same
+            obstacle; this reads the same samples against what the agent has seen.
 
 Shapes: samples (N, T, 2) agent-frame waypoints, metres (x forward, y left);
 the result is (T, 2). `sdf` is a function of (M, 2) agent-frame points giving
 (M,) signed distances in metres (positive in free space, negative inside an
-obstacle), e.g. the refiner's SDF of the last depth frame.
+obstacle), e.g. the refiner's SDF of the last depth frame; "seen" takes the same
+kind of function (metres from agent-frame points to the nearest seen obstacle).
 """
 from __future__ import annotations
 
@@ -25,15 +35,18 @@ from collections.abc import Callable
 
 import numpy as np
 
-AGGREGATIONS = ("mean", "sample", "safest")
+AGGREGATIONS = ("mean", "sample", "safest", "seen")
+SEEN_MARGIN = 0.05      # m kept beyond the agent radius by "seen"
 
 
 def aggregate(samples: np.ndarray, how: str = "mean", rng: np.random.Generator | None = None,
-              sdf: Callable[[np.ndarray], np.ndarray] | None = None, execute: int | None = None) -> np.ndarray:
+              sdf: Callable[[np.ndarray], np.ndarray] | None = None, execute: int | None = None,
+              radius: float = 0.18) -> np.ndarray:
     """One (T, 2) trajectory from N samples (N, T, 2); see the module docstring for `how`.
 
-    rng: needed for "sample". sdf: needed for "safest". execute: how many leading
-    waypoints "safest" scores (the ones the protocol will execute; default all T).
+    rng: needed for "sample". sdf: needed for "safest" and "seen". execute: how many leading
+    waypoints "safest" and "seen" score (the ones the protocol will execute; default all T).
+    radius: the agent's radius (m), for "seen".
     """
     s = np.asarray(samples, float)
     if s.ndim != 3 or s.shape[-1] != 2 or len(s) == 0:
@@ -48,6 +61,10 @@ def aggregate(samples: np.ndarray, how: str = "mean", rng: np.random.Generator |
         if sdf is None:
             raise ValueError("aggregation 'safest' needs an sdf function of (M, 2) agent-frame points")
         return s[safest_index(s, sdf, execute)].copy()
+    if how == "seen":
+        if sdf is None:
+            raise ValueError("aggregation 'seen' needs a clearance function of (M, 2) agent-frame points")
+        return seen_choice(s, sdf, radius + SEEN_MARGIN, execute)
     raise ValueError(f"unknown aggregation {how!r}; choose from {AGGREGATIONS}")
 
 
@@ -67,3 +84,29 @@ def safest_index(samples: np.ndarray, sdf: Callable[[np.ndarray], np.ndarray], e
     spread = np.linalg.norm(samples - samples.mean(axis=0), axis=-1).mean(axis=1)   # (N,) m from the mean
     spread[~best] = np.inf
     return int(np.argmin(spread))
+
+
+def seen_choice(samples: np.ndarray, clearance: Callable[[np.ndarray], np.ndarray], keep: float,
+                execute: int | None = None) -> np.ndarray:
+    """(T, 2): the "seen" aggregation (module docstring). samples (N, T, 2) agent frame, metres; clearance:
+    (M, 2) agent-frame points -> (M,) metres to the nearest obstacle seen; keep: the clearance (m) a
+    trajectory's first `execute` waypoints must have (the agent's radius plus a margin)."""
+    n, t, _ = samples.shape
+    k = t if execute is None else max(1, min(int(execute), t))
+
+    def least(trajs):                                              # (G, T, 2) -> (G,) smallest clearance, m
+        return np.asarray(clearance(trajs[:, :k].reshape(-1, 2)), float).reshape(len(trajs), k).min(axis=1)
+
+    mean = samples.mean(axis=0)
+    if least(mean[None])[0] >= keep:
+        return mean
+    c = least(samples)                                             # (N,)
+    ok = c >= keep
+    if not ok.any():
+        return samples[int(np.argmax(c))].copy()
+    clear_mean = samples[ok].mean(axis=0)
+    if least(clear_mean[None])[0] >= keep:
+        return clear_mean
+    idx = np.flatnonzero(ok)
+    near = np.linalg.norm(samples[idx] - clear_mean, axis=-1).mean(axis=1)
+    return samples[idx[int(np.argmin(near))]].copy()

@@ -5,8 +5,11 @@ trajectories of 16 agent-frame waypoints from the RGB-D frame and the
 believed pose (the planner, then the refiner when the checkpoint has one and
 `refine` is on; the w/o refiner ablation turns it off), and
 `aggregation.aggregate` turns them into the one trajectory the protocol
-executes: "mean" (the paper), "sample", or "safest" by the SDF of the last
-depth frame (`PlannerPolicy.sdf()`, the released code's choice).
+executes: "mean" (the paper), "sample", "safest" by the SDF of the last
+depth frame (`PlannerPolicy.sdf()`, the released code's choice), or "seen", the
+mean checked against every obstacle depth has shown in the episode (the agent
+keeps an `occupancy.ObstacleGrid` on the plan's planning grid, as A* on plan +
+depth does; its camera model is the one the runner gives every agent).
 
 The policy's generator is seeded per episode from the episode's generator,
 so an evaluation is reproducible and independent of order, shards and workers.
@@ -17,8 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry.frames import to_world_frame
 from .agent import Task
 from .aggregation import aggregate
+from .occupancy import ObstacleGrid, depth_obstacles
 from .protocol import ProtocolConfig
 
 _POLICIES: dict = {}   # one loaded policy per (checkpoint, process): jobs reuse it
@@ -32,12 +37,15 @@ class LearnedAgent:
     inference for several of them) without sharing a history.
     """
 
-    def __init__(self, policy, config: ProtocolConfig, refine: bool = True, name: str = "learned"):
-        self.policy, self.config, self.refine, self.name = policy, config, refine, name
+    def __init__(self, policy, config: ProtocolConfig, refine: bool = True, name: str = "learned", camera=None):
+        if config.aggregation == "seen" and camera is None:
+            raise ValueError("aggregation 'seen' needs the agent's camera (a SimConfig) to place depth points")
+        self.policy, self.config, self.refine, self.name, self.camera = policy, config, refine, name, camera
         self.privileged = False
         self._rng = np.random.default_rng(0)
         self._generator = None
         self.state = None
+        self.seen = None              # "seen": the obstacles depth has shown this episode (world grid)
 
     def seed(self, seed: int) -> None:
         """Seed the policy's sampling and the "sample" aggregation (the protocol calls it per episode)."""
@@ -50,6 +58,10 @@ class LearnedAgent:
         if self._generator is None:
             self.seed(0)
         self.state = self.policy.reset(_policy_task(task))
+        if self.config.aggregation == "seen":
+            from .baselines import plan_blocked
+
+            self.seen = ObstacleGrid(plan_blocked(task.floor_plan)[1])
 
     def act(self, obs: dict) -> np.ndarray:
         return act_batch([self], [obs])[0]
@@ -61,10 +73,21 @@ class LearnedAgent:
         return np.asarray(self.policy.sample(obs["rgb"], obs["depth"], obs["pose"], cfg.n_samples, self._generator,
                                              refine=self.refine, **kw), float)
 
-    def _aggregate(self, samples: np.ndarray) -> np.ndarray:
+    def _aggregate(self, samples: np.ndarray, obs: dict | None = None) -> np.ndarray:
         cfg = self.config
         sdf = _sdf_function(self.policy, self.state) if cfg.aggregation == "safest" else None
-        return aggregate(np.asarray(samples, float), cfg.aggregation, rng=self._rng, sdf=sdf, execute=cfg.execute)
+        if cfg.aggregation == "seen":
+            sdf = self._seen_clearance(obs)
+        return aggregate(np.asarray(samples, float), cfg.aggregation, rng=self._rng, sdf=sdf, execute=cfg.execute,
+                         radius=getattr(self.camera, "agent_radius", 0.18))
+
+    def _seen_clearance(self, obs: dict):
+        """Add this frame's depth obstacles to the episode's grid; (M, 2) agent-frame points -> (M,) metres."""
+        if obs is None or self.seen is None:
+            raise ValueError("aggregation 'seen' needs the observation and a reset agent")
+        pose = np.asarray(obs["pose"], float)                       # the believed pose: all the agent knows
+        self.seen.add(depth_obstacles(obs["depth"], pose, self.camera))
+        return lambda pts: self.seen.clearance(to_world_frame(np.asarray(pts, float), pose))
 
 
 def act_batch(agents: list, observations: list) -> list:
@@ -80,11 +103,11 @@ def act_batch(agents: list, observations: list) -> list:
     same = all(a.policy is a0.policy and a.refine == a0.refine and a.config.n_samples == a0.config.n_samples
                for a in agents)
     if not same or not hasattr(a0.policy, "sample_batch") or any(a.state is None for a in agents):
-        return [a._aggregate(a._samples(o)) for a, o in zip(agents, observations)]
+        return [a._aggregate(a._samples(o), o) for a, o in zip(agents, observations)]
     samples = a0.policy.sample_batch([a.state for a in agents],
                                      [(o["rgb"], o["depth"], o["pose"]) for o in observations],
                                      a0.config.n_samples, [a._generator for a in agents], refine=a0.refine)
-    return [a._aggregate(s) for a, s in zip(agents, samples)]
+    return [a._aggregate(s, o) for a, s, o in zip(agents, samples, observations)]
 
 
 def _policy_task(task: Task) -> Task:
@@ -135,4 +158,4 @@ class learned_factory:
             # thread pool fighting other processes for the cores made inference ~10x slower (measured)
             torch.set_num_threads(1)
             _POLICIES[key] = PlannerPolicy.load(self.checkpoint)
-        return LearnedAgent(_POLICIES[key], config.protocol, refine=self.refine, name=self.label)
+        return LearnedAgent(_POLICIES[key], config.protocol, refine=self.refine, name=self.label, camera=camera)

@@ -8,9 +8,10 @@ everything above the agent's head are not. Points at the far plane
 (`Camera.saw`) and beyond `max_range` are dropped.
 
 `ObstacleGrid` marks such points, inference after inference, on a grid placed
-by a `GridFrame` (world metres; the cells of the planning grid). What the
-agent knows of its camera (field of view, image size, height, its body) is
-legitimate knowledge; nothing here reads the scene.
+by a `GridFrame` (world metres; the cells of the planning grid), and answers how
+far a point is from the nearest marked cell (`clearance`, for the learned agent's
+"seen" aggregation). What the agent knows of its camera (field of view, image
+size, height, its body) is legitimate knowledge; nothing here reads the scene.
 """
 from __future__ import annotations
 
@@ -41,10 +42,30 @@ class ObstacleGrid:
     def __init__(self, frame: GridFrame):
         self.frame = frame
         self.seen = np.zeros(frame.shape, bool)   # (h, w) True where an obstacle point fell
+        self._distance = None                     # (h, w) metres to the nearest seen cell, until the next add
 
     def add(self, xy: np.ndarray) -> int:
         """Mark world points (M, 2); returns how many fell on the grid."""
         rc = self.frame.world_to_index(np.asarray(xy, float).reshape(-1, 2))
         rc = rc[self.frame.contains(rc)]
         self.seen[rc[:, 0], rc[:, 1]] = True
+        self._distance = None
         return len(rc)
+
+    def clearance(self, xy: np.ndarray) -> np.ndarray:
+        """(M,) metres from world points (M, 2) to the nearest seen obstacle: from the point's cell centre to
+        the nearest seen cell's edge (half a cell less than centre to centre); `inf` while nothing is seen
+        and for points off the grid."""
+        from scipy.ndimage import distance_transform_edt
+
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        out = np.full(len(xy), np.inf)
+        if not self.seen.any():
+            return out
+        if self._distance is None:
+            cell = self.frame.resolution
+            self._distance = distance_transform_edt(~self.seen) * cell - cell / 2
+        rc = self.frame.world_to_index(xy)
+        on = self.frame.contains(rc)
+        out[on] = self._distance[rc[on, 0], rc[on, 1]]
+        return out

@@ -79,7 +79,7 @@ class ProtocolConfig:
     predict: int = 16                  # waypoints the learned planner predicts per inference
     execute: int = 10                  # of which the first 10 are executed
     n_samples: int = 30                # sampled trajectories per inference (learned agents)
-    aggregation: str = "mean"          # how they become one: "mean" | "sample" | "safest"
+    aggregation: str = "mean"          # how they become one: "mean" | "sample" | "safest" | "seen"
     success_distance: float = 1.0      # d
     max_steps: int = 500               # T_max, in executed waypoints (see the module docstring)
     max_collisions: int = 15           # delta_max: the 16th collision fails the episode

@@ -19,7 +19,8 @@ Two configurations (`PlannerConfig.lite()` the kit's default, `PlannerConfig.pap
 
 The bundled ThreeDiff (data_samples/threediff.pt, the README's second recipe) is lite with
 `image_size=64, history=1, obs_rgb=False, path_points=8, plan_view="ego_route", route_lookahead=2.0,
-down_dims=(32, 64, 128), unet_blocks=2`: depth tokens of one frame, the walked path as its history.
+down_dims=(32, 64, 128), unet_blocks=2`: depth tokens of one frame, the walked path as its history, trained on
+the expert's samples and two DAgger rounds (`train --dagger 2`).
 
 The lite history keeps the paper's structure (tokens of RGB, depth and pose, self-attention,
 mean pooling) with fewer, sparser frames; at inference the policy's history is its own past
