@@ -112,3 +112,19 @@ def test_the_recipe_table_reads_runs_and_tests_each_against_its_reference(tmp_pa
         recipe_table([("new", "x", new, "nobody")])
     with pytest.raises(FloverseError, match="no development records"):
         recipe_row(tmp_path / "empty")
+
+
+def test_two_runs_checkpoints_as_baselines_get_caches_of_their_own(tmp_path):
+    """RUN/checkpoint.pt files are named by their run folder: one run's cached records are never another's."""
+    from floverse_lite.evaluation.development import run_development
+    from floverse_lite.evaluation.runner import EvalConfig
+
+    scenes = tmp_path / "dev_scenes"
+    shutil.copytree(sample_scene_dir("apartment_0003"), scenes / "apartment_0003")
+    cfg = EvalConfig(goal_types=("point",), episodes_per_scene=1, resolution=32)
+    for run in ("a", "b"):
+        (tmp_path / run).mkdir()
+        shutil.copy(THREEDIFF_CHECKPOINT, tmp_path / run / "checkpoint.pt")
+    out = run_development(tmp_path / "a" / "checkpoint.pt", tmp_path / "b" / "checkpoint.pt", scenes,
+                          tmp_path / "a" / "dev_eval", tmp_path / "cache", cfg, variant_name="a", progress=False)
+    assert out["baseline"][0] == "b" and [p.name.split("_")[0] for p in (tmp_path / "cache").iterdir()] == ["b"]

@@ -86,12 +86,14 @@ def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, cfg: 
     """Evaluate checkpoints `variant` and `baseline` on the same episodes, one evaluation per goal type.
 
     cfg: the episodes and protocol; its goal_types are run one at a time (each with episodes_per_scene
-    episodes per scene). Records go to variant_dir/<goal>/ and cache_dir/<baseline stem>_<digest>/<goal>/
-    (reused when already complete: `evaluate` resumes). Returns {"variant": (name, records),
+    episodes per scene). Records go to variant_dir/<goal>/ and cache_dir/<baseline name>_<digest>/<goal>/, reused
+    when already complete (`evaluate` resumes); the baseline's name is its file's stem, or its run folder's name for
+    RUN/checkpoint.pt, so that two runs' checkpoints never share a cache. Returns {"variant": (name, records),
     "baseline": (name, records), "summaries": {name: {"by_goal_type": ..., "labels": ...}}}.
     """
     check_not_evaluation(scenes_dir)
-    base_name = Path(baseline).stem
+    base = Path(baseline)
+    base_name = base.parent.name if base.name == "checkpoint.pt" else base.stem
     base_dir = Path(cache_dir) / f"{base_name}_{config_digest(cfg, scenes_dir)}"
     agents = ((variant_name, variant, Path(variant_dir)), (base_name, baseline, base_dir))
     if variant_name == base_name:
