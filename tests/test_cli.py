@@ -38,9 +38,10 @@ def test_demo_writes_its_pictures(tmp_path, capsys):
     for f in ("apartment_topdown.png", "apartment_3d.png", "floorplan_0.png", "navmap_0.png", "objects_0.json",
               "overview_0.png", "expert_episodes.png", "closed_loop_pointnav.png", "apartment_0000/scene.json"):
         assert (tmp_path / f).is_file(), f
-    # the closed-loop episode: ThreeDiff and A* on plan + depth, each with its outcome and SPL against l
+    # the closed-loop episode: ThreeDiff (mean, then the seen check) and A* on plan + depth, each with its outcome
     lines = [s for s in capsys.readouterr().out.splitlines() if s.startswith("closed loop, ")]
-    assert [s.split(":")[0] for s in lines] == ["closed loop, ThreeDiff", "closed loop, A* on plan + depth"]
+    assert [s.split(":")[0] for s in lines] == ["closed loop, ThreeDiff", "closed loop, ThreeDiff, seen check",
+                                                "closed loop, A* on plan + depth"]
     assert all(" SPL " in s and "shortest" in s for s in lines)
 
 

@@ -90,11 +90,14 @@ def run(args) -> int:
 
 def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]:
     """Run `episode` (PointNav) under the §6.1 protocol with the bundled ThreeDiff (data_samples/
-    threediff.pt, 30 samples averaged) and with A* on plan + depth; draw both on the
-    plan the agents get (executed path, the trajectory chosen at each inference, collisions, the 1 m success
-    circle, and the expert's path `expert` (N, 3) world when given) with success and SPL in the titles.
-    The agents' randomness is the evaluator's for episode 0 of this scene and seed. Returns the two records."""
+    threediff.pt, 30 samples averaged, the paper's reading), the same planner with the kit's seen check
+    (`--aggregation seen`) and A* on plan + depth; draw the three on the plan the agents get (executed path, the
+    trajectory chosen at each inference, collisions, the 1 m success circle, and the expert's path `expert`
+    (N, 3) world when given) with success and SPL in the titles. The agents' randomness is the evaluator's for
+    episode 0 of this scene and seed. Returns the three records."""
     import matplotlib.pyplot as plt
+
+    from dataclasses import replace
 
     from ..data.episodes import episode_rng
     from ..evaluation.baselines import make_baseline
@@ -121,15 +124,17 @@ def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]
 
     env.step = step_and_mark
     plan = agent_plan(scene, maps, cfg)
-    agents = (("ThreeDiff", learned_factory(THREEDIFF_CHECKPOINT)(maps, camera, cfg)),
-              ("A* on plan + depth", make_baseline("astar-plan-depth", camera, maps, cfg.protocol.predict)))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 6.2))
+    seen = replace(cfg, protocol=replace(cfg.protocol, aggregation="seen"))
+    agents = (("ThreeDiff", learned_factory(THREEDIFF_CHECKPOINT)(maps, camera, cfg), cfg),
+              ("ThreeDiff, seen check", learned_factory(THREEDIFF_CHECKPOINT)(maps, camera, seen), seen),
+              ("A* on plan + depth", make_baseline("astar-plan-depth", camera, maps, cfg.protocol.predict), cfg))
+    fig, axes = plt.subplots(1, 3, figsize=(18, 6.2))
     records = []
     try:
-        for ax, (name, agent) in zip(axes, agents):
+        for ax, (name, agent, c) in zip(axes, agents):
             hits.append([])
             trace: list = []
-            r = run_episode(env, agent, episode, make_task(episode, maps, plan, None, cfg), cfg.protocol,
+            r = run_episode(env, agent, episode, make_task(episode, maps, plan, None, c), c.protocol,
                             episode_rng(seed + 1, scene.name, maps.level, 0), trace=trace)
             records.append(r)
             plot_episode(r, plan, ax=ax, trace=trace)
@@ -148,7 +153,7 @@ def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]
     finally:
         env.close()
     x0, x1, y0, y1 = plan.frame.extent()
-    for ax in axes:                                  # the same window on both: the whole level
+    for ax in axes:                                  # the same window on all: the whole level
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
     handles = [plt.Line2D([], [], color="tab:red", lw=1.5, marker="o", ms=5, label="executed path (dot: start)"),

@@ -41,6 +41,8 @@ EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample"
               "threediff_joint_refiner": "ThreeDiff, joint refiner (§5.3)",
               "threediff_recovery": "ThreeDiff, recovery samples",
               "threediff_round1": "ThreeDiff, one DAgger round",
+              "threediff-seen": "ThreeDiff, seen-obstacle check",
+              "threediff_wo_f-seen": "ThreeDiff w/o F, seen-obstacle check",
               "threediff_r1": "ThreeDiff, first recipe", "threediff_r1_wo_f": "ThreeDiff w/o F, first recipe"}
 # the bundled planners of data_samples/ (what `reproduce --quick` evaluates) and the variants they are: the second
 # recipe's ThreeDiff and w/o F, and the first recipe's (README, "The second recipe"; in data_samples/results/eval/
