@@ -41,11 +41,13 @@ def test_classical_agents_give_the_records_of_the_code_before_the_generator_prot
         assert "batch" not in json.loads((tmp_path / agent / "run.json").read_text())
 
 
-def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_path):
+@pytest.mark.parametrize("how", ["mean", "seen"])
+def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_path, how):
+    """Each episode's records do not depend on its batch mates; "seen" keeps one obstacle grid per episode."""
     from floverse_lite.evaluation.learned import learned_factory
 
     factory = learned_factory(SAMPLES_DIR / "planner_lite_route.pt")
-    cfg = EvalConfig(episodes_per_scene=3, resolution=32, protocol=ProtocolConfig(max_steps=40))
+    cfg = EvalConfig(episodes_per_scene=3, resolution=32, protocol=ProtocolConfig(max_steps=40, aggregation=how))
     evaluate(factory, scenes, tmp_path / "b1", cfg, progress=False, batch=1)
     evaluate(factory, scenes, tmp_path / "b2", cfg, progress=False, batch=2)     # a slot is refilled
     one, two = _records(tmp_path / "b1"), _records(tmp_path / "b2")
