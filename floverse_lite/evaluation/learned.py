@@ -23,6 +23,7 @@ import numpy as np
 from ..geometry.frames import to_world_frame
 from .agent import Task
 from .aggregation import aggregate
+from .baselines import plan_blocked
 from .occupancy import ObstacleGrid, depth_obstacles
 from .protocol import ProtocolConfig
 
@@ -59,9 +60,7 @@ class LearnedAgent:
             self.seed(0)
         self.state = self.policy.reset(_policy_task(task))
         if self.config.aggregation == "seen":
-            from .baselines import plan_blocked
-
-            self.seen = ObstacleGrid(plan_blocked(task.floor_plan)[1])
+            self.seen = ObstacleGrid(plan_blocked(task.floor_plan)[1])     # the planning grid's frame, 5 cm
 
     def act(self, obs: dict) -> np.ndarray:
         return act_batch([self], [obs])[0]
