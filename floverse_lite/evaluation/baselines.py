@@ -32,7 +32,6 @@ waypoints are returned in the believed agent frame.
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 
 from ..data.episodes import LevelMaps, clearance_cost
 from ..errors import PlanningError
@@ -41,7 +40,7 @@ from ..geometry.frames import to_agent_frame
 from ..geometry.grid import GridFrame, any_pool
 from ..sim.simulator import SimConfig
 from .agent import Task
-from .occupancy import ObstacleGrid, depth_obstacles
+from .occupancy import ObstacleGrid, clearance_map, depth_obstacles
 
 BASELINES = ("straight", "astar-plan", "astar-plan-depth", "astar-oracle")
 CLEARANCE_MARGIN = 0.10   # m, the expert's margin (EpisodeConfig.margin)
@@ -123,7 +122,7 @@ class AStarAgent:
 
     def _free_and_cost(self, blocked: np.ndarray):
         """(free (h, w) bool, cost (h, w)) for a blocked-cell grid: inflation by the radius, clearance cost."""
-        clear = distance_transform_edt(~blocked) * self.cell - self.cell / 2     # m from a cell centre to a wall
+        clear = clearance_map(blocked, self.cell)                                # m from a cell centre to a wall
         return clear > self.radius, clearance_cost(clear, self.radius, CLEARANCE_MARGIN, CLEARANCE_WEIGHT)
 
     def _plan(self, free: np.ndarray, cost: np.ndarray, pose: np.ndarray) -> np.ndarray | None:

@@ -36,6 +36,14 @@ def depth_obstacles(depth: np.ndarray, pose, camera, max_range: float = 5.0) -> 
     return to_world_frame(pts[keep][:, :2], pose)                         # (M, 2) world
 
 
+def clearance_map(blocked: np.ndarray, cell: float) -> np.ndarray:
+    """(h, w) metres from each cell's centre to the nearest blocked cell's edge (half a cell less than centre
+    to centre; -cell / 2 on a blocked cell), for a (h, w) bool grid of `cell` metres."""
+    from scipy.ndimage import distance_transform_edt
+
+    return distance_transform_edt(~blocked) * cell - cell / 2
+
+
 class ObstacleGrid:
     """Cells where depth has shown an obstacle so far in the episode, on `frame`."""
 
@@ -56,15 +64,12 @@ class ObstacleGrid:
         """(M,) metres from world points (M, 2) to the nearest seen obstacle: from the point's cell centre to
         the nearest seen cell's edge (half a cell less than centre to centre); `inf` while nothing is seen
         and for points off the grid."""
-        from scipy.ndimage import distance_transform_edt
-
         xy = np.asarray(xy, float).reshape(-1, 2)
         out = np.full(len(xy), np.inf)
         if not self.seen.any():
             return out
         if self._distance is None:
-            cell = self.frame.resolution
-            self._distance = distance_transform_edt(~self.seen) * cell - cell / 2
+            self._distance = clearance_map(self.seen, self.frame.resolution)
         rc = self.frame.world_to_index(xy)
         on = self.frame.contains(rc)
         out[on] = self._distance[rc[on, 0], rc[on, 1]]
