@@ -81,26 +81,63 @@ def test_reproduce_tables_only_reads_eval_folders(tmp_path, capsys):
     assert "no evaluation summaries" in capsys.readouterr().err
 
 
-def test_reproduce_runs_trainings_in_parallel_and_stops_at_a_failure(tmp_path):
-    """`reproduce` trains its variants `--workers` at a time; a rerun skips finished ones; a failure names its log."""
+def test_reproduce_jobs_wait_for_what_they_need_resume_and_stop_at_a_failure(tmp_path):
+    """`reproduce`'s jobs run `workers` at a time once their `after` jobs are done; a rerun skips finished ones;
+    a failure names its log; `stage_times` adds up each stage's wall and job time."""
     import subprocess
     import sys
 
     import pytest
 
-    from floverse_lite.cli.reproduce import run_parallel
+    from floverse_lite.cli.jobs import Job, _union, run_jobs, stage_times
 
     said = []
-    ok = {f"v{i}": [sys.executable, "-c", f"print('trained {i}')"] for i in range(3)}
-    run_parallel(ok, tmp_path, 2, said.append)
-    assert all((tmp_path / n / "done").is_file() for n in ok)
-    assert (tmp_path / "v1" / "train.log").read_text() == "trained 1\n"
-    assert sum(s.startswith("finished") for s in said) == 3
+    # "b" writes the file "a" made: it can only succeed if it waited for "a"
+    make = [sys.executable, "-c", f"import time; time.sleep(1); open({str(tmp_path / 'a.txt')!r}, 'w').write('a')"]
+    read = [sys.executable, "-c", f"print(open({str(tmp_path / 'a.txt')!r}).read() + 'b')"]
+    jobs = [Job("x/b", read, "second", after=("x/a",)), Job("x/a", make, "first"),
+            Job("c", [sys.executable, "-c", "print('c')"], "first")]
+    run_jobs(jobs, tmp_path / "jobs", 2, said.append)
+    assert (tmp_path / "jobs" / "x" / "b.log").read_text() == "ab\n"
+    assert said.index("start x/b") > said.index("start x/a") and sum(s.startswith("finished") for s in said) == 3
+    times = stage_times(tmp_path / "jobs")
+    assert times["first"]["jobs"] == 2 and times["second"]["jobs"] == 1 and times["all"]["jobs"] == 3
+    assert 1.0 <= times["first"]["wall_min"] * 60 <= times["first"]["core_min"] * 60
+    assert times["all"]["wall_min"] <= times["first"]["wall_min"] + times["second"]["wall_min"]
+    said.clear()
+    run_jobs(jobs, tmp_path / "jobs", 2, said.append)          # all done: nothing starts
+    assert said == []
+    assert _union([(0, 2), (1, 3), (5, 6)]) == 4
     slow = [sys.executable, "-c", "import time; time.sleep(30)"]
     bad = [sys.executable, "-c", "raise SystemExit(3)"]
     with pytest.raises(subprocess.CalledProcessError, match="broken"):
-        run_parallel({"slow": slow, "broken": bad}, tmp_path, 2, said.append)
-    assert not (tmp_path / "broken" / "done").exists() and not (tmp_path / "slow" / "done").exists()
+        run_jobs([Job("slow", slow, "s"), Job("broken", bad, "s")], tmp_path / "jobs", 2, said.append)
+    assert not (tmp_path / "jobs" / "broken.done").exists() and not (tmp_path / "jobs" / "slow.done").exists()
+    with pytest.raises(ValueError, match="needs"):
+        run_jobs([Job("d", bad, "s", after=("nowhere",))], tmp_path / "jobs", 1, said.append)
+
+
+def test_reproduce_full_run_is_the_second_recipe_with_every_row():
+    """The full run's graph: the DAgger chain in order, every variant after round 2, ThreeDiff's rows at
+    --episodes per goal type (mean and seen), the others at --episodes-other, and no job without its inputs."""
+    import argparse
+    from pathlib import Path
+
+    from floverse_lite.cli.reproduce import full_jobs
+    from floverse_lite.evaluation.variants import VARIANTS
+
+    a = argparse.Namespace(train_scenes=200, episodes_per_scene=6, eval_scenes=40, episodes=200, episodes_other=100,
+                           train_steps=2500, refiner_steps=300, workers=2)
+    jobs = {j.name: j for j in full_jobs(a, Path("/nowhere"))}
+    assert jobs["dagger/1"].after == ("train/round0",) and jobs["train/round1"].after == ("dagger/1",)
+    assert jobs["dagger/2"].after == ("train/round1",)
+    assert all(jobs[f"train/{n}"].after == ("dagger/2",) for n in VARIANTS)
+    assert "--dagger-path" in jobs["train/round1"].argv and "none" in jobs["train/round1"].argv
+    per = {n: int(j.argv[j.argv.index("--episodes-per-scene") + 1]) for n, j in jobs.items() if n.startswith("eval")}
+    assert per["eval/object/threediff"] == per["eval/image/threediff-seen"] == 5        # 200 in 40 apartments
+    assert per["eval/point/point_only"] == per["eval/object/threediff_wo_f"] == 3       # >= 100
+    assert "eval/image/point_only" not in jobs and "eval/object/threediff_joint_refiner" in jobs
+    assert all(a in jobs for j in jobs.values() for a in j.after)
 
 
 def test_evaluate_console_shows_every_label_that_differs_from_its_default():

@@ -1,48 +1,63 @@
-"""`reproduce`: the whole pipeline to the paper-style tables, resumable stage by stage.
+"""`reproduce`: the whole pipeline to the paper-style tables, as one resumable graph of jobs (`cli.jobs`).
 
-`python -m floverse_lite reproduce --out DIR` runs, skipping what a previous
-run finished (every stage writes its outputs before the next starts, and each
-evaluation resumes episode by episode):
+`python -m floverse_lite reproduce --out DIR` runs, skipping every job a previous run finished (each job's
+command also resumes its own work: a training run from its checkpoint, an evaluation episode by episode):
 
-1. scenes:   DIR/scenes/train (apartments seeded 0..) and DIR/scenes/eval (seeded 50000..: never trained on);
-2. dataset:  `collect` on the train scenes into DIR/dataset;
-3. train:    every variant with the `train` command into DIR/checkpoints/<variant>/ (`--workers` of
-             them at a time, one torch thread each; the log is DIR/checkpoints/<variant>/train.log);
-4. evaluate: the classical agents on PointNav and every checkpoint on its goal types (a single-modality
-             planner on its own, the others on all three; ThreeDiff also without its refiner), in
-             the eval scenes, into DIR/eval/<goal>/<agent>/;
-5. sweeps:   pose noise and wrong plans for the A* agents and the checkpoints, DIR/sweeps/;
-6. tables:   DIR/results.md (Tables 2, 3, 4, 6 with 95% intervals beside the paper's numbers, the
-             difficulty split, outcomes) and DIR/sweeps.png.
+1. scenes:   DIR/scenes/train (varied apartments seeded 1000.., the bundled planner's) and DIR/scenes/eval
+             (seeded 50000..: never trained on);
+2. dataset:  `collect` on the train scenes into DIR/dataset (6 expert episodes per apartment);
+3. chain:    the second recipe's DAgger chain (README, "The second recipe"): a point-only round-0 planner, DAgger
+             round 1 on its states, the round-1 all-goal planner, DAgger round 2 on its states;
+4. variants: every planner variant (`variants.VARIANTS`) trained on the expert's samples and both DAgger rounds,
+             and ThreeDiff continued with 300 joint planner + refiner steps (§5.3, Table 6);
+5. evaluate: the classical agents on PointNav and every variant on its goal types in the eval scenes
+             (ThreeDiff at least `--episodes` per goal type, with the mean and with the seen check; the other
+             rows at least `--episodes-other`), into DIR/eval/<goal>/<agent>/;
+6. sweeps:   pose noise and wrong plans for the A* agents and ThreeDiff, DIR/sweeps/<agent>/<sweep>/<value>/;
+7. tables:   DIR/results.md (Tables 2, 3, 4, 6 with 95% intervals beside the paper's numbers, plan views,
+             difficulty, outcomes, paired comparisons, the stage times) and DIR/sweeps.png.
 
-`--quick` does the same on the bundled sample apartments and checkpoints
-(data_samples/) with few episodes (learned agents: one per apartment and goal
-type, every goal type for ThreeDiff and PointNav for the other rows): a smoke
-run of every stage in minutes, not a measurement.
+Jobs run `--workers` at a time, one core each (one torch thread); the classical evaluations fill the second
+core while the chain, which is one job after another, holds the first. Each job's console is in
+DIR/jobs/<name>.log; DIR/stages.md has the wall and summed minutes of every stage.
+
+`--quick` does the evaluation stages on the bundled sample apartments and planners (data_samples/) with few
+episodes: a smoke run of every evaluation job in minutes, not a measurement.
 """
 from __future__ import annotations
 
+import math
 import os
+import shutil
+import sys
 import time
 from pathlib import Path
 
-from ..evaluation.variants import VARIANTS, checkpoint_name
+from ..evaluation.variants import BUNDLED, JOINT, RECIPE_ARGS, VARIANTS, checkpoint_name, goal_types
+from .jobs import Job, run_jobs, stage_table, stage_times
 
-EVAL_SEED = 50000
-LEARNED_BATCH = 8     # learned agents' episodes in lock-step (evaluate --batch's default; the same records)
+TRAIN_SEED, EVAL_SEED = 1000, 50000
+LEARNED_BATCH = 8      # learned agents' episodes in lock-step (evaluate --batch's default; the same records)
+SEEN = "-seen"                         # label suffix: evaluated with --aggregation seen
+SWEEP_SCENES = 8                       # the sweeps run in the first 8 eval apartments, 5 PointNav episodes each
+SWEEP_VALUES = {"classical": {"pose_xy": (0.1, 0.25, 0.5), "plan_shift": (0.25, 0.5, 1.0),
+                              "plan_rotate": (2.0, 5.0, 10.0)},
+                "learned": {"pose_xy": (0.25, 0.5), "plan_shift": (0.5, 1.0), "plan_rotate": (5.0, 10.0)}}
 
 
 def register(sub) -> None:
     p = sub.add_parser("reproduce", help="the whole pipeline to the paper-style tables (resumable)")
     p.add_argument("--out", required=True, help="output folder (rerun the same command to resume)")
-    p.add_argument("--quick", action="store_true", help="bundled samples and checkpoints, few episodes (minutes)")
+    p.add_argument("--quick", action="store_true", help="bundled samples and planners, few episodes (minutes)")
     p.add_argument("--train-scenes", type=int, default=200, help="apartments to train on (full run)")
-    p.add_argument("--episodes-per-scene", type=int, default=5, help="expert episodes per training apartment")
+    p.add_argument("--episodes-per-scene", type=int, default=6, help="expert episodes per training apartment")
     p.add_argument("--eval-scenes", type=int, default=40, help="unseen apartments to evaluate in (full run)")
-    p.add_argument("--episodes", type=int, default=200, help="episodes per goal type and agent (full run)")
-    p.add_argument("--train-steps", type=int, default=1500, help="planner steps per variant (full run)")
-    p.add_argument("--refiner-steps", type=int, default=300, help="joint planner + refiner steps per variant (§5.3)")
-    p.add_argument("--workers", type=int, default=1, help="parallel processes")
+    p.add_argument("--episodes", type=int, default=200, help="ThreeDiff's episodes per goal type (full run)")
+    p.add_argument("--episodes-other", type=int, default=100,
+                   help="episodes per goal type of every other row (full run)")
+    p.add_argument("--train-steps", type=int, default=2500, help="planner steps per training run (full run)")
+    p.add_argument("--refiner-steps", type=int, default=300, help="joint planner + refiner steps (§5.3, Table 6)")
+    p.add_argument("--workers", type=int, default=2, help="jobs at a time, one core each (default 2)")
     p.add_argument("--tables-only", action="store_true",
                    help="only write DIR/results.md from the evaluations under DIR/eval/<goal>/<agent>/ (made by "
                         "this command or by `evaluate --out DIR/eval/<goal>/<agent>`); runs nothing")
@@ -50,113 +65,145 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..evaluation.runner import EvalConfig
-    from ..samples import SAMPLE_SCENES, SAMPLES_DIR
-
     out = Path(args.out)
     t0 = time.perf_counter()
     say = lambda msg: print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
-    if args.tables_only:
-        from ..evaluation.tables import learned_names, rows_from_folder
-
-        rows = rows_from_folder(out / "eval")
-        if not rows:
-            from ..errors import FloverseError
-
-            raise FloverseError(f"no evaluation summaries under {out / 'eval'}/<goal>/<agent>/summary.json")
-        _write_results(out, rows, {}, learned_names(rows), time.perf_counter() - t0, args)
-        say(f"wrote {out / 'results.md'} from {len(rows)} agents under {out / 'eval'}")
-        return 0
-    if args.quick:
-        eval_scenes, ckpt_dir = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3), None
-        per_scene, sweep_points = 2, {"pose_xy": (0.0, 0.25)}
-        sweep_scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2)
-    else:
-        eval_scenes, ckpt_dir = _scenes_and_training(args, out, say)
-        per_scene = max(1, -(-args.episodes // args.eval_scenes))
-        sweep_points, sweep_scenes = None, _subset(eval_scenes, out / "scenes" / "sweep", 8)
-    # --quick: the bundled planners at the top of data_samples/ (data_samples/checkpoints/ holds the
-    # refiner, which is not an agent by itself)
-    checkpoints = sorted(SAMPLES_DIR.glob("*.pt")) if args.quick else find_checkpoints(ckpt_dir)
-    say(f"evaluating in {eval_scenes} ({per_scene} episodes per scene); checkpoints: "
-        f"{', '.join(c.name for c in checkpoints) or 'none'}")
-    rows = _evaluate_all(checkpoints, eval_scenes, out / "eval", per_scene, args.workers, say,
-                         learned_per_scene=1 if args.quick else per_scene, quick=args.quick)
-    curves = _sweeps(checkpoints, sweep_scenes, out / "sweeps", EvalConfig(episodes_per_scene=min(per_scene, 5)),
-                     sweep_points, args.workers, say, quick=args.quick)
-    _write_results(out, rows, curves, [checkpoint_name(c) for c in checkpoints], time.perf_counter() - t0, args)
-    say(f"wrote {out / 'results.md'} and {out / 'sweeps.png'}")
+    if not args.tables_only:
+        jobs = quick_jobs(out) if args.quick else full_jobs(args, out)
+        say(f"{len(jobs)} jobs, {args.workers} at a time; logs in {out / 'jobs'}")
+        # one torch thread per job: `workers` jobs use `workers` cores
+        run_jobs(jobs, out / "jobs", args.workers, say, env={"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
+    write_results(out, args)
+    say(f"wrote {out / 'results.md'}" + ("" if args.tables_only else f", {out / 'stages.md'}"))
     return 0
 
 
-def _scenes_and_training(args, out: Path, say):
-    """Stages 1-3 of the full run; returns (eval scene folder, checkpoint folder)."""
-    import sys
-
-    from ..data.collect import CollectConfig, collect
-    from ..data.recovery import add_recovery
-    from ..geometry.sceneio import save_scene
-    from ..geometry.scenes import ApartmentConfig, generate_apartment
-
-    varied = ApartmentConfig(appearance="varied")   # the datasets use varied appearance (README, "Scenes")
-    for split, n, seed in (("train", args.train_scenes, 0), ("eval", args.eval_scenes, EVAL_SEED)):
-        d = out / "scenes" / split
-        for i in range(n):
-            s = generate_apartment(seed + i, varied)
-            if not (d / s.name / "scene.json").is_file():
-                save_scene(s, d / s.name)
-        say(f"scenes/{split}: {n} apartments")
-    summary = collect(out / "scenes" / "train", out / "dataset",
-                      CollectConfig(episodes_per_scene=args.episodes_per_scene), workers=args.workers)
-    say(f"dataset: {summary['episodes']} episodes, {summary['frames']} frames")
-    # recovery samples, half of them where the safety mechanism leaves an agent (README, "The planner")
-    r = add_recovery(out / "dataset", out / "scenes" / "train", per_episode=6, contact_fraction=0.5, progress=False)
-    say(f"recovery: {r['samples']} samples")
-    ckpts = out / "checkpoints"
-    todo = [n for n in VARIANTS if not ((ckpts / n / "checkpoint.pt").is_file() and (ckpts / n / "done").is_file())]
-    # the recipe of the bundled planner (README, "The planner"): lr 1e-3 for a short run, one torch thread,
-    # recovery samples, then the joint planner + refiner stage
-    run_parallel({n: [sys.executable, "-m", "floverse_lite", "train", "--data", str(out / "dataset"),
-                      "--out", str(ckpts / n), "--steps", str(args.train_steps), "--batch-size", "64", "--lr", "1e-3",
-                      "--threads", "1", "--recovery", "--refiner", "--refiner-steps", str(args.refiner_steps),
-                      *VARIANTS[n].train_args] for n in todo}, ckpts, args.workers, say)
-    return out / "scenes" / "eval", ckpts
+def _cli(*argv) -> list:
+    return [sys.executable, "-m", "floverse_lite", *map(str, argv)]
 
 
-def run_parallel(commands: dict, folder: Path, workers: int, say) -> None:
-    """Run commands {name: argv} `workers` at a time (one torch thread each, so a core each).
+def full_jobs(args, out: Path) -> list[Job]:
+    """Every job of the full run, in the order they are preferred when several are ready."""
+    sc, ds, ck = out / "scenes", out / "dataset", out / "checkpoints"
+    jobs = [Job("scenes/train", _cli("scenes", "--n", args.train_scenes, "--seed", TRAIN_SEED, "--out",
+                                     sc / "train", "--appearance", "varied"), "scenes"),
+            Job("scenes/eval", _cli("scenes", "--n", args.eval_scenes, "--seed", EVAL_SEED, "--out", sc / "eval",
+                                    "--appearance", "varied"), "scenes"),
+            Job("dataset", _cli("collect", "--scenes", sc / "train", "--out", ds, "--episodes-per-scene",
+                                args.episodes_per_scene, "--workers", args.workers), "dataset",
+                after=("scenes/train",), cores=args.workers)]
+    recipe = [*RECIPE_ARGS, "--steps", args.train_steps]
 
-    Each writes its output to folder/<name>/train.log; folder/<name>/done (its seconds) marks it finished, so a
-    rerun skips it. A failed command stops the others and raises, naming its log.
-    """
-    import subprocess
+    def train(name, *extra, after=("dataset",), stage="variants"):
+        return Job(f"train/{name}", _cli("train", "--data", ds, "--out", ck / name, *recipe, *extra), stage,
+                   after=after)
 
-    from ..fileio import atomic_write
+    def dagger(k, planner):
+        return Job(f"dagger/{k}", _cli("dagger", "--data", ds, "--scenes", sc / "train", "--checkpoint",
+                                       ck / planner / "checkpoint.pt", "--round", k, "--episodes-per-scene", 3),
+                   "chain", after=(f"train/{planner}",))
 
-    todo, running = list(commands.items()), []
-    while todo or running:
-        while todo and len(running) < max(1, workers):
-            name, cmd = todo.pop(0)
-            say(f"start {name}")
-            (folder / name).mkdir(parents=True, exist_ok=True)
-            log = open(folder / name / "train.log", "a")  # noqa: SIM115 (closed when the process ends)
-            running.append((name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), time.perf_counter(),
-                            log))
-        time.sleep(0.2)
-        for item in list(running):
-            name, proc, t, log = item
-            if proc.poll() is None:
-                continue
-            running.remove(item)
-            log.close()
-            if proc.returncode != 0:
-                for _, other, _, other_log in running:
-                    other.terminate()
-                    other.wait()
-                    other_log.close()
-                raise subprocess.CalledProcessError(proc.returncode, f"{name} (log: {folder / name / 'train.log'})")
-            atomic_write(folder / name / "done", f"{time.perf_counter() - t:.0f} s\n".encode())
-            say(f"finished {name} in {time.perf_counter() - t:.0f} s")
+    # the DAgger chain (README, "The second recipe"; data_samples/README.md has the same commands)
+    jobs += [train("round0", "--modalities", "point", stage="chain"), dagger(1, "round0"),
+             train("round1", "--plan-view", "ego_route", "--dagger", 1, "--dagger-path", "none",
+                   after=("dagger/1",), stage="chain"), dagger(2, "round1")]
+    jobs += [train(n, *v.train_args, "--dagger", 2, after=("dagger/2",)) for n, v in VARIANTS.items()]
+    # Table 6: ThreeDiff's finished planner continued with the joint stage (train resumes a copy of its run)
+    jobs.append(Job(f"train/{JOINT}", train(JOINT, *VARIANTS["threediff"].train_args, "--dagger", 2, "--refiner",
+                                            "--refiner-steps", args.refiner_steps).argv, "variants",
+                    after=("train/threediff",), before=lambda: _copy_run(ck / "threediff", ck / JOINT)))
+    per = lambda n: math.ceil(n / args.eval_scenes)  # noqa: E731  (episodes per apartment)
+    learned = [("threediff", "", per(args.episodes)), ("threediff", SEEN, per(args.episodes))]
+    learned += [(n, s, per(args.episodes_other)) for n in [*VARIANTS, JOINT] if n != "threediff"
+                for s in ((SEEN,) if n == "threediff_wo_f" else ()) + ("",)]
+    jobs += _eval_jobs(learned, {n: ck / n / "checkpoint.pt" for n in [*VARIANTS, JOINT]}, sc / "eval", out,
+                       per(args.episodes))
+    jobs += _sweep_jobs(ck / "threediff" / "checkpoint.pt", _subset(sc / "eval", sc / "sweep", SWEEP_SCENES),
+                        out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",))
+    return jobs
+
+
+def quick_jobs(out: Path) -> list[Job]:
+    """The evaluation jobs on 3 bundled sample apartments with the bundled planners: one learned episode per
+    apartment (every goal type for ThreeDiff, PointNav for the others) and one sweep point on 2 apartments."""
+    from ..samples import SAMPLE_SCENES, SAMPLES_DIR
+
+    scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3)
+    ckpts = {BUNDLED.get(p.stem, p.stem): p for p in sorted(SAMPLES_DIR.glob("*.pt"))}
+    learned = [(n, s, 1) for n in ckpts for s in (("", SEEN) if n == "threediff" else ("",))]
+    jobs = _eval_jobs(learned, ckpts, scenes, out, 2, after=(), quick=True)
+    return jobs + _sweep_jobs(ckpts["threediff"], _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2), out,
+                              1, {"classical": {"pose_xy": (0.25,)}, "learned": {"pose_xy": (0.25,)}}, (), ())
+
+
+def _evaluate(agent, scenes, folder: Path, goal: str, per_scene: int, *extra) -> list:
+    return _cli("evaluate", "--agent", agent, "--scenes", scenes, "--out", folder, "--goal-types", goal,
+                "--episodes-per-scene", per_scene, "--workers", 1, "--batch", LEARNED_BATCH, *extra)
+
+
+def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scene: int, after=None,
+               quick: bool = False) -> list[Job]:
+    """Evaluation jobs: (variant, label suffix, episodes per apartment) for each learned row on its goal types,
+    then the classical agents on PointNav. A learned job waits for its variant's training (unless `after`)."""
+    from ..evaluation.tables import BASELINE_ROWS
+
+    jobs = []
+    for name, suffix, per_scene in learned:
+        label = name + suffix
+        extra = ("--aggregation", "seen") if suffix == SEEN else ()
+        for goal in goal_types(label, quick=quick):
+            jobs.append(Job(f"eval/{goal}/{label}", _evaluate(ckpts[name], scenes, out / "eval" / goal / label, goal,
+                                                              per_scene, *extra), "evaluate",
+                            after=(f"train/{name}",) if after is None else after))
+    for agent, _ in BASELINE_ROWS:
+        jobs.append(Job(f"eval/point/{agent}", _evaluate(agent, scenes, out / "eval" / "point" / agent, "point",
+                                                         classical_per_scene), "evaluate",
+                        after=("scenes/eval",) if after is None else after))
+    return jobs
+
+
+def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values: dict, after: tuple,
+                learned_after: tuple) -> list[Job]:
+    """Sweep jobs: the unperturbed run (zero/0) and each value of values["classical"] for the A* agents and of
+    values["learned"] for ThreeDiff (mean and seen); the A* jobs wait for `after`, ThreeDiff's also for
+    `learned_after`."""
+    flags = {"pose_xy": lambda v: ("--pose-noise", v, 0), "plan_shift": lambda v: ("--plan-shift", v),
+             "plan_rotate": lambda v: ("--plan-rotate", v)}
+    agents = [("astar-plan", "astar-plan", (), "classical"), ("astar-plan-depth", "astar-plan-depth", (), "classical"),
+              ("threediff", threediff, (), "learned"), ("threediff" + SEEN, threediff, ("--aggregation", "seen"),
+                                                        "learned")]
+    jobs = []
+    for label, agent, extra, kind in agents:
+        wait = after if kind == "classical" else (*after, *learned_after)
+        points = [("zero", 0, ())] + [(s, v, flags[s](v)) for s, vs in values[kind].items() for v in vs]
+        for sweep, v, f in points:
+            folder = out / "sweeps" / label / sweep / f"{v:g}"
+            jobs.append(Job(f"sweep/{label}/{sweep}/{v:g}", _evaluate(agent, scenes, folder, "point", per_scene,
+                                                                      *extra, *f), "sweeps", after=wait))
+    return jobs
+
+
+def _copy_run(src: Path, dst: Path) -> None:
+    """Start run folder `dst` from `src`'s checkpoint and log (once; `train` then resumes it)."""
+    if not (dst / "checkpoint.pt").is_file():
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in ("log.csv", "checkpoint.pt"):
+            if (src / f).is_file():
+                shutil.copy(src / f, dst / f".{f}.tmp")
+                os.replace(dst / f".{f}.tmp", dst / f)
+
+
+def _subset(scenes: Path, where: Path, n: int) -> Path:
+    """A folder of links to the first n scenes of `scenes` (made before the scenes exist: the links are drawn
+    again whenever this is called, so call it once more after the scenes are written)."""
+    where.mkdir(parents=True, exist_ok=True)
+    names = [f"apartment_{EVAL_SEED + i:05d}" for i in range(n)] if not scenes.is_dir() else \
+        [p.name for p in sorted(q for q in scenes.iterdir() if (q / "scene.json").is_file())[:n]]
+    for name in names:
+        link = where / name
+        if not link.is_symlink():
+            link.symlink_to((scenes / name).resolve(), target_is_directory=True)
+    return where
 
 
 def find_checkpoints(folder: Path) -> list[Path]:
@@ -166,71 +213,56 @@ def find_checkpoints(folder: Path) -> list[Path]:
     return sorted(list(folder.glob("*.pt")) + list(folder.glob("*/checkpoint.pt")), key=checkpoint_name)
 
 
-def _subset(scenes: Path, where: Path, n: int) -> Path:
-    """A folder of links to the first n scenes of `scenes` (the sweeps run on fewer apartments)."""
-    where.mkdir(parents=True, exist_ok=True)
-    for p in sorted(q for q in scenes.iterdir() if (q / "scene.json").is_file())[:n]:
-        link = where / p.name
-        if not link.exists():
-            link.symlink_to(p.resolve(), target_is_directory=True)
-    return where
+def sweep_curves(folder: Path) -> dict:
+    """{sweep: {agent: curve rows}} from FOLDER/<agent>/<sweep>/<value>/ (each curve's value 0 from
+    FOLDER/<agent>/zero/0/, the unperturbed run on the same episodes)."""
+    from ..evaluation.runner import folder_records
+    from ..evaluation.sweeps import load_curve
 
-
-def _evaluate_all(checkpoints, scenes, out: Path, per_scene: int, workers: int, say,
-                  learned_per_scene: int | None = None, quick: bool = False) -> dict:
-    from dataclasses import replace
-
-    from ..evaluation.learned import learned_factory
-    from ..evaluation.protocol import ProtocolConfig
-    from ..evaluation.runner import EvalConfig, evaluate
-    from ..evaluation.tables import BASELINE_ROWS
-    from ..evaluation.variants import goal_types
-
-    rows = {}
-    base = EvalConfig(episodes_per_scene=per_scene)
-    for agent, _ in BASELINE_ROWS:
-        rows[agent] = evaluate(agent, scenes, out / "point" / agent, base, workers=workers, progress=False)
-        say(f"{agent}: PointNav SR {100 * rows[agent]['by_goal_type']['point']['sr']:.1f}")
-    for ck in checkpoints:
-        from ..models.checkpoint import peek
-
-        # w/o refiner only for ThreeDiff (Table 6's row), where it has one
-        name = checkpoint_name(ck)
-        has_refiner = name == "threediff" and peek(ck).has_refiner
-        for refine in (True, False) if has_refiner else (True,):
-            f = learned_factory(ck, refine=refine, label=name + ("" if refine else "-no-refiner"))
-            for goal in goal_types(name, refine, quick):
-                cfg = replace(base, goal_types=(goal,), protocol=ProtocolConfig(),
-                              episodes_per_scene=learned_per_scene or per_scene)
-                s = evaluate(f, scenes, out / goal / f.label, cfg, workers=workers, progress=False,
-                             batch=LEARNED_BATCH)
-                rows.setdefault(f.label, {"by_goal_type": {}, "labels": s["labels"]})["by_goal_type"].update(
-                    s["by_goal_type"])
-            say(f"{f.label}: " + ", ".join(f"{g} SR {100 * t['sr']:.1f}" for g, t in
-                                           rows[f.label]["by_goal_type"].items()))
-    return rows
-
-
-def _sweeps(checkpoints, scenes, out: Path, base, points, workers: int, say, quick: bool = False) -> dict:
-    from ..evaluation.learned import learned_factory
-    from ..evaluation.sweeps import SWEEPS, run_sweep
-
-    agents = [("astar-plan", "A* plan")] * (not quick) + [("astar-plan-depth", "A* plan + depth")]
-    agents += [(learned_factory(c, label=checkpoint_name(c)), checkpoint_name(c)) for c in checkpoints
-               if checkpoint_name(c) == "threediff"]
     curves = {}
-    for sweep, values in (points or SWEEPS).items():
-        for agent, name in agents:
-            curves.setdefault(sweep, {})[name] = run_sweep(agent, scenes, out / name.replace(" ", "_"), sweep,
-                                                           base, values, workers, batch=LEARNED_BATCH)
-        say(f"sweep {sweep}: " + "; ".join(f"{n} " + " ".join(f"{r['value']:g}:{100 * r['sr']:.0f}"
-                                                             for r in rs) for n, rs in curves[sweep].items()))
+    for agent in sorted(p for p in Path(folder).iterdir() if p.is_dir()) if Path(folder).is_dir() else []:
+        zero = agent / "zero" / "0"
+        records = folder_records(zero) if (zero / "episodes.jsonl").is_file() else None
+        for sweep in sorted(p.name for p in agent.iterdir() if p.is_dir() and p.name != "zero"):
+            curves.setdefault(sweep, {})[agent.name] = load_curve(agent, sweep, records)
     return curves
 
 
-def _write_results(out: Path, rows: dict, curves: dict, names: list[str], seconds: float, args) -> None:
-    """DIR/results.md (`tables.paper_tables` of `rows`, learned variants `names` in order) and DIR/sweeps.png."""
+def write_results(out: Path, args) -> None:
+    """DIR/results.md (`tables.paper_tables` of DIR/eval, the stage times) and DIR/sweeps.png."""
     import platform
+
+    from ..errors import FloverseError
+    from ..evaluation.tables import learned_names, paper_tables, rows_from_folder
+    from ..fileio import atomic_write
+
+    rows = rows_from_folder(out / "eval")
+    if not rows:
+        raise FloverseError(f"no evaluation summaries under {out / 'eval'}/<goal>/<agent>/summary.json")
+    times = stage_times(out / "jobs") if (out / "jobs").is_dir() else {}
+    if getattr(args, "tables_only", False):
+        parts = ["# floverse-lite results", "",
+                 f"Tables written by `python -m floverse_lite reproduce --out {args.out} --tables-only` from the "
+                 f"evaluations in {out / 'eval'}/<goal>/<agent>/ (each folder's run.json holds the settings "
+                 "that made it).", ""]
+    else:
+        parts = [f"# floverse-lite reproduction ({'quick smoke run' if args.quick else 'full run'})", "",
+                 f"Command: `python -m floverse_lite reproduce --out {args.out}{' --quick' if args.quick else ''}`"
+                 f" on {platform.processor() or platform.machine()} ({os.cpu_count()} CPUs), Python "
+                 f"{platform.python_version()}, {args.workers} jobs at a time.", ""]
+    if times:
+        parts += ["**Stage times** (wall: while at least one of the stage's jobs ran; job minutes summed over "
+                  "its jobs, one core each)", "", stage_table(times)]
+        atomic_write(out / "stages.md", stage_table(times).encode())
+    parts += paper_tables(rows, learned_names(rows), out / "eval").values()
+    atomic_write(out / "results.md", "\n".join(parts).encode())
+    curves = sweep_curves(out / "sweeps")
+    if curves:
+        _save_sweeps_png(out / "sweeps.png", curves)
+
+
+def _save_sweeps_png(path: Path, curves: dict) -> None:
+    import io
 
     import matplotlib
 
@@ -238,31 +270,11 @@ def _write_results(out: Path, rows: dict, curves: dict, names: list[str], second
     import matplotlib.pyplot as plt
 
     from ..evaluation.sweeps import UNITS
-    from ..evaluation.tables import paper_tables
     from ..fileio import atomic_write
     from ..plots import plot_sweeps
 
-    if getattr(args, "tables_only", False):
-        parts = ["# floverse-lite results", "",
-                 f"Tables written by `python -m floverse_lite reproduce --out {args.out} --tables-only` from the "
-                 f"evaluations in {Path(args.out) / 'eval'}/<goal>/<agent>/ (each folder's run.json holds the "
-                 "settings that made it).", ""]
-    else:
-        parts = [f"# floverse-lite reproduction ({'quick smoke run' if args.quick else 'full run'})", "",
-                 f"Command: `python -m floverse_lite reproduce --out {args.out}{' --quick' if args.quick else ''}`; "
-                 f"{seconds / 60:.1f} min on {platform.processor() or platform.machine()} "
-                 f"({os.cpu_count()} CPUs), Python {platform.python_version()}.", ""]
-    if not names:
-        parts += ["No checkpoint was found, so the learned rows are empty (`-`).", ""]
-    parts += paper_tables(rows, names, out / "eval").values()
-    atomic_write(out / "results.md", "\n".join(parts).encode())
-    if not curves:
-        return
-    fig = plot_sweeps({sweep: {n: [r for r in rs if r["goal_type"] == "point"] for n, rs in by_agent.items()}
-                       for sweep, by_agent in curves.items()}, UNITS)
-    import io
-
+    fig = plot_sweeps(curves, UNITS)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
-    atomic_write(out / "sweeps.png", buf.getvalue())
+    atomic_write(path, buf.getvalue())

@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from .metrics import DIFFICULTY_BINS, paired
-from .variants import EXTRA_ROWS, NO_REFINER, title
+from .variants import EXTRA_ROWS, JOINT, NO_REFINER, title
 
 GOALS = (("point", "PointNav"), ("image", "ImageNav"), ("object", "ObjectNav"))
 BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
@@ -35,13 +35,14 @@ PAPER = {
     "table6": {"w/o refiner": {"point": (34.3, 29.2), "image": (27.7, 21.4), "object": (25.3, 19.4)},
                "ThreeDiff": {"point": (42.0, 36.4), "image": (28.9, 22.4), "object": (28.6, 22.3)}},
 }
+PAPER["table6"][EXTRA_ROWS[JOINT]] = PAPER["table6"]["ThreeDiff"]
 TITLES = {"table2": "Table 2: the floor plan (ThreeDiff vs w/o F)",
           "table3": "Table 3: single-modality training vs joint masking",
           "table4": "Table 4: baselines on PointNav (paper: HM3D)",
           "table6": "Table 6: the refiner",
           "goal given": "Object and image goals with the goal position given (classical agents need it)",
           "tried": "What was tried on the learned planner (PointNav)",
-          "views": "The floor-plan views (the kit's ablation; ThreeDiff is the lite route view)"}
+          "views": "The floor-plan views (the kit's ablation)"}
 
 
 def load_summary(path) -> dict | None:
@@ -182,12 +183,17 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
     # Table 6's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
     no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(n + NO_REFINER))
               for n in names if n == "threediff" or rows.get(n + NO_REFINER)]
+    table6 = no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]
+    if rows.get(JOINT) and not rows.get("threediff" + NO_REFINER):
+        # the second recipe's ThreeDiff has no refiner: Table 6 is it against itself + the joint stage (§5.3)
+        no_ref = [(n, s) for n, s in no_ref if n != "w/o refiner"]
+        table6 = [("w/o refiner", learned.get("ThreeDiff")), (title(JOINT), rows[JOINT])]
     parts = {"table2": results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]),
              "table3": results_table("table3", [(n, learned.get(n)) for n in
                                                 ("Point-only", "Image-only", "Object-only", "ThreeDiff")]),
              "table4": results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))],
                                      goals=(("point", "PointNav"),)),
-             "table6": results_table("table6", no_ref + [("ThreeDiff", learned.get("ThreeDiff"))])}
+             "table6": results_table("table6", table6)}
     tried = [(n, learned.get(n)) for n in ("ThreeDiff", *EXTRA_ROWS.values()) if learned.get(n)]
     if len(tried) > 1:
         parts["tried"] = results_table("tried", tried, goals=(("point", "PointNav"),))

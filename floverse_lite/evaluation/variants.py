@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 ALL_GOALS = ("point", "image", "object")
 NO_REFINER = "-no-refiner"          # label suffix of a planner evaluated without its refiner
+JOINT = "threediff_joint_refiner"   # ThreeDiff continued with the joint planner + refiner stage (§5.3, Table 6)
 
 
 class Variant(NamedTuple):
@@ -28,14 +29,20 @@ class Variant(NamedTuple):
     goals: tuple                    # goal types it is evaluated on
 
 
-VARIANTS = {"threediff": Variant("ThreeDiff", (), ALL_GOALS),
+VARIANTS = {"threediff": Variant("ThreeDiff", ("--plan-view", "ego_route"), ALL_GOALS),
             "threediff_wo_f": Variant("ThreeDiff w/o F", ("--plan-view", "none"), ALL_GOALS),
-            "point_only": Variant("Point-only", ("--modalities", "point"), ("point",)),
-            "image_only": Variant("Image-only", ("--modalities", "image"), ("image",)),
-            "object_only": Variant("Object-only", ("--modalities", "object"), ("object",)),
+            "point_only": Variant("Point-only", ("--plan-view", "ego_route", "--modalities", "point"), ("point",)),
+            "image_only": Variant("Image-only", ("--plan-view", "ego_route", "--modalities", "image"), ("image",)),
+            "object_only": Variant("Object-only", ("--plan-view", "ego_route", "--modalities", "object"),
+                                   ("object",)),
             "threediff_global": Variant("ThreeDiff, global plan view", ("--plan-view", "global"), ALL_GOALS),
             "threediff_egocentric": Variant("ThreeDiff, egocentric plan view", ("--plan-view", "egocentric"),
                                             ALL_GOALS)}
+# the second recipe's `train` options common to every variant (README, "The second recipe"; `reproduce` adds
+# --steps and each variant's own options): one 64 px depth frame as the token, the walked path, U-Net 32/64/128 x 2
+RECIPE_ARGS = ("--set", "history=1", "--set", "obs_rgb=false", "--set", "path_points=8", "--set", "image_size=64",
+               "--set", "down_dims=32,64,128", "--set", "unet_blocks=2", "--set", "route_lookahead=2.0",
+               "--batch-size", "128", "--lr", "1e-3", "--eval-every", "250", "--threads", "1")
 # row names of evaluation folders that are not trained variants (README, "Evaluation")
 EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample": "ThreeDiff, one sample",
               "threediff_joint_refiner": "ThreeDiff, joint refiner (§5.3)",
