@@ -108,6 +108,12 @@ def test_reproduce_jobs_wait_for_what_they_need_resume_and_stop_at_a_failure(tmp
     run_jobs(jobs, tmp_path / "jobs", 2, said.append)          # all done: nothing starts
     assert said == []
     assert _union([(0, 2), (1, 3), (5, 6)]) == 4
+    # a two-core job that waits for a busy core is not overtaken by the one-core jobs listed after it
+    said.clear()
+    nap = [sys.executable, "-c", "import time; time.sleep(0.5)"]
+    run_jobs([Job("n1", nap, "s"), Job("wide", nap, "s", cores=2), Job("n2", nap, "s"), Job("n3", nap, "s")],
+             tmp_path / "wide", 2, said.append)
+    assert said.index("start wide") < said.index("start n2")
     slow = [sys.executable, "-c", "import time; time.sleep(30)"]
     bad = [sys.executable, "-c", "raise SystemExit(3)"]
     with pytest.raises(subprocess.CalledProcessError, match="broken"):

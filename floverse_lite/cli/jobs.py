@@ -37,7 +37,9 @@ def _done(folder: Path, name: str) -> Path:
 
 
 def run_jobs(jobs: list[Job], folder, workers: int, say, env: dict | None = None) -> None:
-    """Run `jobs` (in list order among those ready) on `workers` cores; skip those already done.
+    """Run `jobs` on `workers` cores, skipping those already done. Among the jobs whose `after` are done, the
+    first in list order starts first, and one that waits for cores (a `cores=2` job while one core is busy)
+    holds back those after it, so a wide job is never starved by a stream of narrow ones.
 
     A job whose `after` names a job that is not in `jobs` and not done is an error. A failed command stops the
     others and raises CalledProcessError naming its log; the finished jobs keep their .done files.
@@ -59,18 +61,21 @@ def run_jobs(jobs: list[Job], folder, workers: int, say, env: dict | None = None
     while todo or running:
         free = workers - sum(min(j.cores, workers) for j, *_ in running)
         for j in list(todo):
-            if all(a in finished or a not in names for a in j.after) and min(j.cores, workers) <= free:
-                todo.remove(j)
-                free -= min(j.cores, workers)
-                if j.before is not None:
-                    j.before()
-                log = folder / f"{j.name}.log"
-                log.parent.mkdir(parents=True, exist_ok=True)
-                fh = open(log, "a")  # noqa: SIM115 (closed when the process ends)
-                say(f"start {j.name}")
-                proc = subprocess.Popen([str(a) for a in j.argv], stdout=fh, stderr=subprocess.STDOUT,
-                                        env={**os.environ, **(env or {})})
-                running.append((j, proc, time.time(), fh))
+            if not all(a in finished or a not in names for a in j.after):
+                continue
+            if min(j.cores, workers) > free:
+                break                   # a ready job waits for its cores; later jobs do not overtake it
+            todo.remove(j)
+            free -= min(j.cores, workers)
+            if j.before is not None:
+                j.before()
+            log = folder / f"{j.name}.log"
+            log.parent.mkdir(parents=True, exist_ok=True)
+            fh = open(log, "a")  # noqa: SIM115 (closed when the process ends)
+            say(f"start {j.name}")
+            proc = subprocess.Popen([str(a) for a in j.argv], stdout=fh, stderr=subprocess.STDOUT,
+                                    env={**os.environ, **(env or {})})
+            running.append((j, proc, time.time(), fh))
         if not running:
             stuck = ", ".join(j.name for j in todo)
             raise RuntimeError(f"jobs {stuck} wait on each other")
