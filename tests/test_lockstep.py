@@ -32,9 +32,12 @@ def _records(out):
 
 def test_classical_agents_give_the_records_of_the_code_before_the_generator_protocol(scenes, tmp_path):
     """tests/data/classical_records_apartment_0000.json was written by the evaluator before the protocol
-    became a generator (`run_episode` calling `agent.act` itself), with the same command."""
+    became a generator (`run_episode` calling `agent.act` itself), with the same command; spl and
+    spl_reference were rewritten with the region SPL. (astar-plan is not among them: it now follows a
+    per-episode goal field, `geometry.astar.GoalField`, whose paths cost what A*'s do but may break ties
+    otherwise; `test_goal_field.py`.)"""
     ref = json.loads(REFERENCE.read_text())
-    for agent in ("astar-plan", "straight"):
+    for agent in ("astar-plan-depth", "straight"):
         cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=120))
         evaluate(agent, scenes, tmp_path / agent, cfg, progress=False, batch=4)     # batch: learned agents only
         assert _records(tmp_path / agent) == ref[agent]

@@ -7,7 +7,12 @@ queries at least 5 m apart (the paper's minimum start-goal distance). The
 navigable map comes from `floverse_lite.geometry.navmap.navigable_map` (1 cm/px, eroded
 by the agent radius) and is downsampled to the planning cell (5 cm).
 
-Run: python -m floverse_lite.bench astar [--cell 0.05] [--repeats 5] [--queries 100]
+Then (issue 19) the `astar-plan` baseline's cost where it goes: a GoalField (one Dijkstra from the goal
+per episode, then O(path) per inference) against A* per query on the house's grid tiled 3 x 3 (a
+hospital-size grid), and `--episodes` astar-plan episodes on the house, with the goal field and with
+A* at every inference (before), the same episodes.
+
+Run: python -m floverse_lite.bench astar [--cell 0.05] [--repeats 5] [--queries 100] [--episodes 5]
 """
 from __future__ import annotations
 
@@ -25,6 +30,7 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--queries", type=int, default=100, help="random queries >= 5 m apart")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=5, help="astar-plan episodes on the house (0: none)")
     args = ap.parse_args(argv)
 
     from ..geometry.navmap import navigable_map
@@ -66,7 +72,89 @@ def main(argv=None) -> None:
     qt = np.array(qt) * 1e3
     print(f"{args.queries} random queries >= 5 m apart: median {np.median(qt):.1f} ms, "
           f"95th percentile {np.percentile(qt, 95):.1f} ms, max {qt.max():.1f} ms")
+    field_scaling(free, frame, seed=args.seed)
+    if args.episodes:
+        episodes(args.episodes, args.seed)
 
 
 if __name__ == "__main__":
     main()
+
+
+def episodes(n: int, seed: int = 0) -> None:
+    """`astar-plan` PointNav episodes on the real house under the §6.1 protocol, with the per-episode goal
+    field (the default) and with A* from the pose at every inference (before), the same episodes."""
+    import os
+
+    from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
+    from ..evaluation.baselines import AStarAgent
+    from ..evaluation.perturb import agent_plan
+    from ..evaluation.protocol import ProtocolEnv, run_episode
+    from ..evaluation.runner import EvalConfig, make_task
+    from ..samples import load_real_house
+    from ..sim.simulator import SimConfig
+
+    house = load_real_house()
+    maps = LevelMaps.build(house, 0, EpisodeConfig(), seed=seed)
+    cfg = EvalConfig()
+    cam = SimConfig(width=96, height=96, segmentation=False)
+    env = ProtocolEnv(house, 0, cfg.protocol, sim_config=cam, floor_plan=maps.floorplan, navmap=maps.navmap)
+    plan = agent_plan(house, maps, cfg)
+    eps = [sample_episode(maps, "point", episode_rng(seed, house.name, 0, k), f"house_{k}", "eval")[0]
+           for k in range(n)]
+    try:
+        for field in (True, False):
+            secs, sr, inf = [], [], 0
+            for k, ep in enumerate(eps):
+                agent = AStarAgent("plan", cam, maps, cfg.protocol.predict, goal_field=field)
+                t0 = time.perf_counter()
+                r = run_episode(env, agent, ep, make_task(ep, maps, plan, None, cfg), cfg.protocol,
+                                episode_rng(seed + 1, house.name, 0, k))
+                secs.append(time.perf_counter() - t0)
+                sr.append(r["success"])
+                inf += r["inferences"]
+            print(f"astar-plan, {'goal field per episode' if field else 'A* at every inference'}: {n} episodes on "
+                  f"the real house, mean {np.mean(secs):.2f} s, max {max(secs):.2f} s per episode "
+                  f"({inf} inferences, SR {100 * np.mean(sr):.0f} %); load average {os.getloadavg()[0]:.1f}")
+    finally:
+        env.close()
+
+
+def field_scaling(free: np.ndarray, frame, tiles: int = 3, queries: int = 5, seed: int = 0) -> None:
+    """GoalField vs A* on the house's planning grid tiled tiles x tiles (a hospital-size grid; a corridor
+    cut through the tiles' walls joins them), queries from random far starts to one goal."""
+    from ..geometry.astar import GoalField, astar_grid
+
+    from scipy.ndimage import distance_transform_edt
+
+    big = np.tile(free, (tiles, tiles))
+    H, W = big.shape
+    h, w = free.shape
+    for i in range(tiles):                                           # corridors through every tile's walls
+        big[i * h + h // 2 - 8:i * h + h // 2 + 8, 8:W - 8] = True
+        big[8:H - 8, i * w + w // 2 - 8:i * w + w // 2 + 8] = True
+    clear = distance_transform_edt(big) * frame.resolution            # the agents' clearance cost (m)
+    cost = 4.0 * np.clip((0.10 - clear) / 0.10 + 1.0, 0.0, 1.0) * (clear < 0.10)
+    from scipy import ndimage
+
+    labels, _ = ndimage.label(big)
+    cells = np.argwhere(labels == np.bincount(labels.ravel())[1:].argmax() + 1)   # the largest region
+    rng = np.random.default_rng(seed)
+    goal = cells[rng.integers(len(cells))]
+    t0 = time.perf_counter()
+    field = GoalField(big, goal, cost)
+    build = time.perf_counter() - t0
+    far = cells[np.abs(cells - goal).sum(1) > 0.5 * (H + W) / 2]
+    qa, qf = [], []
+    for s in far[rng.integers(len(far), size=queries)]:
+        t0 = time.perf_counter()
+        a = astar_grid(big, s, goal, cost)
+        qa.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        p = field.path_rc(s)
+        qf.append(time.perf_counter() - t0)
+        assert (p is None) == (not a.found) and a.found
+    area = big.sum() * frame.resolution ** 2
+    print(f"{tiles}x{tiles} tiling of that grid ({H}x{W} cells, {area:.0f} m^2 free): goal field built in "
+          f"{build * 1e3:.0f} ms, then {np.median(qf) * 1e3:.2f} ms per query; A* from far starts (with a clearance "
+          f"cost): median {np.median(qa) * 1e3:.0f} ms per query ({queries} queries)")

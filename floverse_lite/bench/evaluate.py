@@ -135,4 +135,3 @@ def _cpu() -> float:
     """CPU seconds of this process and of its finished children (the worker processes)."""
     me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
-    return 0

@@ -6,7 +6,13 @@ of a result needs learning at all:
 - `straight`: waypoints on the straight line to the goal point. It knows the
   goal and nothing of the scene.
 - `astar-plan`: A* on the floor plan alone (walls, not furniture), inflated by
-  the agent radius, replanned from the believed pose at every inference.
+  the agent radius, replanned from the believed pose at every inference. The
+  map and the goal do not change within an episode, so the cheapest path from
+  every cell is computed once per episode (`geometry.astar.GoalField`: one
+  compiled Dijkstra from the goal; the same costs as A*, so the same optimal
+  cost, ties perhaps broken otherwise) and each inference follows it; A* from
+  the pose runs only when the pose's cell is blocked on the plan (beside a wall).
+  `astar-oracle` follows a goal field on the true map the same way.
 - `astar-plan-depth`: the same plus every obstacle seen in depth so far in the
   episode (`floverse_lite.evaluation.occupancy`), also replanned every inference:
   a minimal mapping agent.
@@ -35,7 +41,7 @@ import numpy as np
 
 from ..data.episodes import LevelMaps, clearance_cost
 from ..errors import PlanningError
-from ..geometry.astar import PLANNING_CELL, plan_path, resample_path
+from ..geometry.astar import PLANNING_CELL, GoalField, plan_path, resample_path
 from ..geometry.frames import to_agent_frame
 from ..geometry.grid import GridFrame, any_pool
 from ..sim.simulator import SimConfig
@@ -78,7 +84,8 @@ class AStarAgent:
     """A* replanned every inference on the floor plan, the plan plus depth, or the true map (see the module)."""
 
     def __init__(self, source: str, camera: SimConfig | None = None, maps: LevelMaps | None = None,
-                 predict: int = 16, spacing: float = 0.10, cell: float = PLANNING_CELL, max_range: float = 5.0):
+                 predict: int = 16, spacing: float = 0.10, cell: float = PLANNING_CELL, max_range: float = 5.0,
+                 goal_field: bool = True):
         if source not in ("plan", "plan-depth", "oracle"):
             raise ValueError(f"A* source must be 'plan', 'plan-depth' or 'oracle', not {source!r}")
         if source == "oracle" and maps is None:
@@ -88,6 +95,7 @@ class AStarAgent:
         self.camera = camera or SimConfig(segmentation=False)
         self.maps, self.predict, self.spacing, self.cell, self.max_range = maps, predict, spacing, cell, max_range
         self.radius = self.camera.agent_radius
+        self.goal_field = goal_field         # plan, oracle: one GoalField per episode (False: A* at every step)
 
     def reset(self, task: Task) -> None:
         if task.goal_xy is None:
@@ -102,6 +110,13 @@ class AStarAgent:
             self.blocked, self.frame = plan_blocked(task.floor_plan, self.cell)
             self.free_static, self.cost_static = self._free_and_cost(self.blocked)
         self.obstacles = ObstacleGrid(self.frame) if self.source == "plan-depth" else None
+        self.field = None
+        if self.source != "plan-depth" and self.goal_field:  # one map, one goal per episode: one field for all steps
+            free = self.free_static.copy()
+            _clear_disc(free, self.frame, self.goal, self.radius + self.cell)
+            goal_rc = self.frame.world_to_index(self.goal)
+            if self.frame.contains(goal_rc):
+                self.field = GoalField(free, goal_rc, self.cost_static)
 
     def act(self, obs: dict) -> np.ndarray:
         pose = np.asarray(obs["pose"], float)
@@ -110,6 +125,8 @@ class AStarAgent:
             self.obstacles.add(depth_obstacles(obs["depth"], pose, self.camera, self.max_range))
             free, cost = self._free_and_cost(self.blocked | self.obstacles.seen)
             path = self._plan(free, cost, pose)
+        if path is None and self.field is not None:
+            path = self._field_path(pose)
         if path is None:
             path = self._plan(self.free_static, self.cost_static, pose)
         if path is None:
@@ -124,6 +141,16 @@ class AStarAgent:
         """(free (h, w) bool, cost (h, w)) for a blocked-cell grid: inflation by the radius, clearance cost."""
         clear = clearance_map(blocked, self.cell)                                # m from a cell centre to a wall
         return clear > self.radius, clearance_cost(clear, self.radius, CLEARANCE_MARGIN, CLEARANCE_WEIGHT)
+
+    def _field_path(self, pose: np.ndarray) -> np.ndarray | None:
+        """(N, 2) world path from the believed position along the episode's goal field, or None when its
+        cell is blocked or cut off on the plan (then `_plan` searches with the agent's disc cleared)."""
+        rc = self.field.path_rc(self.frame.world_to_index(pose[:2]))
+        if rc is None:
+            return None
+        path = self.frame.index_to_world(rc)
+        path[0], path[-1] = pose[:2], self.goal
+        return path
 
     def _plan(self, free: np.ndarray, cost: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
         """(N, 2) world path from the believed position to the goal, or None when there is none."""

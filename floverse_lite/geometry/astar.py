@@ -346,3 +346,59 @@ def _trace_rc(trace: list[int], W: int) -> np.ndarray:
 def _not_found(reason: str, expansions: int, trace: list[int], W: int, record_trace: bool) -> PlanResult:
     return PlanResult(False, reason, np.zeros((0, 2), np.int64), np.zeros((0, 2)), math.inf, math.inf,
                       expansions, _trace_rc(trace, W) if record_trace else None)
+
+
+# ----------------------------------------------------------------------------- 5. many queries to one goal
+
+
+class GoalField:
+    """Cheapest paths to one goal cell from every cell of a fixed grid: one Dijkstra, then O(path) per query.
+
+    For an agent that replans to the same goal on the same map at every step (the `astar-plan`
+    baseline): `astar_grid` from each new start searches the grid again (in Python; a query across a
+    1,000 m² building expands ~10^5 cells), while this runs one Dijkstra from the goal over the
+    reversed move graph (scipy, compiled) and answers each start by following the predecessors.
+    The moves and their costs are `astar_grid`'s (8-connected, no corner cutting, entering cell n
+    costs the move length times 1 + cost[n]), so a path found has `astar_grid`'s cost, the optimum;
+    among paths of equal cost it may pick another one.
+
+    free: (H, W) bool; goal_rc: (row, col), a free cell; cost: (H, W) extra costs >= 0 or None.
+    """
+
+    def __init__(self, free: np.ndarray, goal_rc, cost: np.ndarray | None = None):
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        free = np.asarray(free, bool)
+        H, W = free.shape
+        gr, gc = (int(v) for v in goal_rc)
+        if not (0 <= gr < H and 0 <= gc < W) or not free[gr, gc]:
+            raise PlanningError(f"goal cell ({gr}, {gc}) is off the {H}x{W} grid or not free")
+        extra = np.ones(free.shape) if cost is None else 1.0 + np.asarray(cost, float)
+        bits = allowed_moves(free)
+        flat = np.arange(H * W).reshape(H, W)
+        src, dst, w = [], [], []
+        for k, ((dr, dc), length) in enumerate(zip(MOVES, MOVE_LENGTHS)):
+            r, c = np.nonzero((bits >> k) & 1)
+            src.append(flat[r, c])
+            dst.append(flat[r + dr, c + dc])
+            w.append(length * extra[r + dr, c + dc])
+        # reversed edges (to -> from): distances from the goal on it are costs to the goal on the grid
+        graph = csr_matrix((np.concatenate(w), (np.concatenate(dst), np.concatenate(src))), shape=(H * W, H * W))
+        dist, pred = dijkstra(graph, directed=True, indices=gr * W + gc, return_predecessors=True)
+        self.shape, self.goal = (H, W), gr * W + gc
+        self.cost_to_goal = dist.reshape(H, W)      # (H, W) in cell lengths x (1 + cost); inf: cut off
+        self._next = pred                           # flat: the next cell towards the goal (-9999 none)
+
+    def path_rc(self, start_rc) -> np.ndarray | None:
+        """(N, 2) int64 (row, col) from start to goal, or None when the start cannot reach the goal."""
+        H, W = self.shape
+        r, c = (int(v) for v in start_rc)
+        if not (0 <= r < H and 0 <= c < W) or not np.isfinite(self.cost_to_goal[r, c]):
+            return None
+        cells, i, nxt = [r * W + c], r * W + c, self._next
+        while i != self.goal:
+            i = int(nxt[i])
+            cells.append(i)
+        flat = np.asarray(cells, np.int64)
+        return np.stack([flat // W, flat % W], axis=1)
