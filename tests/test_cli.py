@@ -135,13 +135,18 @@ def test_reproduce_full_run_is_the_second_recipe_with_every_row():
     a = argparse.Namespace(train_scenes=200, episodes_per_scene=6, eval_scenes=40, episodes=200, episodes_other=100,
                            train_steps=2500, refiner_steps=300, workers=2)
     jobs = {j.name: j for j in full_jobs(a, Path("/nowhere"))}
-    assert jobs["dagger/1"].after == ("train/round0",) and jobs["train/round1"].after == ("dagger/1",)
-    assert jobs["dagger/2"].after == ("train/round1",)
-    assert all(jobs[f"train/{n}"].after == ("dagger/2",) for n in VARIANTS)
+    assert jobs["dagger/1/0"].after == jobs["dagger/1/1"].after == ("train/round0",)
+    assert jobs["train/round1"].after == ("dagger/1/0", "dagger/1/1") and "--shard" in jobs["dagger/1/1"].argv
+    assert jobs["dagger/2/1"].after == ("train/round1",)
+    assert all(jobs[f"train/{n}"].after == ("dagger/2/0", "dagger/2/1") for n in VARIANTS)
     assert "--dagger-path" in jobs["train/round1"].argv and "none" in jobs["train/round1"].argv
     per = {n: int(j.argv[j.argv.index("--episodes-per-scene") + 1]) for n, j in jobs.items() if n.startswith("eval")}
+    shard = {n: j.argv[j.argv.index("--shard") + 1] if "--shard" in j.argv else "0/1" for n, j in jobs.items()
+             if n.startswith("eval")}
     assert per["eval/object/threediff"] == per["eval/image/threediff-seen"] == 5        # 200 in 40 apartments
-    assert per["eval/point/point_only"] == per["eval/object/threediff_wo_f"] == 3       # >= 100
+    assert shard["eval/object/threediff"] == shard["eval/point/astar-plan"] == "0/1"
+    assert per["eval/point/point_only"] == per["eval/object/threediff_wo_f"] == 5       # 100: ThreeDiff's
+    assert shard["eval/point/point_only"] == shard["eval/object/threediff_wo_f-seen"] == "0/2"   # in 20 apartments
     assert "eval/image/point_only" not in jobs and "eval/object/threediff_joint_refiner" in jobs
     assert all(a in jobs for j in jobs.values() for a in j.after)
 

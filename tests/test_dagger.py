@@ -29,8 +29,11 @@ def _files(root):
 def test_dagger_round(tmp_path, cut_bundled_dataset):
     # the bundled dataset cut to one train scene and its eval scene, twice
     a, b = cut_bundled_dataset(tmp_path / "a", SCENE), cut_bundled_dataset(tmp_path / "b", SCENE)
-    # a: stopped after one episode, then resumed; b: in one go, through the command line
-    first = dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, max_episodes=1, **FAST)
+    # a: the other shard of two (the one train scene is the first's: nothing to do), then stopped after one
+    # episode of shard 0/2, then resumed unsharded; b: in one go, through the command line
+    assert dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, shard=(1, 2), **FAST)["episodes"] == 0
+    assert _files(a) == {}
+    first = dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, max_episodes=1, shard=(0, 2), **FAST)
     assert first["episodes"] == 1
     dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, **FAST)
     assert main(["dagger", "--data", str(b), "--scenes", str(SAMPLES_DIR / "scenes"), "--checkpoint", str(PLANNER),
@@ -95,6 +98,8 @@ def test_dagger_bad_arguments(tmp_path):
         dagger_round(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", PLANNER, 0)
     with pytest.raises(ValueError, match="contact_share"):
         dagger_round(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", PLANNER, 1, contact_share=2.0)
+    with pytest.raises(ValueError, match="shard"):
+        dagger_round(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", PLANNER, 1, shard=(2, 2))
     assert not recovery_path(SAMPLES_DIR / "dataset", scene_episodes(SAMPLES_DIR / "dataset", SCENE)[0],
                              "dagger_1").exists()
 

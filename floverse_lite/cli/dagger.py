@@ -16,6 +16,8 @@ def register(sub) -> None:
     p.add_argument("--episodes-per-scene", type=int, default=None, help="only the first N episodes of each scene")
     p.add_argument("--n-samples", type=int, default=30, help="trajectories sampled per inference (default 30)")
     p.add_argument("--max-steps", type=int, default=500, help="T_max in executed waypoints (default 500)")
+    p.add_argument("--shard", default="0/1",
+                   help="i/N: only every N-th train scene from the i-th (N processes make one round's files)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=run)
 
@@ -24,9 +26,14 @@ def run(args) -> int:
     from ..evaluation.dagger import dagger_round
     from ..evaluation.protocol import ProtocolConfig
 
+    try:
+        shard = tuple(int(v) for v in args.shard.split("/"))
+        assert len(shard) == 2
+    except (ValueError, AssertionError):
+        raise ValueError(f"--shard must look like i/N (e.g. 0/2), not {args.shard!r}") from None
     protocol = ProtocolConfig(n_samples=args.n_samples, max_steps=args.max_steps)
     r = dagger_round(args.data, args.scenes, args.checkpoint, args.round, args.per_episode, args.contact_share,
-                     args.batch, args.seed, protocol, args.episodes_per_scene)
+                     args.batch, args.seed, protocol, args.episodes_per_scene, shard=shard)
     print(f"round {r['round']}: {r['episodes']} train episodes, planner SR {r['success_rate']}; "
           f"{r['visited']} states visited ({r['visited_contact']} after a collision), {r['kept']} labelled "
           f"({r['kept_contact']} after a collision); wrote {args.data}/dagger_{r['round']}.json")

@@ -7,12 +7,14 @@ command also resumes its own work: a training run from its checkpoint, an evalua
              (seeded 50000..: never trained on);
 2. dataset:  `collect` on the train scenes into DIR/dataset (6 expert episodes per apartment);
 3. chain:    the second recipe's DAgger chain (README, "The second recipe"): a point-only round-0 planner, DAgger
-             round 1 on its states, the round-1 all-goal planner, DAgger round 2 on its states;
+             round 1 on its states, the round-1 all-goal planner, DAgger round 2 on its states (each round in
+             `--workers` processes over disjoint train scenes);
 4. variants: every planner variant (`variants.VARIANTS`) trained on the expert's samples and both DAgger rounds,
              and ThreeDiff continued with 300 joint planner + refiner steps (§5.3, Table 6);
 5. evaluate: the classical agents on PointNav and every variant on its goal types in the eval scenes
              (ThreeDiff at least `--episodes` per goal type, with the mean and with the seen check; the other
-             rows at least `--episodes-other`), into DIR/eval/<goal>/<agent>/;
+             rows at least `--episodes-other`, ThreeDiff's episodes in every N-th apartment), into
+             DIR/eval/<goal>/<agent>/;
 6. sweeps:   pose noise and wrong plans for the A* agents and ThreeDiff, DIR/sweeps/<agent>/<sweep>/<value>/;
 7. tables:   DIR/results.md (Tables 2, 3, 4, 6 with 95% intervals beside the paper's numbers, plan views,
              difficulty, outcomes, paired comparisons, the stage times) and DIR/sweeps.png.
@@ -98,26 +100,37 @@ def full_jobs(args, out: Path) -> list[Job]:
         return Job(f"train/{name}", _cli("train", "--data", ds, "--out", ck / name, *recipe, *extra), stage,
                    after=after)
 
+    shards = max(1, args.workers)
+
     def dagger(k, planner):
-        return Job(f"dagger/{k}", _cli("dagger", "--data", ds, "--scenes", sc / "train", "--checkpoint",
-                                       ck / planner / "checkpoint.pt", "--round", k, "--episodes-per-scene", 3),
-                   "chain", after=(f"train/{planner}",))
+        # one round in `shards` processes over disjoint train scenes: the files one process makes (`dagger --shard`)
+        return [Job(f"dagger/{k}/{i}", _cli("dagger", "--data", ds, "--scenes", sc / "train", "--checkpoint",
+                                            ck / planner / "checkpoint.pt", "--round", k, "--episodes-per-scene", 3,
+                                            "--shard", f"{i}/{shards}"), "chain", after=(f"train/{planner}",))
+                for i in range(shards)]
+
+    def rounds(k):
+        return tuple(f"dagger/{k}/{i}" for i in range(shards))
 
     # the DAgger chain (README, "The second recipe"; data_samples/README.md has the same commands)
-    jobs += [train("round0", "--modalities", "point", stage="chain"), dagger(1, "round0"),
+    jobs += [train("round0", "--modalities", "point", stage="chain"), *dagger(1, "round0"),
              train("round1", "--plan-view", "ego_route", "--dagger", 1, "--dagger-path", "none",
-                   after=("dagger/1",), stage="chain"), dagger(2, "round1")]
-    jobs += [train(n, *v.train_args, "--dagger", 2, after=("dagger/2",)) for n, v in VARIANTS.items()]
+                   after=rounds(1), stage="chain"), *dagger(2, "round1")]
+    jobs += [train(n, *v.train_args, "--dagger", 2, after=rounds(2)) for n, v in VARIANTS.items()]
     # Table 6: ThreeDiff's finished planner continued with the joint stage (train resumes a copy of its run)
     jobs.append(Job(f"train/{JOINT}", train(JOINT, *VARIANTS["threediff"].train_args, "--dagger", 2, "--refiner",
                                             "--refiner-steps", args.refiner_steps).argv, "variants",
                     after=("train/threediff",), before=lambda: _copy_run(ck / "threediff", ck / JOINT)))
-    per = lambda n: math.ceil(n / args.eval_scenes)  # noqa: E731  (episodes per apartment)
-    learned = [("threediff", "", per(args.episodes)), ("threediff", SEEN, per(args.episodes))]
-    learned += [(n, s, per(args.episodes_other)) for n in [*VARIANTS, JOINT] if n != "threediff"
+    per = math.ceil(args.episodes / args.eval_scenes)        # ThreeDiff's episodes per apartment
+    # the other rows: the same episodes per apartment in every N-th apartment, so their episodes are ThreeDiff's
+    # (paired tables) and at least --episodes-other of them
+    every = max(1, args.eval_scenes * per // max(1, args.episodes_other))
+    while every > 1 and math.ceil(args.eval_scenes / every) * per < args.episodes_other:
+        every -= 1
+    learned = [("threediff", "", per, 1), ("threediff", SEEN, per, 1)]
+    learned += [(n, s, per, every) for n in [*VARIANTS, JOINT] if n != "threediff"
                 for s in ((SEEN,) if n == "threediff_wo_f" else ()) + ("",)]
-    jobs += _eval_jobs(learned, {n: ck / n / "checkpoint.pt" for n in [*VARIANTS, JOINT]}, sc / "eval", out,
-                       per(args.episodes))
+    jobs += _eval_jobs(learned, {n: ck / n / "checkpoint.pt" for n in [*VARIANTS, JOINT]}, sc / "eval", out, per)
     jobs += _sweep_jobs(ck / "threediff" / "checkpoint.pt", _subset(sc / "eval", sc / "sweep", SWEEP_SCENES),
                         out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",))
     return jobs
@@ -130,7 +143,7 @@ def quick_jobs(out: Path) -> list[Job]:
 
     scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3)
     ckpts = {BUNDLED.get(p.stem, p.stem): p for p in sorted(SAMPLES_DIR.glob("*.pt"))}
-    learned = [(n, s, 1) for n in ckpts for s in (("", SEEN) if n == "threediff" else ("",))]
+    learned = [(n, s, 1, 1) for n in ckpts for s in (("", SEEN) if n == "threediff" else ("",))]
     jobs = _eval_jobs(learned, ckpts, scenes, out, 2, after=(), quick=True)
     return jobs + _sweep_jobs(ckpts["threediff"], _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2), out,
                               1, {"classical": {"pose_xy": (0.25,)}, "learned": {"pose_xy": (0.25,)}}, (), ())
@@ -143,14 +156,16 @@ def _evaluate(agent, scenes, folder: Path, goal: str, per_scene: int, *extra) ->
 
 def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scene: int, after=None,
                quick: bool = False) -> list[Job]:
-    """Evaluation jobs: (variant, label suffix, episodes per apartment) for each learned row on its goal types,
-    then the classical agents on PointNav. A learned job waits for its variant's training (unless `after`)."""
+    """Evaluation jobs: (variant, label suffix, episodes per apartment, every N-th apartment) for each learned row
+    on its goal types, then the classical agents on PointNav. A learned job waits for its variant's training
+    (unless `after`)."""
     from ..evaluation.tables import BASELINE_ROWS
 
     jobs = []
-    for name, suffix, per_scene in learned:
+    for name, suffix, per_scene, every in learned:
         label = name + suffix
-        extra = ("--aggregation", "seen") if suffix == SEEN else ()
+        extra = (("--aggregation", "seen") if suffix == SEEN else ()) + (("--shard", f"0/{every}") if every > 1
+                                                                          else ())
         for goal in goal_types(label, quick=quick):
             jobs.append(Job(f"eval/{goal}/{label}", _evaluate(ckpts[name], scenes, out / "eval" / goal / label, goal,
                                                               per_scene, *extra), "evaluate",

@@ -111,10 +111,13 @@ def label_states(maps, sim, goal_xy, poses, contact, per_episode: int, contact_s
 def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8, contact_share: float = 0.5,
                  batch: int = 8, seed: int = 0, protocol: ProtocolConfig | None = None,
                  episodes_per_scene: int | None = None, max_episodes: int | None = None,
-                 progress: bool = True) -> dict:
+                 progress: bool = True, shard: tuple[int, int] = (0, 1)) -> dict:
     """Run one DAgger round (module docstring); returns the round's summary (also DS/dagger_<K>.json).
 
     max_episodes: stop after running this many episodes in this call (the rest on a rerun).
+    shard (i, N): only every N-th train scene from the i-th. N processes with i = 0..N-1 make the files one
+    process makes (each episode's generators depend on its id alone, and lock-step batch mates do not change
+    an episode); each rewrites DS/dagger_<K>.json counting every file so far, so the last to end counts all.
     """
     from tqdm import tqdm
 
@@ -126,6 +129,9 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
         raise ValueError(f"contact_share must lie in [0, 1], got {contact_share}")
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
+    i, n = shard
+    if not 0 <= i < n:
+        raise ValueError(f"shard must be i/N with 0 <= i < N, got {i}/{n}")
     if not Path(checkpoint).is_file():
         raise EpisodeError(f"checkpoint {checkpoint} not found")
     root, scenes_dir = Path(root), Path(scenes_dir)
@@ -139,7 +145,7 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
     factory = learned_factory(checkpoint)
     served = tuple(peek(checkpoint).config.get("modalities", GOAL_TYPES))
     left = max_episodes
-    for name in tqdm(names, desc=f"dagger {round_}", unit="scene", disable=not progress):
+    for name in tqdm(names[i::n], desc=f"dagger {round_}", unit="scene", disable=not progress):
         eps = scene_episodes(root, name)[:episodes_per_scene]
         todo = [e for e in eps if not recovery_path(root, e, folder).is_file()]
         if left is not None:
