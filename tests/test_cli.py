@@ -97,13 +97,22 @@ def test_reproduce_jobs_wait_for_what_they_need_resume_and_stop_at_a_failure(tmp
     read = [sys.executable, "-c", f"print(open({str(tmp_path / 'a.txt')!r}).read() + 'b')"]
     jobs = [Job("x/b", read, "second", after=("x/a",)), Job("x/a", make, "first"),
             Job("c", [sys.executable, "-c", "print('c')"], "first")]
+    # "c" was started by an earlier run that was killed after 60 s: that attempt counts in its time
+    import json
+    import time
+
+    (tmp_path / "jobs").mkdir()
+    (tmp_path / "jobs" / "c.running").write_text(json.dumps({"stage": "first",
+                                                             "attempts": [[time.time() - 100, time.time() - 40]]}))
     run_jobs(jobs, tmp_path / "jobs", 2, said.append)
+    c = json.loads((tmp_path / "jobs" / "c.done").read_text())
+    assert len(c["attempts"]) == 2 and c["seconds"] >= 60 and not (tmp_path / "jobs" / "c.running").exists()
     assert (tmp_path / "jobs" / "x" / "b.log").read_text() == "ab\n"
     assert said.index("start x/b") > said.index("start x/a") and sum(s.startswith("finished") for s in said) == 3
     times = stage_times(tmp_path / "jobs")
     assert times["first"]["jobs"] == 2 and times["second"]["jobs"] == 1 and times["all"]["jobs"] == 3
-    assert 1.0 <= times["first"]["wall_min"] * 60 <= times["first"]["core_min"] * 60
-    assert times["all"]["wall_min"] <= times["first"]["wall_min"] + times["second"]["wall_min"]
+    assert 61.0 <= times["first"]["wall_min"] * 60 <= times["first"]["core_min"] * 60
+    assert times["all"]["wall_min"] <= times["first"]["wall_min"] + times["second"]["wall_min"] + 1e-9
     said.clear()
     run_jobs(jobs, tmp_path / "jobs", 2, said.append)          # all done: nothing starts
     assert said == []

@@ -6,6 +6,10 @@ FOLDER/<name>.done records {"stage", "start", "end", "seconds"} (epoch seconds).
 .done file, so an interrupted run resumes where it stopped; every command the kit runs here resumes its own work
 too (a training run from its last checkpoint, an evaluation episode by episode).
 
+A job stopped with its run (a kill, the end of a session) leaves FOLDER/<name>.running, its start and the last
+time the runner saw it alive (refreshed every 10 s); the next run keeps that interval as an earlier attempt,
+and the .done file lists every attempt, so a job resumed over several runs is timed over all of them.
+
 `stage_times(FOLDER)` reads the .done files back: per stage, the jobs, their summed minutes (core-minutes: a
 job holds `cores` cores) and the stage's wall time, the time during which at least one of its jobs ran. Stages
 overlap (the classical evaluations run beside the training chain), so the walls add up to more than the run's
@@ -32,8 +36,25 @@ class Job:
     before: Callable | None = None   # called in this process right before the command starts
 
 
+BEAT = 10.0      # seconds between a running job's .running updates
+
+
 def _done(folder: Path, name: str) -> Path:
     return folder / f"{name}.done"
+
+
+def _earlier_attempts(folder: Path, name: str) -> list[list[float]]:
+    """[start, last seen] of each earlier run's attempt at job `name` (from its .running file)."""
+    p = folder / f"{name}.running"
+    if not p.is_file():
+        return []
+    return json.loads(p.read_text()).get("attempts", [])
+
+
+def _beat(folder: Path, name: str, stage: str, attempts: list, start: float) -> None:
+    from ..fileio import atomic_write_json
+
+    atomic_write_json(folder / f"{name}.running", {"stage": stage, "attempts": [*attempts, [start, time.time()]]})
 
 
 def run_jobs(jobs: list[Job], folder, workers: int, say, env: dict | None = None) -> None:
@@ -58,6 +79,8 @@ def run_jobs(jobs: list[Job], folder, workers: int, say, env: dict | None = None
     todo = [j for j in jobs if j.name not in finished]
     workers = max(1, workers)
     running: list[tuple[Job, subprocess.Popen, float, object]] = []
+    earlier: dict[str, list] = {}            # each started job's attempts in earlier runs
+    last_beat = time.time()
     while todo or running:
         free = workers - sum(min(j.cores, workers) for j, *_ in running)
         for j in list(todo):
@@ -75,14 +98,21 @@ def run_jobs(jobs: list[Job], folder, workers: int, say, env: dict | None = None
             say(f"start {j.name}")
             proc = subprocess.Popen([str(a) for a in j.argv], stdout=fh, stderr=subprocess.STDOUT,
                                     env={**os.environ, **(env or {})})
-            running.append((j, proc, time.time(), fh))
+            start = time.time()
+            earlier[j.name] = _earlier_attempts(folder, j.name)
+            _beat(folder, j.name, j.stage, earlier[j.name], start)
+            running.append((j, proc, start, fh))
         if not running:
             stuck = ", ".join(j.name for j in todo)
             raise RuntimeError(f"jobs {stuck} wait on each other")
         time.sleep(0.5)
+        beat = time.time() - last_beat > BEAT
+        last_beat = time.time() if beat else last_beat
         for item in list(running):
             j, proc, start, fh = item
             if proc.poll() is None:
+                if beat:
+                    _beat(folder, j.name, j.stage, earlier[j.name], start)
                 continue
             running.remove(item)
             fh.close()
@@ -93,8 +123,10 @@ def run_jobs(jobs: list[Job], folder, workers: int, say, env: dict | None = None
                     other_fh.close()
                 raise subprocess.CalledProcessError(proc.returncode, f"{j.name} (log: {folder / j.name}.log)")
             end = time.time()
-            atomic_write_json(_done(folder, j.name), {"stage": j.stage, "start": start, "end": end,
-                                                       "seconds": round(end - start, 1)})
+            attempts = [*earlier[j.name], [start, end]]
+            atomic_write_json(_done(folder, j.name), {"stage": j.stage, "start": start, "end": end, "attempts": attempts,
+                                                       "seconds": round(sum(b - a for a, b in attempts), 1)})
+            (folder / f"{j.name}.running").unlink(missing_ok=True)
             finished.add(j.name)
             say(f"finished {j.name} in {end - start:.0f} s")
 
@@ -114,12 +146,13 @@ def stage_times(folder) -> dict:
     plus "all": the run's wall minutes (the union over every job)."""
     done = [json.loads(p.read_text()) for p in sorted(Path(folder).rglob("*.done"))]
     by: dict[str, list] = {}
-    for d in sorted(done, key=lambda d: d["start"]):
+    for d in sorted(done, key=lambda d: d.get("attempts", [[d["start"]]])[0][0]):     # by first start
         by.setdefault(d["stage"], []).append(d)
-    out = {s: {"jobs": len(ds), "core_min": sum(d["seconds"] for d in ds) / 60,
-               "wall_min": _union([(d["start"], d["end"]) for d in ds]) / 60} for s, ds in by.items()}
+    spans = lambda ds: [tuple(a) for d in ds for a in d.get("attempts", [(d["start"], d["end"])])]  # noqa: E731
+    out = {s: {"jobs": len(ds), "core_min": sum(d["seconds"] for d in ds) / 60, "wall_min": _union(spans(ds)) / 60}
+           for s, ds in by.items()}
     out["all"] = {"jobs": len(done), "core_min": sum(d["seconds"] for d in done) / 60,
-                  "wall_min": _union([(d["start"], d["end"]) for d in done]) / 60}
+                  "wall_min": _union(spans(done)) / 60}
     return out
 
 
