@@ -474,6 +474,14 @@ def test_evaluate_writes_resumes_refuses_other_settings_and_shards(tmp_path):
         evaluate("straight", scenes, tmp_path / "sharded", cfg, shard=(i, 2), progress=False)
     sharded = [r for f in sorted((tmp_path / "sharded").glob("episodes*.jsonl")) for r in read_records(f)]
     assert sorted((r["episode_id"], r["steps"]) for r in sharded) == sorted((r["episode_id"], r["steps"]) for r in recs)
+    # bundled results store their records gzipped: the same records come back
+    import gzip
+
+    from floverse_lite.evaluation.runner import folder_records
+
+    (tmp_path / "gz").mkdir()
+    (tmp_path / "gz" / "episodes.jsonl.gz").write_bytes(gzip.compress((out / "episodes.jsonl").read_bytes()))
+    assert folder_records(tmp_path / "gz") == read_records(out / "episodes.jsonl") == again
     with pytest.raises(ValueError, match="goal position"):
         evaluate("astar-plan", scenes, tmp_path / "o", EvalConfig(goal_types=("object",)), progress=False)
     # the command line reads the same folder (nothing left to run) and prints the table

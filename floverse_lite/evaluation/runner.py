@@ -160,17 +160,26 @@ def write_summary(out_dir) -> dict:
 
 
 def folder_records(out_dir) -> list[dict]:
-    """Every episode record of an evaluation folder (all its episodes*.jsonl, shards included; [] when none)."""
-    return [r for p in sorted(Path(out_dir).glob("episodes*.jsonl")) for r in read_records(p)]
+    """Every episode record of an evaluation folder (all its episodes*.jsonl, shards included, and any
+    episodes*.jsonl.gz, as bundled results are stored; [] when none)."""
+    d = Path(out_dir)
+    return [r for p in sorted([*d.glob("episodes*.jsonl"), *d.glob("episodes*.jsonl.gz")]) for r in read_records(p)]
 
 
 def read_records(path, repair: bool = False) -> list[dict]:
-    """The JSON lines of `path` ([] when absent). A last line cut by a kill is dropped (and, with
-    `repair`, removed from the file so appending continues cleanly); a bad line elsewhere is an error."""
+    """The JSON lines of `path` ([] when absent; NAME.jsonl.gz is read through gzip). A last line cut by a
+    kill is dropped (and, with `repair`, removed from the file so appending continues cleanly); a bad line
+    elsewhere is an error."""
     p = Path(path)
     if not p.is_file():
         return []
-    lines = p.read_text().splitlines()
+    if p.suffix == ".gz":
+        import gzip
+
+        lines = gzip.decompress(p.read_bytes()).decode().splitlines()
+        repair = False                  # a compressed file is a finished one: never rewritten here
+    else:
+        lines = p.read_text().splitlines()
     out = []
     for k, line in enumerate(lines):
         try:
