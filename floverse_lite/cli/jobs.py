@@ -159,5 +159,6 @@ def stage_times(folder) -> dict:
 def stage_table(times: dict) -> str:
     """`stage_times` as a Markdown table."""
     rows = ["| stage | jobs | wall min | job min (summed) |", "|---|---|---|---|"]
-    rows += [f"| {s} | {t['jobs']} | {t['wall_min']:.1f} | {t['core_min']:.1f} |" for s, t in times.items()]
+    rows += [f"| {'whole run' if s == 'all' else s} | {t['jobs']} | {t['wall_min']:.1f} | {t['core_min']:.1f} |"
+             for s, t in times.items()]
     return "\n".join(rows) + "\n"
