@@ -143,6 +143,8 @@ def test_reproduce_full_run_is_the_second_recipe_with_every_row():
 
     a = argparse.Namespace(train_scenes=200, episodes_per_scene=6, eval_scenes=40, episodes=200, episodes_other=100,
                            train_steps=2500, refiner_steps=300, workers=2)
+    order = [j.name for j in full_jobs(a, Path("/nowhere"))]
+    assert order.index("train/threediff") < order.index("eval/point/threediff-seen") < order.index("train/point_only")
     jobs = {j.name: j for j in full_jobs(a, Path("/nowhere"))}
     assert jobs["dagger/1/0"].after == jobs["dagger/1/1"].after == ("train/round0",)
     assert jobs["train/round1"].after == ("dagger/1/0", "dagger/1/1") and "--shard" in jobs["dagger/1/1"].argv

@@ -133,7 +133,12 @@ def full_jobs(args, out: Path) -> list[Job]:
     jobs += _eval_jobs(learned, {n: ck / n / "checkpoint.pt" for n in [*VARIANTS, JOINT]}, sc / "eval", out, per)
     jobs += _sweep_jobs(ck / "threediff" / "checkpoint.pt", _subset(sc / "eval", sc / "sweep", SWEEP_SCENES),
                         out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",))
-    return jobs
+    # ThreeDiff's own evaluations right after its training, before the other variants': the headline rows come
+    # first, and a run stopped part way has them
+    head = [j for j in jobs if j.name.startswith("eval/") and j.name.split("/")[-1] in ("threediff", "threediff" + SEEN)]
+    rest = [j for j in jobs if j not in head]
+    k = [j.name for j in rest].index("train/threediff") + 1
+    return rest[:k] + head + rest[k:]
 
 
 def quick_jobs(out: Path) -> list[Job]:
