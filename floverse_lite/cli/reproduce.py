@@ -35,7 +35,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..evaluation.variants import BUNDLED, JOINT, RECIPE_ARGS, VARIANTS, checkpoint_name, goal_types
+from ..evaluation.variants import BUNDLED, JOINT, RECIPE_ARGS, VARIANTS, goal_types
 from .jobs import Job, run_jobs, stage_table, stage_times
 
 TRAIN_SEED, EVAL_SEED = 1000, 50000
@@ -214,8 +214,8 @@ def _copy_run(src: Path, dst: Path) -> None:
 
 
 def _subset(scenes: Path, where: Path, n: int) -> Path:
-    """A folder of links to the first n scenes of `scenes` (made before the scenes exist: the links are drawn
-    again whenever this is called, so call it once more after the scenes are written)."""
+    """A folder of links to the first n scenes of `scenes`. Made when the jobs are built, before the full run's
+    eval apartments exist: then the links are to the names they will have (apartment_50000, ...)."""
     where.mkdir(parents=True, exist_ok=True)
     names = [f"apartment_{EVAL_SEED + i:05d}" for i in range(n)] if not scenes.is_dir() else \
         [p.name for p in sorted(q for q in scenes.iterdir() if (q / "scene.json").is_file())[:n]]
@@ -224,13 +224,6 @@ def _subset(scenes: Path, where: Path, n: int) -> Path:
         if not link.is_symlink():
             link.symlink_to((scenes / name).resolve(), target_is_directory=True)
     return where
-
-
-def find_checkpoints(folder: Path) -> list[Path]:
-    """Checkpoints in `folder`: NAME.pt files and NAME/checkpoint.pt run folders, sorted by name."""
-    if not folder.is_dir():
-        return []
-    return sorted(list(folder.glob("*.pt")) + list(folder.glob("*/checkpoint.pt")), key=checkpoint_name)
 
 
 def sweep_curves(folder: Path) -> dict:
