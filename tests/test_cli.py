@@ -186,3 +186,26 @@ def test_evaluate_bad_shard_and_missing_agent_are_one_error_line_with_status_2(t
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("error: ") and says in err[0], err
     assert not (tmp_path / "o").exists()                     # refused before anything was written
+
+
+def test_evaluate_sweep_option_is_the_sweeps_module_setting():
+    """`evaluate --sweep NAME VALUE` (what `reproduce` runs for each sweep point) is `sweeps.sweep_config`."""
+    import argparse
+
+    import pytest
+
+    from floverse_lite.cli import evaluate as ev
+    from floverse_lite.evaluation.sweeps import sweep_config
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    ev.register(sub)
+    parser = sub.choices["evaluate"]
+    base = ev.config_from_args(parser.parse_args(["--agent", "straight", "--scenes", "s", "--out", "o"]))
+    for name, value in (("pose_xy", "0.5"), ("plan_rotate", "5"), ("plan_shift", "1")):
+        args = parser.parse_args(["--agent", "straight", "--scenes", "s", "--out", "o", "--sweep", name, value])
+        assert ev.config_from_args(args) == sweep_config(base, name, float(value)) != base
+    with pytest.raises(ValueError, match="unknown sweep"):
+        ev.config_from_args(parser.parse_args(["--agent", "a", "--scenes", "s", "--out", "o", "--sweep", "x", "1"]))
+    with pytest.raises(ValueError, match="needs a number"):
+        ev.config_from_args(parser.parse_args(["--agent", "a", "--scenes", "s", "--out", "o", "--sweep", "pose_xy",
+                                               "far"]))

@@ -36,6 +36,9 @@ def register(sub) -> None:
     p.add_argument("--plan-shift", type=float, default=0.0, help="plan shifted along +x, metres")
     p.add_argument("--plan-rotate", type=float, default=0.0, help="plan rotated about its centre, degrees")
     p.add_argument("--plan-scale", type=float, default=1.0, help="plan scaled about its centre")
+    p.add_argument("--sweep", nargs=2, default=None, metavar=("NAME", "VALUE"),
+                   help="one robustness sweep point (evaluation.sweeps: pose_xy, pose_yaw, plan_shift, plan_rotate, "
+                        "plan_scale, plan_preset), set after the options above")
     p.add_argument("--strip", default=None, metavar="EPISODE_ID",
                    help="also write OUT/strip_<id>.png: the views and trajectories of one recorded episode")
     p.set_defaults(func=run)
@@ -48,10 +51,20 @@ def config_from_args(args):
     protocol = ProtocolConfig(n_samples=args.samples, aggregation=args.aggregation, safety=not args.no_safety,
                               oracle_recovery=args.oracle_recovery, goal_position_given=args.goal_position_given,
                               pose_noise_xy=args.pose_noise[0], pose_noise_yaw=math.radians(args.pose_noise[1]))
-    return EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
-                      episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
-                      protocol=protocol, plan=args.plan, plan_shift=args.plan_shift,
-                      plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
+    cfg = EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
+                     episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
+                     protocol=protocol, plan=args.plan, plan_shift=args.plan_shift,
+                     plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
+    if getattr(args, "sweep", None):
+        from ..evaluation.sweeps import sweep_config
+
+        name, value = args.sweep
+        try:
+            value = float(value)
+        except ValueError:
+            raise ValueError(f"--sweep {name} needs a number, not {value!r}") from None
+        cfg = sweep_config(cfg, name, value)          # ValueError naming the sweeps for an unknown one
+    return cfg
 
 
 def shown_labels(labels: dict) -> dict:

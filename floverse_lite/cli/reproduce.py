@@ -33,6 +33,7 @@ import os
 import shutil
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from ..evaluation.variants import BUNDLED, JOINT, RECIPE_ARGS, VARIANTS, goal_types
@@ -118,9 +119,9 @@ def full_jobs(args, out: Path) -> list[Job]:
                    after=rounds(1), stage="chain"), *dagger(2, "round1")]
     jobs += [train(n, *v.train_args, "--dagger", 2, after=rounds(2)) for n, v in VARIANTS.items()]
     # Table 6: ThreeDiff's finished planner continued with the joint stage (train resumes a copy of its run)
-    jobs.append(Job(f"train/{JOINT}", train(JOINT, *VARIANTS["threediff"].train_args, "--dagger", 2, "--refiner",
-                                            "--refiner-steps", args.refiner_steps).argv, "variants",
-                    after=("train/threediff",), before=lambda: _copy_run(ck / "threediff", ck / JOINT)))
+    jobs.append(replace(train(JOINT, *VARIANTS["threediff"].train_args, "--dagger", 2, "--refiner", "--refiner-steps",
+                              args.refiner_steps, after=("train/threediff",)),
+                        before=lambda: _copy_run(ck / "threediff", ck / JOINT)))
     per = math.ceil(args.episodes / args.eval_scenes)        # ThreeDiff's episodes per apartment
     # the other rows: the same episodes per apartment in every N-th apartment, so their episodes are ThreeDiff's
     # (paired tables) and at least --episodes-other of them
@@ -187,15 +188,13 @@ def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values
     """Sweep jobs: the unperturbed run (zero/0) and each value of values["classical"] for the A* agents and of
     values["learned"] for ThreeDiff (mean and seen); the A* jobs wait for `after`, ThreeDiff's also for
     `learned_after`."""
-    flags = {"pose_xy": lambda v: ("--pose-noise", v, 0), "plan_shift": lambda v: ("--plan-shift", v),
-             "plan_rotate": lambda v: ("--plan-rotate", v)}
     agents = [("astar-plan", "astar-plan", (), "classical"), ("astar-plan-depth", "astar-plan-depth", (), "classical"),
               ("threediff", threediff, (), "learned"), ("threediff" + SEEN, threediff, ("--aggregation", "seen"),
                                                         "learned")]
     jobs = []
     for label, agent, extra, kind in agents:
         wait = after if kind == "classical" else (*after, *learned_after)
-        points = [("zero", 0, ())] + [(s, v, flags[s](v)) for s, vs in values[kind].items() for v in vs]
+        points = [("zero", 0, ())] + [(s, v, ("--sweep", s, v)) for s, vs in values[kind].items() for v in vs]
         for sweep, v, f in points:
             folder = out / "sweeps" / label / sweep / f"{v:g}"
             jobs.append(Job(f"sweep/{label}/{sweep}/{v:g}", _evaluate(agent, scenes, folder, "point", per_scene,
