@@ -285,6 +285,43 @@ def test_paired_comparison_on_shared_episodes():
     assert "| A | B | 10 | 80.0 | 20.0 | 6 | 0 | 0.03 |" in md
 
 
+def test_sweep_tables_read_each_point_and_pair_on_its_episodes(tmp_path):
+    """sweep_tables: one row per point (unperturbed first, sweeps in SWEEPS order), gzipped bundled records
+    read like plain ones, and the learned agent paired with the reference on each point's own episodes."""
+    import gzip
+    import json
+
+    from floverse_lite.evaluation.sweeps import curves_from_folder
+    from floverse_lite.evaluation.tables import sweep_tables
+
+    def put(agent, sweep, value, wins, n=4, gz=False):
+        d = tmp_path / agent / sweep / value
+        d.mkdir(parents=True)
+        text = "".join(json.dumps({"episode_id": f"e{i}", "success": i in wins, "goal_type": "point", "spl": 0.5,
+                                   "collisions": 0, "steps": 10, "failure": None if i in wins else "collisions"})
+                       + "\n" for i in range(n))
+        if gz:
+            (d / "episodes.jsonl.gz").write_bytes(gzip.compress(text.encode()))
+        else:
+            (d / "episodes.jsonl").write_text(text)
+
+    put("astar-plan-depth", "zero", "0", {0, 1, 2, 3})
+    put("astar-plan-depth", "plan_shift", "0.5", {0})
+    put("astar-plan-depth", "pose_xy", "0.5", {0, 1}, gz=True)
+    put("threediff", "zero", "0", {0, 1})
+    put("threediff", "plan_shift", "0.5", {1, 2, 3})
+    t = sweep_tables(tmp_path, {"astar-plan-depth": "A* + depth", "threediff": "ThreeDiff"})
+    rows = [l for l in t["sweeps"].splitlines() if l.startswith("| ") and "perturbation" not in l]
+    assert rows == ["| unperturbed | 100.0 (n=4) | 50.0 (n=4) |", "| pose noise 0.5 m | 50.0 (n=4) | - |",
+                    "| plan shifted 0.5 m | 25.0 (n=4) | 75.0 (n=4) |"]
+    assert "| ThreeDiff, plan shifted 0.5 m | A* + depth | 4 | 75.0 | 25.0 | 3 | 1 | 0.62 |" in t["sweeps_paired"]
+    assert "ThreeDiff, pose noise" not in t["sweeps_paired"]          # ThreeDiff did not run that point
+    assert "A* + depth, " not in t["sweeps_paired"]                   # the reference is not paired with itself
+    curves = curves_from_folder(tmp_path)
+    assert [(r["value"], r["n"]) for r in curves["plan_shift"]["threediff"]] == [(0.0, 4), (0.5, 4)]
+    assert sweep_tables(tmp_path / "none", {}) == {}
+
+
 # ----------------------------------------------------------------------------- aggregation
 
 

@@ -225,27 +225,15 @@ def _subset(scenes: Path, where: Path, n: int) -> Path:
     return where
 
 
-def sweep_curves(folder: Path) -> dict:
-    """{sweep: {agent: curve rows}} from FOLDER/<agent>/<sweep>/<value>/ (each curve's value 0 from
-    FOLDER/<agent>/zero/0/, the unperturbed run on the same episodes)."""
-    from ..evaluation.runner import folder_records
-    from ..evaluation.sweeps import load_curve
-
-    curves = {}
-    for agent in sorted(p for p in Path(folder).iterdir() if p.is_dir()) if Path(folder).is_dir() else []:
-        zero = agent / "zero" / "0"
-        records = folder_records(zero) if (zero / "episodes.jsonl").is_file() else None
-        for sweep in sorted(p.name for p in agent.iterdir() if p.is_dir() and p.name != "zero"):
-            curves.setdefault(sweep, {})[agent.name] = load_curve(agent, sweep, records)
-    return curves
-
-
 def write_results(out: Path, args) -> None:
-    """DIR/results.md (`tables.paper_tables` of DIR/eval, the stage times) and DIR/sweeps.png."""
+    """DIR/results.md (`tables.paper_tables` of DIR/eval, `tables.sweep_tables` of DIR/sweeps, the stage
+    times) and DIR/sweeps.png."""
     import platform
 
     from ..errors import FloverseError
-    from ..evaluation.tables import learned_names, paper_tables, rows_from_folder
+    from ..evaluation.sweeps import curves_from_folder
+    from ..evaluation.tables import BASELINE_ROWS, learned_names, paper_tables, rows_from_folder, sweep_tables
+    from ..evaluation.variants import title
     from ..fileio import atomic_write
 
     rows = rows_from_folder(out / "eval")
@@ -267,8 +255,11 @@ def write_results(out: Path, args) -> None:
                   "its jobs, one core each)", "", stage_table(times)]
         atomic_write(out / "stages.md", stage_table(times).encode())
     parts += paper_tables(rows, learned_names(rows), out / "eval").values()
+    swept = [p.name for p in (out / "sweeps").iterdir() if p.is_dir()] if (out / "sweeps").is_dir() else []
+    parts += sweep_tables(out / "sweeps", {**dict(BASELINE_ROWS), **{a: title(a) for a in swept
+                                                                      if a not in dict(BASELINE_ROWS)}}).values()
     atomic_write(out / "results.md", "\n".join(parts).encode())
-    curves = sweep_curves(out / "sweeps")
+    curves = curves_from_folder(out / "sweeps")
     if curves:
         _save_sweeps_png(out / "sweeps.png", curves)
 

@@ -68,7 +68,8 @@ def run_sweep(agent, scenes_dir, out_dir, sweep: str, base: EvalConfig | None = 
 
 
 def load_curve(folder, sweep: str, zero_records: list[dict] | None = None, goal_type: str = "point") -> list[dict]:
-    """A sweep's curve from its evaluation folders FOLDER/<sweep>/<value>/summary.json (as `run_sweep` writes).
+    """A sweep's curve from its evaluation folders FOLDER/<sweep>/<value>/ (summary.json as `run_sweep` writes
+    it, or the records where there is none).
 
     zero_records: episode records of the unperturbed run on the same scenes and episodes; they give the
     curve's point at the unperturbed value when the sweep did not run it itself.
@@ -76,6 +77,7 @@ def load_curve(folder, sweep: str, zero_records: list[dict] | None = None, goal_
     import json
 
     from .metrics import summarize
+    from .runner import folder_records
 
     rows = []
     base = Path(folder) / sweep
@@ -83,12 +85,43 @@ def load_curve(folder, sweep: str, zero_records: list[dict] | None = None, goal_
         f = d / "summary.json"
         if f.is_file():
             t = json.loads(f.read_text())["by_goal_type"].get(goal_type)
-            if t:
-                rows.append({"value": float(d.name), **{k: t[k] for k in ("n", "sr", "sr_ci95", "spl",
-                                                                           "collisions_mean", "failures")}})
+        else:                                   # records without a summary (a run stopped before writing it)
+            records = [r for r in folder_records(d) if r["goal_type"] == goal_type]
+            t = summarize(records) if records else None
+        if t:
+            rows.append({"value": float(d.name), **{k: t[k] for k in ("n", "sr", "sr_ci95", "spl",
+                                                                       "collisions_mean", "failures")}})
     unperturbed = 1.0 if sweep == "plan_scale" else 0.0
     if zero_records and not any(r["value"] == unperturbed for r in rows):
         t = summarize([r for r in zero_records if r["goal_type"] == goal_type])
         rows.append({"value": unperturbed, **{k: t[k] for k in ("n", "sr", "sr_ci95", "spl", "collisions_mean",
                                                                  "failures")}})
     return sorted(rows, key=lambda r: r["value"])
+
+
+def point_records(folder) -> dict:
+    """{(sweep, value): episode records} of one agent's sweep folder FOLDER/<sweep>/<value>/ (as `run_sweep`
+    and `reproduce` write it; bundled .jsonl.gz records too). FOLDER/zero/0/ is the unperturbed run, keyed
+    ("zero", 0.0)."""
+    from .runner import folder_records
+
+    out = {}
+    for sweep_dir in sorted(p for p in Path(folder).iterdir() if p.is_dir()) if Path(folder).is_dir() else []:
+        for d in sorted((p for p in sweep_dir.iterdir() if p.is_dir()), key=lambda p: float(p.name)):
+            records = [r for r in folder_records(d) if r["goal_type"] == "point"]
+            if records:
+                out[(sweep_dir.name, float(d.name))] = records
+    return out
+
+
+def curves_from_folder(folder) -> dict:
+    """{sweep: {agent: curve rows}} from FOLDER/<agent>/<sweep>/<value>/ (`load_curve` per agent and sweep);
+    each curve's unperturbed point is FOLDER/<agent>/zero/0/, the run on the same episodes without a change."""
+    from .runner import folder_records
+
+    curves = {}
+    for agent in sorted(p for p in Path(folder).iterdir() if p.is_dir()) if Path(folder).is_dir() else []:
+        zero = folder_records(agent / "zero" / "0") or None
+        for sweep in sorted(p.name for p in agent.iterdir() if p.is_dir() and p.name != "zero"):
+            curves.setdefault(sweep, {})[agent.name] = load_curve(agent, sweep, zero)
+    return curves

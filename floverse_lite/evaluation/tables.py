@@ -222,3 +222,47 @@ def paired_tables(eval_dir, titles: dict) -> list[str]:
         if ref and pairs:
             out[f"paired_{goal}"] = paired_table(pairs, goal=goal)
     return out
+
+
+SWEEP_LABELS = {"zero": ("unperturbed", ""), "pose_xy": ("pose noise", " m"), "pose_yaw": ("yaw noise", "°"),
+                "plan_shift": ("plan shifted", " m"), "plan_rotate": ("plan rotated", "°"),
+                "plan_scale": ("plan scaled", "x"), "plan_preset": ("plan preset", "")}
+
+
+def sweep_tables(folder, titles: dict, reference: str = "astar-plan-depth") -> dict[str, str]:
+    """The robustness sweeps of FOLDER/<agent>/<sweep>/<value>/ as two Markdown tables:
+    "sweeps": PointNav SR (n) of every agent at every point (one row per perturbation, the unperturbed run
+    first, then the sweeps in `sweeps.SWEEPS` order); "sweeps_paired": every learned agent (not one of
+    BASELINE_ROWS) against `reference` on the same episodes at each point (`paired_table`).
+    titles: {agent folder: column name}. {} when FOLDER holds no sweep."""
+    from .sweeps import SWEEPS, point_records
+
+    folder = Path(folder)
+    agents = sorted(p.name for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
+    got = {a: point_records(folder / a) for a in agents}
+    order = ["zero", *SWEEPS]
+    points = sorted({k for g in got.values() for k in g},
+                    key=lambda k: (order.index(k[0]) if k[0] in order else len(order), k[0], k[1]))
+    if not points:
+        return {}
+
+    def name(point):
+        what, unit = SWEEP_LABELS.get(point[0], (point[0], ""))
+        return what if point[0] == "zero" else f"{what} {point[1]:g}{unit}"
+
+    head = "| perturbation | " + " | ".join(titles.get(a, a) for a in agents) + " |"
+    out = ["**Robustness: PointNav SR (n) with one thing made wrong, the same episodes at every point**", "",
+           head, "|" + "---|" * (len(agents) + 1)]
+    for point in points:
+        cells = [f"{100 * sum(r['success'] for r in got[a][point]) / len(got[a][point]):.1f} "
+                 f"(n={len(got[a][point])})" if point in got[a] else "-" for a in agents]
+        out.append(f"| {name(point)} | " + " | ".join(cells) + " |")
+    ref = got.get(reference, {})
+    pairs = [(f"{titles.get(a, a)}, {name(p)}", got[a][p], titles.get(reference, reference), ref[p])
+             for p in points for a in agents if a not in dict(BASELINE_ROWS) and p in got[a] and p in ref]
+    tables = {"sweeps": "\n".join(out) + "\n"}
+    if pairs:
+        tables["sweeps_paired"] = paired_table(pairs).replace(
+            "**PointNav, on the same episodes**", "**Robustness, against " + titles.get(reference, reference)
+            + " on the same episodes at each point**")
+    return tables
