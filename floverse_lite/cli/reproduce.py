@@ -256,10 +256,10 @@ def write_results(out: Path, args) -> None:
         atomic_write(out / "stages.md", stage_table(times).encode())
     parts += paper_tables(rows, learned_names(rows), out / "eval").values()
     swept = [p.name for p in (out / "sweeps").iterdir() if p.is_dir()] if (out / "sweeps").is_dir() else []
-    parts += sweep_tables(out / "sweeps", {**dict(BASELINE_ROWS), **{a: title(a) for a in swept
-                                                                      if a not in dict(BASELINE_ROWS)}}).values()
+    names = {**dict(BASELINE_ROWS), **{a: title(a) for a in swept if a not in dict(BASELINE_ROWS)}}
+    parts += sweep_tables(out / "sweeps", names).values()
     atomic_write(out / "results.md", "\n".join(parts).encode())
-    curves = curves_from_folder(out / "sweeps")
+    curves = {s: {names[a]: c for a, c in by.items()} for s, by in curves_from_folder(out / "sweeps").items()}
     if curves:
         _save_sweeps_png(out / "sweeps.png", curves)
 
