@@ -1,5 +1,6 @@
 """The command line, as the README uses it."""
 import json
+from pathlib import Path
 
 from floverse_lite.cli import main
 from floverse_lite.geometry.sceneio import load_scene
@@ -209,3 +210,27 @@ def test_evaluate_sweep_option_is_the_sweeps_module_setting():
     with pytest.raises(ValueError, match="needs a number"):
         ev.config_from_args(parser.parse_args(["--agent", "a", "--scenes", "s", "--out", "o", "--sweep", "pose_xy",
                                                "far"]))
+
+
+def test_bundled_full_run_tables_regenerate_and_are_the_readme_s(tmp_path):
+    """The bundled full reproduction: `reproduce --tables-only` on its records (gzipped, as bundled) writes the
+    tables of its results.md again, and the README shows those tables verbatim."""
+    import shutil
+
+    from floverse_lite.samples import SAMPLES_DIR
+
+    full = SAMPLES_DIR / "results" / "full"
+    for part in ("eval", "sweeps"):
+        shutil.copytree(full / part, tmp_path / part)
+    assert main(["reproduce", "--out", str(tmp_path), "--tables-only"]) == 0
+
+    def tables(text):        # each Markdown table with its bold title: the blocks between blank lines
+        blocks = [b.strip() for b in text.split("\n\n")]
+        return [f"{t}\n\n{b}" for t, b in zip(blocks, blocks[1:]) if t.startswith("**") and b.startswith("| ")]
+
+    again, bundled = tables((tmp_path / "results.md").read_text()), tables((full / "results.md").read_text())
+    assert len(again) >= 14 and set(again) <= set(bundled)    # the bundled one also has the stage times
+    assert (tmp_path / "sweeps.png").stat().st_size > 10_000
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    missing = [t.splitlines()[0] for t in again if t not in readme]
+    assert not missing, f"README tables not those of the bundled full run: {missing}"
