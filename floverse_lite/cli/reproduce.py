@@ -232,8 +232,7 @@ def write_results(out: Path, args) -> None:
 
     from ..errors import FloverseError
     from ..evaluation.sweeps import curves_from_folder
-    from ..evaluation.tables import BASELINE_ROWS, learned_names, paper_tables, rows_from_folder, sweep_tables
-    from ..evaluation.variants import title
+    from ..evaluation.tables import learned_names, paper_tables, row_title, rows_from_folder, sweep_tables
     from ..fileio import atomic_write
 
     rows = rows_from_folder(out / "eval")
@@ -255,11 +254,9 @@ def write_results(out: Path, args) -> None:
                   "its jobs, one core each)", "", stage_table(times)]
         atomic_write(out / "stages.md", stage_table(times).encode())
     parts += paper_tables(rows, learned_names(rows), out / "eval").values()
-    swept = [p.name for p in (out / "sweeps").iterdir() if p.is_dir()] if (out / "sweeps").is_dir() else []
-    names = {**dict(BASELINE_ROWS), **{a: title(a) for a in swept if a not in dict(BASELINE_ROWS)}}
-    parts += sweep_tables(out / "sweeps", names).values()
+    parts += sweep_tables(out / "sweeps").values()
     atomic_write(out / "results.md", "\n".join(parts).encode())
-    curves = {s: {names[a]: c for a, c in by.items()} for s, by in curves_from_folder(out / "sweeps").items()}
+    curves = {s: {row_title(a): c for a, c in by.items()} for s, by in curves_from_folder(out / "sweeps").items()}
     if curves:
         _save_sweeps_png(out / "sweeps.png", curves)
 

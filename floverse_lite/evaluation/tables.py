@@ -139,13 +139,14 @@ def category_table(rows: list[tuple[str, dict | None]], goals=(("object", "Objec
     return "\n".join(out) + "\n"
 
 
-def paired_table(pairs: list[tuple[str, list[dict], str, list[dict]]], goal: str = "point") -> str:
+def paired_table(pairs: list[tuple[str, list[dict], str, list[dict]]], goal: str = "point",
+                 heading: str | None = None) -> str:
     """Agent against agent on the same episodes: [(name a, records a, name b, records b)] -> Markdown.
 
     One row per pair: the shared episodes, each one's SR on them, the episodes only one solved and the McNemar
     p-value (`metrics.paired`); p above 0.05 means the gap is within the noise of that many episodes.
     """
-    out = [f"**{dict(GOALS)[goal]}, on the same episodes**", "",
+    out = [f"**{heading or dict(GOALS)[goal] + ', on the same episodes'}**", "",
            "| a | b | n | SR a | SR b | only a | only b | p (McNemar) |", "|---|---|---|---|---|---|---|---|"]
     for na, ra, nb, rb in pairs:
         t = paired([r for r in ra if r["goal_type"] == goal], [r for r in rb if r["goal_type"] == goal])
@@ -208,7 +209,7 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
     return parts
 
 
-def paired_tables(eval_dir, titles: dict) -> list[str]:
+def paired_tables(eval_dir, titles: dict) -> dict[str, str]:
     """Every agent against ThreeDiff on the episodes both ran, per goal type (`paired_table`), from the
     records under eval_dir/<goal>/<agent>/; titles: {agent label: row name} (default the label).
     Returns {"paired_<goal>": Markdown} for the goal types where ThreeDiff and another agent ran."""
@@ -229,16 +230,22 @@ SWEEP_LABELS = {"zero": ("unperturbed", ""), "pose_xy": ("pose noise", " m"), "p
                 "plan_scale": ("plan scaled", "x"), "plan_preset": ("plan preset", "")}
 
 
-def sweep_tables(folder, titles: dict, reference: str = "astar-plan-depth") -> dict[str, str]:
+def row_title(agent: str) -> str:
+    """The table row of an evaluation's agent folder: a classical agent's (BASELINE_ROWS) or a variant's."""
+    return dict(BASELINE_ROWS).get(agent) or title(agent)
+
+
+def sweep_tables(folder, titles: dict | None = None, reference: str = "astar-plan-depth") -> dict[str, str]:
     """The robustness sweeps of FOLDER/<agent>/<sweep>/<value>/ as two Markdown tables:
     "sweeps": PointNav SR (n) of every agent at every point (one row per perturbation, the unperturbed run
     first, then the sweeps in `sweeps.SWEEPS` order); "sweeps_paired": every learned agent (not one of
     BASELINE_ROWS) against `reference` on the same episodes at each point (`paired_table`).
-    titles: {agent folder: column name}. {} when FOLDER holds no sweep."""
+    titles: {agent folder: column name} (default `row_title`). {} when FOLDER holds no sweep."""
     from .sweeps import SWEEPS, point_records
 
     folder = Path(folder)
     agents = sorted(p.name for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
+    titles = titles or {a: row_title(a) for a in agents}
     got = {a: point_records(folder / a) for a in agents}
     order = ["zero", *SWEEPS]
     points = sorted({k for g in got.values() for k in g},
@@ -262,7 +269,6 @@ def sweep_tables(folder, titles: dict, reference: str = "astar-plan-depth") -> d
              for p in points for a in agents if a not in dict(BASELINE_ROWS) and p in got[a] and p in ref]
     tables = {"sweeps": "\n".join(out) + "\n"}
     if pairs:
-        tables["sweeps_paired"] = paired_table(pairs).replace(
-            "**PointNav, on the same episodes**", "**Robustness, against " + titles.get(reference, reference)
-            + " on the same episodes at each point**")
+        tables["sweeps_paired"] = paired_table(
+            pairs, heading=f"Robustness, against {titles.get(reference, reference)} on the same episodes at each point")
     return tables
