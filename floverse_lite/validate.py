@@ -3,11 +3,15 @@
 Each check returns the value (converted) or raises `ValueError` naming the
 argument, the value given and what is allowed, so that a wrong number never
 travels on to a ZeroDivisionError, a C++ abort or a silently empty result.
+A name the user types (a goal type, an agent, an aggregation...) that is not
+one of the allowed ones is answered with the nearest allowed one
+(`did_you_mean`, `check_choice`, `unknown_name`).
 `writable_dir` raises `OutputError` (a `FloverseError`) for an output folder
 that cannot be made or written.
 """
 from __future__ import annotations
 
+import difflib
 import math
 import numbers
 import os
@@ -55,11 +59,74 @@ def finite(name: str, value, minimum: float | None = None, above: float | None =
     return v
 
 
-def choice(name: str, value, allowed) -> object:
-    """`value` when it is one of `allowed`."""
-    if value not in tuple(allowed):
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}; not {value!r}")
+def nearest(value, allowed) -> str | None:
+    """The allowed string closest to `value` (difflib's ratio >= 0.6, or a prefix either way), or None."""
+    if not isinstance(value, str):
+        return None
+    names = [a for a in allowed if isinstance(a, str) and a]
+    near = difflib.get_close_matches(value, names, n=1, cutoff=0.6)
+    if not near:          # a name the value starts with, or one that starts with it ("point" in "pointnav")
+        low = value.lower()
+        near = [a for a in names if low.startswith(a.lower()) or a.lower().startswith(low)][:1]
+    return near[0] if near else None
+
+
+def did_you_mean(value, allowed) -> str:
+    """" (did you mean 'x'?)" naming the allowed string closest to `value`, or "" when none is close."""
+    near = nearest(value, allowed)
+    return f" (did you mean {near!r}?)" if near is not None else ""
+
+
+def _listed(allowed) -> str:
+    return ", ".join(map(repr, allowed))
+
+
+def check_choice(name: str, value, allowed) -> object:
+    """`value` when it is one of `allowed`; otherwise a ValueError naming `name`, the allowed values and the nearest.
+
+    >>> check_choice("aggregation", "average", ("mean", "sample"))
+    Traceback (most recent call last):
+    ...
+    ValueError: aggregation must be one of 'mean', 'sample', not 'average'
+    """
+    allowed = tuple(allowed)
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {_listed(allowed)}, not {value!r}{did_you_mean(value, allowed)}")
     return value
+
+
+choice = check_choice
+
+
+def unknown_name(what: str, value, allowed, hint: str = "") -> ValueError:
+    """The error for a name looked up in a registry: "unknown agent 'x': did you mean 'y'? Choose from ...".
+
+    Returned, not raised, so that the caller's `raise` shows where the lookup failed; `hint` is appended
+    (what else is accepted, e.g. "or a checkpoint file").
+    """
+    allowed = tuple(allowed)
+    near = nearest(value, allowed)
+    lead = f"did you mean {near!r}? Choose" if near is not None else "choose"
+    tail = f" {hint}" if hint else ""
+    return ValueError(f"unknown {what} {value!r}: {lead} from {_listed(allowed)}{tail}")
+
+
+def check_range(name: str, value, minimum: float | None = None, maximum: float | None = None,
+                above: float | None = None, integer: bool = False):
+    """`value` with `minimum <= value <= maximum` and `value > above` where given, as a finite float, or as
+    an int with integer=True (then `above` is not taken: give `minimum`); the error names `name`, the value
+    and the range."""
+    if integer:
+        if above is not None:
+            raise TypeError("check_range(integer=True) takes minimum, not above")
+        return positive_int(name, value, minimum=-(2 ** 63) if minimum is None else int(minimum),
+                            maximum=None if maximum is None else int(maximum))
+    return finite(name, value, minimum=minimum, above=above, maximum=maximum)
+
+
+def fraction(name: str, value) -> float:
+    """A share or probability: a finite number in [0, 1]."""
+    return finite(name, value, minimum=0.0, maximum=1.0)
 
 
 def choices(name: str, values, allowed) -> tuple:
@@ -74,8 +141,20 @@ def choices(name: str, values, allowed) -> tuple:
         raise ValueError(f"{name} is empty; give at least one of {', '.join(map(repr, allowed))}")
     bad = [v for v in values if v not in tuple(allowed)]
     if bad:
-        raise ValueError(f"{name}: unknown {', '.join(map(repr, bad))}; choose from {', '.join(map(repr, allowed))}")
+        raise ValueError(f"{name}: unknown {', '.join(map(repr, bad))}; choose from {_listed(allowed)}"
+                         f"{did_you_mean(bad[0], allowed)}")
     return values
+
+
+def sizes(name: str, values) -> tuple[int, ...]:
+    """A non-empty tuple of whole numbers >= 1 (layer widths, channel counts)."""
+    try:
+        values = tuple(values)
+    except TypeError:
+        raise ValueError(f"{name} must be a list of whole numbers >= 1, not {values!r}") from None
+    if not values:
+        raise ValueError(f"{name} is empty; give at least one whole number >= 1")
+    return tuple(positive_int(f"{name}[{i}]", v) for i, v in enumerate(values))
 
 
 def writable_dir(path, what: str = "output folder", create: bool = True) -> Path:

@@ -142,7 +142,7 @@ CASES = [
      "resolution must be a finite number"),
     ("FloorPlanConfig(dilate_iterations=-1)", lambda w: call(FloorPlanConfig, dilate_iterations=-1), ValueError,
      "dilate_iterations must be at least 0"),
-    ("NavMapConfig(resolution=0)", lambda w: call(NavMapConfig, resolution=0), ValueError, "resolution > 0"),
+    ("NavMapConfig(resolution=0)", lambda w: call(NavMapConfig, resolution=0), ValueError, "resolution must be greater than 0"),
     ("EpisodeConfig(margin=-1)", lambda w: call(EpisodeConfig, margin=-1), ValueError, "margin must be at least 0"),
     ("EpisodeConfig(waypoint_spacing=0)", lambda w: call(EpisodeConfig, waypoint_spacing=0), ValueError,
      "waypoint_spacing must be greater than 0"),

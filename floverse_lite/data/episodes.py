@@ -162,8 +162,9 @@ def sample_episode(maps: LevelMaps, goal_type: str, rng: np.random.Generator, ep
     """
     cfg = maps.config
     if goal_type not in GOAL_TYPES:
-        raise EpisodeError(f"goal type must be one of {GOAL_TYPES}, not {goal_type!r}")
-    validate.choice("split", split, ("train", "eval"))
+        raise EpisodeError(f"goal type must be one of {', '.join(map(repr, GOAL_TYPES))}, not {goal_type!r}"
+                           f"{validate.did_you_mean(goal_type, GOAL_TYPES)}")
+    validate.check_choice("split", split, ("train", "eval"))
     last = "no attempt made"
     for _ in range(cfg.max_tries):
         try:

@@ -35,6 +35,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .. import validate
+
 AGGREGATIONS = ("mean", "sample", "safest", "seen")
 SEEN_MARGIN = 0.05      # m kept beyond the agent radius by "seen"
 
@@ -65,7 +67,7 @@ def aggregate(samples: np.ndarray, how: str = "mean", rng: np.random.Generator |
         if sdf is None:
             raise ValueError("aggregation 'seen' needs a clearance function of (M, 2) agent-frame points")
         return seen_choice(s, sdf, radius + SEEN_MARGIN, execute)
-    raise ValueError(f"unknown aggregation {how!r}; choose from {AGGREGATIONS}")
+    raise validate.unknown_name("aggregation", how, AGGREGATIONS)
 
 
 def safest_index(samples: np.ndarray, sdf: Callable[[np.ndarray], np.ndarray], execute: int | None = None) -> int:

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import validate
 from ..data.episodes import LevelMaps, clearance_cost
 from ..errors import PlanningError
 from ..geometry.astar import PLANNING_CELL, GoalField, plan_path, resample_path
@@ -86,8 +87,7 @@ class AStarAgent:
     def __init__(self, source: str, camera: SimConfig | None = None, maps: LevelMaps | None = None,
                  predict: int = 16, spacing: float = 0.10, cell: float = PLANNING_CELL, max_range: float = 5.0,
                  goal_field: bool = True):
-        if source not in ("plan", "plan-depth", "oracle"):
-            raise ValueError(f"A* source must be 'plan', 'plan-depth' or 'oracle', not {source!r}")
+        validate.check_choice("A* source", source, ("plan", "plan-depth", "oracle"))
         if source == "oracle" and maps is None:
             raise ValueError("astar-oracle needs the level's true maps (LevelMaps)")
         self.source, self.name = source, f"astar-{source}"
@@ -193,4 +193,4 @@ def make_baseline(name: str, camera: SimConfig | None = None, maps: LevelMaps | 
         return StraightAgent(predict)
     if name in BASELINES:
         return AStarAgent(name[len("astar-"):], camera=camera, maps=maps, predict=predict)
-    raise ValueError(f"unknown baseline {name!r}; choose from {BASELINES} or give a checkpoint file")
+    raise validate.unknown_name("agent", name, BASELINES, "(the baselines) or give a checkpoint file")

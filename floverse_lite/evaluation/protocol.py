@@ -63,12 +63,14 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from .. import validate
 from ..errors import PlanningError
 from ..geometry.astar import plan_path, resample_path
 from ..geometry.frames import to_agent_frame, to_world_frame, wrap_angle
 from ..sim.env import FloVerseEnv
 from ..sim.episode import Episode
 from .agent import Agent, Task
+from .aggregation import AGGREGATIONS
 from .metrics import difficulty, spl
 
 
@@ -91,12 +93,19 @@ class ProtocolConfig:
     max_step_distance: float = 2.0     # m, longest single waypoint motion (longer ones are shortened)
 
     def __post_init__(self):
-        if not (1 <= self.execute <= self.predict and self.n_samples >= 1 and self.max_steps >= 1
-                and self.max_collisions >= 0 and self.success_distance > 0):
-            raise ValueError(f"ProtocolConfig needs 1 <= execute <= predict, n_samples >= 1, max_steps >= 1, "
-                             f"max_collisions >= 0 and success_distance > 0; got {self}")
-        if self.pose_noise_xy < 0 or self.pose_noise_yaw < 0:
-            raise ValueError("pose noise standard deviations must be >= 0")
+        validate.positive_int("predict", self.predict)
+        validate.positive_int("execute", self.execute, maximum=self.predict)
+        validate.positive_int("n_samples", self.n_samples)
+        validate.check_choice("aggregation", self.aggregation, AGGREGATIONS)
+        validate.finite("success_distance", self.success_distance, above=0.0)
+        validate.positive_int("max_steps", self.max_steps)
+        validate.positive_int("max_collisions", self.max_collisions, minimum=0)
+        for name in ("safety", "oracle_recovery", "goal_position_given"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, not {getattr(self, name)!r}")
+        validate.finite("pose_noise_xy", self.pose_noise_xy, minimum=0.0)
+        validate.finite("pose_noise_yaw", self.pose_noise_yaw, minimum=0.0)
+        validate.finite("max_step_distance", self.max_step_distance, above=0.0)
 
     def labels(self) -> dict:
         """The flags every output carries, so a result using privileged information says so."""

@@ -38,6 +38,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from .. import validate
 from ..data.collect import find_scenes
 from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
 from ..errors import EpisodeError, FloverseError
@@ -51,6 +52,7 @@ from .metrics import summarize_by
 from .protocol import ProtocolConfig, ProtocolEnv, run_episode
 
 RUN_FORMAT = "floverse-lite-evaluation/1"
+PLANS = ("kit", "paper")   # the floor plan an agent gets: the kit's Algorithm A1 settings or the paper's (supp. A)
 
 
 @dataclass(frozen=True)
@@ -69,13 +71,17 @@ class EvalConfig:
     chunk: int = 10                                        # episodes per job
 
     def __post_init__(self):
-        bad = [g for g in self.goal_types if g not in GOAL_TYPES]
-        if bad or not self.goal_types:
-            raise ValueError(f"goal types must be some of {GOAL_TYPES}, got {self.goal_types}")
-        if self.episodes_per_scene < 1 or self.chunk < 1 or self.resolution < 8:
-            raise ValueError("episodes_per_scene and chunk must be >= 1 and resolution >= 8")
-        if self.plan not in ("kit", "paper"):
-            raise ValueError(f"plan must be 'kit' or 'paper', not {self.plan!r}")
+        object.__setattr__(self, "goal_types", validate.choices("goal_types", self.goal_types, GOAL_TYPES))
+        validate.positive_int("episodes_per_scene", self.episodes_per_scene)
+        validate.seed("seed", self.seed)
+        validate.positive_int("resolution", self.resolution, minimum=8, maximum=validate.MAX_IMAGE_SIZE)
+        if not isinstance(self.protocol, ProtocolConfig):
+            raise ValueError(f"protocol must be a ProtocolConfig, not {type(self.protocol).__name__}")
+        validate.check_choice("plan", self.plan, PLANS)
+        validate.finite("plan_shift", self.plan_shift)
+        validate.finite("plan_rotate", self.plan_rotate)
+        validate.finite("plan_scale", self.plan_scale, above=0.0)
+        validate.positive_int("chunk", self.chunk)
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -101,7 +107,7 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     if isinstance(agent, str) and agent not in BASELINES:
-        raise ValueError(f"unknown agent {agent!r}: a baseline ({', '.join(BASELINES)}) or a checkpoint file")
+        raise validate.unknown_name("agent", agent, BASELINES, "(the baselines) or give a checkpoint file")
     name = label or (agent if isinstance(agent, str) else getattr(agent, "label", "agent"))
     needs_goal = isinstance(agent, str) and cfg.goal_types != ("point",) and not cfg.protocol.goal_position_given
     if needs_goal:

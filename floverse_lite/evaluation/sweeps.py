@@ -18,6 +18,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+from .. import validate
 from .runner import EvalConfig, evaluate
 
 SWEEPS = {
@@ -47,7 +48,7 @@ def sweep_config(base: EvalConfig, sweep: str, value: float) -> EvalConfig:
         return replace(base, plan_scale=float(value))
     if sweep == "plan_preset":
         return replace(base, plan="paper" if value else "kit")
-    raise ValueError(f"unknown sweep {sweep!r}; choose from {sorted(SWEEPS)}")
+    raise validate.unknown_name("sweep", sweep, sorted(SWEEPS))
 
 
 def run_sweep(agent, scenes_dir, out_dir, sweep: str, base: EvalConfig | None = None, values=None,

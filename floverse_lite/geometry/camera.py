@@ -24,6 +24,8 @@ from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
+from .. import validate
+
 FAR_TOLERANCE = 1e-4     # relative: depth within this of the far plane saw nothing
 
 
@@ -39,6 +41,16 @@ class Camera:
     far: float = 10.0                # far plane, m: depth is clipped to it
     agent_bottom: float = 0.10       # the body band above the floor, m: lowest point that counts as an obstacle
     agent_top: float = 1.50          # highest point that counts, m
+
+    def __post_init__(self):
+        validate.image_size("width", self.width)
+        validate.image_size("height", self.height)
+        validate.finite("hfov_deg", self.hfov_deg, above=0.0, maximum=179.0)
+        validate.finite("camera_height", self.camera_height, minimum=0.0)
+        validate.finite("near", self.near, above=0.0)
+        validate.finite("far", self.far, above=self.near)
+        validate.finite("agent_bottom", self.agent_bottom, minimum=0.0)
+        validate.finite("agent_top", self.agent_top, above=self.agent_bottom)
 
     @property
     def vfov_deg(self) -> float:

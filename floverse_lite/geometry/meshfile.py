@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import validate
 from ..errors import MeshError, SceneError
 from .sceneio import Part, Scene, SceneObject, read_geometries
 
@@ -91,8 +92,7 @@ def load_mesh(path: str | os.PathLike, up: str = "auto", objects: str | os.PathL
     The scene has no `levels`: `floverse_lite.geometry.floorplan` estimates them.
     """
     path = Path(path)
-    if up not in UP_AXES:
-        raise ValueError(f"up must be one of {', '.join(map(repr, UP_AXES))}, not {up!r}")
+    validate.check_choice("up", up, UP_AXES)
     geoms = read_geometries(path)
     if up == "auto":
         offsets = np.cumsum([0] + [len(v) for v, _, _ in geoms.values()][:-1])

@@ -75,10 +75,13 @@ class NavMapConfig:
                      "pad"):
             validate.finite(name, getattr(self, name))
         validate.finite("pad", self.pad, minimum=0.0)
-        if not (self.band_low < self.band_high and self.resolution > 0 and self.agent_radius >= 0):
-            raise ValueError(f"NavMapConfig needs band_low < band_high, resolution > 0 and agent_radius >= 0; "
-                             f"got band {self.band_low}-{self.band_high} m, resolution {self.resolution} m, "
-                             f"agent_radius {self.agent_radius} m")
+        validate.finite("resolution", self.resolution, above=0.0)
+        validate.finite("agent_radius", self.agent_radius, minimum=0.0)
+        validate.finite("floor_below", self.floor_below, minimum=0.0)
+        validate.finite("floor_min_normal_z", self.floor_min_normal_z, minimum=0.0, maximum=1.0)
+        if not self.band_low < self.band_high:
+            raise ValueError(f"NavMapConfig needs band_low < band_high (m above the floor), not "
+                             f"band_low={self.band_low:g}, band_high={self.band_high:g}")
 
     @staticmethod
     def paper() -> "NavMapConfig":

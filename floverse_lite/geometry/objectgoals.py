@@ -48,10 +48,11 @@ class ObjectGoalConfig:
     structural: tuple[str, ...] = ("wall", "floor", "ceiling", "door", "window", "carpet", "rug")
 
     def __post_init__(self):
-        if not (self.success_distance > 0 and self.viewpoint_spacing > 0 and self.max_viewpoints >= 1
-                and 0 < self.sight_step <= 1):
-            raise ValueError(f"ObjectGoalConfig needs success_distance > 0, viewpoint_spacing > 0, "
-                             f"max_viewpoints >= 1 and 0 < sight_step <= 1; got {self}")
+        validate.finite("success_distance", self.success_distance, above=0.0)
+        validate.finite("viewpoint_spacing", self.viewpoint_spacing, above=0.0)
+        validate.positive_int("max_viewpoints", self.max_viewpoints)
+        validate.finite("own_margin", self.own_margin, minimum=0.0)
+        validate.finite("sight_step", self.sight_step, above=0.0, maximum=1.0)
 
     @staticmethod
     def paper() -> "ObjectGoalConfig":

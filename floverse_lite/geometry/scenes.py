@@ -59,6 +59,30 @@ class ApartmentConfig:
     check_resolution: float = 0.05                       # raster of the reachability check, m/px
     appearance: str = "flat"                             # "flat" (one colour per category) or "varied"
 
+    def __post_init__(self):
+        for name in ("area", "rooms", "corridor_width", "exterior_wall", "interior_wall", "wall_height",
+                     "door_width", "lintel_height"):
+            _check_span(name, getattr(self, name), integer=name == "rooms")
+        for name in ("l_shape_prob", "corridor_prob", "extra_door_prob"):
+            validate.fraction(name, getattr(self, name))
+        for name in ("m2_per_room", "min_room_side", "slab", "check_resolution"):
+            validate.finite(name, getattr(self, name), above=0.0)
+        for name in ("door_clear_depth", "furniture_gap", "agent_radius"):
+            validate.finite(name, getattr(self, name), minimum=0.0)
+        validate.check_choice("storeys", self.storeys, (1, 2))
+        validate.check_choice("appearance", self.appearance, APPEARANCES)
+        if self.lintel_height[1] > self.wall_height[0]:
+            raise ValueError(f"lintel_height {self.lintel_height} m must stay below wall_height {self.wall_height} m")
+
+
+def _check_span(name: str, span, integer: bool = False) -> None:
+    """A (low, high) range of positive numbers with low <= high, as ApartmentConfig's ranges are."""
+    if not isinstance(span, (tuple, list)) or len(span) != 2:
+        raise ValueError(f"{name} must be a (low, high) pair, not {span!r}")
+    lo, hi = (validate.positive_int(name, v) if integer else validate.finite(name, v, above=0.0) for v in span)
+    if lo > hi:
+        raise ValueError(f"{name} must be (low, high) with low <= high, not {tuple(span)}")
+
 
 def generate_apartment(seed: int, config: ApartmentConfig | None = None, name: str | None = None) -> Scene:
     """A furnished apartment, identical for identical (seed, config).
@@ -71,10 +95,6 @@ def generate_apartment(seed: int, config: ApartmentConfig | None = None, name: s
     """
     seed = validate.seed("seed", seed)
     cfg = config or ApartmentConfig()
-    if cfg.storeys not in (1, 2):
-        raise ValueError(f"storeys must be 1 or 2, not {cfg.storeys}")
-    if cfg.appearance not in APPEARANCES:
-        raise ValueError(f"appearance must be one of {APPEARANCES}, not {cfg.appearance!r}")
     rng = np.random.default_rng(seed)                    # every step draws from it, in this order
     footprint = sample_footprint(rng, cfg)               # 1.
     b = ApartmentDraft.start(cfg, rng)

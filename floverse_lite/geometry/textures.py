@@ -18,6 +18,7 @@ import base64
 
 import numpy as np
 
+from .. import validate
 from ..errors import SceneError
 
 TEXTURE_SIZE = 64          # pixels per side of every generated texture
@@ -104,7 +105,7 @@ def leaves(rng: np.random.Generator, size: int = TEXTURE_SIZE) -> np.ndarray:
 def make(material: str, rng: np.random.Generator, size: int = TEXTURE_SIZE) -> np.ndarray:
     """The texture of one of `MATERIALS`, (size, size, 3) uint8."""
     if material not in MATERIALS:
-        raise ValueError(f"unknown material {material!r}; one of {MATERIALS}")
+        raise validate.unknown_name("material", material, MATERIALS)
     return globals()[material](rng, size)
 
 

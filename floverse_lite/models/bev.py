@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from .. import validate
 from ..geometry.camera import Camera, as_camera
 
 
@@ -62,10 +63,10 @@ class BEVGrid:
     x0: float = 0.0
 
     def __post_init__(self):
-        if self.rows < 2 or self.cols < 2:
-            raise ValueError(f"BEVGrid needs at least 2 x 2 cells, got {self.rows} x {self.cols}")
-        if not self.cell > 0:
-            raise ValueError(f"BEVGrid cell size must be > 0 m, got {self.cell}")
+        validate.positive_int("rows", self.rows, minimum=2)
+        validate.positive_int("cols", self.cols, minimum=2)
+        validate.finite("cell", self.cell, above=0.0)
+        validate.finite("x0", self.x0)
 
     @classmethod
     def released(cls) -> "BEVGrid":

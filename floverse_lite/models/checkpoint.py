@@ -32,6 +32,7 @@ from pathlib import Path
 
 import torch
 
+from .. import validate
 from ..errors import FloverseError
 from ..fileio import atomic_write
 from .planner import PlannerConfig, ThreeDiffPlanner
@@ -72,8 +73,7 @@ def kind_of(state) -> str | None:
 
 def save(path, state: dict, kind: str = PLANNER) -> Path:
     """Write `state` tagged with `kind` atomically: a crash mid-write leaves the old file intact."""
-    if kind not in KINDS:
-        raise ValueError(f"checkpoint kind must be one of {KINDS}, not {kind!r}")
+    validate.check_choice("checkpoint kind", kind, KINDS)
     buf = io.BytesIO()
     torch.save({**{k: v for k, v in state.items() if k != _LEGACY_TAG}, TAG: kind}, buf)
     atomic_write(path, buf.getvalue())

@@ -19,7 +19,10 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from .. import validate
+
 DEPTH_SCALE = 5.0   # metres; depth is divided by this before an encoder sees it
+ENCODERS = ("small", "efficientnet")   # `make_encoder`'s kinds
 
 
 def _groups(c: int) -> int:
@@ -78,8 +81,7 @@ class EfficientNetEncoder(nn.Module):
 
 def make_encoder(kind: str, in_channels: int, out_dim: int, width: int = 16) -> nn.Module:
     """kind "small" (SmallCNN of `width`) or "efficientnet" (EfficientNet-B0 with GroupNorm)."""
+    validate.check_choice("encoder", kind, ENCODERS)
     if kind == "small":
         return SmallCNN(in_channels, out_dim, width)
-    if kind == "efficientnet":
-        return EfficientNetEncoder(in_channels, out_dim)
-    raise ValueError(f"encoder kind must be 'small' or 'efficientnet', not {kind!r}")
+    return EfficientNetEncoder(in_channels, out_dim)

@@ -42,9 +42,10 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import torch
 from torch import nn
 
+from .. import validate
 from ..sim.episode import GOAL_TYPES
 from .diffusion import STEP_SCALE, TrajectoryDiffusion, normalize_actions, unnormalize_actions
-from .encoders import DEPTH_SCALE, make_encoder
+from .encoders import DEPTH_SCALE, ENCODERS, make_encoder
 from .goals import GoalCondition
 from .labels import EMBED_DIM
 from .planviews import PLAN_VIEWS, ROUTE_LOOKAHEAD, check_plan_view, plan_image_view, uses_route
@@ -82,14 +83,19 @@ class PlannerConfig:
     path_points: int = 0                # the walked path as this many points 10 cm apart, one feature (0: off)
 
     def __post_init__(self):
+        validate.check_choice("encoder", self.encoder, ENCODERS)
         check_plan_view(self.plan_view)
-        bad = [m for m in self.modalities if m not in GOAL_TYPES]
-        if bad or not self.modalities:
-            raise ValueError(f"modalities must be a non-empty subset of {GOAL_TYPES}, got {self.modalities}")
-        if self.history < 1 or self.history_stride < 1:
-            raise ValueError("history and history_stride must be >= 1")
-        if self.path_points < 0:
-            raise ValueError(f"path_points must be >= 0, got {self.path_points}")
+        object.__setattr__(self, "modalities", validate.choices("modalities", self.modalities, GOAL_TYPES))
+        for name in ("width", "feat_dim", "image_size", "history", "history_stride", "d_model", "attn_heads",
+                     "attn_layers", "plan_size", "label_dim", "cond_dim", "unet_blocks", "horizon",
+                     "diffusion_steps"):
+            validate.positive_int(name, getattr(self, name))
+        if self.d_model % self.attn_heads:
+            raise ValueError(f"d_model ({self.d_model}) must be a multiple of attn_heads ({self.attn_heads})")
+        validate.sizes("down_dims", self.down_dims)
+        for name in ("ego_resolution", "route_lookahead", "step_scale"):
+            validate.finite(name, getattr(self, name), above=0.0)
+        validate.positive_int("path_points", self.path_points, minimum=0)
 
     @staticmethod
     def lite(**kw) -> "PlannerConfig":
@@ -105,8 +111,7 @@ class PlannerConfig:
 
     @staticmethod
     def named(name: str, **kw) -> "PlannerConfig":
-        if name not in ("lite", "paper"):
-            raise ValueError(f"config must be 'lite' or 'paper', not {name!r}")
+        validate.check_choice("planner name", name, ("lite", "paper"))
         return PlannerConfig.lite(**kw) if name == "lite" else PlannerConfig.paper(**kw)
 
     def with_options(self, options) -> "PlannerConfig":
@@ -118,7 +123,8 @@ class PlannerConfig:
             key, eq, value = str(opt).partition("=")
             key = key.strip().replace("-", "_")
             if not eq or key not in kinds:
-                raise ValueError(f"planner option {opt!r}: expected KEY=VALUE with KEY one of {sorted(kinds)}")
+                raise ValueError(f"planner option {opt!r}: expected KEY=VALUE with KEY one of {sorted(kinds)}"
+                                 f"{validate.did_you_mean(key, sorted(kinds))}")
             kind, value = kinds[key], value.strip()
             try:
                 if kind is bool:
@@ -144,7 +150,8 @@ class PlannerConfig:
         known = {f.name for f in fields(PlannerConfig)}
         unknown = set(d) - known
         if unknown:
-            raise ValueError(f"unknown planner config keys {sorted(unknown)}")
+            raise ValueError(f"unknown planner config keys {sorted(unknown)}"
+                             f"{validate.did_you_mean(sorted(unknown)[0], sorted(known))}")
         d = dict(d)
         d.setdefault("unet_blocks", 2)      # checkpoints written before the option had two blocks per level
         for k in ("modalities", "down_dims"):

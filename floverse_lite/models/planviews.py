@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 
+from .. import validate
 from ..geometry.floorplan import FloorPlan
 from ..geometry.frames import to_agent_frame
 from ..geometry.grid import any_pool
@@ -46,9 +47,8 @@ _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1,
 
 
 def check_plan_view(view: str) -> str:
-    if view not in PLAN_VIEWS:
-        raise ValueError(f"plan_view must be one of {PLAN_VIEWS}, not {view!r}")
-    return view
+    """`view` when it is one of PLAN_VIEWS, else a ValueError naming them (and the nearest)."""
+    return validate.check_choice("plan_view", view, PLAN_VIEWS)
 
 
 def plan_image_view(view: str):

@@ -38,6 +38,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from .. import validate
 from ..geometry.camera import Camera
 from .bev import BEVGrid, occupancy
 from .diffusion import TrajectoryDiffusion, normalize_actions, unnormalize_actions
@@ -60,6 +61,19 @@ class RefinerConfig:
     alpha: float = 0.1                # weight of the collision term (paper)
     lam: float = 1.0                  # lambda in exp(-lambda rho) (paper)
     camera: dict = field(default_factory=lambda: asdict(Camera()))  # the depth camera (`geometry.camera.Camera`)
+
+    def __post_init__(self):
+        for name in ("rows", "cols"):
+            validate.positive_int(name, getattr(self, name), minimum=2)
+        validate.finite("cell", self.cell, above=0.0)
+        for name in ("embed_dim", "unet_blocks", "num_steps", "horizon"):
+            validate.positive_int(name, getattr(self, name))
+        validate.sizes("down_dims", self.down_dims)
+        validate.finite("alpha", self.alpha, minimum=0.0)
+        validate.finite("lam", self.lam, above=0.0)
+        if not isinstance(self.camera, dict):
+            raise ValueError(f"camera must be a dict of geometry.camera.Camera's fields, not {type(self.camera).__name__}")
+        Camera.from_dict(self.camera)          # its own checks: image size, field of view, clipping, body band
 
     @property
     def grid(self) -> BEVGrid:

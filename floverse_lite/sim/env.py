@@ -68,6 +68,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .. import validate
 from ..errors import EpisodeError, FloorPlanError
 from ..geometry.astar import PLANNING_CELL, downsample_free, plan_path
 from ..geometry.floorplan import FloorPlan
@@ -168,10 +169,8 @@ class FloVerseEnv(gym.Env):
                  navmap: NavMap | None = None, waypoints_per_action: int = 8, max_step_distance: float = 2.0,
                  max_steps: int = 500, max_collisions: int = 15, goal_modalities: str = "own",
                  render_mode: str | None = None):
-        if goal_modalities not in ("own", "all"):
-            raise ValueError(f"goal_modalities must be 'own' or 'all', not {goal_modalities!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        validate.check_choice("goal_modalities", goal_modalities, ("own", "all"))
+        validate.check_choice("render_mode", render_mode, (None, "rgb_array"))
         if waypoints_per_action < 1 or max_step_distance <= 0 or max_steps < 1 or max_collisions < 0:
             raise ValueError("FloVerseEnv needs waypoints_per_action >= 1, max_step_distance > 0, "
                              f"max_steps >= 1 and max_collisions >= 0; got {waypoints_per_action}, "

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import validate
 from ..errors import EpisodeError
 from ..geometry.pathlength import spl_reference
 
@@ -42,6 +43,25 @@ class Task:
     goal_xy: np.ndarray | None = None   # (2,) world m; always for point goals; object/image only if "goal position given"
     category: str | None = None         # object goals
     goal_image: np.ndarray | None = None  # (H, W, 3) uint8, image goals
+
+    def __post_init__(self):
+        validate.check_choice("goal_type", self.goal_type, GOAL_TYPES)
+        if self.floor_plan is None:
+            raise ValueError("a Task needs the level's floor_plan (a geometry.floorplan.FloorPlan), not None")
+        if self.goal_xy is not None:
+            xy = np.asarray(self.goal_xy, float)
+            if xy.size != 2 or not np.isfinite(xy).all():
+                raise ValueError(f"goal_xy must be a finite world (x, y) in metres, not {self.goal_xy!r}")
+            self.goal_xy = xy.reshape(2)
+        if self.goal_type == "point" and self.goal_xy is None:
+            raise ValueError("a point-goal Task needs goal_xy, the goal's world (x, y) in metres")
+        if self.goal_type == "object" and not self.category:
+            raise ValueError("an object-goal Task needs a category (e.g. 'sofa')")
+        if self.goal_type == "image":
+            shape = getattr(self.goal_image, "shape", None)
+            if shape is None or len(shape) != 3 or shape[-1] != 3:
+                raise ValueError(f"an image-goal Task needs goal_image, an (H, W, 3) RGB image, not "
+                                 f"{'None' if self.goal_image is None else f'an array of shape {shape}'}")
 
 
 @dataclass
@@ -83,8 +103,9 @@ class Episode:
 
     def __post_init__(self):
         if self.goal_type not in GOAL_TYPES:
-            raise EpisodeError(f"episode {self.episode_id}: goal_type must be one of {GOAL_TYPES}, "
-                               f"not {self.goal_type!r}")
+            raise EpisodeError(f"episode {self.episode_id}: goal_type must be one of "
+                               f"{', '.join(map(repr, GOAL_TYPES))}, not {self.goal_type!r}"
+                               f"{validate.did_you_mean(self.goal_type, GOAL_TYPES)}")
         self.start = np.asarray(self.start, float).reshape(3)
         self.goal = np.asarray(self.goal, float).reshape(2)
         self.success_xy = np.asarray(self.success_xy, float).reshape(-1, 2)

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .. import validate
 from ..data.collect import load_episode_npz
 from ..errors import EpisodeError
 from ..geometry.floorplan import FloorPlan
@@ -39,6 +40,8 @@ from ..models.labels import EMBED_DIM, LabelEmbeddings
 from ..models.planner import PlannerConfig
 from ..models.planviews import EgocentricView, RouteField, global_view, plan_image_view, uses_route
 from ..sim.episode import Episode
+
+DAGGER_PATHS = ("walked", "none")   # a DAgger state's walked-path input: its own path, or the position repeated
 
 STRIDE = 4   # waypoints between samples (supp. D)
 
@@ -84,9 +87,7 @@ class PlannerSamples:
         from tqdm import tqdm
 
         self.config = c = config
-        if dagger_path not in ("walked", "none"):
-            raise ValueError(f"dagger_path must be 'walked' or 'none', not {dagger_path!r}")
-        self.dagger_path = dagger_path
+        self.dagger_path = validate.check_choice("dagger_path", dagger_path, DAGGER_PATHS)
         root = Path(root)
         S, L, s = c.image_size, c.history, c.history_stride
         if s % STRIDE:

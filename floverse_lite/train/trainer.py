@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .. import validate
 from ..fileio import atomic_write
 from ..models.checkpoint import CheckpointError, check_config, load_checkpoint, refiner_state, save_checkpoint
 from ..models.goals import draw_modality
@@ -58,7 +59,7 @@ from ..models.planner import PlannerConfig, ThreeDiffPlanner
 from ..models.refiner import RefinerConfig, TrajectoryRefiner
 from .joint import JointModel
 from .stage import EMA, Stage, run_stage
-from .samples import PlannerSamples, held_out_scenes, train_scenes
+from .samples import DAGGER_PATHS, PlannerSamples, held_out_scenes, train_scenes
 
 LOG_COLUMNS = ("step", "loss", "heldout_loss", "heldout_cosine", "lr", "seconds", "refiner_noise",
                "refiner_collision")
@@ -66,17 +67,19 @@ LOG_COLUMNS = ("step", "loss", "heldout_loss", "heldout_cosine", "lr", "seconds"
 
 @dataclass(frozen=True)
 class TrainConfig:
-    steps: int = 2000
-    batch_size: int = 64
-    lr: float = 1e-4
-    weight_decay: float = 1e-4
-    clip: float = 1.0
-    ema_decay: float = 0.995
-    eval_every: int = 100
-    heldout_samples: int = 128
-    max_episodes: int | None = None
-    seed: int = 0
-    threads: int | None = None
+    """How a planner is trained (the module docstring gives the schedule); counts are optimiser steps."""
+
+    steps: int = 2000               # planner steps (the cosine schedule's length)
+    batch_size: int = 64            # samples per step
+    lr: float = 1e-4                # AdamW learning rate (the paper's)
+    weight_decay: float = 1e-4      # AdamW weight decay
+    clip: float = 1.0               # gradient norm clip; 0: no clipping
+    ema_decay: float = 0.995        # decay of the weights' exponential moving average, in [0, 1)
+    eval_every: int = 100           # steps between log rows and checkpoints
+    heldout_samples: int = 128      # held-out samples scored at each log row
+    max_episodes: int | None = None  # use at most this many episodes (None: all)
+    seed: int = 0                   # seeds the sample order, noise and modalities drawn
+    threads: int | None = None      # torch CPU threads (None: torch's default)
     recovery: bool = False          # add the dataset's recovery samples (`data.recovery`) to the training samples
     dagger: int = 0                 # add the dataset's DAgger rounds 1..dagger (`evaluation.dagger`) likewise
     dagger_path: str = "walked"     # a DAgger state's walked-path input: "walked" (its own), "none" (the current
@@ -84,6 +87,25 @@ class TrainConfig:
     refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
     joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
     refiner_standin: float = 0.0    # share of joint-stage rows refined from a stand-in plan (`train.joint`); 0: the paper
+
+    def __post_init__(self):
+        for name in ("steps", "batch_size", "eval_every", "heldout_samples"):
+            validate.positive_int(name, getattr(self, name))
+        for name in ("lr", "weight_decay", "clip"):
+            validate.finite(name, getattr(self, name), minimum=0.0)
+        validate.finite("ema_decay", self.ema_decay, minimum=0.0)
+        if not self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be less than 1, not {self.ema_decay:g}")
+        if self.max_episodes is not None:
+            validate.positive_int("max_episodes", self.max_episodes)
+        validate.seed("seed", self.seed)
+        if self.threads is not None:
+            validate.positive_int("threads", self.threads)
+        validate.positive_int("dagger", self.dagger, minimum=0)
+        validate.check_choice("dagger_path", self.dagger_path, DAGGER_PATHS)
+        validate.positive_int("refiner_steps", self.refiner_steps, minimum=0)
+        validate.finite("joint_planner_lr", self.joint_planner_lr, minimum=0.0)
+        validate.fraction("refiner_standin", self.refiner_standin)
 
 
 def _dist():
