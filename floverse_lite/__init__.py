@@ -1,19 +1,33 @@
 """floverse-lite: a teaching and reproduction kit for FloVerse (CVPR 2026).
 
 Start with `setup_notebook()`, then e.g. `generate_apartment(seed)` or
-`load_mesh(path)`, `floor_plan(scene)`, `navigable_map(scene)`; each module's
-docstring says which paper section it follows.
+`load_mesh(path)`, `floor_plan(scene)`, `navigable_map(scene)`, `plan_path(...)`;
+each module's docstring says which paper section it follows. World frame
+throughout: metres, Z up, yaw in radians counter-clockwise from +x.
 
 The package is in layers, one sub-package each, in import order; a module
 imports only from its own layer or earlier ones:
 
-- `errors`, `fileio`: the kit's exceptions and atomic file writing;
+- `errors`, `fileio`, `validate`: the kit's exceptions, atomic file writing,
+  and the checks of arguments where they enter the kit;
 - `geometry`: scenes, floor plans, navigable maps, object goals, A* (§3);
 - `sim`: the pybullet simulator, the episode record, the Gymnasium env (§4);
 - `data`: expert episodes, dataset collection, training samples (§3.3);
-- `models`, `train`, `evaluation`: ThreeDiff and its evaluation (§5-§6);
+- `models`: ThreeDiff's planner and refiner networks (§5);
+- `train`: their training loops (§5.3);
+- `evaluation`: the §6 protocol, metrics, classical and learned agents, and
+  the studies built on them;
 - `plots`, `samples`, `notebook`, `cli`, `bench`: pictures, the bundled
   samples, notebook setup, the command line and benchmarks.
+
+Exported here: the exceptions (`FloverseError` and its kinds `SceneError`,
+`MeshError`, `FloorPlanError`, `PlanningError`, `EpisodeError`); scenes
+(`Scene`, `Part`, `SceneObject`, `load_scene`, `save_scene`, `load_mesh`,
+`generate_apartment` with `ApartmentConfig`); floor plans (`floor_plan`,
+`floor_plans`, `estimate_levels`, `FloorPlan`, `FloorPlanConfig`); navigable
+maps (`navigable_map`, `NavMap`, `NavMapConfig`); object goals
+(`object_goals`, `ObjectGoalConfig`); A* (`plan_path`, `resample_path`); the
+episode record (`Episode`); and `setup_notebook`.
 
 The simulator and the dataset are imported from their modules
 (`floverse_lite.sim.env`, `floverse_lite.data.dataset`), so that

@@ -15,7 +15,9 @@ Commands, one module each in this package:
 - reproduce   the whole pipeline to the paper-style tables (resumable; --quick on the samples)
 
 A command module has `register(subparsers)`, which adds its parser and sets
-`func` to the function that runs it.
+`func` to the function that runs it (`importmesh` is the `import` command's,
+`train_refiner` the `train-refiner` command's).
+Beside them, `jobs`: the graph of commands that `reproduce` runs.
 
 Errors: every expected failure (a kit error, a bad argument, a file that
 cannot be read or written, Ctrl-C) ends the command with one `error: ...`

@@ -1,18 +1,24 @@
-"""The evaluation layer (paper §6): the protocol, metrics, sample aggregation, classical and learned agents.
+"""Layer 6, evaluation (paper §6): the protocol, metrics, sample aggregation, classical and learned agents,
+and the studies built on them.
 
-Modules, one concept each:
+Modules, one concept each. The evaluator:
 - `agent`       what an agent is given (`Task`) and what it must do (`Agent`: reset, act)
 - `protocol`    §6.1 in the simulator: predict, execute the first 10 waypoints, the safety mechanism
 - `metrics`     SR and SPL (habitat's definition), 95% intervals, splits by difficulty and category
-- `aggregation` how N sampled trajectories become one (mean, one sample, safest by an SDF)
+- `aggregation` how N sampled trajectories become one (mean, one sample, safest by an SDF, seen)
 - `occupancy`   obstacles seen in depth, accumulated on a top-down grid (for the A* + depth baseline)
 - `baselines`   the classical agents: straight line, A* on the plan, A* on plan + depth, A* on the true map
 - `perturb`     robustness: a floor plan shifted, rotated or scaled against the scene
 - `learned`     the learned agent: `PlannerPolicy` samples, aggregated, under the protocol
+- `lockstep`    a job's episodes one at a time, or B learned episodes stepped together in one batched inference
 - `runner`      episodes drawn fresh in a folder of scenes, run in parallel, written to disk, resumable
+- `rescore`     recorded evaluations scored again with the kit's SPL, without running an agent
+The studies built on it:
 - `sweeps`      robustness curves: one knob of the evaluation varied
 - `variants`    the planner variants of the ablations: names, `train` options, goal types, table titles
 - `tables`      Markdown tables in the layout of the paper's Tables 2, 3, 4, 6, beside its numbers (`paper_tables`)
 - `qualitative` the mean initial trajectories of §6.2's figure
+- `refinement`  the refiner on the planner's own plans, frame by frame (§5.2, notebook 08)
+- `dagger`      on-policy data: the planner's own closed-loop states, labelled by the A* expert
 - `development` a variant against the bundled planner on the development apartments (the `develop` command)
 """

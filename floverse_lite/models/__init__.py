@@ -1,3 +1,20 @@
-"""ThreeDiff's networks (paper §5): encoders, goal conditions, the conditional 1-D U-Net, the DDPM
-wrapper and the planner policy (§5.1); the depth-based refiner's BEV map, SDF and second diffusion
-model (§5.2). Models run on tensors and know nothing of the simulator."""
+"""Layer 4, models: ThreeDiff's networks (paper §5). Models run on tensors and arrays in the agent frame
+and know nothing of the simulator.
+
+The planner (§5.1):
+- `encoders`: image encoders, the paper's EfficientNet-B0 and the kit's small CNN;
+- `labels`: frozen label embeddings of object categories (T(label));
+- `goals`: goal conditions with a one-hot modality mask;
+- `planviews`: what the planner is given of the floor plan (global, egocentric, route views);
+- `inputs`: the planner's inputs from a frame, a pose, a history and a goal (one builder for training and inference);
+- `unet`: the conditional 1-D U-Net that predicts a trajectory's noise;
+- `diffusion`: DDPM over trajectories, and the one place actions are normalised;
+- `planner`: `PlannerConfig` and `ThreeDiffPlanner`, the conditions and the trajectory diffusion;
+- `policy`: `PlannerPolicy`, a trained planner that the evaluator drives.
+The depth-based refiner (§5.2):
+- `bev`: depth image -> bird's-eye-view occupancy in front of the agent;
+- `sdf`: the BEV map's signed distance field, its read-out at waypoints, the collision loss, f_SDF;
+- `refiner`: `RefinerConfig` and `TrajectoryRefiner`, the second conditional diffusion model.
+And:
+- `checkpoint`: every checkpoint of the kit, planner or refiner: one file format, one tag, one error type.
+"""
