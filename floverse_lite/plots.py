@@ -126,9 +126,9 @@ def screen_raster(image: np.ndarray, frame, max_pixels: int, reduce: str = "min"
     """
     h, w = image.shape[:2]
     k = max(1, -(-max(h, w) // max_pixels))
-    x0, _, _, y1 = frame.extent()
+    x0, _, _, y1 = frame.extent
     if k == 1:
-        return image, frame.extent()
+        return image, frame.extent
     hp, wp = -(-h // k) * k, -(-w // k) * k
     pad = 255 if reduce == "min" else 0            # outside the raster: no wall, not free
     a = np.full((hp, wp), pad, image.dtype if reduce == "min" else np.float32)
@@ -283,7 +283,7 @@ def plot_episode(record: dict, plan=None, ax=None, trace=None, color="tab:red"):
 
     ax = _axes(ax)
     if plan is not None:
-        ax.imshow(plan.image, cmap="gray", extent=plan.frame.extent(), vmin=0, vmax=255)
+        ax.imshow(plan.image, cmap="gray", extent=plan.frame.extent, vmin=0, vmax=255)
     pos = np.asarray(record["positions"], float)
     for t in trace or ():
         ax.plot(t["trajectory"][:, 0], t["trajectory"][:, 1], "-", color="tab:blue", lw=0.8, alpha=0.6, zorder=3)

@@ -121,7 +121,7 @@ def test_pixel_world_exact_inverse(room_plan):
 
 
 def test_frame_covers_the_room_with_pad(room_plan):
-    x0, x1, y0, y1 = room_plan.frame.extent()
+    x0, x1, y0, y1 = room_plan.frame.extent
     pad = FloorPlanConfig().pad
     assert x0 == pytest.approx(-pad) and y1 == pytest.approx(4 + pad)
     assert 6 + pad <= x1 < 6 + pad + room_plan.resolution + 1e-9
@@ -216,7 +216,7 @@ def test_real_house_plan(house_dir):
     assert 170 < cut < 210                                          # README: about 188 m of wall at 1.25 m
     wall_m2 = st.plan.walls.sum() * st.plan.resolution ** 2
     assert 10 < wall_m2 < 35
-    x0, x1, y0, y1 = st.plan.frame.extent()
+    x0, x1, y0, y1 = st.plan.frame.extent
     assert x0 < -9.5 < 9.5 < x1 and y0 < -5.7 < 5.7 < y1
 
 

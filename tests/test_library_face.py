@@ -41,3 +41,10 @@ def test_every_export_is_named_in_the_package_docstring():
     missing = [name for name in floverse_lite.__all__ if f"`{name}`" not in floverse_lite.__doc__
                and f"`{name}(" not in floverse_lite.__doc__]
     assert not missing, f"floverse_lite/__init__.py exports {missing} without naming them in its docstring"
+
+
+def test_grid_frame_extent_is_a_property_in_world_metres():
+    from floverse_lite.geometry.grid import GridFrame
+
+    frame = GridFrame(0.5, (1.0, 4.0), (6, 4))            # 6 rows x 4 cols of 0.5 m, corner at (1, 4)
+    assert frame.extent == (1.0, 3.0, 1.0, 4.0)

@@ -15,14 +15,14 @@ def test_screen_raster_keeps_thin_walls_and_the_extent():
     assert (small[:, 1234 // 3] == 0).all() and (small[600 // 3, :] == 0).all()
     assert (small == 0).sum() == small.shape[0] + small.shape[1] - 1          # nothing else turned black
     x0, x1, y0, y1 = extent
-    fx0, fx1, fy0, fy1 = frame.extent()
+    fx0, fx1, fy0, fy1 = frame.extent
     assert x0 == fx0 and y1 == fy1 and x1 >= fx1 and y0 <= fy0 and np.isclose(x1 - x0, 834 * 0.03)
     free = np.zeros(frame.shape, np.float32)
     free[:301, :301] = 1.0                                      # block row 100 is one third free
     share, _ = screen_raster(free, frame, 1000, "mean")
     assert share[:100, :100].min() == 1.0 and share[101:, 101:].max() == 0.0 and np.isclose(share[100, 50], 1 / 3)
     same, ext = screen_raster(plan[:500, :800], GridFrame(0.01, (0.0, 5.0), (500, 800)), 1000)
-    assert same.shape == (500, 800) and ext == GridFrame(0.01, (0.0, 5.0), (500, 800)).extent()
+    assert same.shape == (500, 800) and ext == GridFrame(0.01, (0.0, 5.0), (500, 800)).extent
 
 
 def _curve(values, srs):

@@ -152,7 +152,7 @@ def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]
                   f"{r['steps']} steps, {r['inferences']} inferences, {r['seconds']:.1f} s")
     finally:
         env.close()
-    x0, x1, y0, y1 = plan.frame.extent()
+    x0, x1, y0, y1 = plan.frame.extent
     for ax in axes:                                  # the same window on all: the whole level
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)

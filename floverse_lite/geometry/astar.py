@@ -311,7 +311,7 @@ def _checked_cell(name: str, xy, free: np.ndarray, frame: GridFrame) -> tuple[in
         raise PlanningError(f"{name} must be a finite world point (x, y) in metres, got {xy!r}")
     rc = frame.world_to_index(xy)
     if not frame.contains(rc):
-        x0, x1, y0, y1 = frame.extent()
+        x0, x1, y0, y1 = frame.extent
         raise PlanningError(f"{name} ({xy[0]:.3f}, {xy[1]:.3f}) m is off the map "
                             f"(x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f} m); pick a point on the map")
     if not free[rc[0], rc[1]]:

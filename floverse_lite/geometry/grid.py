@@ -67,8 +67,10 @@ class GridFrame:
         rc = np.asarray(rc)
         return (rc[..., 0] >= 0) & (rc[..., 0] < self.shape[0]) & (rc[..., 1] >= 0) & (rc[..., 1] < self.shape[1])
 
+    @property
     def extent(self) -> tuple[float, float, float, float]:
-        """(x_min, x_max, y_min, y_max) in metres, for matplotlib's `imshow(extent=...)`."""
+        """(x_min, x_max, y_min, y_max), world metres, of the raster's outer edges, for matplotlib's
+        `imshow(image, extent=frame.extent)` (origin "upper", the default)."""
         x0, y1 = self.origin
         return (x0, x0 + self.shape[1] * self.resolution, y1 - self.shape[0] * self.resolution, y1)
 

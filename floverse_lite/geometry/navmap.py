@@ -229,7 +229,7 @@ def navigable_map(scene_or_mesh, level: int = 0, config: NavMapConfig | None = N
         xy = tri[..., :2].reshape(-1, 2)
         frame = GridFrame.around(xy.min(0), xy.max(0), cfg.resolution, pad=cfg.pad)
     if frame.shape[0] * frame.shape[1] > MAX_NAVMAP_PIXELS:   # the same guard as the floor plan's
-        x0, x1, y0, y1 = frame.extent()
+        x0, x1, y0, y1 = frame.extent
         raise FloorPlanError(f"the navigable map of mesh {_name(scene_or_mesh)!r} would span {x1 - x0:.0f} x "
                              f"{y1 - y0:.0f} m: {frame.shape[0]} x {frame.shape[1]} px at {frame.resolution} m/px "
                              "is too large; is the mesh in metres? (else set a coarser NavMapConfig.resolution)")
@@ -342,8 +342,8 @@ def _keep_regions(eroded: np.ndarray, keep, nav: NavMap, where: str) -> np.ndarr
     rc = nav.frame.world_to_index(xy)
     if not nav.frame.contains(rc):
         raise FloorPlanError(f"point ({xy[0]:.2f}, {xy[1]:.2f}) m asked for in keep= lies outside the map "
-                             f"of {where} (x {nav.frame.extent()[0]:.2f}..{nav.frame.extent()[1]:.2f}, "
-                             f"y {nav.frame.extent()[2]:.2f}..{nav.frame.extent()[3]:.2f} m)")
+                             f"of {where} (x {nav.frame.extent[0]:.2f}..{nav.frame.extent[1]:.2f}, "
+                             f"y {nav.frame.extent[2]:.2f}..{nav.frame.extent[3]:.2f} m)")
     r, c = rc
     if labels[r, c] == 0:
         why = ("lies in an obstacle" if nav.occupied[r, c] else

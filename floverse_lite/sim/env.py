@@ -111,7 +111,7 @@ def check_maps_fit(scene: Scene, level: int, level_height: float, maps: dict) ->
     allxy = tri[:, :, :2].reshape(-1, 2)
     may_lo, may_hi = allxy.min(0) - MAP_FIT_TOLERANCE - 0.25, allxy.max(0) + MAP_FIT_TOLERANCE + 0.25  # + plan pad
     for name, m in maps.items():
-        x0, x1, y0, y1 = m.frame.extent()
+        x0, x1, y0, y1 = m.frame.extent
         lo, hi = np.array([x0, y0]), np.array([x1, y1])
         if (lo > need_lo).any() or (hi < need_hi).any() or (lo < may_lo).any() or (hi > may_hi).any():
             raise FloorPlanError(
@@ -202,7 +202,7 @@ class FloVerseEnv(gym.Env):
         self.sim = Simulator(self.scene, cfg, level=self.level, level_height=height)
 
         # The mapped area (world box): the agent may not leave it.
-        boxes = np.array([self.plan.frame.extent(), self.navmap.frame.extent()])   # (2, 4) x0 x1 y0 y1
+        boxes = np.array([self.plan.frame.extent, self.navmap.frame.extent])   # (2, 4) x0 x1 y0 y1
         self.bounds = (boxes[:, 0].min(), boxes[:, 1].max(), boxes[:, 2].min(), boxes[:, 3].max())
         x0, x1, y0, y1 = self.bounds
         self.episodes = [e if isinstance(e, Episode) else Episode.from_json(e) for e in (episodes or [])]
