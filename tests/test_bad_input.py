@@ -1,4 +1,4 @@
-"""Bad input, one row per kind (issue 12): each gives one clear error (type and a phrase of its message) or works.
+"""Bad input, one row per kind: each gives one clear error (type and a phrase of its message) or works.
 
 `CASES` are the cheap kinds, as (id, action, error type, phrase); the command-line rows also check
 that the user sees a single `error:` line, a non-zero exit and no traceback. Kinds that need a
@@ -85,7 +85,7 @@ def _collect_args(w, *extra):
 
 # (id, action(work) -> ("cli", argv) | ("call", fn), error type (None for the CLI: exit 2), phrase of the message)
 CASES = [
-    # --- meshes (already clear before issue 12)
+    # --- meshes
     ("mesh: missing file", lambda w: call(load_mesh, w / "nowhere.glb"), MeshError, "does not exist"),
     ("mesh: corrupt file", lambda w: call(load_mesh, w / "junk.glb"), MeshError, "could not be read"),
     ("mesh: truncated file", lambda w: call(load_mesh, w / "truncated.glb"), MeshError, "could not be read"),
@@ -282,8 +282,8 @@ def test_up_axis_is_found_for_z_up_y_up_and_the_real_house(work, house_dir, caps
         assert house.meta["up"] == "z", name
         v, f = house.arrays()
         assert detect_up(v @ _UP_ROTATIONS["y"], f)[0] == "y"          # the same house written as a standard glTF
-    # the Y-up mesh through the command line: one level at the floor, as for the Z-up file (it used to give two
-    # "levels" at -7 m and -4 m: a side view of the walls)
+    # the Y-up mesh through the command line: one level at the floor, as for the Z-up file (read as Z-up it
+    # would give two "levels" at -7 m and -4 m: a side view of the walls)
     for name in ("y_up", "z_up"):
         assert main(["floorplan", str(work / f"{name}.glb"), "--out", str(work / f"plan_{name}")]) == 0
         out = capsys.readouterr().out

@@ -1,4 +1,4 @@
-"""DAgger (issue 18 item 3): the planner's closed-loop states in the train split, labelled by the A* expert."""
+"""DAgger: the planner's closed-loop states in the train split, labelled by the A* expert."""
 import json
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""GoalField (issue 19 item 5): the astar-plan baseline's per-episode field gives A*'s optimal costs."""
+"""GoalField: the astar-plan baseline's per-episode field gives A*'s optimal costs."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""One input builder for training and inference (issue 19 item 4): the condition of a training sample is
+"""One input builder for training and inference: the condition of a training sample is
 the one the policy computes in closed loop from the same frames, poses, history and goal."""
 import json
 

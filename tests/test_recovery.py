@@ -1,4 +1,4 @@
-"""Recovery samples: perturbed poses with the view rendered there and the A* expert re-planned (issue 8 item 6)."""
+"""Recovery samples: perturbed poses with the view rendered there and the A* expert re-planned."""
 import json
 
 import numpy as np

@@ -7,10 +7,10 @@ queries at least 5 m apart (the paper's minimum start-goal distance). The
 navigable map comes from `floverse_lite.geometry.navmap.navigable_map` (1 cm/px, eroded
 by the agent radius) and is downsampled to the planning cell (5 cm).
 
-Then (issue 19) the `astar-plan` baseline's cost where it goes: a GoalField (one Dijkstra from the goal
+Then the `astar-plan` baseline's cost where it goes: a GoalField (one Dijkstra from the goal
 per episode, then O(path) per inference) against A* per query on the house's grid tiled 3 x 3 (a
 hospital-size grid), and `--episodes` astar-plan episodes on the house, with the goal field and with
-A* at every inference (before), the same episodes.
+A* from the pose at every inference (`goal_field=False`), the same episodes.
 
 Run: python -m floverse_lite.bench astar [--cell 0.05] [--repeats 5] [--queries 100] [--episodes 5]
 """
@@ -83,7 +83,7 @@ if __name__ == "__main__":
 
 def episodes(n: int, seed: int = 0) -> None:
     """`astar-plan` PointNav episodes on the real house under the §6.1 protocol, with the per-episode goal
-    field (the default) and with A* from the pose at every inference (before), the same episodes."""
+    field (the default) and with A* from the pose at every inference (goal_field=False), the same episodes."""
     import os
 
     from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode

@@ -11,7 +11,7 @@ waypoint (simulator step: motion check and render) from the records.
 `python -m floverse_lite.bench evaluate --agent CKPT` (a planner checkpoint) instead times learned
 episodes: the same PointNav episodes (development apartments 70000+, `--episodes` in all, 10 per
 apartment) evaluated twice with `--workers` processes (default 2, both cores), once one episode at
-a time (`--batch 1`, what the evaluator did before lock-step) and once `--batch B` episodes in
+a time (`--batch 1`, no lock-step) and once `--batch B` episodes in
 lock-step per job; prints episodes per minute of each, their ratio (goal: >= 5x) and whether the
 records are the same (they must be). The load average is printed with the figures.
 """

@@ -10,8 +10,8 @@ CPU time (one thread: the wall time it would take with a core to itself, what a 
 cannot give) and as wall time.
 
 Default: the bundled planner data_samples/planner_lite_route.pt (refiner inside, two U-Net blocks
-per level), then the same planner with a refiner of today's `RefinerConfig()` (one block per level, what
-`train --refiner` trains; random weights, which cost what trained ones do); a point goal with the route view on a bundled floor plan. Goals (issue 19): at batch 8,
+per level), then the same planner with a refiner of the default `RefinerConfig()` (one block per level, what
+`train --refiner` trains; random weights, which cost what trained ones do); a point goal with the route view on a bundled floor plan. Targets: at batch 8,
 at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
 `--configs lite,paper` times random-weight planners of those configs instead (no refiner).
 
@@ -81,7 +81,7 @@ def main(argv=None) -> None:
         ckpt = args.checkpoint or SAMPLES_DIR / "planner_lite_route.pt"
         policies = [(str(ckpt), PlannerPolicy.load(ckpt))]
         if policies[0][1].refiner is not None and policies[0][1].refiner.config != RefinerConfig():
-            # the same planner with the refiner `train --refiner` makes now (RefinerConfig(): one block per
+            # the same planner with the refiner `train --refiner` makes (RefinerConfig(): one block per
             # level); random weights cost what trained ones do
             torch.manual_seed(0)
             other = PlannerPolicy.load(ckpt)

@@ -31,7 +31,7 @@ A rerun into an existing dataset folder
 - skips a finished scene only when its report was made with the same settings
   and each of its episode files reads back complete, of this very episode and
   of the right image size; a corrupt or stale file is remade;
-- retries scenes that failed before.
+- retries scenes that failed in an earlier run.
 A scene that cannot be used (a bad scene folder, a simulator error, whatever
 the cause) gets a `report.json` with `error` and is skipped; the run goes on.
 `shard=(i, n)` takes every n-th scene starting at i, for cluster job arrays.

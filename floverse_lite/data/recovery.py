@@ -1,4 +1,4 @@
-"""Recovery samples: the expert's answer from poses off its path (issue 8, item 6; DAgger-like data).
+"""Recovery samples: the expert's answer from poses off its path (DAgger-like data).
 
 An agent that imitates the expert drifts off the expert's path and meets states the
 expert never visited (too close to furniture, facing the wrong way). A recovery sample
@@ -150,7 +150,7 @@ def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.nda
 
     contact_fraction: the share of draws made by `contact_pose` (next to an obstacle after a blocked
     motion, facing the goal or the obstacle) instead of the Gaussian perturbation; 0 (the default)
-    draws exactly what earlier versions drew.
+    makes every draw a Gaussian one, from the same generator draws as a dataset collected with it.
     """
     items, source = [], []
     tries = 0

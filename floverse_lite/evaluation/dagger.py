@@ -1,4 +1,4 @@
-"""On-policy data (DAgger, issue 18 item 3): the planner's own closed-loop states, labelled by the expert.
+"""On-policy data (DAgger): the planner's own closed-loop states, labelled by the expert.
 
 One round (`dagger_round`, the `dagger` command):
 

@@ -22,7 +22,7 @@ and a refiner checkpoint (`train-refiner`, or embedded under "refiner")
     load_planner(path)            (planner with its EMA weights, the refiner stored with it or None)
     load_refiner(path)            (refiner, its dict) from a refiner checkpoint or a planner one holding it
 
-Files written before the one tag key carried a refiner's kind under "kind"; they still load.
+A refiner file may carry its kind under "kind" instead of the tag key; it loads the same.
 """
 from __future__ import annotations
 
@@ -42,11 +42,11 @@ PLANNER = "floverse-lite-planner/1"
 REFINER = "floverse-lite-refiner/1"
 KINDS = (PLANNER, REFINER)
 TAG = "format"                   # the one tag key
-_LEGACY_TAG = "kind"             # refiner files written before TAG was shared
+_LEGACY_TAG = "kind"             # the key some refiner files carry their kind under instead of TAG
 _NOUN = {PLANNER: "planner", REFINER: "refiner"}
 _HOW = {PLANNER: "`python -m floverse_lite train --data DIR --out RUN`",
         REFINER: "`python -m floverse_lite train-refiner --data DIR --out PATH`"}
-CHECKPOINT_FORMAT = PLANNER      # the planner's tag, under its former name
+CHECKPOINT_FORMAT = PLANNER      # the planner's tag, by a second name that callers import
 
 
 class CheckpointError(FloverseError):
@@ -65,7 +65,7 @@ class CheckpointInfo:
 
 
 def kind_of(state) -> str | None:
-    """The kind a checkpoint dict is tagged with (the legacy "kind" key too), or None."""
+    """The kind a checkpoint dict is tagged with (or under the "kind" key some refiner files use), or None."""
     if not isinstance(state, dict):
         return None
     return state.get(TAG, state.get(_LEGACY_TAG))
@@ -200,5 +200,5 @@ def load_refiner(path, device="cpu") -> tuple[TrajectoryRefiner, dict]:
     return refiner_from_state(state, source).to(device), state
 
 
-# the names before the module covered every kind (notebook 07 uses them)
+# second names of save, load and strip, for planner checkpoints (notebook 07 uses them)
 save_checkpoint, load_checkpoint, strip_checkpoint = save, load, strip

@@ -153,7 +153,7 @@ class PlannerConfig:
             raise ValueError(f"unknown planner config keys {sorted(unknown)}"
                              f"{validate.did_you_mean(sorted(unknown)[0], sorted(known))}")
         d = dict(d)
-        d.setdefault("unet_blocks", 2)      # checkpoints written before the option had two blocks per level
+        d.setdefault("unet_blocks", 2)      # a stored config without the option has two blocks per level
         for k in ("modalities", "down_dims"):
             if k in d:
                 d[k] = tuple(d[k])

@@ -93,8 +93,8 @@ class RefinerConfig:
     def from_dict(cls, d: dict) -> "RefinerConfig":
         d = dict(d)
         d["down_dims"] = tuple(d.get("down_dims", cls.down_dims))
-        d.setdefault("unet_blocks", 2)      # refiners written before the option had two blocks per level
-        if "camera" in d:   # refiners written before the camera model stored the simulator's settings: keep the camera
+        d.setdefault("unet_blocks", 2)      # a stored config without the option has two blocks per level
+        if "camera" in d:   # a stored camera may hold the simulator's other settings: keep the camera's fields
             d["camera"] = Camera.from_dict(d["camera"]).to_dict()
         return cls(**d)
 

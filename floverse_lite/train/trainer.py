@@ -32,7 +32,7 @@ planner's loss plus the refiner's L2 on the planner's own coarse trajectories):
   continues on the new schedule); the same clipping; an EMA of each (the planner's continues);
 - log rows keep counting `step` past `steps`; `loss` and `lr` stay the planner's (its epsilon loss
   and learning rate, so their curves read on), `refiner_noise` and `refiner_collision` are the refiner's two terms (empty in
-  planner-only rows); the held-out columns are the planner's, as before;
+  planner-only rows); the held-out columns stay the planner's;
 - the checkpoint gains "refiner" (the refiner's EMA weights in `save_refiner`'s format, which
   `PlannerPolicy.load(RUN/checkpoint.pt)` picks up) and "joint" (the refiner's weights, the joint
   optimiser and schedule, the joint step). "step" stays the planner stage's step count.
@@ -83,7 +83,7 @@ class TrainConfig:
     recovery: bool = False          # add the dataset's recovery samples (`data.recovery`) to the training samples
     dagger: int = 0                 # add the dataset's DAgger rounds 1..dagger (`evaluation.dagger`) likewise
     dagger_path: str = "walked"     # a DAgger state's walked-path input: "walked" (its own), "none" (the current
-                                    # position repeated, as the round-1 planner was trained; `train.samples`)
+                                    # position repeated, as the README's round-1 planner reads it; `train.samples`)
     refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
     joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
     refiner_standin: float = 0.0    # share of joint-stage rows refined from a stand-in plan (`train.joint`); 0: the paper
