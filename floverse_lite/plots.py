@@ -139,17 +139,17 @@ def screen_raster(image: np.ndarray, frame, max_pixels: int, reduce: str = "min"
     return out, (x0, x0 + wp * res, y1 - hp * res, y1)
 
 
-def plot_overview(plan, navmap=None, goals=None, ax=None, viewpoints: bool = True, max_pixels: int = 1000):
+def plot_overview(floor_plan, navmap=None, goals=None, ax=None, viewpoints: bool = True, max_pixels: int = 1000):
     """Floor plan (walls black), navigable space (green) and object goals (boxes, viewpoint dots), world metres.
 
-    plan: a FloorPlan; navmap: a NavMap (any frame); goals: an ObjectGoalSet.
+    floor_plan: a FloorPlan; navmap: a NavMap (any frame); goals: an ObjectGoalSet.
     max_pixels: rasters are drawn cut down to this many pixels on their longer side
     (`screen_raster`: walls kept by a block minimum, free space shaded by its share of a block).
     """
     from matplotlib.patches import Polygon
 
     ax = _axes(ax)
-    img, extent = screen_raster(plan.image, plan.frame, max_pixels, "min")
+    img, extent = screen_raster(floor_plan.image, floor_plan.frame, max_pixels, "min")
     ax.imshow(img, cmap="gray", vmin=0, vmax=255, extent=extent, zorder=0, interpolation="nearest")
     if navmap is not None:
         share, extent = screen_raster(navmap.free.astype(np.float32), navmap.frame, max_pixels, "mean")
@@ -276,14 +276,14 @@ def plot_refined_plans(depth, picture, grid, coarse, refined, expert=None, axes=
     ax_m.set_xlim(-half_width, half_width)
     return ax_d, ax_m, im
 
-def plot_episode(record: dict, plan=None, ax=None, trace=None, color="tab:red"):
+def plot_episode(record: dict, floor_plan=None, ax=None, trace=None, color="tab:red"):
     """An evaluated episode on its floor plan: executed positions, start, goal (1 m circle), and, with a
     trace (`evaluation.protocol.run_episode(..., trace=[])`), the trajectory chosen at each inference."""
     import matplotlib.pyplot as plt
 
     ax = _axes(ax)
-    if plan is not None:
-        ax.imshow(plan.image, cmap="gray", extent=plan.frame.extent, vmin=0, vmax=255)
+    if floor_plan is not None:
+        ax.imshow(floor_plan.image, cmap="gray", extent=floor_plan.frame.extent, vmin=0, vmax=255)
     pos = np.asarray(record["positions"], float)
     for t in trace or ():
         ax.plot(t["trajectory"][:, 0], t["trajectory"][:, 1], "-", color="tab:blue", lw=0.8, alpha=0.6, zorder=3)
@@ -301,7 +301,7 @@ def plot_episode(record: dict, plan=None, ax=None, trace=None, color="tab:red"):
     return ax
 
 
-def save_episode_strip(png, record: dict, trace: list, plan=None, frames: int = 6):
+def save_episode_strip(png, record: dict, trace: list, floor_plan=None, frames: int = 6):
     """Write a PNG: the episode on its plan (left) and RGB / depth at `frames` inferences spread over it."""
     import matplotlib
 
@@ -313,7 +313,7 @@ def save_episode_strip(png, record: dict, trace: list, plan=None, frames: int = 
     idx = np.unique(np.linspace(0, len(trace) - 1, min(frames, len(trace))).round().astype(int))
     fig = plt.figure(figsize=(4.5 + 1.6 * len(idx), 4.2))
     gs = fig.add_gridspec(2, len(idx) + 3)
-    plot_episode(record, plan, ax=fig.add_subplot(gs[:, :3]), trace=trace)
+    plot_episode(record, floor_plan, ax=fig.add_subplot(gs[:, :3]), trace=trace)
     for j, i in enumerate(idx):
         for row, key in enumerate(("rgb", "depth")):
             a = fig.add_subplot(gs[row, 3 + j])

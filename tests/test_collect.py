@@ -120,6 +120,6 @@ def test_floorplan_command_writes_the_maps_collect_and_evaluate_use(tmp_path, sm
         assert (tmp_path / n).read_bytes() == (stored / n).read_bytes(), n
     m = LevelMaps.build(load_scene(scenes / "apartment_0003"), 0)             # as evaluation.runner builds them
     m.navmap.save(tmp_path / "eval" / "navmap_0.png")
-    m.floorplan.save(tmp_path / "eval" / "floorplan_0.png")
+    m.floor_plan.save(tmp_path / "eval" / "floorplan_0.png")
     for n in names[:6]:
         assert (tmp_path / "eval" / n).read_bytes() == (stored / n).read_bytes(), n

@@ -158,7 +158,7 @@ def test_stages_are_all_there(room):
     st = floor_plan_stages(room)
     assert list(st.images) == ["raw", "denoised", "dilated", "closed", "cleaned", "filled", "final"]
     assert st.segments.ndim == 3 and st.segments.shape[1:] == (2, 2) and len(st.contours) > 0
-    assert np.array_equal(st.images["final"], st.plan.image)
+    assert np.array_equal(st.images["final"], st.floor_plan.image)
     assert (st.images["dilated"] == 0).sum() > (st.images["closed"] == 0).sum()
     edges, areas = st.histogram
     assert len(edges) == len(areas) + 1 and areas.sum() > 0
@@ -214,9 +214,9 @@ def test_real_house_plan(house_dir):
     assert len(st.levels) == 1 and abs(st.level.height) < 0.02   # no ceiling; one floor at z = 0
     cut = np.linalg.norm(st.segments[:, 1] - st.segments[:, 0], axis=1).sum()
     assert 170 < cut < 210                                          # README: about 188 m of wall at 1.25 m
-    wall_m2 = st.plan.walls.sum() * st.plan.resolution ** 2
+    wall_m2 = st.floor_plan.walls.sum() * st.floor_plan.resolution ** 2
     assert 10 < wall_m2 < 35
-    x0, x1, y0, y1 = st.plan.frame.extent
+    x0, x1, y0, y1 = st.floor_plan.frame.extent
     assert x0 < -9.5 < 9.5 < x1 and y0 < -5.7 < 5.7 < y1
 
 

@@ -98,7 +98,7 @@ def episodes(n: int, seed: int = 0) -> None:
     maps = LevelMaps.build(house, 0, EpisodeConfig(), seed=seed)
     cfg = EvalConfig()
     cam = SimConfig(width=96, height=96, segmentation=False)
-    env = ProtocolEnv(house, 0, cfg.protocol, sim_config=cam, floor_plan=maps.floorplan, navmap=maps.navmap)
+    env = ProtocolEnv(house, 0, cfg.protocol, sim_config=cam, floor_plan=maps.floor_plan, navmap=maps.navmap)
     plan = agent_plan(house, maps, cfg)
     eps = [sample_episode(maps, "point", episode_rng(seed, house.name, 0, k), f"house_{k}", "eval")[0]
            for k in range(n)]

@@ -51,7 +51,7 @@ def run(args) -> int:
     # 2. floor plan, navigable map and object goals of every level (§3.1-3.2, supp. A-C)
     plan, nav, _ = write_level_maps(scene, out)[0]
     # 3. one A* expert episode per goal type with RGB-D along it (§3.3)
-    maps = LevelMaps.build(scene, 0, navmap=nav, plan=plan)
+    maps = LevelMaps.build(scene, 0, navmap=nav, floor_plan=plan)
     fig, axes = plt.subplots(3, 7, figsize=(16, 7.5), gridspec_kw={"width_ratios": [3, 1, 1, 1, 1, 1, 1]})
     with Simulator(scene, SimConfig(segmentation=False)) as sim:
         for row, goal_type in enumerate(("point", "object", "image")):

@@ -56,7 +56,7 @@ def write_level_maps(scene, out: Path, plan_config=None, verbose: bool = True) -
     for L in level_indices(scene, cfg):
         maps = build_level(scene, L, cfg)            # the maps collect and evaluate use (geometry.level)
         save_level(out, maps)
-        plan, nav, goals = maps.plan, maps.navmap, maps.goals
+        plan, nav, goals = maps.floor_plan, maps.navmap, maps.goals
         fig, ax = plt.subplots(figsize=(9, 7))
         plot_overview(plan, nav, goals, ax=ax)
         c = goals.counts()

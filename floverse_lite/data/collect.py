@@ -254,7 +254,7 @@ def collect_scene(scene_path, out_dir, split: str, cfg: CollectConfig) -> dict:
     maps = {}
     for level in range(n_levels):
         m = LevelMaps.build(scene, level, cfg.episode, seed=cfg.seed)
-        save_level(out, LevelGeometry(level, m.floorplan, m.navmap, m.goals))   # as the `floorplan` command
+        save_level(out, LevelGeometry(level, m.floor_plan, m.navmap, m.goals))   # as the `floorplan` command
         maps[level] = m
     sim_cfg = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
     sims = {}

@@ -91,7 +91,7 @@ class LevelMaps:
     navmap: navigable map (supp. B, kept region: the largest).
     plan_free: (h, w) bool planning grid at `config.plan_cell`, on `plan_frame`.
     clearance_cost: (h, w) float extra A* cost per cell for the expert margin.
-    goals: object goals with viewpoints (supp. C). floorplan: the level's plan (supp. A).
+    goals: object goals with viewpoints (supp. C). floor_plan: the level's floor plan (supp. A).
     """
 
     scene_name: str
@@ -101,19 +101,26 @@ class LevelMaps:
     plan_frame: GridFrame
     clearance_cost: np.ndarray
     goals: ObjectGoalSet
-    floorplan: FloorPlan
+    floor_plan: FloorPlan
     config: EpisodeConfig
+
+    @property
+    def floorplan(self) -> FloorPlan:
+        """`floor_plan` by a second name (read by `evaluation.runner`, `evaluation.dagger`, `cli.demo`,
+        `bench.stages`)."""
+        return self.floor_plan
 
     @staticmethod
     def build(scene, level: int = 0, config: EpisodeConfig | None = None, seed: int = 0,
-              navmap: NavMap | None = None, plan: FloorPlan | None = None) -> "LevelMaps":
+              navmap: NavMap | None = None, floor_plan: FloorPlan | None = None) -> "LevelMaps":
         """Navigable map, object goals, floor plan (`geometry.level.build_level`, as every caller builds them)
         and planning grid of `scene`'s level `level`.
 
-        navmap, plan: maps already built for this level (built here when not given).
+        navmap, floor_plan: maps already built for this level (built here when not given).
         """
         cfg = config or EpisodeConfig()
-        lv = build_level(scene, level, navmap_config=cfg.navmap, seed=seed, navmap=navmap, plan=plan)
+        lv = build_level(scene, level, navmap_config=cfg.navmap, seed=seed, navmap=navmap,
+                         floor_plan=floor_plan)
         nav = lv.navmap
         free, frame = downsample_free(nav.free, nav.frame, cfg.plan_cell)
         # clearance of a coarse cell: the smallest clearance of its fine pixels (conservative)
@@ -122,7 +129,7 @@ class LevelMaps:
         clr[:nav.frame.shape[0], :nav.frame.shape[1]] = nav.clearance
         clr = clr.reshape(free.shape[0], k, free.shape[1], k).min(axis=(1, 3))
         cost = clearance_cost(clr, nav.agent_radius, cfg.margin, cfg.margin_weight)
-        return LevelMaps(scene.name, level, nav, free, frame, cost, lv.goals, lv.plan, cfg)
+        return LevelMaps(scene.name, level, nav, free, frame, cost, lv.goals, lv.floor_plan, cfg)
 
     @cached_property
     def graph(self) -> csr_matrix:

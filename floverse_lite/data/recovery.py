@@ -140,7 +140,7 @@ def dataset_level_maps(root, scene, level: int, cfg: EpisodeConfig, seed: int = 
     """The expert's maps of `scene`'s level, built from the navigable map and floor plan the dataset stored."""
     d = Path(root) / "scenes" / scene.name
     return LevelMaps.build(scene, level, cfg, seed=seed, navmap=NavMap.load(d / f"navmap_{level}.png"),
-                           plan=FloorPlan.load(d / f"floorplan_{level}.png"))
+                           floor_plan=FloorPlan.load(d / f"floorplan_{level}.png"))
 
 
 def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.ndarray, k: int,

@@ -164,15 +164,15 @@ class AStarAgent:
         return res.path_xy if res.found else None
 
 
-def plan_blocked(plan, cell: float = PLANNING_CELL) -> tuple[np.ndarray, GridFrame]:
-    """(blocked (h, w) bool, frame): the plan's walls on a grid of about `cell` m (a whole number of pixels).
+def plan_blocked(floor_plan, cell: float = PLANNING_CELL) -> tuple[np.ndarray, GridFrame]:
+    """(blocked (h, w) bool, frame): `floor_plan`'s walls on a grid of about `cell` m (a whole number of pixels).
 
     A coarse cell is blocked when any of its plan pixels is a wall.
     """
-    res = plan.frame.resolution
+    res = floor_plan.frame.resolution
     k = max(1, int(round(cell / res)))
-    blocked = any_pool(plan.image == 0, k)                   # beyond the plan: not a wall (the agent may stand there)
-    return blocked, GridFrame(k * res, plan.frame.origin, blocked.shape)
+    blocked = any_pool(floor_plan.image == 0, k)             # beyond the plan: not a wall (the agent may stand there)
+    return blocked, GridFrame(k * res, floor_plan.frame.origin, blocked.shape)
 
 
 def _clear_disc(free: np.ndarray, frame: GridFrame, xy, radius: float) -> None:

@@ -71,21 +71,22 @@ def develop_scenes(folder, n: int = 20, seed: int = DEV_SEED, progress: bool = F
     return out
 
 
-def config_digest(cfg: EvalConfig, scenes_dir) -> str:
+def config_digest(eval_config: EvalConfig, scenes_dir) -> str:
     """8 hex digits naming (config, scene folder): the baseline cache of one development setting.
 
     The goal types are left out: each is evaluated alone (its own sub-folder), and its episodes do not
     depend on which other goal types a run asks for."""
-    key = json.dumps({"config": replace(cfg, goal_types=("point",)).to_json(), "scenes": str(Path(scenes_dir).resolve())}, sort_keys=True)
+    key = json.dumps({"config": replace(eval_config, goal_types=("point",)).to_json(),
+                      "scenes": str(Path(scenes_dir).resolve())}, sort_keys=True)
     return hashlib.sha1(key.encode()).hexdigest()[:8]
 
 
-def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, cfg: EvalConfig,
+def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, eval_config: EvalConfig,
                     variant_name: str = "variant", workers: int = 1, batch: int = 8,
                     progress: bool = True) -> dict:
     """Evaluate checkpoints `variant` and `baseline` on the same episodes, one evaluation per goal type.
 
-    cfg: the episodes and protocol; its goal_types are run one at a time (each with episodes_per_scene
+    eval_config: the episodes and protocol; its goal_types are run one at a time (each with episodes_per_scene
     episodes per scene). Records go to variant_dir/<goal>/ and cache_dir/<baseline name>_<digest>/<goal>/, reused
     when already complete (`evaluate` resumes); the baseline's name is its file's stem, or its run folder's name for
     RUN/checkpoint.pt, so that two runs' checkpoints never share a cache. Returns {"variant": (name, records),
@@ -94,7 +95,7 @@ def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, cfg: 
     check_not_evaluation(scenes_dir)
     base = Path(baseline)
     base_name = base.parent.name if base.name == "checkpoint.pt" else base.stem
-    base_dir = Path(cache_dir) / f"{base_name}_{config_digest(cfg, scenes_dir)}"
+    base_dir = Path(cache_dir) / f"{base_name}_{config_digest(eval_config, scenes_dir)}"
     agents = ((variant_name, variant, Path(variant_dir)), (base_name, baseline, base_dir))
     if variant_name == base_name:
         raise ValueError(f"the variant and the baseline are both named {base_name!r}: give the variant another name")
@@ -103,9 +104,9 @@ def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, cfg: 
         factory = learned_factory(ckpt, label=name)
         row = out["summaries"].setdefault(name, {"by_goal_type": {}, "labels": {}})
         records = []
-        for goal in cfg.goal_types:
-            s = evaluate(factory, scenes_dir, where / goal, replace(cfg, goal_types=(goal,)), workers=workers,
-                         progress=progress, batch=batch)
+        for goal in eval_config.goal_types:
+            s = evaluate(factory, scenes_dir, where / goal, replace(eval_config, goal_types=(goal,)),
+                         workers=workers, progress=progress, batch=batch)
             row["by_goal_type"].update(s["by_goal_type"])
             row["labels"] = s["labels"]
             records += folder_records(where / goal)

@@ -99,6 +99,7 @@ def difficulty(geodesic: float, straight: float) -> float:
 
 
 def difficulty_bin(ratio: float) -> str:
+    """The name of the DIFFICULTY_BINS bin a `difficulty` ratio falls in ("easy (<1.1)", ...); below 1 is easy."""
     for lo, hi, name in DIFFICULTY_BINS:
         if lo <= ratio < hi or (lo == 1.0 and ratio < hi):
             return name
@@ -108,8 +109,10 @@ def difficulty_bin(ratio: float) -> str:
 def summarize(records: list[dict]) -> dict:
     """n, SR, SPL with 95% intervals, mean collisions and steps, and failure causes of episode records.
 
-    records: dicts with at least success (bool), spl, collisions, steps, failure (see `runner`).
-    Fractions, not percent.
+    records: dicts with at least success (bool), spl (in [0, 1]), collisions, steps (executed
+    waypoints) and failure ("" on success), as `protocol.record` writes them.
+    Returns {"n", "sr", "sr_ci95" [low, high] (Wilson), "spl", "spl_ci95" [low, high] (normal),
+    "collisions_mean", "steps_mean", "failures" {cause: count}}: fractions, not percent; {"n": 0} for none.
     """
     n = len(records)
     if n == 0:
@@ -125,7 +128,12 @@ def summarize(records: list[dict]) -> dict:
 
 
 def summarize_by(records: list[dict]) -> dict:
-    """{goal_type: summarize(...) plus "by_difficulty" and, for object/image goals, "by_category"}."""
+    """{goal_type: summarize(...) plus "by_difficulty" and, for object/image goals, "by_category"}.
+
+    records: episode records with goal_type, difficulty (geodesic / straight-line distance) and, for
+    object and image goals, category_seen. "by_difficulty" holds one `summarize` per DIFFICULTY_BINS name;
+    "by_category" one for "seen" and one for "unseen" categories.
+    """
     out = {}
     for g in sorted({r["goal_type"] for r in records}):
         rs = [r for r in records if r["goal_type"] == g]

@@ -15,37 +15,44 @@ free (255). Pose noise, the other sweep, is in `ProtocolConfig`.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.ndimage import map_coordinates
 
-from ..geometry.floorplan import FloorPlan, FloorPlanConfig, floor_plan
+from ..geometry.floorplan import FloorPlan, FloorPlanConfig
+from ..geometry.floorplan import floor_plan as build_floor_plan
+
+if TYPE_CHECKING:
+    from ..data.episodes import LevelMaps
 
 
-def transform_plan(plan: FloorPlan, shift: float = 0.0, rotate: float = 0.0, scale: float = 1.0) -> FloorPlan:
-    """A copy of `plan` whose walls are moved by x -> c + scale * R(rotate) (x - c) + (shift, 0), world metres.
+def transform_plan(floor_plan: FloorPlan, shift: float = 0.0, rotate: float = 0.0, scale: float = 1.0) -> FloorPlan:
+    """A copy of `floor_plan` whose walls are moved by x -> c + scale * R(rotate) (x - c) + (shift, 0), world metres.
 
     c is the centre of the plan's raster. With the defaults the plan is returned unchanged (a copy).
     """
     if scale <= 0:
         raise ValueError(f"plan scale must be > 0, got {scale}")
     if shift == 0 and rotate == 0 and scale == 1:
-        return replace(plan, image=plan.image.copy())
-    H, W = plan.image.shape
+        return replace(floor_plan, image=floor_plan.image.copy())
+    H, W = floor_plan.image.shape
     rc = np.stack(np.mgrid[0:H, 0:W], axis=-1).reshape(-1, 2) + 0.5             # (H*W, 2) pixel centres
-    p = plan.frame.pixel_to_world(rc)                                            # (H*W, 2) world
-    c = plan.frame.pixel_to_world(np.array([H / 2, W / 2]))
+    p = floor_plan.frame.pixel_to_world(rc)                                      # (H*W, 2) world
+    c = floor_plan.frame.pixel_to_world(np.array([H / 2, W / 2]))
     q = p - c - np.array([shift, 0.0])                                           # undo the shift, then
     cs, sn = np.cos(-rotate), np.sin(-rotate)                                    # the rotation and the scale
     src = c + (q @ np.array([[cs, sn], [-sn, cs]])) / scale                      # (H*W, 2) world source points
-    src_rc = plan.frame.world_to_pixel(src) - 0.5                                # continuous, centre-based
-    img = map_coordinates(plan.image, src_rc.T, order=0, mode="constant", cval=255).reshape(H, W)
-    return replace(plan, image=img.astype(np.uint8))
+    src_rc = floor_plan.frame.world_to_pixel(src) - 0.5                          # continuous, centre-based
+    img = map_coordinates(floor_plan.image, src_rc.T, order=0, mode="constant", cval=255).reshape(H, W)
+    return replace(floor_plan, image=img.astype(np.uint8))
 
 
-def agent_plan(scene, maps, cfg) -> FloorPlan:
-    """The plan the agent gets for an EvalConfig `cfg`: the kit's or the paper preset's, then transformed."""
-    plan = maps.floorplan
-    if cfg.plan == "paper":
-        plan = floor_plan(scene, maps.level, FloorPlanConfig.paper(maps.floorplan.resolution))
-    return transform_plan(plan, cfg.plan_shift, cfg.plan_rotate, cfg.plan_scale)
+def agent_plan(scene, maps: LevelMaps, eval_config) -> FloorPlan:
+    """The floor plan the agent gets under `eval_config` (a `runner.EvalConfig`): the level's
+    (`maps.floor_plan`) or the paper preset's (`eval_config.plan`), then shifted, rotated and scaled by
+    its `plan_*` settings."""
+    plan = maps.floor_plan
+    if eval_config.plan == "paper":
+        plan = build_floor_plan(scene, maps.level, FloorPlanConfig.paper(maps.floor_plan.resolution))
+    return transform_plan(plan, eval_config.plan_shift, eval_config.plan_rotate, eval_config.plan_scale)

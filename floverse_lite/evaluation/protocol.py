@@ -124,8 +124,8 @@ class ProtocolEnv(FloVerseEnv):
     and max_collisions come from the protocol).
     """
 
-    def __init__(self, scene, level: int = 0, config: ProtocolConfig | None = None, **kw):
-        cfg = config or ProtocolConfig()
+    def __init__(self, scene, level: int = 0, protocol: ProtocolConfig | None = None, **kw):
+        cfg = protocol or ProtocolConfig()
         super().__init__(scene, level, waypoints_per_action=1, max_step_distance=cfg.max_step_distance,
                          max_steps=cfg.max_steps, max_collisions=cfg.max_collisions, **kw)
         # The agent looks at a frame only when it infers (every 10 steps), so frames are rendered on first
@@ -218,7 +218,7 @@ class _LazyObservation(Mapping):
         return len(self._get())
 
 
-def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, config: ProtocolConfig,
+def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, protocol: ProtocolConfig,
                 rng: np.random.Generator, trace: list | None = None) -> dict:
     """Run one episode under the protocol; returns its record (see `record_fields`).
 
@@ -227,7 +227,7 @@ def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, co
     trajectory in world coordinates, the step and the collisions so far) for an image strip of the episode.
     The protocol itself is `episode_steps`; this drives it with `agent.act`.
     """
-    steps = episode_steps(env, agent, episode, task, config, rng, trace)
+    steps = episode_steps(env, agent, episode, task, protocol, rng, trace)
     try:
         obs = next(steps)
         while True:
@@ -236,7 +236,7 @@ def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, co
         return end.value
 
 
-def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, config: ProtocolConfig,
+def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, protocol: ProtocolConfig,
                   rng: np.random.Generator, trace: list | None = None):
     """The protocol of one episode as a generator: it yields each inference request, the observation
     {"rgb", "depth" (H, W) m, "pose" believed (3,)} the agent must answer, and is sent the agent's
@@ -247,7 +247,7 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
     and reset here; the generator never calls `agent.act`. The time in the record is the episode's
     wall time from its reset to its end (with a lock-step driver, including its batch mates' turns).
     """
-    ep = replace(episode, success_distance=config.success_distance)
+    ep = replace(episode, success_distance=protocol.success_distance)
     obs, info = env.reset(options={"episode": ep})
     if hasattr(agent, "seed"):                 # a sampling agent: its randomness is the episode's
         agent.seed(int(rng.integers(2 ** 31)))
@@ -257,14 +257,14 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
     inferences = recoveries = oracle_steps = 0
     while not done:
         true_pose = env.pose.copy()
-        believed = believed_pose(true_pose, config, rng)
+        believed = believed_pose(true_pose, protocol, rng)
         traj = yield {"rgb": obs["rgb"], "depth": obs["depth"][..., 0], "pose": believed}
         traj = np.asarray(traj, float)
         inferences += 1
         if traj.ndim != 2 or traj.shape[-1] != 2 or len(traj) == 0 or not np.isfinite(traj).all():
             failure = "invalid_action"
             break
-        chosen = traj[:config.execute]                                   # (k, 2) agent frame at `believed`
+        chosen = traj[:protocol.execute]                                 # (k, 2) agent frame at `believed`
         world = to_world_frame(chosen, true_pose)                         # (k, 2) where the body goes
         if trace is not None:
             trace.append({"rgb": obs["rgb"].copy(), "depth": obs["depth"][..., 0].copy(), "pose": true_pose,
@@ -272,16 +272,16 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
                           "collisions": env.collisions})
         for q in world:
             before = env.pose.copy()
-            local = _bounded(to_agent_frame(q[None], env.pose), config.max_step_distance)   # (1, 2)
+            local = _bounded(to_agent_frame(q[None], env.pose), protocol.max_step_distance)  # (1, 2)
             obs, _, terminated, truncated, info = env.step(local)
             done = terminated or truncated
             if info["collided"] and not done:
-                if config.safety or config.oracle_recovery:   # back to the previous pose, facing the goal
+                if protocol.safety or protocol.oracle_recovery:  # back to the previous pose, facing the goal
                     recoveries += 1
                     turn = recovery_turn(task, believed, true_pose, before, chosen)
                     obs = env.return_to([before[0], before[1], before[2] + turn])
-                if config.oracle_recovery:
-                    obs, done, n = _oracle_moves(env, config)
+                if protocol.oracle_recovery:
+                    obs, done, n = _oracle_moves(env, protocol)
                     oracle_steps += n
                 break
             if done:
@@ -291,15 +291,15 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
     else:
         success = bool(info["success"])
         failure = "" if success else ("collisions" if env.collisions > env.max_collisions else "steps")
-    return record(env, ep, task, config, success, failure, inferences, recoveries, oracle_steps,
+    return record(env, ep, task, protocol, success, failure, inferences, recoveries, oracle_steps,
                   time.perf_counter() - t0)
 
 
-def believed_pose(true_pose: np.ndarray, config: ProtocolConfig, rng: np.random.Generator) -> np.ndarray:
+def believed_pose(true_pose: np.ndarray, protocol: ProtocolConfig, rng: np.random.Generator) -> np.ndarray:
     """(3,) the pose the agent is given: the true one plus Gaussian noise (fresh at every inference)."""
-    if config.pose_noise_xy == 0 and config.pose_noise_yaw == 0:
+    if protocol.pose_noise_xy == 0 and protocol.pose_noise_yaw == 0:
         return true_pose.copy()
-    n = rng.normal(size=3) * [config.pose_noise_xy, config.pose_noise_xy, config.pose_noise_yaw]
+    n = rng.normal(size=3) * [protocol.pose_noise_xy, protocol.pose_noise_xy, protocol.pose_noise_yaw]
     return np.array([true_pose[0] + n[0], true_pose[1] + n[1], float(wrap_angle(true_pose[2] + n[2]))])
 
 
@@ -324,15 +324,15 @@ def recovery_turn(task: Task, believed: np.ndarray, true_at_inference: np.ndarra
     return float(wrap_angle(math.atan2(d[1], d[0]) - belief[2]))
 
 
-def _oracle_moves(env: ProtocolEnv, config: ProtocolConfig):
+def _oracle_moves(env: ProtocolEnv, protocol: ProtocolConfig):
     """The released code's fallback: `execute` waypoints along the true shortest path. Returns (obs, done, n)."""
     path = env.shortest_path(env.pose[:2])
     obs, done, n = env._observation(), False, 0
     if path is None:
         return obs, done, n
-    for q in path[1:config.execute + 1]:
+    for q in path[1:protocol.execute + 1]:
         obs, _, terminated, truncated, info = env.step(_bounded(to_agent_frame(q[None], env.pose),
-                                                                config.max_step_distance))
+                                                                protocol.max_step_distance))
         n += 1
         done = terminated or truncated
         if done or info["collided"]:
@@ -346,7 +346,7 @@ def _bounded(local: np.ndarray, longest: float) -> np.ndarray:
     return local * (longest / d) if d > longest else local
 
 
-def record(env: ProtocolEnv, ep: Episode, task: Task, config: ProtocolConfig, success: bool, failure: str,
+def record(env: ProtocolEnv, ep: Episode, task: Task, protocol: ProtocolConfig, success: bool, failure: str,
            inferences: int, recoveries: int, oracle_steps: int, seconds: float) -> dict:
     """One line of episodes.jsonl: what happened in the episode, and what the agent was given."""
     straight = float(np.linalg.norm(ep.goal - ep.start[:2]))
@@ -362,4 +362,4 @@ def record(env: ProtocolEnv, ep: Episode, task: Task, config: ProtocolConfig, su
             "oracle_steps": int(oracle_steps), "failure": failure,
             "final_distance": round(float(ep.distance_to_goal(env.pose[:2])), 4),
             "start": r3(ep.start), "goal": r3(ep.goal), "goal_given": task.goal_xy is not None,
-            "positions": [r3(p) for p in env.path_xy], "seconds": round(seconds, 3), **config.labels()}
+            "positions": [r3(p) for p in env.path_xy], "seconds": round(seconds, 3), **protocol.labels()}

@@ -32,11 +32,11 @@ from ..sim.episode import Episode
 
 @dataclass
 class SceneEpisodes:
-    """A scene folder of a collected dataset: its episodes, their arrays (`load_episode_npz`) and level-0 plan."""
+    """A scene folder of a collected dataset: its episodes, their arrays (`load_episode_npz`) and level-0 floor plan."""
 
     episodes: list[Episode]
     arrays: dict            # episode_id -> {"poses" (N, 3) world, "rgb" (N, H, W, 3), "depth" (N, H, W) mm, ...}
-    plan: FloorPlan
+    floor_plan: FloorPlan
 
     @classmethod
     def load(cls, scene_dir) -> "SceneEpisodes":
@@ -65,7 +65,7 @@ def coarse_and_refined(policy, data: SceneEpisodes, ep: Episode, t: int, n: int,
     """
     a, P = data.arrays[ep.episode_id], data.poses(ep)
     stride = policy.config.history_stride
-    policy.reset(Task(ep.goal_type, data.plan, goal_xy=np.asarray(ep.goal), category=ep.category or None,
+    policy.reset(Task(ep.goal_type, data.floor_plan, goal_xy=np.asarray(ep.goal), category=ep.category or None,
                       goal_image=a.get("goal_rgb")))
     if t >= stride:
         policy.sample(a["rgb"][t - stride], data.depth(ep, t - stride), P[t - stride], 1, generator, refine=False)

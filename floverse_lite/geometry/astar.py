@@ -239,6 +239,11 @@ def plan_path(grid, start_xy, goal_xy, frame: GridFrame | None = None, cost: np.
         1 cm map, downsample it once (`downsample_free(nav.free, nav.frame,
         PLANNING_CELL)`) and pick starts and goals among the coarse free cells:
         a point free at 1 cm may fall in a coarse cell that is not all free.
+    start_xy, goal_xy: (2,) world (x, y), metres.
+    cost: (H, W) float >= 0; moving into cell n costs (move length in cells) * (1 + cost[n])
+        (e.g. `data.episodes.clearance_cost`, the expert's margin); None: plain shortest path.
+    max_expansions: give up (found=False) after this many expanded cells; None: the free cells' count.
+    record_trace: keep the expansion order in `trace` (for pictures of the search).
     Raises PlanningError naming the start or the goal when it is off the map
     or inside an obstacle. An unreachable goal is not an error: the result has
     found=False and a reason. Returns a PlanResult whose `path_xy` (N, 2) runs

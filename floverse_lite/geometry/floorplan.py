@@ -418,10 +418,12 @@ class FloorPlan:
 
     @property
     def resolution(self) -> float:
+        """Metres per pixel (`frame.resolution`)."""
         return self.frame.resolution
 
     @property
     def origin(self) -> tuple[float, float]:
+        """World (x, y), metres, of the outer corner of pixel (0, 0) (`frame.origin`)."""
         return self.frame.origin
 
     @property
@@ -461,7 +463,7 @@ class FloorPlanStages:
     histogram: (bin edges (B+1,) m, areas (B,) m^2); clusters: all examined height clusters;
     levels: the estimated levels; level: the one planned; segments: (S, 2, 2) cut segments, world
     (x, y), m; contours: list of (K, 2) polylines, world, m; images: post_process stages, each
-    (H, W) uint8 walls 0 (raw ... final); plan: the result.
+    (H, W) uint8 walls 0 (raw ... final); floor_plan: the result.
     """
 
     histogram: tuple[np.ndarray, np.ndarray]
@@ -471,7 +473,7 @@ class FloorPlanStages:
     segments: np.ndarray
     contours: list[np.ndarray]
     images: dict[str, np.ndarray]
-    plan: FloorPlan
+    floor_plan: FloorPlan
 
 
 def floor_plan_stages(scene_or_mesh, level: int = 0, config: FloorPlanConfig | None = None) -> FloorPlanStages:
@@ -484,7 +486,7 @@ def floor_plan_stages(scene_or_mesh, level: int = 0, config: FloorPlanConfig | N
 
 def floor_plan(scene_or_mesh, level: int = 0, config: FloorPlanConfig | None = None) -> FloorPlan:
     """The floor plan of one level (0 the lowest) of a `Scene`, trimesh or (vertices, faces)."""
-    return floor_plan_stages(scene_or_mesh, level, config).plan
+    return floor_plan_stages(scene_or_mesh, level, config).floor_plan
 
 
 def floor_plans(scene_or_mesh, config: FloorPlanConfig | None = None) -> list[FloorPlan]:
@@ -492,7 +494,7 @@ def floor_plans(scene_or_mesh, config: FloorPlanConfig | None = None) -> list[Fl
     cfg = config or FloorPlanConfig()
     geo = _Geometry.of(scene_or_mesh)
     levels, clusters = _levels(geo, cfg)
-    return [_stages(geo, levels, clusters, lv.index, cfg).plan for lv in levels]
+    return [_stages(geo, levels, clusters, lv.index, cfg).floor_plan for lv in levels]
 
 
 def _stages(geo, levels, clusters, index, cfg) -> FloorPlanStages:

@@ -75,6 +75,7 @@ class GridFrame:
         return (x0, x0 + self.shape[1] * self.resolution, y1 - self.shape[0] * self.resolution, y1)
 
     def to_json(self) -> dict:
+        """{"resolution": m per pixel, "origin": [x, y] world m, "shape": [rows, cols]}."""
         return {"resolution": self.resolution, "origin": [self.origin[0], self.origin[1]],
                 "shape": [int(self.shape[0]), int(self.shape[1])]}
 

@@ -17,17 +17,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..fileio import atomic_write_json
-from .floorplan import FloorPlan, FloorPlanConfig, estimate_levels, floor_plan
+from .floorplan import FloorPlan, FloorPlanConfig, estimate_levels
+from .floorplan import floor_plan as build_floor_plan
 from .navmap import NavMap, NavMapConfig, navigable_map
 from .objectgoals import ObjectGoalSet, object_goals
 
 
 @dataclass
 class LevelGeometry:
-    """The maps of one level: plan (None when not asked for), navigable map, object goals."""
+    """The maps of one level: floor_plan (None when not asked for), navigable map, object goals."""
 
     level: int
-    plan: FloorPlan | None
+    floor_plan: FloorPlan | None
     navmap: NavMap
     goals: ObjectGoalSet
 
@@ -41,25 +42,25 @@ def level_indices(scene, plan_config: FloorPlanConfig | None = None) -> list[int
 
 def build_level(scene, level: int = 0, plan_config: FloorPlanConfig | None = None,
                 navmap_config: NavMapConfig | None = None, seed: int = 0, navmap: NavMap | None = None,
-                plan: FloorPlan | None = None, with_plan: bool = True) -> LevelGeometry:
-    """The plan, navigable map and object goals of `scene`'s level `level` (module docstring).
+                floor_plan: FloorPlan | None = None, with_plan: bool = True) -> LevelGeometry:
+    """The floor plan, navigable map and object goals of `scene`'s level `level` (module docstring).
 
-    navmap, plan: maps already built for this level (e.g. loaded from a dataset), used as they are.
-    seed: the object goals' viewpoint draw. with_plan=False skips the plan (`import` reports no plan).
+    navmap, floor_plan: maps already built for this level (e.g. loaded from a dataset), used as they are.
+    seed: the object goals' viewpoint draw. with_plan=False skips the floor plan (`import` reports none).
     """
     nav = navmap if navmap is not None else navigable_map(scene, level, navmap_config)
     goals = object_goals(scene, nav, seed=seed)
-    if plan is None and with_plan:
-        plan = floor_plan(scene, level, plan_config)
-    return LevelGeometry(level, plan, nav, goals)
+    if floor_plan is None and with_plan:
+        floor_plan = build_floor_plan(scene, level, plan_config)
+    return LevelGeometry(level, floor_plan, nav, goals)
 
 
 def save_level(folder, maps: LevelGeometry) -> Path:
     """Write floorplan_L.png, navmap_L.png (each with its JSON frame file) and objects_L.json into `folder`."""
     folder, L = Path(folder), maps.level
     folder.mkdir(parents=True, exist_ok=True)
-    if maps.plan is not None:
-        maps.plan.save(folder / f"floorplan_{L}.png")
+    if maps.floor_plan is not None:
+        maps.floor_plan.save(folder / f"floorplan_{L}.png")
     maps.navmap.save(folder / f"navmap_{L}.png")
     atomic_write_json(folder / f"objects_{L}.json", {"level": L, "kept": maps.goals.to_json(),
                                                      "counts": maps.goals.counts()})

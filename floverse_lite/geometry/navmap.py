@@ -122,6 +122,7 @@ class NavMap:
 
     @property
     def pixel_area(self) -> float:
+        """Area of one pixel, m^2."""
         return self.frame.resolution ** 2
 
     @property

@@ -72,11 +72,13 @@ class ObjectGoal:
     viewpoints: np.ndarray
 
     def to_json(self) -> dict:
+        """The object's JSON (`SceneObject.to_json`) plus "viewpoints": [[x, y, yaw], ...], world m and rad."""
         return {**self.object.to_json(),
                 "viewpoints": [[round(float(v), 4) for v in vp] for vp in self.viewpoints]}
 
     @staticmethod
     def from_json(d: dict) -> "ObjectGoal":
+        """The goal written by `to_json`."""
         return ObjectGoal(SceneObject.from_json(d), np.asarray(d["viewpoints"], float).reshape(-1, 3))
 
 

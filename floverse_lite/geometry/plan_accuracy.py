@@ -23,7 +23,7 @@ from .floorplan import FloorPlan
 from .grid import GridFrame
 
 
-def plan_accuracy(plan: FloorPlan, scene, tol: float = 0.10, furniture: bool = True) -> dict:
+def plan_accuracy(floor_plan: FloorPlan, scene, tol: float = 0.10, furniture: bool = True) -> dict:
     """A plan against a generated scene's ground truth (walls, doors, levels, objects).
 
     The plan's level is matched to the nearest of `scene.levels`. Returns
@@ -36,45 +36,46 @@ def plan_accuracy(plan: FloorPlan, scene, tol: float = 0.10, furniture: bool = T
       opening (door rectangle: width along the wall, thickness + 0.3 m across); n_doors;
     - wall_growth: how far plan walls reach beyond the true walls and tall furniture: the 95th
       percentile of the distance (m) from plan wall pixels to them (about 0 when walls stay put);
-    - floor_height_error: |plan.level_height - true level height|, m.
+    - floor_height_error: |floor_plan.level_height - true level height|, m.
     """
     if not scene.levels or not scene.walls:
         raise SceneError(f"scene {scene.name!r} has no ground-truth levels/walls; plan_accuracy needs a "
                          "generated scene (floverse_lite.geometry.scenes.generate_apartment)")
-    gt = int(np.argmin(np.abs(np.asarray(scene.levels) - plan.level_height)))
+    gt = int(np.argmin(np.abs(np.asarray(scene.levels) - floor_plan.level_height)))
     walls = [np.asarray(w["polygon"], float) for w in scene.walls if int(w.get("level", 0)) == gt]
-    cut_z = scene.levels[gt] + plan.cut_height
+    cut_z = scene.levels[gt] + floor_plan.cut_height
     tall = [o.footprint() for o in scene.objects if furniture and o.level == gt
             and o.center[2] - o.size[2] / 2 <= cut_z <= o.center[2] + o.size[2] / 2]
     doors = [d for d in scene.doors if int(d.get("level", 0)) == gt]
-    return {"wall_recall": wall_recall(plan, walls, tol), "wall_precision": wall_precision(plan, walls + tall, tol),
-            "doors_open": doors_open(plan, doors), "n_doors": len(doors),
-            "wall_growth": wall_growth(plan, walls + tall),
-            "floor_height_error": abs(float(plan.level_height) - float(scene.levels[gt]))}
+    return {"wall_recall": wall_recall(floor_plan, walls, tol),
+            "wall_precision": wall_precision(floor_plan, walls + tall, tol),
+            "doors_open": doors_open(floor_plan, doors), "n_doors": len(doors),
+            "wall_growth": wall_growth(floor_plan, walls + tall),
+            "floor_height_error": abs(float(floor_plan.level_height) - float(scene.levels[gt]))}
 
 
-def wall_recall(plan: FloorPlan, polygons: list[np.ndarray], tol: float = 0.10, step: float = 0.01) -> float:
+def wall_recall(floor_plan: FloorPlan, polygons: list[np.ndarray], tol: float = 0.10, step: float = 0.01) -> float:
     """Share of the polygons' outlines (world, m, sampled every `step` m) within `tol` m of a plan wall pixel."""
     from scipy.ndimage import distance_transform_edt
 
     pts = np.concatenate([_outline_points(p, step) for p in polygons])   # (N, 2) world, m
-    dist = distance_transform_edt(~plan.walls) * plan.resolution       # (H, W) m to the nearest wall pixel
-    rc = plan.frame.world_to_index(pts)
-    ok = plan.frame.contains(rc)
+    dist = distance_transform_edt(~floor_plan.walls) * floor_plan.resolution  # (H, W) m to the nearest wall pixel
+    rc = floor_plan.frame.world_to_index(pts)
+    ok = floor_plan.frame.contains(rc)
     d = np.full(len(pts), np.inf)
     d[ok] = dist[rc[ok, 0], rc[ok, 1]]
     return float((d <= tol).mean())
 
 
-def wall_precision(plan: FloorPlan, polygons: list[np.ndarray], tol: float = 0.10) -> float:
+def wall_precision(floor_plan: FloorPlan, polygons: list[np.ndarray], tol: float = 0.10) -> float:
     """Share of plan wall pixels whose centre is within `tol` m of one of `polygons` (world, m)."""
-    walls = plan.walls
+    walls = floor_plan.walls
     if not walls.any():
         return 0.0
-    return float(_near_mask(plan.frame, polygons, tol)[walls].mean())
+    return float(_near_mask(floor_plan.frame, polygons, tol)[walls].mean())
 
 
-def wall_growth(plan: FloorPlan, polygons: list[np.ndarray], q: float = 95.0) -> float:
+def wall_growth(floor_plan: FloorPlan, polygons: list[np.ndarray], q: float = 95.0) -> float:
     """The `q`-th percentile of the distance (m) from plan wall pixels to `polygons` (world, m).
 
     Measured on the plan's grid: the polygons are filled (pixel centres inside) and a distance
@@ -83,17 +84,17 @@ def wall_growth(plan: FloorPlan, polygons: list[np.ndarray], q: float = 95.0) ->
     import cv2
     from scipy.ndimage import distance_transform_edt
 
-    if not plan.walls.any():
+    if not floor_plan.walls.any():
         return float("nan")
-    truth = np.zeros(plan.frame.shape, np.uint8)
+    truth = np.zeros(floor_plan.frame.shape, np.uint8)
     shift = 4
-    polys = [np.round((plan.world_to_pixel(p)[:, ::-1] - 0.5) * (1 << shift)).astype(np.int32) for p in polygons]
+    polys = [np.round((floor_plan.world_to_pixel(p)[:, ::-1] - 0.5) * (1 << shift)).astype(np.int32) for p in polygons]
     cv2.fillPoly(truth, polys, 1, cv2.LINE_8, shift)
-    dist = distance_transform_edt(truth == 0) * plan.resolution      # (H, W) m to the nearest true pixel
-    return float(np.percentile(dist[plan.walls], q))
+    dist = distance_transform_edt(truth == 0) * floor_plan.resolution  # (H, W) m to the nearest true pixel
+    return float(np.percentile(dist[floor_plan.walls], q))
 
 
-def doors_open(plan: FloorPlan, doors: list[dict], margin: float = 0.15) -> float:
+def doors_open(floor_plan: FloorPlan, doors: list[dict], margin: float = 0.15) -> float:
     """Share of `doors` (scene.doors entries) whose opening the plan leaves passable (nan if none).
 
     For each door, the pixels whose centres lie in the rectangle of the opening (width along the
@@ -104,7 +105,7 @@ def doors_open(plan: FloorPlan, doors: list[dict], margin: float = 0.15) -> floa
 
     if not doors:
         return float("nan")
-    free = ~plan.walls
+    free = ~floor_plan.walls
     n_open = 0
     for d in doors:
         c = np.asarray(d["center"], float)
@@ -112,13 +113,13 @@ def doors_open(plan: FloorPlan, doors: list[dict], margin: float = 0.15) -> floa
         across = np.array([-along[1], along[0]])
         half_w, half_t = d["width"] / 2, d["thickness"] / 2 + margin
         r = np.hypot(half_w, half_t)
-        lo, hi = plan.frame.world_to_index(c + [-r, r]), plan.frame.world_to_index(c + [r, -r])
+        lo, hi = floor_plan.frame.world_to_index(c + [-r, r]), floor_plan.frame.world_to_index(c + [r, -r])
         r0, c0 = np.maximum(lo, 0)
-        r1, c1 = np.minimum(hi + 1, plan.frame.shape)
+        r1, c1 = np.minimum(hi + 1, floor_plan.frame.shape)
         if r1 <= r0 or c1 <= c0:
             continue
         rr, cc = np.mgrid[r0:r1, c0:c1]
-        xy = plan.frame.index_to_world(np.stack([rr, cc], -1)) - c    # (h, w, 2) offsets from the door, m
+        xy = floor_plan.frame.index_to_world(np.stack([rr, cc], -1)) - c  # (h, w, 2) offsets from the door, m
         u, v = xy @ along, xy @ across
         inside = (np.abs(u) <= half_w) & (np.abs(v) <= half_t)
         lab, _ = label(free[r0:r1, c0:c1] & inside)

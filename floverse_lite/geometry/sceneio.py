@@ -90,6 +90,7 @@ class SceneObject:
         return local @ np.array([[c, s], [-s, c]]) + self.center[:2]
 
     def to_json(self) -> dict:
+        """{"id", "category", "room", "center" [x, y, z] m, "size" [sx, sy, sz] m, "yaw" rad, "level"}, world frame."""
         return {"id": int(self.id), "category": self.category, "room": int(self.room),
                 "center": [round(float(v), 4) for v in self.center],
                 "size": [round(float(v), 4) for v in self.size],
@@ -97,6 +98,7 @@ class SceneObject:
 
     @staticmethod
     def from_json(d: dict) -> "SceneObject":
+        """The object written by `to_json` (yaw 0, room -1 and level 0 when absent)."""
         return SceneObject(int(d["id"]), str(d["category"]), np.asarray(d["center"], float),
                            np.asarray(d["size"], float), float(d.get("yaw", 0.0)),
                            int(d.get("room", -1)), int(d.get("level", 0)))
@@ -140,6 +142,7 @@ class Scene:
 
     @property
     def n_faces(self) -> int:
+        """Triangles in all parts."""
         return int(sum(len(p.faces) for p in self.parts))
 
     def bounds(self) -> np.ndarray:
@@ -148,6 +151,7 @@ class Scene:
         return np.stack([v.min(0), v.max(0)])
 
     def objects_on_level(self, level: int) -> list[SceneObject]:
+        """The annotated objects of level `level` (0 the lowest)."""
         return [o for o in self.objects if o.level == level]
 
 

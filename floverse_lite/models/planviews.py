@@ -61,16 +61,16 @@ def uses_route(view: str) -> bool:
     return check_plan_view(view) in ("route", "ego_route")
 
 
-def plan_free(plan: FloorPlan) -> np.ndarray:
+def plan_free(floor_plan: FloorPlan) -> np.ndarray:
     """(H, W) float32, 1 free, 0 wall."""
-    return (plan.image > 0).astype(np.float32)
+    return (floor_plan.image > 0).astype(np.float32)
 
 
-def global_view(plan: FloorPlan, size: int) -> np.ndarray:
+def global_view(floor_plan: FloorPlan, size: int) -> np.ndarray:
     """(size, size) float32: the whole plan resized (INTER_AREA), 1 free / 0 wall; the agent is not marked."""
     import cv2
 
-    return cv2.resize(plan_free(plan), (size, size), interpolation=cv2.INTER_AREA)
+    return cv2.resize(plan_free(floor_plan), (size, size), interpolation=cv2.INTER_AREA)
 
 
 class EgocentricView:
@@ -81,14 +81,14 @@ class EgocentricView:
     y = (size/2 - c - 0.5) * res (left).
     """
 
-    def __init__(self, plan: FloorPlan, size: int = 64, resolution: float = 0.10):
+    def __init__(self, floor_plan: FloorPlan, size: int = 64, resolution: float = 0.10):
         import cv2
 
         self.size, self.res = int(size), float(resolution)
-        f = plan.frame
+        f = floor_plan.frame
         scale = f.resolution / self.res
         h, w = max(1, round(f.shape[0] * scale)), max(1, round(f.shape[1] * scale))
-        self.small = cv2.resize(plan_free(plan), (w, h), interpolation=cv2.INTER_AREA)
+        self.small = cv2.resize(plan_free(floor_plan), (w, h), interpolation=cv2.INTER_AREA)
         self.sx, self.sy = f.shape[1] * f.resolution / w, f.shape[0] * f.resolution / h   # m per small pixel
         self.origin = f.origin
 
@@ -115,20 +115,20 @@ class EgocentricView:
 class RouteField:
     """The geodesic distance field of a goal on the floor plan alone, and sub-goals down it.
 
-    plan: the level's FloorPlan; goal_xy: (2,) world metres. `distance` (h, w) float64 metres-with-cost
+    floor_plan: the level's FloorPlan; goal_xy: (2,) world metres. `distance` (h, w) float64 metres-with-cost
     on cells of `cell` metres (inf where unreachable), `frame` its (origin, cell).
     """
 
-    def __init__(self, plan: FloorPlan, goal_xy, cell: float = ROUTE_CELL):
+    def __init__(self, floor_plan: FloorPlan, goal_xy, cell: float = ROUTE_CELL):
         from scipy import ndimage
         from scipy.sparse.csgraph import dijkstra
 
         from ..geometry.pathlength import grid_graph
 
-        f = plan.frame
+        f = floor_plan.frame
         k = max(1, int(round(cell / f.resolution)))
         self.cell = k * f.resolution
-        blocked = any_pool(plan.image == 0, k, pad=True)         # (h, w) a cell with any wall pixel; outside: wall
+        blocked = any_pool(floor_plan.image == 0, k, pad=True)   # (h, w) a cell with any wall pixel; outside: wall
         h, w = blocked.shape
         free = ~blocked
         clearance = ndimage.distance_transform_edt(free) * self.cell

@@ -171,10 +171,10 @@ class FloVerseEnv(gym.Env):
                  render_mode: str | None = None):
         validate.check_choice("goal_modalities", goal_modalities, ("own", "all"))
         validate.check_choice("render_mode", render_mode, (None, "rgb_array"))
-        if waypoints_per_action < 1 or max_step_distance <= 0 or max_steps < 1 or max_collisions < 0:
-            raise ValueError("FloVerseEnv needs waypoints_per_action >= 1, max_step_distance > 0, "
-                             f"max_steps >= 1 and max_collisions >= 0; got {waypoints_per_action}, "
-                             f"{max_step_distance}, {max_steps}, {max_collisions}")
+        validate.positive_int("waypoints_per_action", waypoints_per_action)
+        validate.finite("max_step_distance", max_step_distance, above=0.0)
+        validate.positive_int("max_steps", max_steps)
+        validate.positive_int("max_collisions", max_collisions, minimum=0)
         self.scene = scene if isinstance(scene, Scene) else load_scene(scene)
         self.level = int(level)
         self.waypoints_per_action, self.max_step_distance = int(waypoints_per_action), float(max_step_distance)
@@ -183,7 +183,7 @@ class FloVerseEnv(gym.Env):
         self.sim_config = cfg = sim_config or SimConfig(segmentation=False)
 
         # The level's maps, and one floor height for all of them and the simulator.
-        self.plan = floor_plan if floor_plan is not None else build_floor_plan(self.scene, self.level)
+        self.floor_plan = floor_plan if floor_plan is not None else build_floor_plan(self.scene, self.level)
         if navmap is not None:
             height = navmap.level_height
         elif self.scene.levels:
@@ -192,17 +192,17 @@ class FloVerseEnv(gym.Env):
                 raise FloorPlanError(f"scene {self.scene.name!r} has levels {self.scene.levels}; "
                                      f"level {self.level} does not exist")
         else:
-            height = self.plan.level_height
+            height = self.floor_plan.level_height
         self.navmap = navmap if navmap is not None else navigable_map(
             self.scene, self.level, NavMapConfig(agent_radius=cfg.agent_radius), level_height=height)
-        for name, m in (("floor_plan", self.plan), ("navmap", self.navmap)):
+        for name, m in (("floor_plan", self.floor_plan), ("navmap", self.navmap)):
             if m.level != self.level:
                 raise FloorPlanError(f"the {name} given is of level {m.level}, not of level {self.level}")
-        check_maps_fit(self.scene, self.level, height, {"floor_plan": self.plan, "navmap": self.navmap})
+        check_maps_fit(self.scene, self.level, height, {"floor_plan": self.floor_plan, "navmap": self.navmap})
         self.sim = Simulator(self.scene, cfg, level=self.level, level_height=height)
 
         # The mapped area (world box): the agent may not leave it.
-        boxes = np.array([self.plan.frame.extent, self.navmap.frame.extent])   # (2, 4) x0 x1 y0 y1
+        boxes = np.array([self.floor_plan.frame.extent, self.navmap.frame.extent])   # (2, 4) x0 x1 y0 y1
         self.bounds = (boxes[:, 0].min(), boxes[:, 1].max(), boxes[:, 2].min(), boxes[:, 3].max())
         x0, x1, y0, y1 = self.bounds
         self.episodes = [e if isinstance(e, Episode) else Episode.from_json(e) for e in (episodes or [])]
@@ -214,7 +214,7 @@ class FloVerseEnv(gym.Env):
             "depth": spaces.Box(0.0, cfg.far, (H, W, 1), np.float32),
             "pose": spaces.Box(np.append(world_lo, -np.pi).astype(np.float32),
                                np.append(world_hi, np.pi).astype(np.float32), dtype=np.float32),
-            "floor_plan": spaces.Box(0, 255, self.plan.image.shape, np.uint8),
+            "floor_plan": spaces.Box(0, 255, self.floor_plan.image.shape, np.uint8),
             "goal_point": spaces.Box(np.minimum(world_lo, 0), np.maximum(world_hi, 0), dtype=np.float32),
             "goal_object": spaces.Text(max_length=128, min_length=0, charset=GOAL_CHARSET),
             "goal_image": spaces.Box(0, 255, (H, W, 3), np.uint8),
@@ -234,7 +234,10 @@ class FloVerseEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode: options["episode"] (an Episode or its JSON dict), else one drawn from
-        `episodes` with `self.np_random`, else a random PointNav episode. Returns (obs, info)."""
+        `episodes` with `self.np_random`, else a random PointNav episode. Returns (obs, info).
+
+        seed: seeds `self.np_random` (Gymnasium's convention), which draws the episode when none is given.
+        """
         super().reset(seed=seed)
         options = options or {}
         if options.get("episode") is not None:
@@ -330,7 +333,12 @@ class FloVerseEnv(gym.Env):
     # ------------------------------------------------------------------------- step
 
     def step(self, action):
-        """Execute one action (K agent-frame waypoints). Returns (obs, reward, terminated, truncated, info)."""
+        """Execute one action: (K, 2) waypoints, agent frame at the step's start pose, metres.
+
+        Returns (obs, reward, terminated, truncated, info). reward: metres gained towards the goal, plus
+        SUCCESS_REWARD on success and COLLISION_REWARD per colliding step; terminated on success or on the
+        (max_collisions + 1)-th collision, truncated at max_steps (see the module docstring).
+        """
         if self.episode is None:
             raise EpisodeError("step() was called before reset(); call reset() to start an episode")
         if self._done:
@@ -417,7 +425,7 @@ class FloVerseEnv(gym.Env):
     def _observation(self) -> dict:
         v = self._view
         return {"rgb": v.rgb.copy(), "depth": v.depth[..., None].astype(np.float32),
-                "pose": self.pose.astype(np.float32), "floor_plan": self.plan.image.astype(np.uint8),
+                "pose": self.pose.astype(np.float32), "floor_plan": self.floor_plan.image.astype(np.uint8),
                 "goal_point": self._goal["goal_point"].copy(), "goal_object": self._goal["goal_object"],
                 "goal_image": self._goal["goal_image"].copy(), "goal_mask": self._goal["goal_mask"].copy()}
 

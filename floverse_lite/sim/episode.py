@@ -142,6 +142,7 @@ class Episode:
         return ref if math.isfinite(ref) else float(self.geodesic_distance)
 
     def to_json(self) -> dict:
+        """A JSON-able dict of every field (one line of episodes.jsonl); positions rounded to 0.1 mm."""
         r = lambda a: [round(float(v), 4) for v in a]  # noqa: E731 - millimetre-level rounding for files
         d = {"episode_id": self.episode_id, "scene": self.scene, "level": int(self.level),
              "goal_type": self.goal_type, "start": r(self.start), "goal": r(self.goal),
@@ -160,6 +161,7 @@ class Episode:
 
     @staticmethod
     def from_json(d: dict) -> "Episode":
+        """The episode written by `to_json`; EpisodeError names a missing or malformed field."""
         try:
             return Episode(d["episode_id"], d["scene"], int(d["level"]), d["goal_type"], d["start"], d["goal"],
                            d["success_xy"], float(d["geodesic_distance"]), float(d.get("expert_length", "nan")),
