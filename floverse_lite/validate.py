@@ -65,9 +65,9 @@ def nearest(value, allowed) -> str | None:
         return None
     names = [a for a in allowed if isinstance(a, str) and a]
     near = difflib.get_close_matches(value, names, n=1, cutoff=0.6)
-    if not near:          # a name the value starts with, or one that starts with it ("point" in "pointnav")
-        low = value.lower()
-        near = [a for a in names if low.startswith(a.lower()) or a.lower().startswith(low)][:1]
+    low = value.lower()
+    if not near and len(low) >= 3:   # a name the value starts with, or one starting with it ("point", "pointnav")
+        near = [a for a in names if len(a) >= 3 and (low.startswith(a.lower()) or a.lower().startswith(low))][:1]
     return near[0] if near else None
 
 
@@ -93,9 +93,6 @@ def check_choice(name: str, value, allowed) -> object:
     if value not in allowed:
         raise ValueError(f"{name} must be one of {_listed(allowed)}, not {value!r}{did_you_mean(value, allowed)}")
     return value
-
-
-choice = check_choice
 
 
 def unknown_name(what: str, value, allowed, hint: str = "") -> ValueError:

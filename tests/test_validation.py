@@ -68,6 +68,7 @@ BAD = [
     (RefinerConfig, dict(camera={"hfov_deg": 200.0}), ["hfov_deg", "at most 179", "200"]),
     (SimConfig, dict(width=0), ["width", "0"]),
     (SimConfig, dict(far=0.01), ["far", "greater than 0.05"]),
+    (SimConfig, dict(agent_top=0.05), ["agent_top", "greater than 0.1", "0.05"]),
     (Camera, dict(near=0.0), ["near", "greater than 0"]),
     (Camera, dict(agent_top=0.05), ["agent_top", "greater than 0.1"]),
     (BEVGrid, dict(cols=1), ["cols", "at least 2"]),
@@ -172,6 +173,7 @@ def test_check_choice_and_suggestions():
     assert validate.nearest("astar-orcle", ("straight", "astar-oracle")) == "astar-oracle"
     assert validate.nearest("pointnav", ("point", "object")) == "point"          # a prefix is near too
     assert validate.nearest("xyz", ("point", "object")) is None
+    assert validate.nearest("", ("point", "object")) is None and validate.nearest("p", ("point",)) is None
     assert validate.nearest(3, ("point",)) is None
     assert validate.did_you_mean("imag", ("point", "image")) == " (did you mean 'image'?)"
     with pytest.raises(ValueError, match=r"^x must be one of 1, 2, not 3$"):
@@ -192,3 +194,20 @@ def test_check_range():
         with pytest.raises(ValueError) as e:
             validate.check_range("f", value, **kw)
         assert str(e.value) == phrase
+
+
+def test_every_config_class_of_the_kit_has_a_row_above():
+    """A new `...Config` dataclass gets its checks and a row in BAD, so that no config takes bad values silently."""
+    import ast
+    from pathlib import Path
+
+    import floverse_lite
+
+    found = set()
+    for path in Path(floverse_lite.__file__).parent.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef) and node.name.endswith("Config") and any(
+                    "dataclass" in ast.unparse(d) for d in node.decorator_list):
+                found.add(node.name)
+    covered = {cls.__name__ for cls, _, _ in BAD}
+    assert found and not found - covered, f"configs without a row in BAD: {sorted(found - covered)}"

@@ -104,6 +104,7 @@ class SimConfig:
         for name in ("camera_height", "agent_radius", "agent_bottom", "agent_top", "ambient", "diffuse",
                      "chunk_size"):
             validate.finite(name, getattr(self, name), minimum=0.0)
+        validate.finite("agent_top", self.agent_top, above=self.agent_bottom)
 
     @property
     def vfov_deg(self) -> float:
