@@ -224,6 +224,9 @@ def navigable_map(scene_or_mesh, level: int = 0, config: NavMapConfig | None = N
         `config.resolution`), e.g. a floor plan's frame so that both share pixels.
     """
     cfg = config or NavMapConfig()
+    if isinstance(keep, str) and keep not in ("largest", "all"):          # refused before any work
+        raise ValueError(f"keep must be 'largest', 'all' or a world (x, y) point, not {keep!r}"
+                         f"{validate.did_you_mean(keep, ('largest', 'all'))}")
     tri = mesh_triangles(scene_or_mesh)                                    # (F, 3, 3) world, metres
     h = _level_height(scene_or_mesh, level, level_height)
     if frame is None:
@@ -337,8 +340,6 @@ def _keep_regions(eroded: np.ndarray, keep, nav: NavMap, where: str) -> np.ndarr
         return eroded
     if isinstance(keep, str) and keep == "largest":
         return labels == 1
-    if isinstance(keep, str):
-        raise ValueError(f"keep must be 'largest', 'all' or a world (x, y) point, not {keep!r}")
     xy = np.asarray(keep, float).reshape(2)
     rc = nav.frame.world_to_index(xy)
     if not nav.frame.contains(rc):
