@@ -166,7 +166,7 @@ CASES = [
      "no scene folders"),
     ("collect: --out is a file", lambda w: call(collect, w / "scenes", w / "a_file"), OutputError, "is a file"),
     ("collect: --out holds another dataset.json", lambda w: call(collect, w / "scenes", w / "ds"), EpisodeError,
-     "other settings"),
+     "records no settings"),
     # --- the dataset
     ("FloVerseDataset: no dataset.json", lambda w: call(FloVerseDataset, w), EpisodeError, "no dataset.json"),
     ("FloVerseDataset: split='test'", lambda w: call(FloVerseDataset, w / "ds", split="test"), ValueError,

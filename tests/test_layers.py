@@ -10,7 +10,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "floverse_lite"
 LAYERS = [  # in import order
-    {"errors", "fileio", "validate"},
+    {"errors", "fileio", "validate", "provenance"},
     {"geometry"},
     {"sim"},
     {"data"},

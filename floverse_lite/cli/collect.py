@@ -7,6 +7,7 @@ def register(sub) -> None:
     p.add_argument("--scenes", required=True, help="folder of scene folders")
     p.add_argument("--episodes-per-scene", type=int, required=True, help="episodes per scene")
     p.add_argument("--out", required=True, help="dataset folder to write (rerun the same command to resume)")
+    p.add_argument("--overwrite", action="store_true", help="clear this folder's earlier results first")
     p.add_argument("--resolution", type=int, default=96, help="image width and height, pixels (default 96)")
     p.add_argument("--goal-types", default="point,object,image", help="comma-separated, cycled per scene")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (one scene each)")
@@ -42,7 +43,7 @@ def run(args) -> int:
     cfg = CollectConfig(episodes_per_scene=args.episodes_per_scene, goal_types=goal_types,
                         resolution=args.resolution, seed=args.seed,
                         episode=replace(EpisodeConfig(), margin=args.margin))
-    summary = collect(args.scenes, args.out, cfg, workers=args.workers, shard=(i, n))
+    summary = collect(args.scenes, args.out, cfg, workers=args.workers, shard=(i, n), overwrite=args.overwrite)
     by = ", ".join(f"{k} {v}" for k, v in summary["by_type"].items())
     print(f"{summary['scenes']} scenes, {summary['episodes']} episodes ({by}), {summary['frames']} frames; "
           f"{summary['failed']} episodes could not be made (see report.json in each scene folder)")

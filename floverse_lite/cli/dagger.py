@@ -19,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("--shard", default="0/1",
                    help="i/N: only every N-th train scene from the i-th (N processes make one round's files)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overwrite", action="store_true", help="clear this folder's earlier results first")
     p.set_defaults(func=run)
 
 
@@ -33,7 +34,8 @@ def run(args) -> int:
         raise ValueError(f"--shard must look like i/N (e.g. 0/2), not {args.shard!r}") from None
     protocol = ProtocolConfig(n_samples=args.n_samples, max_steps=args.max_steps)
     r = dagger_round(args.data, args.scenes, args.checkpoint, args.round, args.per_episode, args.contact_share,
-                     args.batch, args.seed, protocol, args.episodes_per_scene, shard=shard)
+                     args.batch, args.seed, protocol, args.episodes_per_scene, shard=shard,
+                     overwrite=args.overwrite)
     print(f"round {r['round']}: {r['episodes']} train episodes, planner SR {r['success_rate']}; "
           f"{r['visited']} states visited ({r['visited_contact']} after a collision), {r['kept']} labelled "
           f"({r['kept_contact']} after a collision); wrote {args.data}/dagger_{r['round']}.json")

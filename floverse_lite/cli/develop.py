@@ -11,7 +11,7 @@ def register(sub) -> None:
     p = sub.add_parser("develop", help="train a variant and compare it with the bundled planner on the "
                                        "development apartments (closed loop; rerun to resume)")
     add_train_arguments(p)
-    trained_with = tuple(a.dest for a in p._actions if a.dest not in ("help", "out"))   # train's own options
+    trained_with = tuple(a.dest for a in p._actions if a.dest not in ("help", "out", "overwrite"))   # train's own options
     p.add_argument("--checkpoint", default=None, help="evaluate this checkpoint as the variant, without training")
     p.add_argument("--dev-scenes", default=None,
                    help="development scene folder (default RUN/../dev_scenes; the apartments are generated "
@@ -70,7 +70,8 @@ def run(args) -> int:
             train(args)
             atomic_write(done, json.dumps(_train_options(args), indent=1).encode())
     result = run_development(variant, baseline, scenes, out / "dev_eval", out.parent / "dev_eval", cfg,
-                             variant_name=out.name, workers=args.workers, batch=args.batch)
+                             variant_name=out.name, workers=args.workers, batch=args.batch,
+                             overwrite=args.overwrite)
     report = development_report(result, title=f"Development apartments ({scenes})")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "dev_report.md", report.encode())

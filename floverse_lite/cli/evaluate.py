@@ -12,6 +12,7 @@ def register(sub) -> None:
                    help="a checkpoint file written by `train`, or straight, astar-plan, astar-plan-depth, astar-oracle")
     p.add_argument("--scenes", required=True, help="folder of scene folders (episodes are drawn fresh in them)")
     p.add_argument("--out", required=True, help="output folder (rerun the same command to resume)")
+    p.add_argument("--overwrite", action="store_true", help="clear this folder's earlier results first")
     p.add_argument("--goal-types", default="point", help="comma-separated, cycled per scene (default point)")
     p.add_argument("--episodes-per-scene", type=int, default=10, help="episodes per scene (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episodes and of every random choice")
@@ -103,7 +104,8 @@ def run(args) -> int:
         agent = learned_factory(agent, refine=not args.no_refiner)
     if args.batch < 1:
         raise ValueError(f"--batch must be >= 1, not {args.batch}")
-    summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=(i, n), batch=args.batch)
+    summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=(i, n), batch=args.batch,
+                       overwrite=args.overwrite)
     labels = shown_labels(summary["labels"])
     print(f"{summary['agent']}: {summary['episodes']} episodes ({summary['not_made']} could not be drawn)"
           + (f"; labels {labels}" if labels else ""))

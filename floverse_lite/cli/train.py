@@ -13,6 +13,7 @@ def add_arguments(p) -> None:
     """train's options on parser `p` (the `develop` command takes them too)."""
     p.add_argument("--data", required=True, help="dataset folder written by `collect`")
     p.add_argument("--out", required=True, help="run folder: checkpoint.pt and log.csv (rerun to resume)")
+    p.add_argument("--overwrite", action="store_true", help="clear this folder's earlier results first")
     p.add_argument("--config", default="lite", choices=("lite", "paper"), help="model sizes (default lite)")
     from ..models.planviews import PLAN_VIEWS     # numpy only: the CLI starts without torch
 
@@ -58,7 +59,7 @@ def run(args) -> int:
                      max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
                      recovery=args.recovery, dagger=args.dagger, dagger_path=args.dagger_path,
                      refiner_steps=args.refiner_steps if args.refiner else 0, refiner_standin=args.refiner_standin)
-    r = train(args.data, args.out, config, tc)
+    r = train(args.data, args.out, config, tc, overwrite=args.overwrite)
     if r.get("rank", 0) == 0:
         joint = ""
         if r["joint_step"]:

@@ -24,10 +24,14 @@ an eval scene into training.
 Every file is written atomically and every episode is a pure function of
 (seed, scene, level, index), so a killed run rerun with the same command skips
 what is done and ends with exactly the files an uninterrupted run writes.
-A rerun into an existing dataset folder
-- refuses (EpisodeError, nothing touched) when the settings differ from those
-  in its `dataset.json`, except `episodes_per_scene`, which may grow or shrink:
-  scenes are then redone, reusing every episode file that is still valid;
+`dataset.json` is also the dataset's manifest (`floverse_lite.provenance`):
+its settings and the expert's fingerprint (the kit's version and the sources
+that draw and render episodes). A rerun into an existing dataset folder
+- refuses (EpisodeError, nothing touched, every difference named) when the
+  settings or the expert differ from those in its `dataset.json`, except
+  `episodes_per_scene`, which may grow or shrink: scenes are then redone,
+  reusing every episode file that is still valid; a folder without episodes
+  yet is fresh, and `overwrite` clears the dataset first;
 - skips a finished scene only when its report was made with the same settings
   and each of its episode files reads back complete, of this very episode and
   of the right image size; a corrupt or stale file is remade;
@@ -50,6 +54,7 @@ import numpy as np
 from .. import validate
 from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write, atomic_write_json
+from ..provenance import check_manifest, clear_folder, kit_fingerprint, kit_version, write_manifest
 from ..geometry.catalogue import UNSEEN_CATEGORIES
 from ..geometry.level import LevelGeometry, save_level
 from ..geometry.sceneio import load_scene
@@ -117,8 +122,11 @@ def find_scenes(scenes_dir: str | Path) -> list[Path]:
 
 
 def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: int = 1,
-            shard: tuple[int, int] = (0, 1), progress: bool = True) -> dict:
+            shard: tuple[int, int] = (0, 1), progress: bool = True, overwrite: bool = False) -> dict:
     """Collect episodes for the scenes of `scenes_dir` into `out_dir` (see the module docstring).
+
+    overwrite: first clear the dataset (dataset.json and scenes/, with any recovery and DAgger files),
+    and say so on stderr; without it a rerun with other settings or a changed expert is refused.
 
     Returns a summary: {"scenes": n, "episodes": n, "failed": n, "frames": n, "by_type": {...}}.
     """
@@ -132,8 +140,13 @@ def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: i
         raise ValueError(f"shard must be a pair (i, N) of whole numbers, not {shard!r}") from None
     if not (n >= 1 and 0 <= i < n):
         raise ValueError(f"shard must be i/N with 0 <= i < N, got {i}/{n}")
+    if overwrite and n > 1:
+        raise ValueError("overwrite would clear the scenes of the other shards: clear the dataset once before "
+                         "starting the shards")
     scenes = find_scenes(scenes_dir)
     out = validate.writable_dir(out_dir, "dataset folder")
+    if overwrite:
+        clear_folder(out, DATASET_FILES)
     recorded = _check_existing(out / "dataset.json", cfg)
     for p in scenes:   # a scene finished before whose split dataset.json lacks (e.g. it was deleted): keep it
         if p.name not in recorded:
@@ -141,8 +154,9 @@ def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: i
             if old:
                 recorded[p.name] = old
     splits = scene_splits([p.name for p in scenes], cfg.eval_every, recorded)
-    atomic_write_json(out / "dataset.json", {
-        "format": DATASET_FORMAT, "config": _jsonable(asdict(cfg)), "splits": splits,
+    write_manifest(out / "dataset.json", {
+        "format": DATASET_FORMAT, "config": _jsonable(asdict(cfg)), "fingerprint": expert_fingerprint(),
+        "kit": kit_version(), "splits": splits,
         "unseen_categories": list(UNSEEN_CATEGORIES), "margin": cfg.episode.margin,
         "waypoint_spacing": cfg.episode.waypoint_spacing, "resolution": cfg.resolution})
     notes = []
@@ -179,13 +193,25 @@ def collect(scenes_dir, out_dir, config: CollectConfig | None = None, workers: i
 
 # settings that may differ between runs into one dataset folder (the rest must match dataset.json)
 RESUMABLE_SETTINGS = ("episodes_per_scene",)
+# what `overwrite` clears: the dataset's manifest and every scene's files (episodes, recovery, DAgger rounds)
+DATASET_FILES = ("dataset.json", "scenes", "dagger_*.json")
+# dataset.json fields that are derived from the config, grow with the scenes or say how it ran
+DATASET_FREE = ("format", "kit", "splits", "unseen_categories", "margin", "waypoint_spacing", "resolution",
+                *(f"config.{k}" for k in RESUMABLE_SETTINGS))
+
+
+def expert_fingerprint() -> dict:
+    """What identifies the expert that makes a dataset's episodes (`provenance.kit_fingerprint`): the
+    kit's version and the sources of episode drawing (`data.episodes`) and rendering (this module)."""
+    return kit_fingerprint("expert", (sample_episode, render_episode))
 
 
 def _check_existing(meta_path: Path, cfg: CollectConfig) -> dict:
     """The splits recorded in an existing dataset.json ({} when there is none).
 
-    Raises EpisodeError, before anything is written, when the file is not a
-    dataset's or was written with other settings (see RESUMABLE_SETTINGS).
+    Raises EpisodeError, before anything is written, when the file is not a dataset's, or when the
+    dataset holds episodes made with other settings (see RESUMABLE_SETTINGS) or another expert
+    (`provenance.check_manifest`: every difference named). A dataset without episodes yet is fresh.
     """
     if not meta_path.exists():
         return {}
@@ -198,13 +224,12 @@ def _check_existing(meta_path: Path, cfg: CollectConfig) -> dict:
     if not isinstance(meta, dict) or meta.get("format") != DATASET_FORMAT:
         raise EpisodeError(f"{meta_path} is not a FloVerse-lite dataset's (format "
                            f"{meta.get('format') if isinstance(meta, dict) else None!r}); give another --out")
-    old, new = meta.get("config", {}), _jsonable(asdict(cfg))
-    diff = [f"{k} {old.get(k)!r} (now {new[k]!r})" for k in new
-            if k not in RESUMABLE_SETTINGS and old.get(k) != new[k]]
-    if diff:
-        raise EpisodeError(f"{where} was collected with other settings: {'; '.join(diff)}. Its episode files "
-                           "would be stale, so nothing was changed: rerun with the settings of its dataset.json, "
-                           "or give another --out for a new dataset")
+    if not isinstance(meta.get("config"), dict):
+        raise EpisodeError(f"{meta_path} records no settings (no config), so nothing can be added to {where}: "
+                           "give another --out for a new dataset, or rerun with --overwrite to clear it first")
+    new = {"format": DATASET_FORMAT, "config": _jsonable(asdict(cfg)), "fingerprint": expert_fingerprint()}
+    has_episodes = any(where.glob("scenes/*/report.json")) or any(where.glob("scenes/*/episodes/*.npz"))
+    check_manifest(meta_path, new, has_episodes, ignore=DATASET_FREE, what="a dataset", error=EpisodeError)
     splits = meta.get("splits", {})
     return {k: v for k, v in splits.items() if v in ("train", "eval")} if isinstance(splits, dict) else {}
 

@@ -34,7 +34,6 @@ and resumed, writes the same bytes (torch at one thread, as the evaluator sample
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -44,6 +43,7 @@ from ..data.recovery import (dataset_level_maps, expert_sample, load_recovery, p
                              save_samples, scene_episodes, train_split)
 from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write_json
+from ..provenance import check_manifest, clear_folder, kit_version, read_manifest
 from ..geometry.sceneio import load_scene
 from ..models.checkpoint import peek
 from ..sim.episode import GOAL_TYPES
@@ -111,13 +111,16 @@ def label_states(maps, sim, goal_xy, poses, contact, per_episode: int, contact_s
 def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8, contact_share: float = 0.5,
                  batch: int = 8, seed: int = 0, protocol: ProtocolConfig | None = None,
                  episodes_per_scene: int | None = None, max_episodes: int | None = None,
-                 progress: bool = True, shard: tuple[int, int] = (0, 1)) -> dict:
+                 progress: bool = True, shard: tuple[int, int] = (0, 1), overwrite: bool = False) -> dict:
     """Run one DAgger round (module docstring); returns the round's summary (also DS/dagger_<K>.json).
 
     max_episodes: stop after running this many episodes in this call (the rest on a rerun).
     shard (i, N): only every N-th train scene from the i-th. N processes with i = 0..N-1 make the files one
     process makes (each episode's generators depend on its id alone, and lock-step batch mates do not change
     an episode); each rewrites DS/dagger_<K>.json counting every file so far, so the last to end counts all.
+    DS/dagger_<K>.json is also the round's manifest (`provenance`): its settings and the checkpoint's
+    fingerprint (sha256, size); a rerun with other settings or another checkpoint content is refused,
+    naming the change, unless `overwrite` first clears the round (its json and every scene's dagger_<K>/).
     """
     from tqdm import tqdm
 
@@ -134,15 +137,21 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
         raise ValueError(f"shard must be i/N with 0 <= i < N, got {i}/{n}")
     if not Path(checkpoint).is_file():
         raise EpisodeError(f"checkpoint {checkpoint} not found")
+    if overwrite and n > 1:
+        raise ValueError("overwrite would clear the files of the other shards: clear the round once before "
+                         "starting the shards")
     root, scenes_dir = Path(root), Path(scenes_dir)
     meta, res, ecfg, names = train_split(root)
     cfg = EvalConfig(resolution=res, protocol=protocol or ProtocolConfig(), seed=int(meta["config"].get("seed", 0)))
     folder = dagger_folder(round_)
+    factory = learned_factory(checkpoint)
     settings = {"checkpoint": str(Path(checkpoint).resolve()), "seed": seed, "per_episode": per_episode,
-                "contact_share": contact_share, "protocol": cfg.protocol.to_json()}
+                "contact_share": contact_share, "protocol": cfg.protocol.to_json(),
+                "fingerprint": factory.fingerprint(), "kit": kit_version()}
+    if overwrite:
+        clear_folder(root, (f"{folder}.json", f"scenes/*/{folder}"))
     _check_round(root / f"{folder}.json", settings)
     write_round_summary(root, round_, names, episodes_per_scene, settings)     # its settings, before any file
-    factory = learned_factory(checkpoint)
     served = tuple(peek(checkpoint).config.get("modalities", GOAL_TYPES))
     left = max_episodes
     for name in tqdm(names[i::n], desc=f"dagger {round_}", unit="scene", disable=not progress):
@@ -162,14 +171,21 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
     return write_round_summary(root, round_, names, episodes_per_scene, settings)
 
 
+# fields of DS/dagger_<K>.json that are counts or say how the round ran: never compared on a rerun
+ROUND_FREE = ("checkpoint", "kit", "fingerprint.path", "episodes", "visited", "visited_contact", "kept",
+              "kept_contact", "successes", "success_rate")
+
+
 def _check_round(path: Path, settings: dict) -> None:
-    """Refuse to continue a round made with other settings (its files would mix two planners or protocols)."""
-    if not path.is_file():
-        return
-    old = json.loads(path.read_text())
-    if any(old.get(k) != json.loads(json.dumps(v)) for k, v in settings.items()):
-        raise FloverseError(f"{path} was made with other settings (checkpoint, seed, per-episode, contact share or "
-                            "protocol); give another --round, or delete that round's files to start it over")
+    """Refuse to continue a round made with other settings (its files would mix two planners or protocols).
+
+    The checkpoint is compared by content (a moved file is the same planner, a retrained one is not);
+    a round without files yet is fresh.
+    """
+    has_files = any(path.parent.glob(f"scenes/*/{path.stem}/*.npz"))
+    old = read_manifest(path)
+    free = ROUND_FREE if "fingerprint" in old else ROUND_FREE[1:]     # an older round: its checkpoint's path
+    check_manifest(path, settings, has_files, ignore=free, what=f"DAgger round {path.stem}", error=FloverseError)
 
 
 def _run_scene(root, scene, todo, factory, cfg: EvalConfig, ecfg, folder: str, round_: int, seed: int,

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from ..data.collect import find_scenes
 from ..errors import FloverseError
+from ..provenance import run_name
 from .learned import learned_factory
 from .metrics import paired, summarize
 from .runner import EvalConfig, evaluate, folder_records
@@ -82,18 +83,21 @@ def config_digest(cfg: EvalConfig, scenes_dir) -> str:
 
 def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, cfg: EvalConfig,
                     variant_name: str = "variant", workers: int = 1, batch: int = 8,
-                    progress: bool = True) -> dict:
+                    progress: bool = True, overwrite: bool = False) -> dict:
     """Evaluate checkpoints `variant` and `baseline` on the same episodes, one evaluation per goal type.
 
     cfg: the episodes and protocol; its goal_types are run one at a time (each with episodes_per_scene
     episodes per scene). Records go to variant_dir/<goal>/ and cache_dir/<baseline name>_<digest>/<goal>/, reused
-    when already complete (`evaluate` resumes); the baseline's name is its file's stem, or its run folder's name for
-    RUN/checkpoint.pt, so that two runs' checkpoints never share a cache. Returns {"variant": (name, records),
-    "baseline": (name, records), "summaries": {name: {"by_goal_type": ..., "labels": ...}}}.
+    when already complete (`evaluate` resumes); the baseline's name is its run's name (`provenance.run_name`: the
+    file's stem, or its run folder's name for RUN/checkpoint.pt), so that two runs' checkpoints never share a cache.
+    Every folder holds its run.json (`runner.evaluate`): a variant retrained in place is refused there, naming the
+    change, unless `overwrite` clears the variant's folders first (the baseline's cache is never cleared: a
+    changed baseline file is refused in its cache folder; delete that folder to remake it).
+    Returns {"variant": (name, records), "baseline": (name, records),
+    "summaries": {name: {"by_goal_type": ..., "labels": ...}}}.
     """
     check_not_evaluation(scenes_dir)
-    base = Path(baseline)
-    base_name = base.parent.name if base.name == "checkpoint.pt" else base.stem
+    base_name = run_name(baseline)
     base_dir = Path(cache_dir) / f"{base_name}_{config_digest(cfg, scenes_dir)}"
     agents = ((variant_name, variant, Path(variant_dir)), (base_name, baseline, base_dir))
     if variant_name == base_name:
@@ -101,11 +105,12 @@ def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, cfg: 
     out = {"summaries": {}}
     for key, (name, ckpt, where) in zip(("variant", "baseline"), agents):
         factory = learned_factory(ckpt, label=name)
+        fresh = overwrite and key == "variant"
         row = out["summaries"].setdefault(name, {"by_goal_type": {}, "labels": {}})
         records = []
         for goal in cfg.goal_types:
             s = evaluate(factory, scenes_dir, where / goal, replace(cfg, goal_types=(goal,)), workers=workers,
-                         progress=progress, batch=batch)
+                         progress=progress, batch=batch, overwrite=fresh)
             row["by_goal_type"].update(s["by_goal_type"])
             row["labels"] = s["labels"]
             records += folder_records(where / goal)

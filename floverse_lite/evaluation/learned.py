@@ -21,13 +21,16 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry.frames import to_world_frame
+from ..provenance import checkpoint_fingerprint, file_sha256, run_name
 from .agent import Task
 from .aggregation import aggregate
 from .baselines import plan_blocked
 from .occupancy import ObstacleGrid, depth_obstacles
 from .protocol import ProtocolConfig
 
-_POLICIES: dict = {}   # one loaded policy per (checkpoint, process): jobs reuse it
+_POLICIES: dict = {}   # checkpoint sha256 -> its loaded policy, one per content and process: jobs reuse it
+_HASHES: dict = {}     # (path, size, mtime_ns, inode) -> the file's sha256, so an unchanged file is hashed once
+_LOADED: dict = {}     # path -> the sha256 of its last loaded content
 
 
 class LearnedAgent:
@@ -140,21 +143,51 @@ def _sdf_function(policy, state=None):
 
 
 class learned_factory:
-    """A picklable `factory(maps, camera, config) -> LearnedAgent` for the runner (spawned workers load once)."""
+    """A picklable `factory(maps, camera, config) -> LearnedAgent` for the runner (spawned workers load once).
+
+    label: the agent's name in records and tables; by default the run's name (`provenance.run_name`:
+    the checkpoint's stem, or its folder's name for a generic stem such as checkpoint.pt, so that
+    `runs/abl_no_plan/checkpoint.pt` is "abl_no_plan"), with "-no-refiner" when `refine` is off.
+    Loaded policies are shared within a process by the checkpoint's content (`_policy`): a file
+    rewritten by training is loaded again, an unchanged one is not.
+    """
 
     def __init__(self, checkpoint, refine: bool = True, label: str | None = None):
         self.checkpoint, self.refine = str(Path(checkpoint).resolve()), refine
-        self.label = label or (Path(checkpoint).stem + ("" if refine else "-no-refiner"))
+        self.label = label or (run_name(checkpoint) + ("" if refine else "-no-refiner"))
+
+    def fingerprint(self) -> dict:
+        """What identifies this agent in a run folder: the checkpoint's sha256 and size, and `refine`."""
+        return {**checkpoint_fingerprint(self.checkpoint), "refine": bool(self.refine)}
 
     def __call__(self, maps, camera, config):
-        key = self.checkpoint
-        if key not in _POLICIES:
-            import torch
+        return LearnedAgent(_policy(self.checkpoint), config.protocol, refine=self.refine, name=self.label,
+                            camera=camera)
 
-            from ..models.policy import PlannerPolicy
 
-            # one thread per process: an evaluation parallelises over worker processes, and torch's
-            # thread pool fighting other processes for the cores made inference ~10x slower (measured)
-            torch.set_num_threads(1)
-            _POLICIES[key] = PlannerPolicy.load(self.checkpoint)
-        return LearnedAgent(_POLICIES[key], config.protocol, refine=self.refine, name=self.label, camera=camera)
+def _policy(checkpoint: str):
+    """The `PlannerPolicy` of a checkpoint file, loaded once per content and process.
+
+    The file's sha256 is the key (`_POLICIES`); it is computed again only when the file's size,
+    modification time or inode changed (`_HASHES`), so a checkpoint retrained in place is read anew
+    and every episode of an unchanged one costs one `stat`.
+    """
+    st = Path(checkpoint).stat()
+    key = (checkpoint, st.st_size, st.st_mtime_ns, st.st_ino)
+    digest = _HASHES.get(key)
+    if digest is None:
+        digest = _HASHES[key] = file_sha256(checkpoint)
+    stale = _LOADED.get(checkpoint)
+    if stale is not None and stale != digest and stale not in {d for c, d in _LOADED.items() if c != checkpoint}:
+        _POLICIES.pop(stale, None)                   # the file's old weights: no path names them any more
+    _LOADED[checkpoint] = digest
+    if digest not in _POLICIES:
+        import torch
+
+        from ..models.policy import PlannerPolicy
+
+        # one thread per process: an evaluation parallelises over worker processes, and torch's
+        # thread pool fighting other processes for the cores made inference ~10x slower (measured)
+        torch.set_num_threads(1)
+        _POLICIES[digest] = PlannerPolicy.load(checkpoint)
+    return _POLICIES[digest]

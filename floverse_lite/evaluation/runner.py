@@ -20,12 +20,16 @@
    OUT/episodes.shard-i-of-n.jsonl): one record per finished episode
    (`protocol.record`), appended and flushed as each job returns;
    OUT/not_made.jsonl: episodes that could not be drawn and why;
-   OUT/run.json: the agent, the config and its labels; OUT/summary.json
-   (`metrics.summarize_by` over every episodes*.jsonl in OUT). A rerun of the
-   same command skips episodes already recorded, and one with more
-   `episodes_per_scene` adds only the new ones; a different config into the
-   same OUT is refused (results of two settings are never mixed). A line cut
-   by a kill is dropped and its episode rerun.
+   OUT/run.json: what made the run (`floverse_lite.provenance`): the agent's name and
+   fingerprint (a checkpoint's sha256, a baseline's sources, a user's factory's source file),
+   the config and its labels; OUT/summary.json (`metrics.summarize_by` over every
+   episodes*.jsonl in OUT). A rerun of the same command skips episodes already recorded,
+   and one with more `episodes_per_scene` adds only the new ones; another agent (or the
+   same checkpoint file with other bytes, or changed agent code) or another config into the
+   same OUT is refused, naming what changed (results of two runs are never mixed), unless
+   `overwrite` clears OUT first. The batch size and the chunk do not change records and may
+   differ. A folder without records is fresh (a run that failed before its first record
+   never blocks the next). A line cut by a kill is dropped and its episode rerun.
 
 The agent is a baseline name (`baselines.BASELINES`) or a callable
 `factory(maps, camera, config) -> Agent` (a learned checkpoint goes through
@@ -40,8 +44,10 @@ from pathlib import Path
 
 from ..data.collect import find_scenes
 from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
-from ..errors import EpisodeError, FloverseError
+from ..errors import EpisodeError
 from ..fileio import atomic_write, atomic_write_json
+from ..provenance import (check_manifest, clear_folder, code_fingerprint, kit_fingerprint, kit_version,
+                          read_manifest, write_manifest)
 from ..geometry.sceneio import load_scene
 from ..sim.episode import GOAL_TYPES
 from ..sim.simulator import SimConfig
@@ -85,7 +91,7 @@ class EvalConfig:
 
 def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, workers: int = 1,
              shard: tuple[int, int] = (0, 1), progress: bool = True, label: str | None = None,
-             on_job=None, batch: int = 1) -> dict:
+             on_job=None, batch: int = 1, overwrite: bool = False) -> dict:
     """Run (or finish) an evaluation; returns the summary written to OUT/summary.json.
 
     agent: a baseline name or a factory (see the module docstring); label: its name in
@@ -93,6 +99,9 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
     on_job: called with the records of each finished job (e.g. to log memory).
     batch: episodes a learned agent runs in lock-step per job (`lockstep`; the same records as one at
     a time, faster); written in run.json. Baselines always run one episode at a time.
+    overwrite: clear OUT's earlier results (records, not made, summary, run.json) first, and say so on
+    stderr; without it a rerun whose settings or agent differ from OUT/run.json is refused
+    (`provenance.RunMismatch`, naming each difference). Not with a shard of several: shards share OUT.
     """
     cfg = config or EvalConfig()
     i, n = shard
@@ -100,6 +109,9 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
         raise ValueError(f"shard must be i/N with 0 <= i < N, got {i}/{n}")
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
+    if overwrite and n > 1:
+        raise ValueError(f"overwrite would clear the results of the other shards in {out_dir}: clear it once "
+                         "(or give a new folder) before starting the shards")
     if isinstance(agent, str) and agent not in BASELINES:
         raise ValueError(f"unknown agent {agent!r}: a baseline ({', '.join(BASELINES)}) or a checkpoint file")
     name = label or (agent if isinstance(agent, str) else getattr(agent, "label", "agent"))
@@ -108,15 +120,17 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
         raise ValueError(f"the classical agent {agent} needs the goal position: run object and image goals "
                          "with --goal-position-given (the outputs are then labelled so)")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    run = json.loads(json.dumps({"format": RUN_FORMAT, "agent": name, "config": cfg.to_json(),
-                                 "labels": _labels(agent, cfg)}))
-    _check_run(out / "run.json", run)
+    scenes = find_scenes(scenes_dir)[i::n]
+    run = {"format": RUN_FORMAT, "agent": name, "config": cfg.to_json(), "labels": _labels(agent, cfg),
+           "fingerprint": agent_fingerprint(agent), "kit": kit_version()}
     if not isinstance(agent, str):
         run["batch"] = int(batch)            # how it ran (not compared on a rerun: it does not change records)
-    atomic_write_json(out / "run.json", run)
+    if overwrite:
+        clear_folder(out, RUN_FILES)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_run(out / "run.json", run)
+    write_manifest(out / "run.json", run)
 
-    scenes = find_scenes(scenes_dir)[i::n]
     path = out / ("episodes.jsonl" if n == 1 else f"episodes.shard-{i}-of-{n}.jsonl")
     done = {r["episode_id"] for r in read_records(path, repair=True)}
     skipped = out / "not_made.jsonl"
@@ -151,7 +165,7 @@ def write_summary(out_dir) -> dict:
     """Summarise every episodes*.jsonl in `out_dir` into summary.json (per goal type) and return it."""
     out = Path(out_dir)
     records = folder_records(out)
-    run = json.loads((out / "run.json").read_text()) if (out / "run.json").is_file() else {}
+    run = read_manifest(out / "run.json")              # any format of run.json: the agent and labels
     not_made = read_records(out / "not_made.jsonl")
     summary = {"agent": run.get("agent"), "labels": run.get("labels", {}), "episodes": len(records),
                "not_made": len(not_made), "by_goal_type": summarize_by(records)}
@@ -371,18 +385,41 @@ def _labels(agent, cfg: EvalConfig) -> dict:
             "plan_rotate": cfg.plan_rotate, "plan_scale": cfg.plan_scale}
 
 
+# what `overwrite` clears: an evaluation folder's results (a strip is drawn from its records)
+RUN_FILES = ("episodes*.jsonl", "episodes*.jsonl.gz", "not_made.jsonl", "summary.json", "run.json", "strip_*.png")
+# run.json fields that say how a run went, not what its records are: never compared on a rerun
+RUN_FREE = ("format", "batch", "kit", "config.chunk", "fingerprint.path", "fingerprint.file")
+
+
+def agent_fingerprint(agent) -> dict:
+    """What identifies the agent of an evaluation (`provenance`): a baseline by the kit's version and the
+    sources of its modules; a factory with a `fingerprint()` method (`learned.learned_factory`: the
+    checkpoint's sha256) by what that returns; any other factory or class by its qualified name and
+    the hash of its source file."""
+    if isinstance(agent, str):
+        from . import baselines, occupancy
+        from ..geometry import astar, grid
+
+        return kit_fingerprint(agent, (baselines, occupancy, astar, grid))
+    own = getattr(agent, "fingerprint", None)
+    if callable(own):
+        return own()
+    return code_fingerprint(agent)
+
+
 def _check_run(path: Path, run: dict) -> None:
-    if not path.is_file():
-        return
-    old = json.loads(path.read_text())
-    # more episodes per scene only adds episodes (episode k is the same whatever the count), so a rerun may
-    # extend an evaluation; fewer would leave records the config no longer names
-    a, b = dict(old.get("config") or {}), dict(run["config"])
-    more = a.pop("episodes_per_scene", 0) <= b.pop("episodes_per_scene")
-    if old.get("agent") != run["agent"] or a != b or not more:
-        raise FloverseError(f"{path.parent} holds an evaluation of {old.get('agent')!r} with other settings; "
-                            "give another --out (or the same settings with more episodes per scene), or "
-                            "delete that folder to start over")
+    """Refuse a rerun into an evaluation folder whose records another agent or other settings made.
+
+    More episodes per scene only adds episodes (episode k is the same whatever the count), so a rerun
+    may extend an evaluation; fewer would leave records the config no longer names. The batch size,
+    the chunk and paths only say how it ran (RUN_FREE). A folder without records is fresh.
+    """
+    out = path.parent
+    has_records = any(p.stat().st_size > 0 for p in (*out.glob("episodes*.jsonl"), *out.glob("episodes*.jsonl.gz"),
+                                                     out / "not_made.jsonl") if p.is_file())
+    old = read_manifest(path)
+    check_manifest(path, run, has_records, ignore=RUN_FREE, grows=("config.episodes_per_scene",),
+                   what=f"an evaluation of {old.get('agent')!r}")
 
 
 def _progress(total: int, enabled: bool, name: str):

@@ -149,10 +149,13 @@ def read_log(path) -> list[dict]:
         return [{k: float(v) if v not in ("", None) else math.nan for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True) -> dict:
+def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True, overwrite: bool = False) -> dict:
     """Train (or resume) a planner, then (refiner_steps > 0) planner and refiner jointly; returns {"step" (all
-    steps, both stages), "joint_step", "checkpoint", "log", "seconds", ...}. See the module docstring."""
-    run = _Run(data, out, config, tc, progress)
+    steps, both stages), "joint_step", "checkpoint", "log", "seconds", ...}. See the module docstring.
+
+    overwrite: clear the run folder's checkpoint, log and run.json first (and say so on stderr), so that
+    training starts afresh; without it a rerun whose settings differ from RUN/run.json is refused."""
+    run = _Run(data, out, config, tc, progress, overwrite)
     run_stage(run.planner_stage(), run.show)
     if tc.refiner_steps > 0 or run.resumed_joint:
         run_stage(run.joint_stage(), run.show)
@@ -163,7 +166,7 @@ class _Run:
     """One `train` call's state: processes, samples, the planner with its optimiser, schedule and EMA, the
     generator, the log rows, the checkpoint; `planner_stage` and `joint_stage` give its two stages."""
 
-    def __init__(self, data, out, config: PlannerConfig, tc: TrainConfig, progress: bool):
+    def __init__(self, data, out, config: PlannerConfig, tc: TrainConfig, progress: bool, overwrite: bool = False):
         self.rank, self.world = rank, world = _dist()
         if tc.threads:
             torch.set_num_threads(tc.threads)
@@ -174,6 +177,7 @@ class _Run:
         self.config, self.tc, self.show = config, tc, progress and rank == 0
         out = Path(out)
         self.ckpt_path, self.log_path = out / "checkpoint.pt", out / "log.csv"
+        _start_run(data, out, config, tc, overwrite, rank, world)
         state = None
         if self.ckpt_path.exists():
             state = load_checkpoint(self.ckpt_path)
@@ -317,6 +321,36 @@ class _Run:
                 "heldout_samples": len(self.held) if self.held else 0, "rank": self.rank,
                 "refiner_noise": last.get("refiner_noise", math.nan),
                 "refiner_collision": last.get("refiner_collision", math.nan)}
+
+
+RUN_FORMAT = "floverse-lite-training/1"
+RUN_FILES = ("checkpoint.pt", "log.csv", "run.json")           # what `overwrite` clears in a run folder
+# RUN/run.json fields that do not change the checkpoint, or that a resumed run may change: not compared.
+# More steps extend a run (`steps` may grow); `refiner_steps` may change on resume (the joint stage's
+# schedule is computed from the joint step alone).
+RUN_FREE = ("format", "kit", "data", "train.threads", "train.refiner_steps")
+
+
+def _start_run(data, out: Path, config: PlannerConfig, tc: TrainConfig, overwrite: bool, rank: int, world: int):
+    """RUN/run.json (`provenance`): the model and training settings that made the run, checked against
+    the stored ones when the folder holds a checkpoint (a refused rerun names every change; a folder
+    without a checkpoint is fresh); with `overwrite`, the folder's run files are cleared first.
+    Rank 0 alone writes; the other processes wait for it."""
+    from ..provenance import check_manifest, clear_folder, kit_version, write_manifest
+
+    manifest = {"format": RUN_FORMAT, "model": config.to_dict(), "train": asdict(tc),
+                "data": str(Path(data).resolve()), "kit": kit_version()}
+    if rank == 0:
+        if overwrite:
+            clear_folder(out, RUN_FILES)
+        check_manifest(out / "run.json", manifest, (out / "checkpoint.pt").exists(), ignore=RUN_FREE,
+                       grows=("train.steps",), what="a training run", error=CheckpointError)
+        out.mkdir(parents=True, exist_ok=True)
+        write_manifest(out / "run.json", manifest)
+    if world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
 
 
 def _joint_stage(planner: ThreeDiffPlanner, tc: TrainConfig, state: dict | None) -> dict:
