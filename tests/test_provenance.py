@@ -232,6 +232,12 @@ def test_bundled_run_folders_still_read_and_old_manifests_still_compare(tmp_path
     runner._check_run(copy / "run.json", new)                                  # the same settings: accepted
     with pytest.raises(RunMismatch, match=r"config\.seed: 0 -> 7"):
         runner._check_run(copy / "run.json", {**new, "config": {**run["config"], "seed": 7}})
+    # its agent was labelled "checkpoint" (a run's generic file stem): it goes on under the run's name
+    assert run["agent"] == "checkpoint"
+    runner._check_run(copy / "run.json", {**new, "agent": "threediff"})
+    provenance.write_manifest(copy / "run.json", {**run, "agent": "threediff"})    # a name of its own
+    with pytest.raises(RunMismatch, match=r"agent: 'threediff' -> 'other'"):
+        runner._check_run(copy / "run.json", {**new, "agent": "other"})
 
 
 # ----------------------------------------------------------------------------- the other run folders

@@ -46,8 +46,8 @@ from ..data.collect import find_scenes
 from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
 from ..errors import EpisodeError
 from ..fileio import atomic_write, atomic_write_json
-from ..provenance import (check_manifest, clear_folder, code_fingerprint, kit_fingerprint, kit_version,
-                          read_manifest, write_manifest)
+from ..provenance import (GENERIC_STEMS, check_manifest, clear_folder, code_fingerprint, kit_fingerprint,
+                          kit_version, read_manifest, write_manifest)
 from ..geometry.sceneio import load_scene
 from ..sim.episode import GOAL_TYPES
 from ..sim.simulator import SimConfig
@@ -121,15 +121,7 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
                          "with --goal-position-given (the outputs are then labelled so)")
     out = Path(out_dir)
     scenes = find_scenes(scenes_dir)[i::n]
-    run = {"format": RUN_FORMAT, "agent": name, "config": cfg.to_json(), "labels": _labels(agent, cfg),
-           "fingerprint": agent_fingerprint(agent), "kit": kit_version()}
-    if not isinstance(agent, str):
-        run["batch"] = int(batch)            # how it ran (not compared on a rerun: it does not change records)
-    if overwrite:
-        clear_folder(out, RUN_FILES)
-    out.mkdir(parents=True, exist_ok=True)
-    _check_run(out / "run.json", run)
-    write_manifest(out / "run.json", run)
+    _start_run(out, _manifest(agent, name, cfg, batch), overwrite)
 
     path = out / ("episodes.jsonl" if n == 1 else f"episodes.shard-{i}-of-{n}.jsonl")
     done = {r["episode_id"] for r in read_records(path, repair=True)}
@@ -407,18 +399,43 @@ def agent_fingerprint(agent) -> dict:
     return code_fingerprint(agent)
 
 
+def _manifest(agent, name: str, cfg: EvalConfig, batch: int) -> dict:
+    """OUT/run.json of an evaluation: the agent's name and fingerprint, the config, its labels, the kit's
+    version and (a learned agent) the batch size it ran with."""
+    run = {"format": RUN_FORMAT, "agent": name, "config": cfg.to_json(), "labels": _labels(agent, cfg),
+           "fingerprint": agent_fingerprint(agent), "kit": kit_version()}
+    if not isinstance(agent, str):
+        run["batch"] = int(batch)            # how it ran (not compared on a rerun: it does not change records)
+    return run
+
+
+def _start_run(out: Path, run: dict, overwrite: bool) -> None:
+    """Clear OUT first with `overwrite` (RUN_FILES, said on stderr), refuse a changed rerun (`_check_run`),
+    then write OUT/run.json: before the first record, so that every record has its manifest."""
+    if overwrite:
+        clear_folder(out, RUN_FILES)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_run(out / "run.json", run)
+    write_manifest(out / "run.json", run)
+
+
 def _check_run(path: Path, run: dict) -> None:
     """Refuse a rerun into an evaluation folder whose records another agent or other settings made.
 
     More episodes per scene only adds episodes (episode k is the same whatever the count), so a rerun
     may extend an evaluation; fewer would leave records the config no longer names. The batch size,
-    the chunk and paths only say how it ran (RUN_FREE). A folder without records is fresh.
+    the chunk and paths only say how it ran (RUN_FREE). A folder without records is fresh. An older
+    run.json has no fingerprint, and a trained run's label was its file's stem ("checkpoint"): such a
+    run goes on under the run's name (`provenance.run_name`), its earlier records keeping their label.
     """
     out = path.parent
     has_records = any(p.stat().st_size > 0 for p in (*out.glob("episodes*.jsonl"), *out.glob("episodes*.jsonl.gz"),
                                                      out / "not_made.jsonl") if p.is_file())
     old = read_manifest(path)
-    check_manifest(path, run, has_records, ignore=RUN_FREE, grows=("config.episodes_per_scene",),
+    free = RUN_FREE
+    if "fingerprint" not in old and str(old.get("agent")).removesuffix("-no-refiner") in GENERIC_STEMS:
+        free += ("agent",)        # an older run of a trained checkpoint, labelled by its file's generic stem
+    check_manifest(path, run, has_records, ignore=free, grows=("config.episodes_per_scene",),
                    what=f"an evaluation of {old.get('agent')!r}")
 
 

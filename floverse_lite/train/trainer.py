@@ -19,6 +19,9 @@ loop `train.stage.run_stage` (the refiner alone, `train.refiner.train_refiner`, 
 - `RUN/checkpoint.pt` (config, weights, EMA, optimiser, scheduler, step, RNG) every
   `eval_every` steps and at the end; rerunning the same command resumes from it, a checkpoint
   of another configuration is refused (`models.checkpoint.CheckpointError`);
+- `RUN/run.json`, what made the run (`floverse_lite.provenance`): the model and training settings;
+  a rerun with other training settings is refused naming each change, more `steps` extend the run,
+  the threads and `refiner_steps` may change, and `overwrite=True` (`--overwrite`) clears the run first;
 - under `torchrun --nproc_per_node N` (gloo on CPU), each process takes batch_size / N samples
   per step and DDP averages the gradients; rank 0 writes the log and the checkpoint.
 
@@ -177,7 +180,8 @@ class _Run:
         self.config, self.tc, self.show = config, tc, progress and rank == 0
         out = Path(out)
         self.ckpt_path, self.log_path = out / "checkpoint.pt", out / "log.csv"
-        _start_run(data, out, config, tc, overwrite, rank, world)
+        if overwrite:
+            _clear_run(out, rank, world)
         state = None
         if self.ckpt_path.exists():
             state = load_checkpoint(self.ckpt_path)
@@ -185,6 +189,7 @@ class _Run:
             if "joint" in state and tc.steps != int(state["step"]):
                 raise ValueError(f"{self.ckpt_path} is in its joint stage after {int(state['step'])} planner steps; "
                                  f"pass --steps {int(state['step'])} (not {tc.steps}) to resume it, or use another --out")
+        _start_run(data, out, config, tc, rank, world)
         self.state, self.resumed_joint = state, state is not None and "joint" in state
         scenes = train_scenes(data)
         held_names = held_out_scenes(scenes)
@@ -331,18 +336,28 @@ RUN_FILES = ("checkpoint.pt", "log.csv", "run.json")           # what `overwrite
 RUN_FREE = ("format", "kit", "data", "train.threads", "train.refiner_steps")
 
 
-def _start_run(data, out: Path, config: PlannerConfig, tc: TrainConfig, overwrite: bool, rank: int, world: int):
+def _clear_run(out: Path, rank: int, world: int) -> None:
+    """`overwrite`: rank 0 clears the run folder's RUN_FILES (saying so on stderr); the others wait for it."""
+    from ..provenance import clear_folder
+
+    if rank == 0:
+        clear_folder(out, RUN_FILES)
+    if world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
+
+
+def _start_run(data, out: Path, config: PlannerConfig, tc: TrainConfig, rank: int, world: int) -> None:
     """RUN/run.json (`provenance`): the model and training settings that made the run, checked against
     the stored ones when the folder holds a checkpoint (a refused rerun names every change; a folder
-    without a checkpoint is fresh); with `overwrite`, the folder's run files are cleared first.
-    Rank 0 alone writes; the other processes wait for it."""
-    from ..provenance import check_manifest, clear_folder, kit_version, write_manifest
+    without a checkpoint is fresh). The model's configuration is checked first, against the checkpoint
+    itself (`models.checkpoint.check_config`). Rank 0 alone writes; the other processes wait for it."""
+    from ..provenance import check_manifest, kit_version, write_manifest
 
     manifest = {"format": RUN_FORMAT, "model": config.to_dict(), "train": asdict(tc),
                 "data": str(Path(data).resolve()), "kit": kit_version()}
     if rank == 0:
-        if overwrite:
-            clear_folder(out, RUN_FILES)
         check_manifest(out / "run.json", manifest, (out / "checkpoint.pt").exists(), ignore=RUN_FREE,
                        grows=("train.steps",), what="a training run", error=CheckpointError)
         out.mkdir(parents=True, exist_ok=True)
