@@ -319,7 +319,7 @@ def _snapshot(root):
 
 def test_rerun_with_other_settings_is_refused_and_changes_nothing(work, tiny_dataset):
     before = _snapshot(tiny_dataset)
-    with pytest.raises(EpisodeError, match=r"other settings: resolution 16 \(now 24\)"):
+    with pytest.raises(EpisodeError, match=r"other settings: config\.resolution: 16 -> 24"):
         collect(work / "scenes", tiny_dataset, CollectConfig(**{**TINY, "resolution": 24}), progress=False)
     with pytest.raises(EpisodeError, match="margin"):
         collect(work / "scenes", tiny_dataset, CollectConfig(**TINY, episode=EpisodeConfig(margin=0.0)),

@@ -310,3 +310,18 @@ def test_every_run_command_takes_overwrite(command, capsys):
     with pytest.raises(SystemExit):
         main([command, "--help"])
     assert "--overwrite" in capsys.readouterr().out
+
+
+def test_the_command_line_names_the_change_and_overwrite_starts_afresh(tmp_path, scenes, capsys):
+    from floverse_lite.cli import main
+
+    argv = ["evaluate", "--agent", "straight", "--scenes", str(scenes), "--out", str(tmp_path / "out"),
+            "--episodes-per-scene", "1", "--resolution", "32"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    assert main([*argv, "--seed", "4"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "config.seed: 0 -> 4" in err and "--overwrite" in err
+    assert main([*argv, "--seed", "4", "--overwrite"]) == 0
+    assert "overwrite: cleared" in capsys.readouterr().err
+    assert json.loads((tmp_path / "out" / "run.json").read_text())["config"]["seed"] == 4
