@@ -11,7 +11,7 @@ def register(sub) -> None:
     p = sub.add_parser("develop", help="train a variant and compare it with the bundled planner on the "
                                        "development apartments (closed loop; rerun to resume)")
     add_train_arguments(p)
-    trained_with = tuple(a.dest for a in p._actions if a.dest not in ("help", "out", "overwrite"))   # train's own options
+    trained_with = tuple(a.dest for a in p._actions if a.dest not in ("help", "out", "overwrite"))  # train's options
     p.add_argument("--checkpoint", default=None, help="evaluate this checkpoint as the variant, without training")
     p.add_argument("--dev-scenes", default=None,
                    help="development scene folder (default RUN/../dev_scenes; the apartments are generated "

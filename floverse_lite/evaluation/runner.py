@@ -424,9 +424,10 @@ def _check_run(path: Path, run: dict) -> None:
 
     More episodes per scene only adds episodes (episode k is the same whatever the count), so a rerun
     may extend an evaluation; fewer would leave records the config no longer names. The batch size,
-    the chunk and paths only say how it ran (RUN_FREE). A folder without records is fresh. An older
-    run.json has no fingerprint, and a trained run's label was its file's stem ("checkpoint"): such a
-    run goes on under the run's name (`provenance.run_name`), its earlier records keeping their label.
+    the chunk and paths only say how it ran (RUN_FREE). A folder without records is fresh. A run.json
+    without a fingerprint (the first format, as the bundled results have) may label a trained run by its
+    file's generic stem ("checkpoint"): such a run goes on under the run's name (`provenance.run_name`),
+    its records so far keeping their label.
     """
     out = path.parent
     has_records = any(p.stat().st_size > 0 for p in (*out.glob("episodes*.jsonl"), *out.glob("episodes*.jsonl.gz"),

@@ -152,7 +152,8 @@ def read_log(path) -> list[dict]:
         return [{k: float(v) if v not in ("", None) else math.nan for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True, overwrite: bool = False) -> dict:
+def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True,
+          overwrite: bool = False) -> dict:
     """Train (or resume) a planner, then (refiner_steps > 0) planner and refiner jointly; returns {"step" (all
     steps, both stages), "joint_step", "checkpoint", "log", "seconds", ...}. See the module docstring.
 
