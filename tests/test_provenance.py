@@ -258,6 +258,17 @@ def test_a_dagger_round_compares_its_checkpoint_by_content(tmp_path):
         _check_round(root / "dagger_1.json", {**settings, "fingerprint": learned_factory(NONE).fingerprint()})
 
 
+def test_overwrite_is_refused_for_one_shard_of_several(tmp_path):
+    from floverse_lite.data.collect import collect
+    from floverse_lite.evaluation.dagger import dagger_round
+
+    with pytest.raises(ValueError, match="other shards"):
+        dagger_round(tmp_path, tmp_path, ROUTE, 1, shard=(1, 2), overwrite=True)
+    with pytest.raises(ValueError, match="other shards"):
+        collect(SAMPLES_DIR / "scenes", tmp_path / "ds", shard=(0, 3), overwrite=True)
+    assert not (tmp_path / "ds").exists()
+
+
 def test_collect_refuses_another_expert_and_overwrite_starts_afresh(tmp_path, capsys):
     from floverse_lite.data import collect as collect_mod
     from floverse_lite.errors import EpisodeError
