@@ -166,7 +166,7 @@ CASES = [
      "no scene folders"),
     ("collect: --out is a file", lambda w: call(collect, w / "scenes", w / "a_file"), OutputError, "is a file"),
     ("collect: --out holds another dataset.json", lambda w: call(collect, w / "scenes", w / "ds"), EpisodeError,
-     "other settings"),
+     "records no settings"),
     # --- the dataset
     ("FloVerseDataset: no dataset.json", lambda w: call(FloVerseDataset, w), EpisodeError, "no dataset.json"),
     ("FloVerseDataset: split='test'", lambda w: call(FloVerseDataset, w / "ds", split="test"), ValueError,
@@ -319,7 +319,7 @@ def _snapshot(root):
 
 def test_rerun_with_other_settings_is_refused_and_changes_nothing(work, tiny_dataset):
     before = _snapshot(tiny_dataset)
-    with pytest.raises(EpisodeError, match=r"other settings: resolution 16 \(now 24\)"):
+    with pytest.raises(EpisodeError, match=r"other settings: config\.resolution: 16 -> 24"):
         collect(work / "scenes", tiny_dataset, CollectConfig(**{**TINY, "resolution": 24}), progress=False)
     with pytest.raises(EpisodeError, match="margin"):
         collect(work / "scenes", tiny_dataset, CollectConfig(**TINY, episode=EpisodeConfig(margin=0.0)),

@@ -19,6 +19,9 @@ loop `train.stage.run_stage` (the refiner alone, `train.refiner.train_refiner`, 
 - `RUN/checkpoint.pt` (config, weights, EMA, optimiser, scheduler, step, RNG) every
   `eval_every` steps and at the end; rerunning the same command resumes from it, a checkpoint
   of another configuration is refused (`models.checkpoint.CheckpointError`);
+- `RUN/run.json`, what made the run (`floverse_lite.provenance`): the model and training settings;
+  a rerun with other training settings is refused naming each change, more `steps` extend the run,
+  the threads and `refiner_steps` may change, and `overwrite=True` (`--overwrite`) clears the run first;
 - under `torchrun --nproc_per_node N` (gloo on CPU), each process takes batch_size / N samples
   per step and DDP averages the gradients; rank 0 writes the log and the checkpoint.
 
@@ -171,10 +174,14 @@ def read_log(path) -> list[dict]:
         return [{k: float(v) if v not in ("", None) else math.nan for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True) -> dict:
+def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True,
+          overwrite: bool = False) -> dict:
     """Train (or resume) a planner, then (refiner_steps > 0) planner and refiner jointly; returns {"step" (all
-    steps, both stages), "joint_step", "checkpoint", "log", "seconds", ...}. See the module docstring."""
-    run = _Run(data, out, config, tc, progress)
+    steps, both stages), "joint_step", "checkpoint", "log", "seconds", ...}. See the module docstring.
+
+    overwrite: clear the run folder's checkpoint, log and run.json first (and say so on stderr), so that
+    training starts afresh; without it a rerun whose settings differ from RUN/run.json is refused."""
+    run = _Run(data, out, config, tc, progress, overwrite)
     run_stage(run.planner_stage(), run.show)
     if tc.refiner_steps > 0 or run.resumed_joint:
         run_stage(run.joint_stage(), run.show)
@@ -185,7 +192,7 @@ class _Run:
     """One `train` call's state: processes, samples, the planner with its optimiser, schedule and EMA, the
     generator, the log rows, the checkpoint; `planner_stage` and `joint_stage` give its two stages."""
 
-    def __init__(self, data, out, config: PlannerConfig, tc: TrainConfig, progress: bool):
+    def __init__(self, data, out, config: PlannerConfig, tc: TrainConfig, progress: bool, overwrite: bool = False):
         self.rank, self.world = rank, world = _dist()
         if tc.threads:
             torch.set_num_threads(tc.threads)
@@ -196,6 +203,8 @@ class _Run:
         self.config, self.tc, self.show = config, tc, progress and rank == 0
         out = Path(out)
         self.ckpt_path, self.log_path = out / "checkpoint.pt", out / "log.csv"
+        if overwrite:
+            _clear_run(out, rank, world)
         state = None
         if self.ckpt_path.exists():
             state = load_checkpoint(self.ckpt_path)
@@ -203,6 +212,7 @@ class _Run:
             if "joint" in state and tc.steps != int(state["step"]):
                 raise ValueError(f"{self.ckpt_path} is in its joint stage after {int(state['step'])} planner steps; "
                                  f"pass --steps {int(state['step'])} (not {tc.steps}) to resume it, or use another --out")
+        _start_run(data, out, config, tc, rank, world)
         self.state, self.resumed_joint = state, state is not None and "joint" in state
         scenes = train_scenes(data)
         held_names = held_out_scenes(scenes)
@@ -339,6 +349,46 @@ class _Run:
                 "heldout_samples": len(self.held) if self.held else 0, "rank": self.rank,
                 "refiner_noise": last.get("refiner_noise", math.nan),
                 "refiner_collision": last.get("refiner_collision", math.nan)}
+
+
+RUN_FORMAT = "floverse-lite-training/1"
+RUN_FILES = ("checkpoint.pt", "log.csv", "run.json")           # what `overwrite` clears in a run folder
+# RUN/run.json fields that do not change the checkpoint, or that a resumed run may change: not compared.
+# More steps extend a run (`steps` may grow); `refiner_steps` may change on resume (the joint stage's
+# schedule is computed from the joint step alone).
+RUN_FREE = ("format", "kit", "data", "train.threads", "train.refiner_steps")
+
+
+def _clear_run(out: Path, rank: int, world: int) -> None:
+    """`overwrite`: rank 0 clears the run folder's RUN_FILES (saying so on stderr); the others wait for it."""
+    from ..provenance import clear_folder
+
+    if rank == 0:
+        clear_folder(out, RUN_FILES)
+    if world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
+
+
+def _start_run(data, out: Path, config: PlannerConfig, tc: TrainConfig, rank: int, world: int) -> None:
+    """RUN/run.json (`provenance`): the model and training settings that made the run, checked against
+    the stored ones when the folder holds a checkpoint (a refused rerun names every change; a folder
+    without a checkpoint is fresh). The model's configuration is checked first, against the checkpoint
+    itself (`models.checkpoint.check_config`). Rank 0 alone writes; the other processes wait for it."""
+    from ..provenance import check_manifest, kit_version, write_manifest
+
+    manifest = {"format": RUN_FORMAT, "model": config.to_dict(), "train": asdict(tc),
+                "data": str(Path(data).resolve()), "kit": kit_version()}
+    if rank == 0:
+        check_manifest(out / "run.json", manifest, (out / "checkpoint.pt").exists(), ignore=RUN_FREE,
+                       grows=("train.steps",), what="a training run", error=CheckpointError)
+        out.mkdir(parents=True, exist_ok=True)
+        write_manifest(out / "run.json", manifest)
+    if world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
 
 
 def _joint_stage(planner: ThreeDiffPlanner, tc: TrainConfig, state: dict | None) -> dict:
