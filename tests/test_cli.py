@@ -49,7 +49,7 @@ def test_demo_writes_its_pictures(tmp_path, capsys):
 def test_collect_command_rejects_a_bad_shard(tmp_path, capsys):
     assert main(["collect", "--scenes", str(tmp_path), "--episodes-per-scene", "1", "--out", str(tmp_path / "o"),
                  "--shard", "first"]) == 2
-    assert "error: --shard must look like i/N" in capsys.readouterr().err
+    assert "error: --shard must be I/N with 0 <= I < N, e.g. 0/2" in capsys.readouterr().err
 
 
 def test_reproduce_tables_only_reads_eval_folders(tmp_path, capsys):
@@ -181,7 +181,7 @@ def test_evaluate_bad_shard_and_missing_agent_are_one_error_line_with_status_2(t
     from floverse_lite.samples import sample_scene_dir
 
     base = ["evaluate", "--scenes", str(sample_scene_dir("apartment_0003").parent), "--out", str(tmp_path / "o")]
-    for extra, says in ((["--agent", "straight", "--shard", "abc"], "--shard must look like i/N"),
+    for extra, says in ((["--agent", "straight", "--shard", "abc"], "--shard must be I/N with 0 <= I < N"),
                         (["--agent", str(tmp_path / "nope.pt")], "is neither a baseline")):
         assert main(base + extra) == 2
         err = capsys.readouterr().err.strip().splitlines()

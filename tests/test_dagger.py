@@ -37,7 +37,7 @@ def test_dagger_round(tmp_path, cut_bundled_dataset):
     assert first["episodes"] == 1
     dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, **FAST)
     assert main(["dagger", "--data", str(b), "--scenes", str(SAMPLES_DIR / "scenes"), "--checkpoint", str(PLANNER),
-                 "--round", "1", "--per-episode", "4", "--batch", "2", "--n-samples", "4", "--max-steps", "40",
+                 "--round", "1", "--per-episode", "4", "--batch", "2", "--samples", "4", "--max-steps", "40",
                  "--episodes-per-scene", "2"]) == 0
     files = _files(a)
     assert len(files) == 2 and files == _files(b)                        # resumed == uninterrupted, byte for byte

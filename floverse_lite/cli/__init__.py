@@ -28,6 +28,7 @@ import argparse
 import sys
 
 from ..errors import FloverseError
+from .common import PROG, Parser
 from . import (collect, dagger, demo, develop, evaluate, floorplan, importmesh, recovery, reproduce, scenes, train,
                train_refiner)
 
@@ -35,18 +36,23 @@ COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, dagger, trai
             reproduce)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m floverse_lite", description=__doc__.split("\n\nA command")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every command (`common.Parser`: a refused argument raises `common.UsageError`)."""
+    parser = Parser(prog=PROG, description=__doc__.split("\n\nA command")[0],
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv        # accepted after the command too: `collect ... --debug`
     argv = [a for a in argv if a != "--debug"]
-    args = parser.parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         if debug:

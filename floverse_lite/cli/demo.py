@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import common
 from .floorplan import write_level_maps
 
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="run the main job on a sample apartment, pictures to --out")
-    p.add_argument("--out", default="outputs", help="output folder (default: outputs)")
-    p.add_argument("--seed", type=int, default=0, help="apartment seed (default: 0)")
+    common.add_output(p, "the demo's scene folder and pictures", required=False, default="outputs")
+    common.add_seed(p, "the apartment, its expert episodes and the closed-loop runs")
     p.set_defaults(func=run)
 
 

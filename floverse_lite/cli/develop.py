@@ -3,6 +3,7 @@ ThreeDiff (data_samples/threediff.pt) on the development apartments (seeds 70000
 `floverse_lite.evaluation.development`). Writes RUN/dev_report.md and prints it."""
 from __future__ import annotations
 
+from . import common
 from .train import add_arguments as add_train_arguments
 from .train import run as train
 
@@ -12,24 +13,28 @@ def register(sub) -> None:
                                        "development apartments (closed loop; rerun to resume)")
     add_train_arguments(p)
     trained_with = tuple(a.dest for a in p._actions if a.dest not in ("help", "out"))   # train's own options
-    p.add_argument("--checkpoint", default=None, help="evaluate this checkpoint as the variant, without training")
+    p.add_argument("--checkpoint", default=None,
+                   help="evaluate this checkpoint as the variant, without training (default: train "
+                        "OUT/checkpoint.pt)")
     p.add_argument("--dev-scenes", default=None,
-                   help="development scene folder (default RUN/../dev_scenes; the apartments are generated "
-                        "there when missing); evaluation apartments (seeds 50000-50039) are refused")
+                   help="development scene folder (default: OUT/../dev_scenes; the apartments are "
+                        "generated there when missing); evaluation apartments (seeds 50000-50039) are refused")
     p.add_argument("--dev-n", type=int, default=20,
-                   help="development apartments generated (the missing ones), seeds 70000 on (default 20); "
-                        "every scene of the folder is evaluated")
-    p.add_argument("--episodes-per-scene", type=int, default=2, help="episodes per scene and goal type (default 2)")
-    p.add_argument("--goal-types", default="point,object,image", help="comma-separated, each evaluated apart")
+                   help="development apartments generated (the missing ones), seeds 70000 on (default "
+                        "%(default)s); every scene of the folder is evaluated")
+    common.add_episodes(p, "episodes per scene and goal type", default=2)
+    common.add_goal_types(p, "each evaluated apart")
     p.add_argument("--baseline", default=None,
-                   help="checkpoint compared against (default the bundled ThreeDiff, data_samples/threediff.pt); its records are cached in "
-                        "RUN/../dev_eval/ and reused by every variant")
-    p.add_argument("--eval-seed", type=int, default=0, help="seed of the development episodes (default 0)")
-    p.add_argument("--samples", type=int, default=30, help="sampled trajectories per inference (default 30)")
-    p.add_argument("--resolution", type=int, default=96, help="image width and height, pixels (default 96)")
-    p.add_argument("--max-steps", type=int, default=500, help="executed waypoints per episode (default 500, §6.1)")
-    p.add_argument("--batch", type=int, default=8, help="episodes run in lock-step per job (default 8)")
-    p.add_argument("--workers", type=int, default=1, help="parallel evaluation processes")
+                   help="checkpoint compared against (default: the bundled ThreeDiff, "
+                        "data_samples/threediff.pt); its records are cached in OUT/../dev_eval/ and reused by every "
+                        "variant")
+    p.add_argument("--eval-seed", type=int, default=0,
+                   help="seed of the development episodes and the agents' sampling (default %(default)s; --seed "
+                        "seeds the training)")
+    common.add_protocol(p)
+    common.add_resolution(p)
+    common.add_batch(p)
+    common.add_workers(p, "parallel evaluation processes")
     p.set_defaults(func=run, train_options=trained_with)
 
 
@@ -40,7 +45,6 @@ def run(args) -> int:
     from .. import validate
     from ..evaluation.development import (check_not_evaluation, develop_scenes, development_report,
                                              run_development)
-    from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig
     from ..fileio import atomic_write
     from ..samples import THREEDIFF_CHECKPOINT
@@ -53,7 +57,7 @@ def run(args) -> int:
         validate.positive_int(flag, v)
     cfg = EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
                      episodes_per_scene=args.episodes_per_scene, seed=args.eval_seed, resolution=args.resolution,
-                     protocol=ProtocolConfig(n_samples=args.samples, max_steps=args.max_steps))
+                     protocol=common.protocol_from_args(args))
     scenes = Path(args.dev_scenes) if args.dev_scenes else out.parent / "dev_scenes"
     if args.dev_scenes is None or not any(scenes.glob("*/scene.json")):
         develop_scenes(scenes, args.dev_n, progress=True)      # only the missing ones are written

@@ -3,57 +3,50 @@ from __future__ import annotations
 
 import math
 
+from . import common
+
 
 def register(sub) -> None:
-    from ..evaluation.aggregation import AGGREGATIONS
-
-    p = sub.add_parser("evaluate", help="evaluate an agent (a checkpoint or a classical baseline) in scenes")
+    p = sub.add_parser("evaluate", help="evaluate an agent (a checkpoint or a classical baseline) in scenes",
+                       description="Run an agent under the §6.1 protocol on episodes drawn fresh in a folder of "
+                                   "scenes; prints SR and SPL per goal type in percent (95% interval of SR in "
+                                   "brackets) and writes OUT/episodes.jsonl and OUT/summary.json (fractions).")
     p.add_argument("--agent", required=True,
                    help="a checkpoint file written by `train`, or straight, astar-plan, astar-plan-depth, astar-oracle")
-    p.add_argument("--scenes", required=True, help="folder of scene folders (episodes are drawn fresh in them)")
-    p.add_argument("--out", required=True, help="output folder (rerun the same command to resume)")
-    p.add_argument("--goal-types", default="point", help="comma-separated, cycled per scene (default point)")
-    p.add_argument("--episodes-per-scene", type=int, default=10, help="episodes per scene (default 10)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the episodes and of every random choice")
-    p.add_argument("--workers", type=int, default=1, help="parallel processes")
-    p.add_argument("--batch", type=int, default=8,
-                   help="learned agents: episodes per job run in lock-step, one batched inference for all "
-                        "(the same records as --batch 1; default 8, measured fastest)")
-    p.add_argument("--shard", default="0/1", help="i/N: evaluate every N-th scene starting at i (job arrays)")
-    p.add_argument("--resolution", type=int, default=96, help="image width and height, pixels (default 96)")
-    p.add_argument("--samples", type=int, default=30, help="sampled trajectories per inference (learned agents)")
-    p.add_argument("--aggregation", default="mean", choices=AGGREGATIONS,
-                   help="how the samples become one trajectory (learned agents)")
+    common.add_scenes(p, "folder of scene folders (episodes are drawn fresh in them)")
+    common.add_output(p, "the run's records (rerun the same command to resume)")
+    common.add_goal_types(p, "cycled per scene", default="point")
+    common.add_episodes(p, "episodes per scene", default=10)
+    common.add_seed(p, "the episodes and of every random choice: the agents' sampling, the pose noise")
+    common.add_workers(p)
+    common.add_batch(p)
+    common.add_shard(p, "scene")
+    common.add_resolution(p)
+    common.add_protocol(p, conditions=True)
     p.add_argument("--no-refiner", action="store_true", help="learned agents: skip the refiner (w/o refiner)")
-    p.add_argument("--goal-position-given", action="store_true",
-                   help="object/image goals: also give the goal point (labelled in every output)")
-    p.add_argument("--oracle-recovery", action="store_true",
-                   help="the released code's fallback along the true shortest path after a collision (labelled)")
-    p.add_argument("--no-safety", action="store_true", help="turn the safety mechanism off")
-    p.add_argument("--pose-noise", type=float, nargs=2, default=(0.0, 0.0), metavar=("M", "DEG"),
-                   help="std of the noise on the pose the agent is given: metres per axis, degrees of yaw")
-    p.add_argument("--plan", default="kit", choices=("kit", "paper"), help="floor plan preset the agent gets")
-    p.add_argument("--plan-shift", type=float, default=0.0, help="plan shifted along +x, metres")
-    p.add_argument("--plan-rotate", type=float, default=0.0, help="plan rotated about its centre, degrees")
-    p.add_argument("--plan-scale", type=float, default=1.0, help="plan scaled about its centre")
+    common.add_plan(p)
+    p.add_argument("--plan-shift", type=float, default=0.0,
+                   help="plan shifted along +x, metres (default %(default)s)")
+    p.add_argument("--plan-rotate", type=float, default=0.0,
+                   help="plan rotated about its centre, degrees (default %(default)s)")
+    p.add_argument("--plan-scale", type=float, default=1.0,
+                   help="plan scaled about its centre, a factor (default %(default)s)")
     p.add_argument("--sweep", nargs=2, default=None, metavar=("NAME", "VALUE"),
-                   help="one robustness sweep point (evaluation.sweeps: pose_xy, pose_yaw, plan_shift, plan_rotate, "
-                        "plan_scale, plan_preset), set after the options above")
+                   help="one robustness sweep point, set after the options above (evaluation.sweeps, VALUE in the "
+                        "sweep's unit: pose_xy m, pose_yaw degrees, plan_shift m, plan_rotate degrees, plan_scale "
+                        "a factor, plan_preset 0 kit / 1 paper; default: none)")
     p.add_argument("--strip", default=None, metavar="EPISODE_ID",
-                   help="also write OUT/strip_<id>.png: the views and trajectories of one recorded episode")
+                   help="also write OUT/strip_<id>.png: the views and trajectories of one recorded episode "
+                        "(default: none)")
     p.set_defaults(func=run)
 
 
 def config_from_args(args):
-    from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig
 
-    protocol = ProtocolConfig(n_samples=args.samples, aggregation=args.aggregation, safety=not args.no_safety,
-                              oracle_recovery=args.oracle_recovery, goal_position_given=args.goal_position_given,
-                              pose_noise_xy=args.pose_noise[0], pose_noise_yaw=math.radians(args.pose_noise[1]))
     cfg = EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
                      episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
-                     protocol=protocol, plan=args.plan, plan_shift=args.plan_shift,
+                     protocol=common.protocol_from_args(args), plan=args.plan, plan_shift=args.plan_shift,
                      plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
     if getattr(args, "sweep", None):
         from ..evaluation.sweeps import sweep_config
@@ -89,10 +82,6 @@ def run(args) -> int:
     from ..evaluation.runner import evaluate
 
     # bad arguments are ValueErrors: the command line's one `error: ...` line and exit status 2
-    try:
-        i, n = (int(v) for v in args.shard.split("/"))
-    except ValueError:
-        raise ValueError(f"--shard must look like i/N (e.g. 0/4), not {args.shard!r}") from None
     cfg = config_from_args(args)
     agent = args.agent
     if agent not in BASELINES:
@@ -103,7 +92,7 @@ def run(args) -> int:
         agent = learned_factory(agent, refine=not args.no_refiner)
     if args.batch < 1:
         raise ValueError(f"--batch must be >= 1, not {args.batch}")
-    summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=(i, n), batch=args.batch)
+    summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=args.shard, batch=args.batch)
     labels = shown_labels(summary["labels"])
     print(f"{summary['agent']}: {summary['episodes']} episodes ({summary['not_made']} could not be drawn)"
           + (f"; labels {labels}" if labels else ""))

@@ -1,17 +1,17 @@
 """`floorplan`: floor plans, navigable maps and object goals of a scene folder or a mesh file."""
 from __future__ import annotations
 
+from . import common
+
 from pathlib import Path
 
 
 def register(sub) -> None:
     p = sub.add_parser("floorplan", help="floor plans, navigable maps and object goals of a scene or mesh")
     p.add_argument("path", help="a scene folder (with scene.json) or a mesh file (GLB, OBJ, PLY, ...)")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--up", default="auto", choices=("auto", "z", "y", "x"),
-                   help="up axis of a mesh file: auto (default: found from the geometry), z, y (glTF) or x")
-    p.add_argument("--objects", default=None, help="object list (JSON) for a mesh file")
-    p.add_argument("--paper", action="store_true", help="use the paper's pixel morphology preset for floor plans")
+    common.add_output(p, "floorplan_L, navmap_L (PNG + JSON), objects_L.json and overview_L.png per level L")
+    common.add_mesh_input(p, "a mesh file")
+    common.add_plan(p)
     p.set_defaults(func=run)
 
 
@@ -31,7 +31,8 @@ def run(args) -> int:
     else:
         scene = load_mesh(src, up=args.up, objects=args.objects)
         print(f"up axis: {scene.meta['up']} ({scene.meta['up_reason']})")
-    levels = write_level_maps(scene, validate.writable_dir(out), FloorPlanConfig.paper() if args.paper else None)
+    plan_config = FloorPlanConfig.paper() if args.plan == "paper" else FloorPlanConfig()
+    levels = write_level_maps(scene, validate.writable_dir(out), plan_config)
     print(f"wrote {len(levels)} level(s) to {args.out}")
     return 0
 

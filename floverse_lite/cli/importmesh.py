@@ -1,6 +1,8 @@
 """`import`: a user's mesh file (GLB, OBJ, PLY, ...) as a kit scene folder that every command takes."""
 from __future__ import annotations
 
+from . import common
+
 
 def register(sub) -> None:
     p = sub.add_parser("import", help="a mesh file (GLB, OBJ, PLY, ...) as a kit scene folder",
@@ -9,15 +11,13 @@ def register(sub) -> None:
                                    "navigable area, objects kept as goals and why others were dropped. "
                                    "`floorplan DIR` and `collect --scenes PARENT_OF_DIR` then take it.")
     p.add_argument("mesh", help="the mesh file (GLB, GLTF, OBJ, PLY, ...), metres")
-    p.add_argument("--out", required=True, help="the scene folder to write (e.g. my_scenes/house)")
-    p.add_argument("--objects", default=None,
-                   help="object list (JSON: [{category, aabb_min, aabb_max} or {category, center, size, yaw}, ...])")
-    p.add_argument("--up", default="auto", choices=("auto", "z", "y", "x"),
-                   help="up axis of the file: auto (default: found from the geometry), z, y (glTF) or x")
+    common.add_output(p, "the new scene's mesh.glb and scene.json (e.g. my_scenes/house)")
+    common.add_mesh_input(p, "the file")
     p.add_argument("--name", default=None, help="scene name (default: the --out folder's name)")
     p.add_argument("--simplify", type=int, default=None, metavar="FACES",
                    help="also store a copy decimated to about FACES faces for the simulator to draw "
-                        "(faster frames); floor plans, maps and collisions keep the full mesh")
+                        "(faster frames); floor plans, maps and collisions keep the full mesh (default: "
+                        "no copy)")
     p.set_defaults(func=run)
 
 

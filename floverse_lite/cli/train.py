@@ -2,6 +2,8 @@
 (paper §5.3; see `floverse_lite.train.trainer`)."""
 from __future__ import annotations
 
+from . import common
+
 
 def register(sub) -> None:
     p = sub.add_parser("train", help="train the ThreeDiff planner on a collected dataset (rerun to resume)")
@@ -11,39 +13,49 @@ def register(sub) -> None:
 
 def add_arguments(p) -> None:
     """train's options on parser `p` (the `develop` command takes them too)."""
-    p.add_argument("--data", required=True, help="dataset folder written by `collect`")
-    p.add_argument("--out", required=True, help="run folder: checkpoint.pt and log.csv (rerun to resume)")
-    p.add_argument("--config", default="lite", choices=("lite", "paper"), help="model sizes (default lite)")
+    common.add_dataset(p)
+    common.add_output(p, "the run's checkpoint.pt and log.csv (rerun the same command to resume)")
+    p.add_argument("--size", default="lite", choices=("lite", "paper"),
+                   help="model sizes: lite (PlannerConfig.lite()) or paper (PlannerConfig.paper()); default "
+                        "%(default)s")
     from ..models.planviews import PLAN_VIEWS     # numpy only: the CLI starts without torch
 
     p.add_argument("--plan-view", default=None, choices=PLAN_VIEWS,
                    help="floor-plan view (default: lite route, paper global)")
     p.add_argument("--modalities", default="point,object,image",
-                   help="goal modalities trained, comma-separated (one for a single-modality planner)")
+                   help="goal modalities trained, comma-separated (one for a single-modality planner; default "
+                        "%(default)s)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="planner_options",
                    help="a planner config field (models.planner.PlannerConfig), e.g. --set image_size=64 "
-                        "--set down_dims=32,64,128 --set obs_rgb=false; repeat for more")
-    p.add_argument("--steps", type=int, default=2000, help="optimiser steps")
-    p.add_argument("--batch-size", type=int, default=64, help="samples per step (over all processes)")
-    p.add_argument("--lr", type=float, default=1e-4, help="AdamW learning rate (cosine-annealed)")
-    p.add_argument("--eval-every", type=int, default=100, help="steps between log rows and checkpoints")
-    p.add_argument("--max-episodes", type=int, default=None, help="use at most this many training episodes")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
+                        "--set down_dims=32,64,128 --set obs_rgb=false; repeat for more (default none)")
+    p.add_argument("--steps", type=int, default=2000, help="optimiser steps (default %(default)s)")
+    p.add_argument("--batch-size", type=int, default=64,
+                   help="samples per optimiser step, over all processes (default %(default)s)")
+    p.add_argument("--lr", type=float, default=1e-4,
+                   help="AdamW learning rate, cosine-annealed (default %(default)s)")
+    p.add_argument("--eval-every", type=int, default=100,
+                   help="steps between log rows and checkpoints (default %(default)s)")
+    p.add_argument("--max-episodes", type=int, default=None,
+                   help="use at most this many training episodes (default: all)")
+    common.add_threads(p)
     p.add_argument("--recovery", action="store_true",
-                   help="add the dataset's recovery samples (made by `python -m floverse_lite recovery`)")
+                   help="add the dataset's recovery samples, DATA/scenes/<scene>/recovery/ (made by "
+                        "`python -m floverse_lite recovery`)")
     p.add_argument("--dagger", type=int, default=0, metavar="K",
-                   help="add the dataset's DAgger rounds 1..K (made by `python -m floverse_lite dagger`)")
+                   help="add the dataset's DAgger rounds 1..K, DATA/scenes/<scene>/dagger_<k>/ (made by "
+                        "`python -m floverse_lite dagger`; default %(default)s: none)")
     p.add_argument("--dagger-path", default="walked", choices=("walked", "none"),
-                   help="a DAgger state's walked-path input: its own (default), or none (the current position "
-                        "repeated), as the round-1 planner (README, the second recipe) was trained")
+                   help="a DAgger state's walked-path input: its own (walked), or none (the current position "
+                        "repeated), as the round-1 planner (README, the second recipe) was trained; default "
+                        "%(default)s")
     p.add_argument("--refiner", action="store_true",
                    help="then train planner and refiner jointly (§5.3; the refiner is stored in the checkpoint)")
     p.add_argument("--refiner-steps", type=int, default=300,
-                   help="joint-stage steps after --steps, with --refiner (default 300)")
+                   help="joint-stage steps after --steps, with --refiner (default %(default)s)")
     p.add_argument("--refiner-standin", type=float, default=0.0,
-                   help="share of joint-stage rows whose coarse plan is the stand-in (the expert turned towards "
-                        "an obstacle) instead of the planner's own; default 0, the paper")
-    p.add_argument("--seed", type=int, default=0)
+                   help="fraction in [0, 1] of joint-stage rows whose coarse plan is the stand-in (the expert "
+                        "turned towards an obstacle) instead of the planner's own; default %(default)s, the paper")
+    common.add_seed(p, "the weights' initialisation, the sample order and the diffusion noise")
 
 
 def run(args) -> int:
@@ -53,7 +65,7 @@ def run(args) -> int:
     kw = {"modalities": tuple(m.strip() for m in args.modalities.split(",") if m.strip())}
     if args.plan_view:
         kw["plan_view"] = args.plan_view
-    config = PlannerConfig.named(args.config, **kw).with_options(args.planner_options)   # ValueError: `error:`
+    config = PlannerConfig.named(args.size, **kw).with_options(args.planner_options)   # ValueError: `error:`
     tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
                      max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
                      recovery=args.recovery, dagger=args.dagger, dagger_path=args.dagger_path,

@@ -44,7 +44,7 @@ TAG = "format"                   # the one tag key
 _LEGACY_TAG = "kind"             # refiner files written before TAG was shared
 _NOUN = {PLANNER: "planner", REFINER: "refiner"}
 _HOW = {PLANNER: "`python -m floverse_lite train --data DIR --out RUN`",
-        REFINER: "`python -m floverse_lite train-refiner --data DIR --out PATH`"}
+        REFINER: "`python -m floverse_lite train-refiner --data DIR --out RUN` (writes RUN/refiner.pt)"}
 CHECKPOINT_FORMAT = PLANNER      # the planner's tag, under its former name
 
 
