@@ -83,5 +83,5 @@ def test_contact_poses_stop_just_short_of_an_obstacle():
             assert np.isfinite(yaw)
     finally:
         sim.close()
-    with pytest.raises(ValueError, match="contact_fraction"):
-        add_recovery(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", contact_fraction=1.5)
+    with pytest.raises(ValueError, match="contact_share"):
+        add_recovery(SAMPLES_DIR / "dataset", SAMPLES_DIR / "scenes", contact_share=1.5)

@@ -6,7 +6,7 @@ is such a state with the expert's answer from it: a pose near an expert waypoint
 perturbed in position (Gaussian, `position_sigma` metres per axis) and heading (uniform
 in +-`yaw_range` radians), free for the agent, with the RGB-D view rendered there and the
 target re-planned by the same A* expert (with its clearance margin) from the perturbed
-position to the episode's goal. With `contact_fraction` > 0 that share of the poses is drawn
+position to the episode's goal. With `contact_share` > 0 that share of the poses is drawn
 where the evaluation's safety mechanism leaves an agent after a collision instead: stopped just
 short of an obstacle it walked into, turned toward the goal or still facing the obstacle
 (`contact_pose`); the expert's answer from there backs off or slides along it, a move the
@@ -145,10 +145,10 @@ def dataset_level_maps(root, scene, level: int, cfg: EpisodeConfig, seed: int = 
 
 def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.ndarray, k: int,
                      rng: np.random.Generator, position_sigma: float = 0.3, yaw_range: float = np.pi / 3,
-                     max_tries: int = 40, contact_fraction: float = 0.0) -> dict | None:
+                     max_tries: int = 40, contact_share: float = 0.0) -> dict | None:
     """Up to k recovery samples of one episode (see the module docstring); None when none could be made.
 
-    contact_fraction: the share of draws made by `contact_pose` (next to an obstacle after a blocked
+    contact_share: the share of draws made by `contact_pose` (next to an obstacle after a blocked
     motion, facing the goal or the obstacle) instead of the Gaussian perturbation; 0 (the default)
     draws exactly what earlier versions drew.
     """
@@ -157,7 +157,7 @@ def recovery_samples(maps: LevelMaps, sim: Simulator, ep: Episode, poses: np.nda
     while len(items) < k and tries < max_tries:
         tries += 1
         i = int(rng.integers(0, max(len(poses) - 1, 1)))
-        if contact_fraction > 0 and rng.random() < contact_fraction:
+        if contact_share > 0 and rng.random() < contact_share:
             c = contact_pose(sim, poses[i, :2], ep.goal[:2], rng)
             if c is None:
                 continue
@@ -185,10 +185,10 @@ def pack_samples(items: list[dict], source, image_hw: tuple[int, int] | None = N
 
 
 def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position_sigma: float = 0.3,
-                 yaw_range: float = np.pi / 3, progress: bool = True, contact_fraction: float = 0.0) -> dict:
+                 yaw_range: float = np.pi / 3, progress: bool = True, contact_share: float = 0.0) -> dict:
     """Write recovery samples for every train-split episode of the dataset `root`; returns counts.
 
-    contact_fraction: share of samples drawn next to obstacles (`contact_pose`), in [0, 1].
+    contact_share: share of samples drawn next to obstacles (`contact_pose`), in [0, 1].
     """
     from tqdm import tqdm
 
@@ -196,8 +196,8 @@ def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position
 
     if per_episode < 1:
         raise ValueError(f"per_episode must be >= 1, got {per_episode}")
-    if not 0.0 <= contact_fraction <= 1.0:
-        raise ValueError(f"contact_fraction must lie in [0, 1], got {contact_fraction}")
+    if not 0.0 <= contact_share <= 1.0:
+        raise ValueError(f"contact_share must lie in [0, 1], got {contact_share}")
     root, scenes_dir = Path(root), Path(scenes_dir)
     _, res, cfg, names = train_split(root)
     made = skipped = 0
@@ -221,7 +221,7 @@ def add_recovery(root, scenes_dir, per_episode: int = 4, seed: int = 0, position
                 poses = load_episode_npz(root / "scenes" / name / "episodes" / f"{ep.episode_id}.npz")["poses"]
                 r = recovery_samples(maps[L], sims[L], ep, poses.astype(float), per_episode,
                                      _rng(seed, ep.episode_id), position_sigma, yaw_range,
-                                     contact_fraction=contact_fraction)
+                                     contact_share=contact_share)
                 if r is None:
                     skipped += 1
                     continue
