@@ -27,7 +27,7 @@ def add_arguments(p) -> None:
                         "%(default)s)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="planner_options",
                    help="a planner config field (models.planner.PlannerConfig), e.g. --set image_size=64 "
-                        "--set down_dims=32,64,128 --set obs_rgb=false; repeat for more (default none)")
+                        "--set down_dims=32,64,128 --set obs_rgb=false; repeat for more (default: none)")
     p.add_argument("--steps", type=int, default=2000, help="optimiser steps (default %(default)s)")
     p.add_argument("--batch-size", type=int, default=64,
                    help="samples per optimiser step, over all processes (default %(default)s)")
