@@ -119,8 +119,8 @@ def test_shard_is_one_parser_with_one_error():
 @pytest.mark.parametrize("argv, says", [(["scenes", "--n", "1", "--out", "o", "--storeys", "3"], "--storeys: invalid"),
                                         (["dagger", "--data", "d", "--scenes", "s", "--checkpoint", "c", "--round",
                                           "1", "--shard", "1/1"], "--shard must be I/N"),
-                                        (["train", "--data", "d", "--out", "o", "--config", "paper"],
-                                         "unrecognized arguments: --config"),
+                                        (["train", "--data", "d", "--out", "o", "--size", "huge"],
+                                         "--size: invalid choice: 'huge' (choose from 'lite', 'paper')"),
                                         (["floorplan", "p", "--out", "o", "--paper"], "unrecognized arguments")])
 def test_a_refused_argument_is_one_error_line_with_status_2(argv, says, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -15,10 +15,14 @@ Commands, one module each in this package:
 - reproduce   the whole pipeline to the paper-style tables (resumable; --quick on the samples)
 
 A command module has `register(subparsers)`, which adds its parser and sets
-`func` to the function that runs it.
+`func` to the function that runs it. An option that several commands take is
+defined once, in `common.py` (`add_output`, `add_shard`, `add_protocol`, ...),
+and every command that has it adds it from there: one flag, one parser and one
+help text per concept. The command line speaks metres and degrees, and prints
+success rates and SPL in percent.
 
-Errors: every expected failure (a kit error, a bad argument, a file that
-cannot be read or written, Ctrl-C) ends the command with one `error: ...`
+Errors: every expected failure (a kit error, a bad argument, an option the
+parser refuses, a file that cannot be read or written, Ctrl-C) ends the command with one `error: ...`
 line on stderr and exit status 2 (130 for Ctrl-C), never a traceback;
 `--debug` (anywhere on the line) shows the traceback instead.
 """

@@ -55,7 +55,7 @@ def run(args) -> int:
         raise ValueError(f"--baseline {baseline} is not a checkpoint file")
     for flag, v in (("--batch", args.batch), ("--workers", args.workers), ("--dev-n", args.dev_n)):
         validate.positive_int(flag, v)
-    cfg = EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
+    cfg = EvalConfig(goal_types=common.goal_types_from_args(args),
                      episodes_per_scene=args.episodes_per_scene, seed=args.eval_seed, resolution=args.resolution,
                      protocol=common.protocol_from_args(args))
     scenes = Path(args.dev_scenes) if args.dev_scenes else out.parent / "dev_scenes"

@@ -44,7 +44,7 @@ def register(sub) -> None:
 def config_from_args(args):
     from ..evaluation.runner import EvalConfig
 
-    cfg = EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
+    cfg = EvalConfig(goal_types=common.goal_types_from_args(args),
                      episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
                      protocol=common.protocol_from_args(args), plan=args.plan, plan_shift=args.plan_shift,
                      plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
