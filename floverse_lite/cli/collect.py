@@ -1,19 +1,20 @@
 """`collect`: expert episodes with RGB-D for a folder of scenes (the dataset)."""
 from __future__ import annotations
 
-from . import common
+from .common import (add_episodes, add_goal_types, add_output, add_resolution, add_scenes, add_seed, add_shard,
+                     add_workers, goal_types_from_args)
 
 
 def register(sub) -> None:
     p = sub.add_parser("collect", help="expert episodes with RGB-D for a folder of scenes (the dataset)")
-    common.add_scenes(p)
-    common.add_episodes(p, "expert episodes per scene", required=True)
-    common.add_output(p, "the dataset (DATA of `train`, `recovery`, `dagger`); rerun the same command to resume")
-    common.add_resolution(p)
-    common.add_goal_types(p, "cycled per scene")
-    common.add_workers(p, "parallel processes, one scene each")
-    common.add_shard(p, "scene")
-    common.add_seed(p, "every random choice: episodes, starts, goals")
+    add_scenes(p)
+    add_episodes(p, "expert episodes per scene", required=True)
+    add_output(p, "the dataset (DATA of `train`, `recovery`, `dagger`); rerun the same command to resume")
+    add_resolution(p)
+    add_goal_types(p, "cycled per scene")
+    add_workers(p, "parallel processes, one scene each")
+    add_shard(p, "scene")
+    add_seed(p, "every random choice: episodes, starts, goals")
     p.add_argument("--margin", type=float, default=0.10,
                    help="expert clearance margin beyond the agent radius, metres (0 = plain shortest path; "
                         "default %(default)s)")
@@ -33,7 +34,7 @@ def run(args) -> int:
     validate.positive_int("--workers", args.workers)
     validate.seed("--seed", args.seed)
     validate.finite("--margin", args.margin, minimum=0.0)
-    goal_types = common.goal_types_from_args(args)
+    goal_types = goal_types_from_args(args)
     cfg = CollectConfig(episodes_per_scene=args.episodes_per_scene, goal_types=goal_types,
                         resolution=args.resolution, seed=args.seed,
                         episode=replace(EpisodeConfig(), margin=args.margin))

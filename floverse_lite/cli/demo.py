@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import common
+from .common import add_output, add_seed
 from .floorplan import write_level_maps
 
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="run the main job on a sample apartment, pictures to --out")
-    common.add_output(p, "the demo's scene folder and pictures", required=False, default="outputs")
-    common.add_seed(p, "the apartment, its expert episodes and the closed-loop runs")
+    add_output(p, "the demo's scene folder and pictures", required=False, default="outputs")
+    add_seed(p, "the apartment, its expert episodes and the closed-loop runs")
     p.set_defaults(func=run)
 
 

@@ -3,7 +3,8 @@ ThreeDiff (data_samples/threediff.pt) on the development apartments (seeds 70000
 `floverse_lite.evaluation.development`). Writes RUN/dev_report.md and prints it."""
 from __future__ import annotations
 
-from . import common
+from .common import (add_batch, add_episodes, add_goal_types, add_protocol, add_resolution, add_workers,
+                     goal_types_from_args, protocol_from_args)
 from .train import add_arguments as add_train_arguments
 from .train import run as train
 
@@ -22,8 +23,8 @@ def register(sub) -> None:
     p.add_argument("--dev-n", type=int, default=20,
                    help="development apartments generated (the missing ones), seeds 70000 on (default "
                         "%(default)s); every scene of the folder is evaluated")
-    common.add_episodes(p, "episodes per scene and goal type", default=2)
-    common.add_goal_types(p, "each evaluated apart")
+    add_episodes(p, "episodes per scene and goal type", default=2)
+    add_goal_types(p, "each evaluated apart")
     p.add_argument("--baseline", default=None,
                    help="checkpoint compared against (default: the bundled ThreeDiff, "
                         "data_samples/threediff.pt); its records are cached in OUT/../dev_eval/ and reused by every "
@@ -31,10 +32,10 @@ def register(sub) -> None:
     p.add_argument("--eval-seed", type=int, default=0,
                    help="seed of the development episodes and the agents' sampling (default %(default)s; --seed "
                         "seeds the training)")
-    common.add_protocol(p)
-    common.add_resolution(p)
-    common.add_batch(p)
-    common.add_workers(p, "parallel evaluation processes")
+    add_protocol(p)
+    add_resolution(p)
+    add_batch(p)
+    add_workers(p, "parallel evaluation processes")
     p.set_defaults(func=run, train_options=trained_with)
 
 
@@ -55,9 +56,9 @@ def run(args) -> int:
         raise ValueError(f"--baseline {baseline} is not a checkpoint file")
     for flag, v in (("--batch", args.batch), ("--workers", args.workers), ("--dev-n", args.dev_n)):
         validate.positive_int(flag, v)
-    cfg = EvalConfig(goal_types=common.goal_types_from_args(args),
+    cfg = EvalConfig(goal_types=goal_types_from_args(args),
                      episodes_per_scene=args.episodes_per_scene, seed=args.eval_seed, resolution=args.resolution,
-                     protocol=common.protocol_from_args(args))
+                     protocol=protocol_from_args(args))
     scenes = Path(args.dev_scenes) if args.dev_scenes else out.parent / "dev_scenes"
     if args.dev_scenes is None or not any(scenes.glob("*/scene.json")):
         develop_scenes(scenes, args.dev_n, progress=True)      # only the missing ones are written

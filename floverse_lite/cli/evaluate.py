@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import math
 
-from . import common
+from .common import (add_batch, add_episodes, add_goal_types, add_output, add_plan, add_protocol, add_resolution,
+                     add_scenes, add_seed, add_shard, add_workers, goal_types_from_args, protocol_from_args)
 
 
 def register(sub) -> None:
@@ -13,18 +14,18 @@ def register(sub) -> None:
                                    "brackets) and writes OUT/episodes.jsonl and OUT/summary.json (fractions).")
     p.add_argument("--agent", required=True,
                    help="a checkpoint file written by `train`, or straight, astar-plan, astar-plan-depth, astar-oracle")
-    common.add_scenes(p, "folder of scene folders (episodes are drawn fresh in them)")
-    common.add_output(p, "the run's records (rerun the same command to resume)")
-    common.add_goal_types(p, "cycled per scene", default="point")
-    common.add_episodes(p, "episodes per scene", default=10)
-    common.add_seed(p, "the episodes and of every random choice: the agents' sampling, the pose noise")
-    common.add_workers(p)
-    common.add_batch(p)
-    common.add_shard(p, "scene")
-    common.add_resolution(p)
-    common.add_protocol(p, conditions=True)
+    add_scenes(p, "folder of scene folders (episodes are drawn fresh in them)")
+    add_output(p, "the run's records (rerun the same command to resume)")
+    add_goal_types(p, "cycled per scene", default="point")
+    add_episodes(p, "episodes per scene", default=10)
+    add_seed(p, "the episodes and of every random choice: the agents' sampling, the pose noise")
+    add_workers(p)
+    add_batch(p)
+    add_shard(p, "scene")
+    add_resolution(p)
+    add_protocol(p, conditions=True)
     p.add_argument("--no-refiner", action="store_true", help="learned agents: skip the refiner (w/o refiner)")
-    common.add_plan(p)
+    add_plan(p)
     p.add_argument("--plan-shift", type=float, default=0.0,
                    help="plan shifted along +x, metres (default %(default)s)")
     p.add_argument("--plan-rotate", type=float, default=0.0,
@@ -44,9 +45,9 @@ def register(sub) -> None:
 def config_from_args(args):
     from ..evaluation.runner import EvalConfig
 
-    cfg = EvalConfig(goal_types=common.goal_types_from_args(args),
+    cfg = EvalConfig(goal_types=goal_types_from_args(args),
                      episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
-                     protocol=common.protocol_from_args(args), plan=args.plan, plan_shift=args.plan_shift,
+                     protocol=protocol_from_args(args), plan=args.plan, plan_shift=args.plan_shift,
                      plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
     if getattr(args, "sweep", None):
         from ..evaluation.sweeps import sweep_config

@@ -1,7 +1,7 @@
 """`floorplan`: floor plans, navigable maps and object goals of a scene folder or a mesh file."""
 from __future__ import annotations
 
-from . import common
+from .common import add_mesh_input, add_output, add_plan
 
 from pathlib import Path
 
@@ -9,9 +9,9 @@ from pathlib import Path
 def register(sub) -> None:
     p = sub.add_parser("floorplan", help="floor plans, navigable maps and object goals of a scene or mesh")
     p.add_argument("path", help="a scene folder (with scene.json) or a mesh file (GLB, OBJ, PLY, ...)")
-    common.add_output(p, "floorplan_L, navmap_L (PNG + JSON), objects_L.json and overview_L.png per level L")
-    common.add_mesh_input(p, "a mesh file")
-    common.add_plan(p)
+    add_output(p, "floorplan_L, navmap_L (PNG + JSON), objects_L.json and overview_L.png per level L")
+    add_mesh_input(p, "a mesh file")
+    add_plan(p)
     p.set_defaults(func=run)
 
 

@@ -1,7 +1,7 @@
 """`import`: a user's mesh file (GLB, OBJ, PLY, ...) as a kit scene folder that every command takes."""
 from __future__ import annotations
 
-from . import common
+from .common import add_mesh_input, add_output
 
 
 def register(sub) -> None:
@@ -11,8 +11,8 @@ def register(sub) -> None:
                                    "navigable area, objects kept as goals and why others were dropped. "
                                    "`floorplan DIR` and `collect --scenes PARENT_OF_DIR` then take it.")
     p.add_argument("mesh", help="the mesh file (GLB, GLTF, OBJ, PLY, ...), metres")
-    common.add_output(p, "the new scene's mesh.glb and scene.json (e.g. my_scenes/house)")
-    common.add_mesh_input(p, "the file")
+    add_output(p, "the new scene's mesh.glb and scene.json (e.g. my_scenes/house)")
+    add_mesh_input(p, "the file")
     p.add_argument("--name", default=None, help="scene name (default: the --out folder's name)")
     p.add_argument("--simplify", type=int, default=None, metavar="FACES",
                    help="also store a copy decimated to about FACES faces for the simulator to draw "

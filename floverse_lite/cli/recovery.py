@@ -1,14 +1,14 @@
 """`recovery`: add recovery samples (perturbed poses, re-planned expert targets) to a dataset's train split."""
 from __future__ import annotations
 
-from . import common
+from .common import add_dataset, add_scenes, add_seed
 
 
 def register(sub) -> None:
     p = sub.add_parser("recovery", help="add recovery samples (perturbed poses, A* re-planned targets) to a dataset")
-    common.add_dataset(p, writes="DATA/scenes/<scene>/recovery/<episode_id>.npz (where `train --recovery` reads "
+    add_dataset(p, writes="DATA/scenes/<scene>/recovery/<episode_id>.npz (where `train --recovery` reads "
                                  "them)")
-    common.add_scenes(p, "the folder of scene folders the dataset was collected from")
+    add_scenes(p, "the folder of scene folders the dataset was collected from")
     p.add_argument("--per-episode", type=int, default=4,
                    help="recovery samples per train episode (default %(default)s)")
     p.add_argument("--position-sigma", type=float, default=0.3,
@@ -19,7 +19,7 @@ def register(sub) -> None:
                    help="fraction in [0, 1] of samples drawn next to an obstacle after a blocked move, facing the "
                         "goal or the obstacle (the state the safety mechanism leaves an agent in; default "
                         "%(default)s)")
-    common.add_seed(p, "the perturbations (with each episode's id)")
+    add_seed(p, "the perturbations (with each episode's id)")
     p.set_defaults(func=run)
 
 

@@ -37,7 +37,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..evaluation.variants import BUNDLED, JOINT, RECIPE_ARGS, VARIANTS, goal_types
-from . import common
+from .common import add_episodes, add_output, add_workers
 from .jobs import Job, run_jobs, stage_table, stage_times
 
 TRAIN_SEED, EVAL_SEED = 1000, 50000
@@ -51,12 +51,12 @@ SWEEP_VALUES = {"classical": {"pose_xy": (0.1, 0.25, 0.5), "plan_shift": (0.25, 
 
 def register(sub) -> None:
     p = sub.add_parser("reproduce", help="the whole pipeline to the paper-style tables (resumable)")
-    common.add_output(p, "DIR, the run's scenes, dataset, checkpoints, eval, sweeps and results.md (rerun the "
+    add_output(p, "DIR, the run's scenes, dataset, checkpoints, eval, sweeps and results.md (rerun the "
                          "same command to resume)")
     p.add_argument("--quick", action="store_true", help="bundled samples and planners, few episodes (minutes)")
     p.add_argument("--train-scenes", type=int, default=200,
                    help="apartments to train on (full run; default %(default)s)")
-    common.add_episodes(p, "expert episodes per training apartment", default=6)
+    add_episodes(p, "expert episodes per training apartment", default=6)
     p.add_argument("--eval-scenes", type=int, default=40,
                    help="unseen apartments to evaluate in (full run; default %(default)s)")
     p.add_argument("--episodes", type=int, default=200,
@@ -67,7 +67,7 @@ def register(sub) -> None:
                    help="planner steps per training run (full run; default %(default)s)")
     p.add_argument("--refiner-steps", type=int, default=300,
                    help="joint planner + refiner steps (§5.3, Table 6; default %(default)s)")
-    common.add_workers(p, "jobs at a time, one core each", default=2)
+    add_workers(p, "jobs at a time, one core each", default=2)
     p.add_argument("--tables-only", action="store_true",
                    help="only write DIR/results.md from the evaluations under DIR/eval/<goal>/<agent>/ (made by "
                         "this command or by `evaluate --out DIR/eval/<goal>/<agent>`); runs nothing")

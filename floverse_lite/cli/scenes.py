@@ -1,14 +1,14 @@
 """`scenes`: generate procedural apartments as scene folders."""
 from __future__ import annotations
 
-from . import common
+from .common import add_output, add_seed
 
 
 def register(sub) -> None:
     p = sub.add_parser("scenes", help="generate N procedural apartments")
     p.add_argument("--n", type=int, required=True, help="number of apartments")
-    common.add_seed(p, "the first apartment; the i-th gets seed+i")
-    common.add_output(p, "one scene folder per apartment (SCENES of the other commands)")
+    add_seed(p, "the first apartment; the i-th gets seed+i")
+    add_output(p, "one scene folder per apartment (SCENES of the other commands)")
     p.add_argument("--storeys", type=int, default=1, choices=(1, 2), help="levels per apartment (default %(default)s)")
     p.add_argument("--appearance", default="flat", choices=("flat", "varied"),
                    help="flat: one colour per category; varied: colours, textures and light drawn per instance and "

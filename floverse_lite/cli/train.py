@@ -2,7 +2,7 @@
 (paper §5.3; see `floverse_lite.train.trainer`)."""
 from __future__ import annotations
 
-from . import common
+from .common import add_dataset, add_output, add_seed, add_threads
 
 
 def register(sub) -> None:
@@ -13,8 +13,8 @@ def register(sub) -> None:
 
 def add_arguments(p) -> None:
     """train's options on parser `p` (the `develop` command takes them too)."""
-    common.add_dataset(p)
-    common.add_output(p, "the run's checkpoint.pt and log.csv (rerun the same command to resume)")
+    add_dataset(p)
+    add_output(p, "the run's checkpoint.pt and log.csv (rerun the same command to resume)")
     p.add_argument("--size", default="lite", choices=("lite", "paper"),
                    help="model sizes: lite (PlannerConfig.lite()) or paper (PlannerConfig.paper()); default "
                         "%(default)s")
@@ -37,7 +37,7 @@ def add_arguments(p) -> None:
                    help="steps between log rows and checkpoints (default %(default)s)")
     p.add_argument("--max-episodes", type=int, default=None,
                    help="use at most this many training episodes (default: all)")
-    common.add_threads(p)
+    add_threads(p)
     p.add_argument("--recovery", action="store_true",
                    help="add the dataset's recovery samples, DATA/scenes/<scene>/recovery/ (made by "
                         "`python -m floverse_lite recovery`)")
@@ -55,7 +55,7 @@ def add_arguments(p) -> None:
     p.add_argument("--refiner-standin", type=float, default=0.0,
                    help="fraction in [0, 1] of joint-stage rows whose coarse plan is the stand-in (the expert "
                         "turned towards an obstacle) instead of the planner's own; default %(default)s, the paper")
-    common.add_seed(p, "the weights' initialisation, the sample order and the diffusion noise")
+    add_seed(p, "the weights' initialisation, the sample order and the diffusion noise")
 
 
 def run(args) -> int:
