@@ -32,7 +32,8 @@ def run(args) -> int:
     r = dagger_round(args.data, args.scenes, args.checkpoint, args.round, args.per_episode, args.contact_share,
                      args.batch, args.seed, protocol_from_args(args), args.episodes_per_scene,
                      shard=args.shard)
-    print(f"round {r['round']}: {r['episodes']} train episodes, planner SR {r['success_rate']}%; "
+    sr = "n/a" if r["success_rate"] is None else f"{r['success_rate']}%"
+    print(f"round {r['round']}: {r['episodes']} train episodes, planner SR {sr}; "
           f"{r['visited']} states visited ({r['visited_contact']} after a collision), {r['kept']} labelled "
           f"({r['kept_contact']} after a collision); wrote {args.data}/dagger_{r['round']}.json")
     return 0
