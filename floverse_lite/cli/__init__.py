@@ -16,11 +16,14 @@ Commands, one module each in this package:
 
 A command module has `register(subparsers)`, which adds its parser and sets
 `func` to the function that runs it (`importmesh` is the `import` command's,
-`train_refiner` the `train-refiner` command's).
-Beside them, `jobs`: the graph of commands that `reproduce` runs.
+`train_refiner` the `train-refiner` command's). An option that several commands take is
+defined once, in `common.py` (`add_output`, `add_shard`, `add_protocol`, ...),
+and every command that has it adds it from there: one flag, one parser and one
+help text per concept. The command line speaks metres and degrees, and prints
+success rates and SPL in percent.
 
-Errors: every expected failure (a kit error, a bad argument, a file that
-cannot be read or written, Ctrl-C) ends the command with one `error: ...`
+Errors: every expected failure (a kit error, a bad argument, an option the
+parser refuses, a file that cannot be read or written, Ctrl-C) ends the command with one `error: ...`
 line on stderr and exit status 2 (130 for Ctrl-C), never a traceback;
 `--debug` (anywhere on the line) shows the traceback instead.
 """
@@ -30,6 +33,7 @@ import argparse
 import sys
 
 from ..errors import FloverseError
+from .common import PROG, Parser
 from . import (collect, dagger, demo, develop, evaluate, floorplan, importmesh, recovery, reproduce, scenes, train,
                train_refiner)
 
@@ -37,18 +41,23 @@ COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, dagger, trai
             reproduce)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m floverse_lite", description=__doc__.split("\n\nA command")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every command (`common.Parser`: a refused argument raises `common.UsageError`)."""
+    parser = Parser(prog=PROG, description=__doc__.split("\n\nA command")[0],
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv        # accepted after the command too: `collect ... --debug`
     argv = [a for a in argv if a != "--debug"]
-    args = parser.parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         if debug:

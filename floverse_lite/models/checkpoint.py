@@ -45,7 +45,7 @@ TAG = "format"                   # the one tag key
 _LEGACY_TAG = "kind"             # the key some refiner files carry their kind under instead of TAG
 _NOUN = {PLANNER: "planner", REFINER: "refiner"}
 _HOW = {PLANNER: "`python -m floverse_lite train --data DIR --out RUN`",
-        REFINER: "`python -m floverse_lite train-refiner --data DIR --out PATH`"}
+        REFINER: "`python -m floverse_lite train-refiner --data DIR --out RUN` (writes RUN/refiner.pt)"}
 CHECKPOINT_FORMAT = PLANNER      # the planner's tag, by a second name that callers import
 
 
