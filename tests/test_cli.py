@@ -90,7 +90,7 @@ def test_reproduce_jobs_wait_for_what_they_need_resume_and_stop_at_a_failure(tmp
 
     import pytest
 
-    from floverse_lite.cli.jobs import Job, _union, run_jobs, stage_times
+    from floverse_lite.experiments.jobs import Job, _union, run_jobs, stage_times
 
     said = []
     # "b" writes the file "a" made: it can only succeed if it waited for "a"
@@ -136,14 +136,13 @@ def test_reproduce_jobs_wait_for_what_they_need_resume_and_stop_at_a_failure(tmp
 def test_reproduce_full_run_is_the_second_recipe_with_every_row():
     """The full run's graph: the DAgger chain in order, every variant after round 2, ThreeDiff's rows at
     --episodes per goal type (mean and seen), the others at --episodes-other, and no job without its inputs."""
-    import argparse
     from pathlib import Path
 
-    from floverse_lite.cli.reproduce import full_jobs
     from floverse_lite.evaluation.variants import VARIANTS
+    from floverse_lite.experiments.reproduction import ReproduceConfig, full_jobs
 
-    a = argparse.Namespace(train_scenes=200, episodes_per_scene=6, eval_scenes=40, episodes=200, episodes_other=100,
-                           train_steps=2500, refiner_steps=300, workers=2)
+    a = ReproduceConfig(train_scenes=200, episodes_per_scene=6, eval_scenes=40, episodes=200, episodes_other=100,
+                        train_steps=2500, refiner_steps=300, workers=2)
     order = [j.name for j in full_jobs(a, Path("/nowhere"))]
     assert order.index("train/threediff") < order.index("eval/point/threediff-seen") < order.index("train/point_only")
     jobs = {j.name: j for j in full_jobs(a, Path("/nowhere"))}

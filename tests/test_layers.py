@@ -17,7 +17,9 @@ LAYERS = [  # in import order
     {"models"},
     {"train"},
     {"evaluation"},
-    {"plots", "samples", "notebook", "cli", "bench", "__main__"},
+    {"plots", "samples", "notebook"},
+    {"experiments"},
+    {"cli", "bench", "__main__"},
 ]
 LAYER_OF = {name: k for k, names in enumerate(LAYERS) for name in names}
 

@@ -41,20 +41,48 @@ def register(sub) -> None:
                         "plan_scale, plan_preset), set after the options above")
     p.add_argument("--strip", default=None, metavar="EPISODE_ID",
                    help="also write OUT/strip_<id>.png: the views and trajectories of one recorded episode")
-    p.set_defaults(func=run)
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="an evaluation's saved RUN/run.json: evaluate with its settings; the options given here "
+                        "override them")
+    # the parser leaves these None: an option left out takes its value from --config FILE, else from EvalConfig's
+    # defaults, which the defaults written above repeat
+    p.set_defaults(func=run, **dict.fromkeys(SETTINGS))
+
+
+# evaluate's options that are fields of the EvalConfig (those a --config FILE holds)
+SETTINGS = ("goal_types", "episodes_per_scene", "seed", "resolution", "samples", "aggregation", "no_safety",
+            "oracle_recovery", "goal_position_given", "pose_noise", "plan", "plan_shift", "plan_rotate", "plan_scale")
+
+
+def _given(**values) -> dict:
+    """The values that are not None (the options given)."""
+    return {k: v for k, v in values.items() if v is not None}
 
 
 def config_from_args(args):
-    from ..evaluation.protocol import ProtocolConfig
+    """The EvalConfig asked for: --config FILE's (or the defaults), each option given applied over it, then the
+    sweep point of --sweep."""
+    from dataclasses import replace
+
     from ..evaluation.runner import EvalConfig
 
-    protocol = ProtocolConfig(n_samples=args.samples, aggregation=args.aggregation, safety=not args.no_safety,
-                              oracle_recovery=args.oracle_recovery, goal_position_given=args.goal_position_given,
-                              pose_noise_xy=args.pose_noise[0], pose_noise_yaw=math.radians(args.pose_noise[1]))
-    cfg = EvalConfig(goal_types=tuple(g.strip() for g in args.goal_types.split(",") if g.strip()),
-                     episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
-                     protocol=protocol, plan=args.plan, plan_shift=args.plan_shift,
-                     plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
+    if getattr(args, "config", None):
+        from ..experiments.configs import load_eval_config
+
+        base = load_eval_config(args.config)               # ValueError naming the file: `error:`
+    else:
+        base = EvalConfig()
+    noise = args.pose_noise
+    protocol = replace(base.protocol, **_given(
+        n_samples=args.samples, aggregation=args.aggregation, oracle_recovery=args.oracle_recovery,
+        goal_position_given=args.goal_position_given, safety=None if args.no_safety is None else not args.no_safety,
+        pose_noise_xy=None if noise is None else noise[0],
+        pose_noise_yaw=None if noise is None else math.radians(noise[1])))
+    goals = None if args.goal_types is None else tuple(g.strip() for g in args.goal_types.split(",") if g.strip())
+    cfg = replace(base, protocol=protocol, **_given(
+        goal_types=goals, episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
+        plan=args.plan, plan_shift=args.plan_shift, plan_scale=args.plan_scale,
+        plan_rotate=None if args.plan_rotate is None else math.radians(args.plan_rotate)))
     if getattr(args, "sweep", None):
         from ..evaluation.sweeps import sweep_config
 

@@ -11,9 +11,14 @@ def register(sub) -> None:
 
 def add_arguments(p) -> None:
     """train's options on parser `p` (the `develop` command takes them too)."""
-    p.add_argument("--data", required=True, help="dataset folder written by `collect`")
-    p.add_argument("--out", required=True, help="run folder: checkpoint.pt and log.csv (rerun to resume)")
-    p.add_argument("--config", default="lite", choices=("lite", "paper"), help="model sizes (default lite)")
+    p.add_argument("--data", default=None, help="dataset folder written by `collect` (with --config: default the "
+                                               "one it names)")
+    p.add_argument("--out", required=True,
+                   help="run folder: checkpoint.pt, log.csv and config.json, the resolved settings (rerun to resume)")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="a run's saved RUN/config.json: train with its settings; the options given here override "
+                        "them (with --out RUN: resume that run)")
+    p.add_argument("--size", default="lite", choices=("lite", "paper"), help="model sizes (default lite)")
     from ..models.planviews import PLAN_VIEWS     # numpy only: the CLI starts without torch
 
     p.add_argument("--plan-view", default=None, choices=PLAN_VIEWS,
@@ -44,21 +49,66 @@ def add_arguments(p) -> None:
                    help="share of joint-stage rows whose coarse plan is the stand-in (the expert turned towards "
                         "an obstacle) instead of the planner's own; default 0, the paper")
     p.add_argument("--seed", type=int, default=0)
+    # the parser leaves these None: an option left out takes its value from --config FILE, else from the configs'
+    # defaults (PlannerConfig.named(--size), TrainConfig), which the defaults written above repeat
+    p.set_defaults(**dict.fromkeys(SETTINGS))
+
+
+# train's options that are settings of the run (those a --config FILE can hold)
+SETTINGS = ("size", "plan_view", "modalities", "planner_options", "steps", "batch_size", "lr", "eval_every",
+            "max_episodes", "threads", "recovery", "dagger", "dagger_path", "refiner", "refiner_steps",
+            "refiner_standin", "seed")
+JOINT_STEPS = 300           # --refiner's joint-stage steps when --refiner-steps is not given
+
+
+def train_run(args):
+    """The run asked for (`experiments.commands.TrainRun`): the settings of --config FILE, or the defaults of
+    --size, with every option given on the command line applied over them."""
+    from dataclasses import replace
+
+    from ..experiments.commands import TrainRun
+    from ..models.planner import PlannerConfig
+    from ..train.trainer import TrainConfig
+
+    saved = None
+    if args.config:
+        from ..experiments.configs import load_train_run
+
+        saved = load_train_run(args.config)                 # ValueError naming the file: `error:`
+        if args.size is not None:
+            raise ValueError("--size sets every model size at once; with --config FILE change single planner "
+                             "fields with --set KEY=VALUE")
+    planner = saved.planner if saved else PlannerConfig.named(args.size or "lite")
+    kw = {} if args.plan_view is None else {"plan_view": args.plan_view}
+    if args.modalities is not None:
+        kw["modalities"] = tuple(m.strip() for m in args.modalities.split(",") if m.strip())
+    planner = replace(planner, **kw).with_options(args.planner_options or ())    # ValueError: `error:`
+    given = {k: getattr(args, k) for k in ("steps", "batch_size", "lr", "eval_every", "max_episodes", "seed",
+                                           "threads", "recovery", "dagger", "dagger_path", "refiner_standin")}
+    tc = replace(saved.train if saved else TrainConfig(), **{k: v for k, v in given.items() if v is not None})
+    if args.refiner or (tc.refiner_steps and args.refiner_steps is not None):
+        tc = replace(tc, refiner_steps=args.refiner_steps if args.refiner_steps is not None
+                     else tc.refiner_steps or JOINT_STEPS)
+    data = args.data or (saved.data if saved else None)
+    if data is None:
+        raise ValueError("train needs --data (the dataset folder) or --config FILE naming one")
+    return TrainRun(str(data), str(args.out), planner, tc)
 
 
 def run(args) -> int:
-    from ..models.planner import PlannerConfig
-    from ..train.trainer import TrainConfig, train
+    import os
+    from pathlib import Path
 
-    kw = {"modalities": tuple(m.strip() for m in args.modalities.split(",") if m.strip())}
-    if args.plan_view:
-        kw["plan_view"] = args.plan_view
-    config = PlannerConfig.named(args.config, **kw).with_options(args.planner_options)   # ValueError: `error:`
-    tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
-                     max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
-                     recovery=args.recovery, dagger=args.dagger, dagger_path=args.dagger_path,
-                     refiner_steps=args.refiner_steps if args.refiner else 0, refiner_standin=args.refiner_standin)
-    r = train(args.data, args.out, config, tc)
+    from ..experiments.configs import save_train_config
+    from ..train.trainer import train
+
+    spec = train_run(args)
+    first = int(os.environ.get("RANK", "0")) == 0     # the one process of a torchrun that writes config.json
+    if first and not (Path(spec.out) / "checkpoint.pt").exists():
+        save_train_config(spec)                       # a new run: its settings, before its first step
+    r = train(spec.data, spec.out, spec.planner, spec.train)
+    if first:
+        save_train_config(spec)                       # a resumed one: once its checkpoint has taken them
     if r.get("rank", 0) == 0:
         joint = ""
         if r["joint_step"]:

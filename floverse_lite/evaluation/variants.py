@@ -1,13 +1,15 @@
-"""The planner variants of the paper's ablations: their names, `train` options, goal types and table titles.
+"""The planner variants of the paper's ablations and the recipe they are trained with, as typed configs.
 
-A variant is a name (its run folder under `reproduce`'s DIR/checkpoints/, and the agent folder of its
-evaluations, DIR/eval/<goal>/<name>/):
+A variant is a `Variant`: its name (its run folder under `reproduce`'s DIR/checkpoints/, and the agent folder
+of its evaluations, DIR/eval/<goal>/<name>/), its row in the tables, the goal types it is evaluated on (a
+single-modality planner only on its own, as in Table 3) and what it changes in the recipe: fields of
+`models.planner.PlannerConfig` and of `train.trainer.TrainConfig`. A recipe is a `Recipe`: the model size
+preset and the fields every variant trained with it shares. So a training run is data,
 
-    VARIANTS[name] = Variant(title, train_args, goals)
+    planner = variant.planner_config(RECIPE)              # PlannerConfig
+    train = variant.train_config(RECIPE, steps=2500)      # TrainConfig
 
-- `title`: its row in the tables (`tables.paper_tables`);
-- `train_args`: what `python -m floverse_lite train` is given beyond the common recipe;
-- `goals`: the goal types it is evaluated on (a single-modality planner only on its own, as in Table 3).
+and the command that trains it is made from those configs (`floverse_lite.experiments.commands.train_argv`).
 
 Evaluation folders that are not trained variants (the kit's other rows) have titles in EXTRA_ROWS; a
 label NAME-no-refiner is NAME's planner without its refiner (Table 6). `checkpoint_name(path)` says which
@@ -15,34 +17,95 @@ variant a checkpoint file is (the bundled planners of data_samples/ are named in
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import NamedTuple
+
+from ..models.planner import PlannerConfig
+from ..train.trainer import TrainConfig
 
 ALL_GOALS = ("point", "image", "object")
 NO_REFINER = "-no-refiner"          # label suffix of a planner evaluated without its refiner
 JOINT = "threediff_joint_refiner"   # ThreeDiff continued with the joint planner + refiner stage (§5.3, Table 6)
+SIZES = ("lite", "paper")           # the PlannerConfig presets (`PlannerConfig.named`)
 
 
-class Variant(NamedTuple):
-    title: str                      # row name in the tables
-    train_args: tuple               # `train` command-line options beyond the common recipe
-    goals: tuple                    # goal types it is evaluated on
+def _check_fields(what: str, kind, given: dict) -> None:
+    """ValueError naming the fields of `given` that `kind` (a config dataclass) does not have."""
+    known = [f.name for f in fields(kind)]
+    bad = sorted(set(given) - set(known))
+    if bad:
+        raise ValueError(f"{what}: {bad} are not {kind.__name__} fields; the fields are {known}")
 
 
-VARIANTS = {"threediff": Variant("ThreeDiff", ("--plan-view", "ego_route"), ALL_GOALS),
-            "threediff_wo_f": Variant("ThreeDiff w/o F", ("--plan-view", "none"), ALL_GOALS),
-            "point_only": Variant("Point-only", ("--plan-view", "ego_route", "--modalities", "point"), ("point",)),
-            "image_only": Variant("Image-only", ("--plan-view", "ego_route", "--modalities", "image"), ("image",)),
-            "object_only": Variant("Object-only", ("--plan-view", "ego_route", "--modalities", "object"),
-                                   ("object",)),
-            "threediff_global": Variant("ThreeDiff, global plan view", ("--plan-view", "global"), ALL_GOALS),
-            "threediff_egocentric": Variant("ThreeDiff, egocentric plan view", ("--plan-view", "egocentric"),
-                                            ALL_GOALS)}
-# the second recipe's `train` options common to every variant (README, "The second recipe"; `reproduce` adds
-# --steps and each variant's own options): one 64 px depth frame as the token, the walked path, U-Net 32/64/128 x 2
-RECIPE_ARGS = ("--set", "history=1", "--set", "obs_rgb=false", "--set", "path_points=8", "--set", "image_size=64",
-               "--set", "down_dims=32,64,128", "--set", "unet_blocks=2", "--set", "route_lookahead=2.0",
-               "--batch-size", "128", "--lr", "1e-3", "--eval-every", "250", "--threads", "1")
+@dataclass(frozen=True)
+class Recipe:
+    """A training recipe: a model size preset and the planner and training fields common to its variants."""
+
+    name: str
+    size: str = "lite"                                                # one of SIZES
+    planner: dict = field(default_factory=dict, hash=False)           # PlannerConfig fields over the preset
+    train: dict = field(default_factory=dict, hash=False)             # TrainConfig fields over its defaults
+
+    def __post_init__(self):
+        if self.size not in SIZES:
+            raise ValueError(f"recipe {self.name!r}: size must be one of {SIZES}, not {self.size!r}")
+        _check_fields(f"recipe {self.name!r}", PlannerConfig, self.planner)
+        _check_fields(f"recipe {self.name!r}", TrainConfig, self.train)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A planner variant: its name, table row, goal types and what it changes in a recipe."""
+
+    name: str                                                         # its run and evaluation folder name
+    title: str                                                        # its row name in the tables
+    goals: tuple = ALL_GOALS                                          # goal types it is evaluated on
+    planner: dict = field(default_factory=dict, hash=False)           # PlannerConfig fields over the recipe's
+    train: dict = field(default_factory=dict, hash=False)             # TrainConfig fields over the recipe's
+
+    def __post_init__(self):
+        bad = [g for g in self.goals if g not in ALL_GOALS]
+        if bad or not self.goals:
+            raise ValueError(f"variant {self.name!r}: goals must be some of {ALL_GOALS}, got {self.goals}")
+        _check_fields(f"variant {self.name!r}", PlannerConfig, self.planner)
+        _check_fields(f"variant {self.name!r}", TrainConfig, self.train)
+
+    def planner_config(self, recipe: Recipe) -> PlannerConfig:
+        """The planner this variant trains under `recipe`: the size preset, the recipe's fields, then its own."""
+        return PlannerConfig.named(recipe.size, **{**recipe.planner, **self.planner})
+
+    def train_config(self, recipe: Recipe, **more) -> TrainConfig:
+        """Its training settings under `recipe`: TrainConfig's defaults, the recipe's, its own, then `more`
+        (what the run adds: its steps, the DAgger rounds it reads)."""
+        _check_fields(f"variant {self.name!r}", TrainConfig, more)
+        return replace(TrainConfig(), **{**recipe.train, **self.train, **more})
+
+
+# the second recipe (README, "The second recipe"; `reproduce` adds the steps and the DAgger rounds): one 64 px
+# depth frame as the token, the walked path, U-Net 32/64/128 x 2
+RECIPE = Recipe("second", "lite",
+                planner={"history": 1, "obs_rgb": False, "path_points": 8, "image_size": 64,
+                         "down_dims": (32, 64, 128), "unet_blocks": 2, "route_lookahead": 2.0},
+                train={"batch_size": 128, "lr": 1e-3, "eval_every": 250, "threads": 1})
+
+VARIANTS = {v.name: v for v in (
+    Variant("threediff", "ThreeDiff", planner={"plan_view": "ego_route"}),
+    Variant("threediff_wo_f", "ThreeDiff w/o F", planner={"plan_view": "none"}),
+    Variant("point_only", "Point-only", ("point",), planner={"plan_view": "ego_route", "modalities": ("point",)}),
+    Variant("image_only", "Image-only", ("image",), planner={"plan_view": "ego_route", "modalities": ("image",)}),
+    Variant("object_only", "Object-only", ("object",),
+            planner={"plan_view": "ego_route", "modalities": ("object",)}),
+    Variant("threediff_global", "ThreeDiff, global plan view", planner={"plan_view": "global"}),
+    Variant("threediff_egocentric", "ThreeDiff, egocentric plan view", planner={"plan_view": "egocentric"}))}
+
+# the second recipe's DAgger chain (README, "The second recipe"): a point-only round-0 planner on the expert's
+# samples, then the round-1 all-goal planner on those and DAgger round 1, its DAgger states' walked path left out
+CHAIN = {v.name: v for v in (
+    Variant("round0", "DAgger chain: round-0 planner (point goals, expert samples)", ("point",),
+            planner={"modalities": ("point",)}),
+    Variant("round1", "DAgger chain: round-1 planner (all goals, + DAgger 1)", planner={"plan_view": "ego_route"},
+            train={"dagger": 1, "dagger_path": "none"}))}
+
 # row names of evaluation folders that are not trained variants (README, "Evaluation")
 EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample": "ThreeDiff, one sample",
               "threediff_joint_refiner": "ThreeDiff, joint refiner (§5.3)",
@@ -77,4 +140,3 @@ def checkpoint_name(path) -> str:
     NAME/checkpoint.pt."""
     p = Path(path)
     return p.parent.name if p.name == "checkpoint.pt" else BUNDLED.get(p.stem, p.stem)
-

@@ -1,0 +1,237 @@
+"""The whole pipeline of `reproduce` as one resumable graph of jobs (`jobs.Job`), built from typed settings.
+
+`full_jobs(ReproduceConfig(...), DIR)` gives, in the order they are preferred when several are ready:
+
+1. scenes:   DIR/scenes/train (varied apartments seeded 1000.., the bundled planner's) and DIR/scenes/eval
+             (seeded 50000..: never trained on);
+2. dataset:  `collect` on the train scenes into DIR/dataset (`episodes_per_scene` expert episodes per apartment);
+3. chain:    the second recipe's DAgger chain (`variants.CHAIN`; README, "The second recipe"): a point-only
+             round-0 planner, DAgger round 1 on its states, the round-1 all-goal planner, DAgger round 2 on
+             its states (each round in `workers` processes over disjoint train scenes);
+4. variants: every planner variant (`variants.VARIANTS`) trained with the recipe on the expert's samples and
+             both DAgger rounds, and ThreeDiff continued with `refiner_steps` joint planner + refiner steps
+             (§5.3, Table 6);
+5. evaluate: the classical agents on PointNav and every variant on its goal types in the eval scenes
+             (ThreeDiff's rows, mean and seen check, at `episodes` per goal type, the others at
+             `episodes_other`, on ThreeDiff's episodes);
+6. sweeps:   the robustness sweeps (SWEEP_VALUES) of the A* agents and ThreeDiff in the first SWEEP_SCENES
+             eval apartments.
+
+Each job's command is made from a `commands.TrainRun` or `commands.EvalRun` (or the options of scenes,
+collect, dagger) by `commands`, and runs in its own process. `quick_jobs(DIR)` is the evaluation part on
+the bundled sample apartments and planners with few episodes: a smoke run, not a measurement.
+"""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+from .jobs import Job
+
+TRAIN_SEED, EVAL_SEED = 1000, 50000
+LEARNED_BATCH = 8      # learned agents' episodes in lock-step (evaluate --batch's default; the same records)
+SEEN = "-seen"                         # label suffix: evaluated with the seen-obstacle aggregation
+SWEEP_SCENES = 8                       # the sweeps run in the first 8 eval apartments, 5 PointNav episodes each
+SWEEP_VALUES = {"classical": {"pose_xy": (0.1, 0.25, 0.5), "plan_shift": (0.25, 0.5, 1.0),
+                              "plan_rotate": (2.0, 5.0, 10.0)},
+                "learned": {"pose_xy": (0.25, 0.5), "plan_shift": (0.5, 1.0), "plan_rotate": (5.0, 10.0)}}
+DAGGER_EPISODES = 3                    # expert episodes per train apartment each DAgger round runs
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """The size of a full run (the defaults are the bundled full run's, data_samples/results/full)."""
+
+    train_scenes: int = 200            # apartments to train on
+    episodes_per_scene: int = 6        # expert episodes per training apartment
+    eval_scenes: int = 40              # unseen apartments to evaluate in
+    episodes: int = 200                # ThreeDiff's episodes per goal type
+    episodes_other: int = 100          # episodes per goal type of every other row
+    train_steps: int = 2500            # planner steps per training run
+    refiner_steps: int = 300           # joint planner + refiner steps (§5.3, Table 6)
+    workers: int = 2                   # jobs at a time, one core each
+
+    def __post_init__(self):
+        bad = [f"{f.name}={getattr(self, f.name)!r}" for f in fields(self)
+               if not isinstance(getattr(self, f.name), int) or getattr(self, f.name) < 1]
+        if bad:
+            raise ValueError(f"ReproduceConfig needs whole numbers >= 1; got {', '.join(bad)}")
+
+
+def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
+    """Every job of the full run into folder `out`, in the order they are preferred when several are ready."""
+    from ..evaluation.variants import JOINT, VARIANTS
+    from .commands import command_argv
+
+    out = Path(out)
+    sc, ds, ck = out / "scenes", out / "dataset", out / "checkpoints"
+    jobs = [Job("scenes/train", command_argv("scenes", n=rc.train_scenes, seed=TRAIN_SEED, out=sc / "train",
+                                            appearance="varied"), "scenes"),
+            Job("scenes/eval", command_argv("scenes", n=rc.eval_scenes, seed=EVAL_SEED, out=sc / "eval",
+                                           appearance="varied"), "scenes"),
+            Job("dataset", command_argv("collect", scenes=sc / "train", out=ds, episodes_per_scene=rc.episodes_per_scene,
+                                        workers=rc.workers), "dataset", after=("scenes/train",), cores=rc.workers)]
+    jobs += _chain_jobs(rc, sc, ds, ck)
+    rounds2 = tuple(f"dagger/2/{i}" for i in range(max(1, rc.workers)))
+    jobs += [_train_job(v, rc, ds, ck, rounds2, dagger=2) for v in VARIANTS.values()]
+    # Table 6: ThreeDiff's finished planner continued with the joint stage (train resumes a copy of its run)
+    joint = replace(VARIANTS["threediff"], name=JOINT)
+    jobs.append(replace(_train_job(joint, rc, ds, ck, ("train/threediff",), dagger=2, refiner_steps=rc.refiner_steps),
+                        before=lambda: _copy_run(ck / "threediff", ck / JOINT)))
+    jobs += _evaluations(rc, sc / "eval", ck, out)
+    jobs += _sweep_jobs(ck / "threediff" / "checkpoint.pt", _subset(sc / "eval", sc / "sweep", SWEEP_SCENES),
+                        out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",))
+    # ThreeDiff's own evaluations right after its training, before the other variants': the headline rows come
+    # first, and a run stopped part way has them
+    head = [j for j in jobs if j.name.startswith("eval/") and j.name.split("/")[-1] in ("threediff", "threediff" + SEEN)]
+    rest = [j for j in jobs if j not in head]
+    k = [j.name for j in rest].index("train/threediff") + 1
+    return rest[:k] + head + rest[k:]
+
+
+def _train_job(variant, rc: ReproduceConfig, ds: Path, ck: Path, after: tuple, stage: str = "variants",
+               **more) -> Job:
+    """The job training `variant` with the second recipe for rc.train_steps into ck/<name>; `more`: further
+    TrainConfig fields (the DAgger rounds it reads, joint steps)."""
+    from ..evaluation.variants import RECIPE
+    from .commands import TrainRun, train_argv
+
+    run = TrainRun(str(ds), str(ck / variant.name), variant.planner_config(RECIPE),
+                   variant.train_config(RECIPE, steps=rc.train_steps, **more))
+    return Job(f"train/{variant.name}", train_argv(run), stage, after=after)
+
+
+def _chain_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path) -> list[Job]:
+    """The DAgger chain (README, "The second recipe"; data_samples/README.md has the same commands): round 0,
+    DAgger round 1 on its states, round 1, DAgger round 2 on its states."""
+    from ..evaluation.variants import CHAIN
+    from .commands import command_argv
+
+    shards = max(1, rc.workers)
+
+    def dagger(k, planner):
+        # one round in `shards` processes over disjoint train scenes: the files one process makes (`dagger --shard`)
+        return [Job(f"dagger/{k}/{i}", command_argv("dagger", data=ds, scenes=sc / "train",
+                                                    checkpoint=ck / planner / "checkpoint.pt", round=k,
+                                                    episodes_per_scene=DAGGER_EPISODES, shard=f"{i}/{shards}"),
+                    "chain", after=(f"train/{planner}",)) for i in range(shards)]
+
+    rounds1 = tuple(f"dagger/1/{i}" for i in range(shards))
+    return [_train_job(CHAIN["round0"], rc, ds, ck, ("dataset",), "chain"), *dagger(1, "round0"),
+            _train_job(CHAIN["round1"], rc, ds, ck, rounds1, "chain"), *dagger(2, "round1")]
+
+
+def _evaluations(rc: ReproduceConfig, scenes: Path, ck: Path, out: Path) -> list[Job]:
+    """The full run's evaluation jobs: ThreeDiff (mean and seen) at rc.episodes per goal type in every eval
+    apartment, every other learned row in every N-th apartment with the same episodes per apartment (so its
+    episodes are ThreeDiff's, for the paired tables) and at least rc.episodes_other of them."""
+    from ..evaluation.variants import JOINT, VARIANTS
+
+    per = math.ceil(rc.episodes / rc.eval_scenes)        # ThreeDiff's episodes per apartment
+    every = max(1, rc.eval_scenes * per // max(1, rc.episodes_other))
+    while every > 1 and math.ceil(rc.eval_scenes / every) * per < rc.episodes_other:
+        every -= 1
+    learned = [("threediff", "", per, 1), ("threediff", SEEN, per, 1)]
+    learned += [(n, s, per, every) for n in [*VARIANTS, JOINT] if n != "threediff"
+                for s in ((SEEN,) if n == "threediff_wo_f" else ()) + ("",)]
+    return _eval_jobs(learned, {n: ck / n / "checkpoint.pt" for n in [*VARIANTS, JOINT]}, scenes, out, per)
+
+
+def quick_jobs(out) -> list[Job]:
+    """The evaluation jobs on 3 bundled sample apartments with the bundled planners: one learned episode per
+    apartment (every goal type for ThreeDiff, PointNav for the others) and one sweep point on 2 apartments."""
+    from ..evaluation.variants import BUNDLED
+    from ..samples import SAMPLE_SCENES, SAMPLES_DIR
+
+    out = Path(out)
+    scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3)
+    ckpts = {BUNDLED.get(p.stem, p.stem): p for p in sorted(SAMPLES_DIR.glob("*.pt"))}
+    learned = [(n, s, 1, 1) for n in ckpts for s in (("", SEEN) if n == "threediff" else ("",))]
+    jobs = _eval_jobs(learned, ckpts, scenes, out, 2, after=(), quick=True)
+    return jobs + _sweep_jobs(ckpts["threediff"], _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2), out,
+                              1, {"classical": {"pose_xy": (0.25,)}, "learned": {"pose_xy": (0.25,)}}, (), ())
+
+
+def eval_run(agent, scenes: Path, folder: Path, goal: str, per_scene: int, aggregation: str = "mean",
+             shard: tuple = (0, 1), sweep: tuple | None = None):
+    """The `EvalRun` of one of reproduce's evaluations: `agent` on goal type `goal`, `per_scene` episodes per
+    apartment, one process, LEARNED_BATCH episodes in lock-step."""
+    from ..evaluation.protocol import ProtocolConfig
+    from ..evaluation.runner import EvalConfig
+    from .commands import EvalRun
+
+    config = EvalConfig(goal_types=(goal,), episodes_per_scene=per_scene,
+                        protocol=ProtocolConfig(aggregation=aggregation))
+    return EvalRun(str(agent), str(scenes), str(folder), config, sweep=sweep, workers=1, batch=LEARNED_BATCH,
+                   shard=shard)
+
+
+def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scene: int, after=None,
+               quick: bool = False) -> list[Job]:
+    """Evaluation jobs: (variant, label suffix, episodes per apartment, every N-th apartment) for each learned row
+    on its goal types, then the classical agents on PointNav. A learned job waits for its variant's training
+    (unless `after`)."""
+    from ..evaluation.tables import BASELINE_ROWS
+    from ..evaluation.variants import goal_types
+    from .commands import evaluate_argv
+
+    jobs = []
+    for name, suffix, per_scene, every in learned:
+        label = name + suffix
+        for goal in goal_types(label, quick=quick):
+            run = eval_run(ckpts[name], scenes, out / "eval" / goal / label, goal, per_scene,
+                           "seen" if suffix == SEEN else "mean", shard=(0, every))
+            jobs.append(Job(f"eval/{goal}/{label}", evaluate_argv(run), "evaluate",
+                            after=(f"train/{name}",) if after is None else after))
+    for agent, _ in BASELINE_ROWS:
+        run = eval_run(agent, scenes, out / "eval" / "point" / agent, "point", classical_per_scene)
+        jobs.append(Job(f"eval/point/{agent}", evaluate_argv(run), "evaluate",
+                        after=("scenes/eval",) if after is None else after))
+    return jobs
+
+
+def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values: dict, after: tuple,
+                learned_after: tuple) -> list[Job]:
+    """Sweep jobs: the unperturbed run (zero/0) and each value of values["classical"] for the A* agents and of
+    values["learned"] for ThreeDiff (mean and seen); the A* jobs wait for `after`, ThreeDiff's also for
+    `learned_after`."""
+    from .commands import evaluate_argv
+
+    agents = [("astar-plan", "astar-plan", "mean", "classical"), ("astar-plan-depth", "astar-plan-depth", "mean",
+                                                                  "classical"),
+              ("threediff", threediff, "mean", "learned"), ("threediff" + SEEN, threediff, "seen", "learned")]
+    jobs = []
+    for label, agent, aggregation, kind in agents:
+        wait = after if kind == "classical" else (*after, *learned_after)
+        points = [("zero", 0, None)] + [(s, v, (s, v)) for s, vs in values[kind].items() for v in vs]
+        for sweep, v, point in points:
+            run = eval_run(agent, scenes, out / "sweeps" / label / sweep / f"{v:g}", "point", per_scene, aggregation,
+                           sweep=point)
+            jobs.append(Job(f"sweep/{label}/{sweep}/{v:g}", evaluate_argv(run), "sweeps", after=wait))
+    return jobs
+
+
+def _copy_run(src: Path, dst: Path) -> None:
+    """Start run folder `dst` from `src`'s checkpoint and log (once; `train` then resumes it)."""
+    if not (dst / "checkpoint.pt").is_file():
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in ("log.csv", "checkpoint.pt"):
+            if (src / f).is_file():
+                shutil.copy(src / f, dst / f".{f}.tmp")
+                os.replace(dst / f".{f}.tmp", dst / f)
+
+
+def _subset(scenes: Path, where: Path, n: int) -> Path:
+    """A folder of links to the first n scenes of `scenes`. Made when the jobs are built, before the full run's
+    eval apartments exist: then the links are to the names they will have (apartment_50000, ...)."""
+    where.mkdir(parents=True, exist_ok=True)
+    names = [f"apartment_{EVAL_SEED + i:05d}" for i in range(n)] if not scenes.is_dir() else \
+        [p.name for p in sorted(q for q in scenes.iterdir() if (q / "scene.json").is_file())[:n]]
+    for name in names:
+        link = where / name
+        if not link.is_symlink():
+            link.symlink_to((scenes / name).resolve(), target_is_directory=True)
+    return where

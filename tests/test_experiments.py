@@ -1,0 +1,213 @@
+"""Experiments as data: variants and runs as typed configs, the command lines made from them, the resolved
+config a run folder keeps and takes back, and `reproduce`'s job graph in the library."""
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import pytest
+
+from floverse_lite.cli import COMMANDS, main
+from floverse_lite.cli.evaluate import config_from_args
+from floverse_lite.cli.train import train_run
+from floverse_lite.evaluation.protocol import ProtocolConfig
+from floverse_lite.evaluation.runner import EvalConfig
+from floverse_lite.evaluation.variants import CHAIN, JOINT, RECIPE, VARIANTS, Recipe, Variant, goal_types
+from floverse_lite.experiments.commands import EvalRun, TrainRun, command_argv, evaluate_argv, train_argv
+from floverse_lite.experiments.configs import load_eval_config, load_train_run, save_train_config
+from floverse_lite.experiments.reproduction import ReproduceConfig, full_jobs, quick_jobs
+from floverse_lite.models.planner import PlannerConfig
+from floverse_lite.samples import SAMPLES_DIR, sample_scene_dir
+from floverse_lite.train.trainer import TrainConfig, read_log
+
+REPO = Path(__file__).resolve().parents[1]
+GRAPH = Path(__file__).parent / "data" / "reproduce_graph.json"   # the graph as built before it was data
+
+
+def _parse(argv: list) -> argparse.Namespace:
+    """A command line made for a job (python -m floverse_lite COMMAND ...) parsed by the kit's own parser."""
+    assert argv[:3] == [sys.executable, "-m", "floverse_lite"]
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command")
+    for command in COMMANDS:
+        command.register(sub)
+    return parser.parse_args([str(a) for a in argv[3:]])
+
+
+def _shard(v) -> str:
+    return v if isinstance(v, str) else f"{v[0]}/{v[1]}"
+
+
+def _settings(argv: list, rel) -> dict:
+    """What a job's command line asks for, in the form tests/data/reproduce_graph.json records."""
+    args = _parse(argv)
+    if args.command == "train":
+        r = train_run(args)
+        return {"data": rel(r.data), "out": rel(r.out), "planner": r.planner.to_dict(), "train": asdict(r.train)}
+    if args.command == "evaluate":
+        return {"agent": rel(args.agent), "scenes": rel(args.scenes), "out": rel(args.out), "workers": args.workers,
+                "batch": args.batch, "shard": _shard(args.shard), "refine": not args.no_refiner,
+                "config": config_from_args(args).to_json()}
+    given = {k: v for k, v in vars(args).items() if k not in ("func", "command")}
+    return {k: _shard(v) if k == "shard" else rel(v) if isinstance(v, str) else v for k, v in given.items()}
+
+
+@pytest.mark.parametrize("graph", ["full", "quick"])
+def test_reproduce_graph_is_the_one_recorded_before_it_was_data(graph, tmp_path):
+    """The same jobs, names, stages, dependencies and cores as the graph built from argv strings, and each job's
+    command line asks for the same settings (parsed by the command's own parser)."""
+    recorded = json.loads(GRAPH.read_text())
+    out = tmp_path / "OUT"
+    jobs = full_jobs(ReproduceConfig(**recorded["full_args"]), out) if graph == "full" else quick_jobs(out)
+
+    def rel(s):
+        return str(s).replace(str(out), "OUT").replace(str(REPO), "ROOT")
+
+    want = recorded[graph]
+    assert [j.name for j in jobs] == [w["name"] for w in want]
+    for j, w in zip(jobs, want):
+        assert (j.stage, list(j.after), j.cores, j.before is not None, j.argv[3]) == \
+            (w["stage"], w["after"], w["cores"], w["before"], w["command"]), j.name
+        got = _settings(j.argv, rel)
+        assert {k: got[k] for k in w["settings"]} == w["settings"], j.name
+        assert set(got) == set(w["settings"]) or w["command"] not in ("train", "evaluate"), j.name
+
+
+def _train_round_trip(run: TrainRun) -> TrainRun:
+    return train_run(_parse(train_argv(run)))
+
+
+def test_every_variant_config_makes_a_train_line_that_parses_back_to_it():
+    for v in [*VARIANTS.values(), *CHAIN.values()]:
+        run = TrainRun("ds", f"ck/{v.name}", v.planner_config(RECIPE), v.train_config(RECIPE, steps=2500, dagger=2))
+        assert _train_round_trip(run) == run, v.name
+    # every option: the paper preset, fields off their defaults of every kind (int, float, bool, tuple, None)
+    odd = TrainRun("data dir", "out", PlannerConfig.paper(plan_view="egocentric", modalities=("image", "point"),
+                                                          obs_rgb=False, ego_resolution=0.125, down_dims=(8, 16)),
+                   TrainConfig(steps=7, batch_size=3, lr=3.3e-4, eval_every=2, max_episodes=5, seed=11, threads=2,
+                               recovery=True, dagger=3, dagger_path="none", refiner_steps=40, refiner_standin=0.25))
+    assert _train_round_trip(odd) == odd
+    assert "--size" in train_argv(odd) and train_argv(odd)[train_argv(odd).index("--size") + 1] == "paper"
+    with pytest.raises(ValueError, match="TrainConfig.clip=0.5 has no `train` option"):
+        train_argv(replace(odd, train=replace(odd.train, clip=0.5)))
+
+
+def test_an_evaluation_config_makes_an_evaluate_line_that_parses_back_to_it():
+    import random
+
+    r = random.Random(0)
+    for _ in range(20):      # angles (radians of a degree value) go through degrees on the line and come back exactly
+        protocol = ProtocolConfig(n_samples=r.randint(1, 40), aggregation=r.choice(["mean", "safest", "seen"]),
+                                  safety=r.random() < 0.5, oracle_recovery=r.random() < 0.5,
+                                  goal_position_given=r.random() < 0.5, pose_noise_xy=r.uniform(0, 1),
+                                  pose_noise_yaw=math.radians(r.uniform(0, 30)))
+        config = EvalConfig(goal_types=("object", "point"), episodes_per_scene=r.randint(1, 9), seed=r.randint(0, 99),
+                            resolution=64, protocol=protocol, plan=r.choice(["kit", "paper"]),
+                            plan_shift=r.uniform(-1, 1), plan_rotate=math.radians(r.uniform(-20, 20)), plan_scale=r.uniform(0.9, 1.1))
+        run = EvalRun("ck.pt", "scenes", "out", config, sweep=("pose_xy", 0.5) if r.random() < 0.5 else None,
+                      refine=r.random() < 0.5, workers=2, batch=3, shard=(1, 4))
+        args = _parse(evaluate_argv(run))
+        assert config_from_args(args) == run.resolved()
+        assert (args.agent, args.scenes, args.out, args.workers, args.batch, _shard(args.shard), not args.no_refiner) \
+            == (run.agent, run.scenes, run.out, 2, 3, "1/4", run.refine)
+    assert config_from_args(_parse(evaluate_argv(EvalRun("straight", "s", "o")))) == EvalConfig()
+    with pytest.raises(ValueError, match="EvalConfig.chunk=3 has no `evaluate` option"):
+        evaluate_argv(EvalRun("straight", "s", "o", EvalConfig(chunk=3)))
+    with pytest.raises(ValueError, match="no option for"):
+        command_argv("scenes", count=3)
+
+
+def test_every_variant_builds_its_jobs_and_a_bad_variant_is_refused(tmp_path):
+    jobs = {j.name: j for j in full_jobs(ReproduceConfig(eval_scenes=4, episodes=8, episodes_other=4), tmp_path)}
+    for name, v in [*VARIANTS.items(), (JOINT, VARIANTS["threediff"])]:
+        run = train_run(_parse(jobs[f"train/{name}"].argv))
+        assert run.planner == v.planner_config(RECIPE) and run.train.steps == 2500 and run.train.dagger == 2
+        assert (run.train.refiner_steps > 0) == (name == JOINT)
+        for goal in goal_types(name):
+            assert config_from_args(_parse(jobs[f"eval/{goal}/{name}"].argv)).goal_types == (goal,)
+    assert run.planner.history == 1 and run.planner.down_dims == (32, 64, 128) and run.train.lr == 1e-3
+    with pytest.raises(ValueError, match=r"\['plan_veiw'\] are not PlannerConfig fields; the fields are"):
+        Variant("typo", "Typo", planner={"plan_veiw": "global"})
+    with pytest.raises(ValueError, match="goals must be some of"):
+        Variant("pointnav", "PointNav", goals=("pointnav",))
+    with pytest.raises(ValueError, match="size must be one of"):
+        Recipe("big", size="huge")
+    with pytest.raises(ValueError, match="whole numbers >= 1"):
+        ReproduceConfig(workers=0)
+
+
+TINY = ["--set", "width=4", "--set", "feat_dim=16", "--set", "d_model=16", "--set", "attn_layers=1", "--set",
+        "cond_dim=32", "--set", "down_dims=8,16", "--set", "image_size=16", "--set", "plan_size=16"]
+
+
+def test_train_saves_its_config_and_trains_the_same_run_from_it(tmp_path):
+    """`train` writes RUN/config.json; `train --config RUN/config.json --out NEW` trains the same run again (the
+    same settings and losses), and the options given override the file."""
+    first = tmp_path / "first"
+    assert main(["train", "--data", str(SAMPLES_DIR / "dataset"), "--out", str(first), "--steps", "2", "--batch-size",
+                 "8", "--eval-every", "1", "--max-episodes", "4", "--lr", "1e-3", "--threads", "1", *TINY]) == 0
+    saved = json.loads((first / "config.json").read_text())
+    assert saved["format"] == "floverse-lite-train/1" and saved["train"]["steps"] == 2
+    assert saved["planner"]["width"] == 4 and saved["data"] == str(SAMPLES_DIR / "dataset")
+    again = tmp_path / "again"
+    assert main(["train", "--config", str(first / "config.json"), "--out", str(again)]) == 0
+    assert json.loads((again / "config.json").read_text()) == saved
+    logs = [[(r["step"], r["loss"], r["heldout_loss"]) for r in read_log(d / "log.csv")] for d in (first, again)]
+    assert logs[0] == logs[1] and len(logs[0]) == 2
+    args = _parse([sys.executable, "-m", "floverse_lite", "train", "--config", str(first / "config.json"), "--out",
+                   "o", "--steps", "5", "--set", "width=8"])
+    run = train_run(args)
+    assert run.train == replace(load_train_run(first / "config.json").train, steps=5)
+    assert run.planner.width == 8 and run.planner.feat_dim == 16 and run.data == saved["data"]
+
+
+def test_evaluate_takes_its_run_json_back(tmp_path, capsys):
+    """`evaluate --config RUN/run.json` evaluates with the saved EvalConfig (into the same folder: nothing to
+    redo, the settings are the same), and options given override it."""
+    scenes = tmp_path / "scenes"
+    scenes.mkdir()
+    (scenes / "apartment_0003").symlink_to(sample_scene_dir("apartment_0003"), target_is_directory=True)
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--agent", "straight", "--scenes", str(scenes), "--out", str(out), "--episodes-per-scene",
+                 "1", "--seed", "4", "--plan-rotate", "3", "--samples", "5"]) == 0
+    cfg = load_eval_config(out / "run.json")
+    assert cfg.seed == 4 and cfg.episodes_per_scene == 1 and cfg.plan_rotate == math.radians(3)
+    assert cfg.protocol.n_samples == 5
+    records = (out / "episodes.jsonl").read_text()
+    assert main(["evaluate", "--agent", "straight", "--scenes", str(scenes), "--out", str(out), "--config",
+                 str(out / "run.json")]) == 0
+    assert (out / "episodes.jsonl").read_text() == records               # accepted as the same run: nothing new
+    args = _parse([sys.executable, "-m", "floverse_lite", "evaluate", "--agent", "a", "--scenes", "s", "--out", "o",
+                   "--config", str(out / "run.json"), "--seed", "9", "--no-safety"])
+    assert config_from_args(args) == replace(cfg, seed=9, protocol=replace(cfg.protocol, safety=False))
+
+
+def test_a_config_file_with_an_unknown_field_or_of_another_command_is_refused(tmp_path, capsys):
+    run = TrainRun("ds", str(tmp_path / "run"), PlannerConfig.lite(), TrainConfig(steps=3))
+    path = save_train_config(run)
+    assert load_train_run(path) == run
+    d = json.loads(path.read_text())
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({**d, "train": {**d["train"], "stepz": 4}}))
+    with pytest.raises(ValueError, match=r"'train' has unknown fields \['stepz'\]; the fields are \[.*'steps'"):
+        load_train_run(bad)
+    bad.write_text(json.dumps({**d, "planner": {**d["planner"], "widht": 4}}))
+    with pytest.raises(ValueError, match=r"'planner' has unknown fields \['widht'\]"):
+        load_train_run(bad)
+    evaluation = tmp_path / "run.json"
+    evaluation.write_text(json.dumps({"format": "floverse-lite-evaluation/1", "agent": "straight",
+                                      "config": {**EvalConfig().to_json(), "episodes": 3}}))
+    with pytest.raises(ValueError, match=r"has unknown fields \['episodes'\]; the fields are"):
+        load_eval_config(evaluation)
+    for argv, says in ((["train", "--config", str(evaluation), "--out", str(tmp_path / "o")],
+                        "is a file of `evaluate` (an evaluation folder's run.json); train --config takes"),
+                       (["evaluate", "--agent", "straight", "--scenes", "s", "--out", str(tmp_path / "o"), "--config",
+                         str(path)], "is a file of `train` (a run folder's config.json); evaluate --config takes"),
+                       (["train", "--config", str(path), "--size", "paper", "--out", str(tmp_path / "o")],
+                        "--size sets every model size")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
+    assert not (tmp_path / "o").exists()
