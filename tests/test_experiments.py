@@ -105,7 +105,8 @@ def test_an_evaluation_config_makes_an_evaluate_line_that_parses_back_to_it():
                                   pose_noise_yaw=math.radians(r.uniform(0, 30)))
         config = EvalConfig(goal_types=("object", "point"), episodes_per_scene=r.randint(1, 9), seed=r.randint(0, 99),
                             resolution=64, protocol=protocol, plan=r.choice(["kit", "paper"]),
-                            plan_shift=r.uniform(-1, 1), plan_rotate=math.radians(r.uniform(-20, 20)), plan_scale=r.uniform(0.9, 1.1))
+                            plan_shift=r.uniform(-1, 1), plan_rotate=math.radians(r.uniform(-20, 20)),
+                            plan_scale=r.uniform(0.9, 1.1))
         run = EvalRun("ck.pt", "scenes", "out", config, sweep=("pose_xy", 0.5) if r.random() < 0.5 else None,
                       refine=r.random() < 0.5, workers=2, batch=3, shard=(1, 4))
         args = _parse(evaluate_argv(run))

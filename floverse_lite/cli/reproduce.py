@@ -37,7 +37,8 @@ def register(sub) -> None:
     p.add_argument("--episodes", type=int, default=SIZE.episodes, help="ThreeDiff's episodes per goal type (full run)")
     p.add_argument("--episodes-other", type=int, default=SIZE.episodes_other,
                    help="episodes per goal type of every other row (full run)")
-    p.add_argument("--train-steps", type=int, default=SIZE.train_steps, help="planner steps per training run (full run)")
+    p.add_argument("--train-steps", type=int, default=SIZE.train_steps,
+                   help="planner steps per training run (full run)")
     p.add_argument("--refiner-steps", type=int, default=SIZE.refiner_steps,
                    help="joint planner + refiner steps (§5.3, Table 6)")
     p.add_argument("--workers", type=int, default=SIZE.workers, help="jobs at a time, one core each (default 2)")

@@ -123,8 +123,9 @@ def _train_options(t: TrainConfig, f: dict) -> list:
         if k == "refiner_steps":
             argv += [f["refiner"], f["refiner_steps"], v]
         elif k not in f:
-            raise ValueError(f"TrainConfig.{k}={v!r} has no `train` option (the options set "
-                             f"{sorted(set(f) & {x.name for x in fields(t)})}); keep it at its default {getattr(base, k)!r}")
+            settable = sorted(set(f) & {x.name for x in fields(t)})
+            raise ValueError(f"TrainConfig.{k}={v!r} has no `train` option (the options set {settable}); keep it "
+                             f"at its default {getattr(base, k)!r}")
         elif isinstance(v, bool):
             argv += [f[k]] if v else []
         else:

@@ -1,10 +1,10 @@
 """A pipeline as a graph of commands: each runs when the jobs it needs have finished, `workers` cores at a time.
 
 `reproduction.full_jobs` builds the whole run of `reproduce` as `Job`s (training, DAgger rounds, evaluations,
-sweeps), and `run_jobs` runs them. Each job is one subprocess; its console goes to FOLDER/<name>.log and, when it exits with status 0,
-FOLDER/<name>.done records {"stage", "start", "end", "seconds"} (epoch seconds). A rerun skips every job with a
-.done file, so an interrupted run resumes where it stopped; every command the kit runs here resumes its own work
-too (a training run from its last checkpoint, an evaluation episode by episode).
+sweeps), and `run_jobs` runs them. Each job is one subprocess; its console goes to FOLDER/<name>.log and, when it
+exits with status 0, FOLDER/<name>.done records {"stage", "start", "end", "seconds"} (epoch seconds). A rerun
+skips every job with a .done file, so an interrupted run resumes where it stopped; every command the kit runs here
+resumes its own work too (a training run from its last checkpoint, an evaluation episode by episode).
 
 A job stopped with its run (a kill, the end of a session) leaves FOLDER/<name>.running, its start and the last
 time the runner saw it alive (refreshed every 10 s); the next run keeps that interval as an earlier attempt,

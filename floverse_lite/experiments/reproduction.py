@@ -72,8 +72,9 @@ def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
                                             appearance="varied"), "scenes"),
             Job("scenes/eval", command_argv("scenes", n=rc.eval_scenes, seed=EVAL_SEED, out=sc / "eval",
                                            appearance="varied"), "scenes"),
-            Job("dataset", command_argv("collect", scenes=sc / "train", out=ds, episodes_per_scene=rc.episodes_per_scene,
-                                        workers=rc.workers), "dataset", after=("scenes/train",), cores=rc.workers)]
+            Job("dataset", command_argv("collect", scenes=sc / "train", out=ds,
+                                        episodes_per_scene=rc.episodes_per_scene, workers=rc.workers), "dataset",
+                after=("scenes/train",), cores=rc.workers)]
     jobs += _chain_jobs(rc, sc, ds, ck)
     rounds2 = tuple(f"dagger/2/{i}" for i in range(max(1, rc.workers)))
     jobs += [_train_job(v, rc, ds, ck, rounds2, dagger=2) for v in VARIANTS.values()]
@@ -86,7 +87,8 @@ def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
                         out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",))
     # ThreeDiff's own evaluations right after its training, before the other variants': the headline rows come
     # first, and a run stopped part way has them
-    head = [j for j in jobs if j.name.startswith("eval/") and j.name.split("/")[-1] in ("threediff", "threediff" + SEEN)]
+    head = [j for j in jobs
+            if j.name.startswith("eval/") and j.name.split("/")[-1] in ("threediff", "threediff" + SEEN)]
     rest = [j for j in jobs if j not in head]
     k = [j.name for j in rest].index("train/threediff") + 1
     return rest[:k] + head + rest[k:]
