@@ -13,7 +13,7 @@ from floverse_lite.cli import COMMANDS, main
 from floverse_lite.cli.evaluate import config_from_args
 from floverse_lite.cli.train import train_run
 from floverse_lite.evaluation.protocol import ProtocolConfig
-from floverse_lite.evaluation.runner import EvalConfig
+from floverse_lite.evaluation.runner import RUN_FORMAT, EvalConfig
 from floverse_lite.evaluation.variants import CHAIN, JOINT, RECIPE, VARIANTS, Recipe, Variant, goal_types
 from floverse_lite.experiments.commands import EvalRun, TrainRun, command_argv, evaluate_argv, train_argv
 from floverse_lite.experiments.configs import load_eval_config, load_train_run, save_train_config
@@ -198,7 +198,7 @@ def test_a_config_file_with_an_unknown_field_or_of_another_command_is_refused(tm
     with pytest.raises(ValueError, match=r"'planner' has unknown fields \['widht'\]"):
         load_train_run(bad)
     evaluation = tmp_path / "run.json"
-    evaluation.write_text(json.dumps({"format": "floverse-lite-evaluation/1", "agent": "straight",
+    evaluation.write_text(json.dumps({"format": RUN_FORMAT, "agent": "straight",
                                       "config": {**EvalConfig().to_json(), "episodes": 3}}))
     with pytest.raises(ValueError, match=r"has unknown fields \['episodes'\]; the fields are"):
         load_eval_config(evaluation)
@@ -207,8 +207,10 @@ def test_a_config_file_with_an_unknown_field_or_of_another_command_is_refused(tm
                        (["evaluate", "--agent", "straight", "--scenes", "s", "--out", str(tmp_path / "o"), "--config",
                          str(path)], "is a file of `train` (a run folder's config.json); evaluate --config takes"),
                        (["train", "--config", str(path), "--size", "paper", "--out", str(tmp_path / "o")],
-                        "--size sets every model size")):
+                        "--size paper sets every model size at once, and")):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and says in err[0], err
     assert not (tmp_path / "o").exists()
+    same = [sys.executable, "-m", "floverse_lite", "train", "--config", str(path), "--size", "lite", "--out", "o"]
+    assert train_run(_parse(same)) == replace(run, out="o")          # the size it holds is no change

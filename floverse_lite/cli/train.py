@@ -75,9 +75,10 @@ def train_run(args):
         from ..experiments.configs import load_train_run
 
         saved = load_train_run(args.config)                 # ValueError naming the file: `error:`
-        if args.size is not None:
-            raise ValueError("--size sets every model size at once; with --config FILE change single planner "
-                             "fields with --set KEY=VALUE")
+        if args.size not in (None, saved.planner.name):
+            raise ValueError(f"--size {args.size} sets every model size at once, and {args.config} holds a "
+                             f"{saved.planner.name} planner; with --config FILE change single planner fields with "
+                             "--set KEY=VALUE")
     planner = saved.planner if saved else PlannerConfig.named(args.size or "lite")
     kw = {} if args.plan_view is None else {"plan_view": args.plan_view}
     if args.modalities is not None:
