@@ -14,7 +14,8 @@ from floverse_lite.cli.evaluate import config_from_args
 from floverse_lite.cli.train import train_run
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import RUN_FORMAT, EvalConfig
-from floverse_lite.evaluation.variants import CHAIN, JOINT, RECIPE, VARIANTS, Recipe, Variant, goal_types
+from floverse_lite.evaluation.variants import (CHAIN, EXTRA_ROWS, JOINT, RECIPE, ROWS, VARIANTS, Recipe, Row, Variant,
+                                              goal_types)
 from floverse_lite.experiments.commands import EvalRun, TrainRun, command_argv, evaluate_argv, train_argv
 from floverse_lite.experiments.configs import load_eval_config, load_train_run, save_train_config
 from floverse_lite.experiments.reproduction import ReproduceConfig, full_jobs, quick_jobs
@@ -131,6 +132,13 @@ def test_every_variant_builds_its_jobs_and_a_bad_variant_is_refused(tmp_path):
     assert run.planner.history == 1 and run.planner.down_dims == (32, 64, 128) and run.train.lr == 1e-3
     with pytest.raises(ValueError, match=r"\['plan_veiw'\] are not PlannerConfig fields; the fields are"):
         Variant("typo", "Typo", planner={"plan_veiw": "global"})
+    for row in ROWS.values():         # a row under other evaluation settings: its jobs run its variant with them
+        assert row.name in EXTRA_ROWS and row.variant in VARIANTS
+    seen = _parse(jobs["eval/object/threediff_wo_f-seen"].argv)
+    assert config_from_args(seen).protocol == ProtocolConfig(aggregation="seen")
+    assert seen.agent == str(tmp_path / "checkpoints" / "threediff_wo_f" / "checkpoint.pt")
+    with pytest.raises(ValueError, match=r"\['aggregate'\] are not ProtocolConfig fields"):
+        Row("x-seen", "threediff", {"aggregate": "seen"})
     with pytest.raises(ValueError, match="goals must be some of"):
         Variant("pointnav", "PointNav", goals=("pointnav",))
     with pytest.raises(ValueError, match="size must be one of"):

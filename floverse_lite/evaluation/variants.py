@@ -11,8 +11,10 @@ preset and the fields every variant trained with it shares. So a training run is
 
 and the command that trains it is made from those configs (`floverse_lite.experiments.commands.train_argv`).
 
-Evaluation folders that are not trained variants (the kit's other rows) have titles in EXTRA_ROWS; a
-label NAME-no-refiner is NAME's planner without its refiner (Table 6). `checkpoint_name(path)` says which
+Evaluation folders that are not trained variants (the kit's other rows) have titles in EXTRA_ROWS; those
+that evaluate a variant under other evaluation settings are a `Row` in ROWS (the variant, and the
+`ProtocolConfig` fields it changes), and a label NAME-no-refiner is NAME's planner without its refiner
+(Table 6). `checkpoint_name(path)` says which
 variant a checkpoint file is (the bundled planners of data_samples/ are named in BUNDLED).
 """
 from __future__ import annotations
@@ -105,6 +107,30 @@ CHAIN = {v.name: v for v in (
             planner={"modalities": ("point",)}),
     Variant("round1", "DAgger chain: round-1 planner (all goals, + DAgger 1)", planner={"plan_view": "ego_route"},
             train={"dagger": 1, "dagger_path": "none"}))}
+
+
+
+@dataclass(frozen=True)
+class Row:
+    """An evaluated row that is a trained variant's planner under other evaluation settings (its title is in
+    EXTRA_ROWS)."""
+
+    name: str                                                         # its evaluation folder name
+    variant: str                                                      # the variant whose planner it evaluates
+    protocol: dict = field(default_factory=dict, hash=False)          # ProtocolConfig fields over the defaults
+
+    def __post_init__(self):
+        from .protocol import ProtocolConfig
+
+        _check_fields(f"row {self.name!r}", ProtocolConfig, self.protocol)
+
+
+# the rows that evaluate a variant with another sample aggregation (`aggregation`; README, "Evaluation")
+ROWS = {r.name: r for r in (
+    Row("threediff-seen", "threediff", {"aggregation": "seen"}),
+    Row("threediff_wo_f-seen", "threediff_wo_f", {"aggregation": "seen"}),
+    Row("threediff-safest", "threediff", {"aggregation": "safest"}),
+    Row("threediff-sample", "threediff", {"aggregation": "sample"}))}
 
 # row names of evaluation folders that are not trained variants (README, "Evaluation")
 EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample": "ThreeDiff, one sample",

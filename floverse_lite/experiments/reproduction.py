@@ -33,7 +33,7 @@ from .jobs import Job
 
 TRAIN_SEED, EVAL_SEED = 1000, 50000
 LEARNED_BATCH = 8      # learned agents' episodes in lock-step (evaluate --batch's default; the same records)
-SEEN = "-seen"                         # label suffix: evaluated with the seen-obstacle aggregation
+SEEN = "-seen"                         # label suffix: the variant's row with the seen check (`variants.ROWS`)
 SWEEP_SCENES = 8                       # the sweeps run in the first 8 eval apartments, 5 PointNav episodes each
 SWEEP_VALUES = {"classical": {"pose_xy": (0.1, 0.25, 0.5), "plan_shift": (0.25, 0.5, 1.0),
                               "plan_rotate": (2.0, 5.0, 10.0)},
@@ -157,16 +157,18 @@ def quick_jobs(out) -> list[Job]:
                               1, {"classical": {"pose_xy": (0.25,)}, "learned": {"pose_xy": (0.25,)}}, (), ())
 
 
-def eval_run(agent, scenes: Path, folder: Path, goal: str, per_scene: int, aggregation: str = "mean",
+def eval_run(agent, scenes: Path, folder: Path, goal: str, per_scene: int, label: str = "",
              shard: tuple = (0, 1), sweep: tuple | None = None):
     """The `EvalRun` of one of reproduce's evaluations: `agent` on goal type `goal`, `per_scene` episodes per
-    apartment, one process, LEARNED_BATCH episodes in lock-step."""
+    apartment, one process, LEARNED_BATCH episodes in lock-step, with the evaluation settings of row `label`
+    (`variants.ROWS`; the defaults for any other)."""
     from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig
+    from ..evaluation.variants import ROWS
     from .commands import EvalRun
 
     config = EvalConfig(goal_types=(goal,), episodes_per_scene=per_scene,
-                        protocol=ProtocolConfig(aggregation=aggregation))
+                        protocol=ProtocolConfig(**ROWS[label].protocol) if label in ROWS else ProtocolConfig())
     return EvalRun(str(agent), str(scenes), str(folder), config, sweep=sweep, workers=1, batch=LEARNED_BATCH,
                    shard=shard)
 
@@ -184,8 +186,8 @@ def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scen
     for name, suffix, per_scene, every in learned:
         label = name + suffix
         for goal in goal_types(label, quick=quick):
-            run = eval_run(ckpts[name], scenes, out / "eval" / goal / label, goal, per_scene,
-                           "seen" if suffix == SEEN else "mean", shard=(0, every))
+            run = eval_run(ckpts[name], scenes, out / "eval" / goal / label, goal, per_scene, label,
+                           shard=(0, every))
             jobs.append(Job(f"eval/{goal}/{label}", evaluate_argv(run), "evaluate",
                             after=(f"train/{name}",) if after is None else after))
     for agent, _ in BASELINE_ROWS:
@@ -202,15 +204,14 @@ def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values
     `learned_after`."""
     from .commands import evaluate_argv
 
-    agents = [("astar-plan", "astar-plan", "mean", "classical"), ("astar-plan-depth", "astar-plan-depth", "mean",
-                                                                  "classical"),
-              ("threediff", threediff, "mean", "learned"), ("threediff" + SEEN, threediff, "seen", "learned")]
+    agents = [("astar-plan", "astar-plan", "classical"), ("astar-plan-depth", "astar-plan-depth", "classical"),
+              ("threediff", threediff, "learned"), ("threediff" + SEEN, threediff, "learned")]
     jobs = []
-    for label, agent, aggregation, kind in agents:
+    for label, agent, kind in agents:
         wait = after if kind == "classical" else (*after, *learned_after)
         points = [("zero", 0, None)] + [(s, v, (s, v)) for s, vs in values[kind].items() for v in vs]
         for sweep, v, point in points:
-            run = eval_run(agent, scenes, out / "sweeps" / label / sweep / f"{v:g}", "point", per_scene, aggregation,
+            run = eval_run(agent, scenes, out / "sweeps" / label / sweep / f"{v:g}", "point", per_scene, label,
                            sweep=point)
             jobs.append(Job(f"sweep/{label}/{sweep}/{v:g}", evaluate_argv(run), "sweeps", after=wait))
     return jobs
