@@ -66,10 +66,12 @@ def add_scenes(p, what: str = "folder of scene folders (written by `scenes` or `
     p.add_argument("--scenes", required=True, metavar="SCENES", help=what)
 
 
-def add_dataset(p, writes: str | None = None) -> None:
-    """`--data`: a dataset folder written by `collect`; `writes` says what the command adds under it."""
-    tail = f"; the command adds {writes}" if writes else ""
-    p.add_argument("--data", required=True, metavar="DATA", help=f"dataset folder written by `collect`{tail}")
+def add_dataset(p, writes: str | None = None, required: bool = True, tail: str = "") -> None:
+    """`--data`: a dataset folder written by `collect`; `writes` says what the command adds under it, `tail`
+    anything more the help should say."""
+    tail = (f"; the command adds {writes}" if writes else "") + tail
+    p.add_argument("--data", required=required, default=None, metavar="DATA",
+                   help=f"dataset folder written by `collect`{tail}")
 
 
 def add_seed(p, what: str, default: int = 0) -> None:
@@ -174,15 +176,37 @@ def add_protocol(p, conditions: bool = False) -> None:
                         "(default 0 0)")
 
 
-def protocol_from_args(args):
-    """The `ProtocolConfig` of `add_protocol`'s options (degrees of yaw noise become radians)."""
+def protocol_from_args(args, base=None):
+    """The `ProtocolConfig` of `add_protocol`'s options (degrees of yaw noise become radians), applied over
+    `base` (default `ProtocolConfig()`); an option that is None (left out, see `settings_from_config_file`)
+    keeps the base's value."""
     import math
+    from dataclasses import replace
 
     from ..evaluation.protocol import ProtocolConfig
 
     kw = {"n_samples": args.samples, "max_steps": args.max_steps}
     if hasattr(args, "aggregation"):
-        kw.update(aggregation=args.aggregation, safety=not args.no_safety, oracle_recovery=args.oracle_recovery,
-                  goal_position_given=args.goal_position_given, pose_noise_xy=args.pose_noise[0],
-                  pose_noise_yaw=math.radians(args.pose_noise[1]))
-    return ProtocolConfig(**kw)
+        noise = args.pose_noise
+        kw.update(aggregation=args.aggregation, oracle_recovery=args.oracle_recovery,
+                  goal_position_given=args.goal_position_given,
+                  safety=None if args.no_safety is None else not args.no_safety,
+                  pose_noise_xy=None if noise is None else noise[0],
+                  pose_noise_yaw=None if noise is None else math.radians(noise[1]))
+    return replace(base or ProtocolConfig(), **{k: v for k, v in kw.items() if v is not None})
+
+
+def settings_from_config_file(p, settings) -> None:
+    """Options of `p` that a saved configuration file (`--config FILE`) can hold: the parser leaves them None
+    when they are not given, so that the command can tell an option given (applied over the file) from one
+    left out (the file's value, else the config's default). Each one's help states its default in words."""
+    for a in p._actions:
+        if a.dest in settings and a.default is not None and a.help:
+            shown = ",".join(map(str, a.default)) if isinstance(a.default, (list, tuple)) else a.default
+            a.help = (a.help.replace("default %(default)s", f"default: {shown}")
+                      .replace("%(default)s", f"default: {shown}"))
+            if "default: " not in a.help and "(default " in a.help:
+                a.help = a.help.replace("(default ", "(default: ", 1)
+            elif "default: " not in a.help:
+                a.help += f" (default: {'off' if a.default is False else shown or 'none'})"
+    p.set_defaults(**dict.fromkeys(settings))

@@ -5,7 +5,7 @@ import math
 
 from .common import (add_batch, add_episodes, add_goal_types, add_output, add_overwrite, add_plan, add_protocol,
                      add_resolution, add_scenes, add_seed, add_shard, add_workers, goal_types_from_args,
-                     protocol_from_args)
+                     protocol_from_args, settings_from_config_file)
 
 
 def register(sub) -> None:
@@ -41,16 +41,44 @@ def register(sub) -> None:
     p.add_argument("--strip", default=None, metavar="EPISODE_ID",
                    help="also write OUT/strip_<id>.png: the views and trajectories of one recorded episode "
                         "(default: none)")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="an evaluation's saved RUN/run.json: evaluate with its settings; the options given here "
+                        "override them (default: none)")
+    # an option left out takes its value from --config FILE, else from EvalConfig's defaults, which the
+    # defaults written above repeat
+    settings_from_config_file(p, SETTINGS)
     p.set_defaults(func=run)
 
 
+# evaluate's options that are fields of the EvalConfig (those a --config FILE holds)
+SETTINGS = ("goal_types", "episodes_per_scene", "seed", "resolution", "samples", "max_steps", "aggregation",
+            "no_safety", "oracle_recovery", "goal_position_given", "pose_noise", "plan", "plan_shift",
+            "plan_rotate", "plan_scale")
+
+
+def _given(**values) -> dict:
+    """The values that are not None (the options given)."""
+    return {k: v for k, v in values.items() if v is not None}
+
+
 def config_from_args(args):
+    """The EvalConfig asked for: --config FILE's (or the defaults), each option given applied over it, then the
+    sweep point of --sweep."""
+    from dataclasses import replace
+
     from ..evaluation.runner import EvalConfig
 
-    cfg = EvalConfig(goal_types=goal_types_from_args(args),
-                     episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
-                     protocol=protocol_from_args(args), plan=args.plan, plan_shift=args.plan_shift,
-                     plan_rotate=math.radians(args.plan_rotate), plan_scale=args.plan_scale)
+    if getattr(args, "config", None):
+        from ..experiments.configs import load_eval_config
+
+        base = load_eval_config(args.config)               # ValueError naming the file: `error:`
+    else:
+        base = EvalConfig()
+    goals = None if args.goal_types is None else goal_types_from_args(args)
+    cfg = replace(base, protocol=protocol_from_args(args, base.protocol), **_given(
+        goal_types=goals, episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
+        plan=args.plan, plan_shift=args.plan_shift, plan_scale=args.plan_scale,
+        plan_rotate=None if args.plan_rotate is None else math.radians(args.plan_rotate)))
     if getattr(args, "sweep", None):
         from ..evaluation.sweeps import sweep_config
 

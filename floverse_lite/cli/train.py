@@ -2,7 +2,7 @@
 (paper §5.3; see `floverse_lite.train.trainer`)."""
 from __future__ import annotations
 
-from .common import add_dataset, add_output, add_overwrite, add_seed, add_threads
+from .common import add_dataset, add_output, add_overwrite, add_seed, add_threads, settings_from_config_file
 
 
 def register(sub) -> None:
@@ -13,9 +13,13 @@ def register(sub) -> None:
 
 def add_arguments(p) -> None:
     """train's options on parser `p` (the `develop` command takes them too)."""
-    add_dataset(p)
-    add_output(p, "the run's checkpoint.pt and log.csv (rerun the same command to resume)")
+    add_dataset(p, required=False, tail="; with --config FILE, default: the one that file names")
+    add_output(p, "the run's checkpoint.pt, log.csv and config.json, its resolved settings (rerun the same "
+                  "command to resume)")
     add_overwrite(p)
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="a run's saved RUN/config.json: train with its settings; the options given here override "
+                        "them (with --out RUN: resume that run; default: none)")
     p.add_argument("--size", default="lite", choices=("lite", "paper"),
                    help="model sizes: lite (PlannerConfig.lite()) or paper (PlannerConfig.paper()); default "
                         "%(default)s")
@@ -57,21 +61,67 @@ def add_arguments(p) -> None:
                    help="fraction in [0, 1] of joint-stage rows whose coarse plan is the stand-in (the expert "
                         "turned towards an obstacle) instead of the planner's own; default %(default)s, the paper")
     add_seed(p, "the weights' initialisation, the sample order and the diffusion noise")
+    # an option left out takes its value from --config FILE, else from the configs' defaults
+    # (PlannerConfig.named(--size), TrainConfig), which the defaults written above repeat
+    settings_from_config_file(p, SETTINGS)
+
+
+# train's options that are settings of the run (those a --config FILE can hold)
+SETTINGS = ("size", "plan_view", "modalities", "planner_options", "steps", "batch_size", "lr", "eval_every",
+            "max_episodes", "threads", "recovery", "dagger", "dagger_path", "refiner", "refiner_steps",
+            "refiner_standin", "seed")
+JOINT_STEPS = 300           # --refiner's joint-stage steps when --refiner-steps is not given
+
+
+def train_run(args):
+    """The run asked for (`experiments.commands.TrainRun`): the settings of --config FILE, or the defaults of
+    --size, with every option given on the command line applied over them."""
+    from dataclasses import replace
+
+    from ..experiments.commands import TrainRun
+    from ..models.planner import PlannerConfig
+    from ..train.trainer import TrainConfig
+
+    saved = None
+    if args.config:
+        from ..experiments.configs import load_train_run
+
+        saved = load_train_run(args.config)                 # ValueError naming the file: `error:`
+        if args.size not in (None, saved.planner.name):
+            raise ValueError(f"--size {args.size} sets every model size at once, and {args.config} holds a "
+                             f"{saved.planner.name} planner; with --config FILE change single planner fields with "
+                             "--set KEY=VALUE")
+    planner = saved.planner if saved else PlannerConfig.named(args.size or "lite")
+    kw = {} if args.plan_view is None else {"plan_view": args.plan_view}
+    if args.modalities is not None:
+        kw["modalities"] = tuple(m.strip() for m in args.modalities.split(",") if m.strip())
+    planner = replace(planner, **kw).with_options(args.planner_options or ())    # ValueError: `error:`
+    given = {k: getattr(args, k) for k in ("steps", "batch_size", "lr", "eval_every", "max_episodes", "seed",
+                                           "threads", "recovery", "dagger", "dagger_path", "refiner_standin")}
+    tc = replace(saved.train if saved else TrainConfig(), **{k: v for k, v in given.items() if v is not None})
+    if args.refiner or (tc.refiner_steps and args.refiner_steps is not None):
+        tc = replace(tc, refiner_steps=args.refiner_steps if args.refiner_steps is not None
+                     else tc.refiner_steps or JOINT_STEPS)
+    data = args.data or (saved.data if saved else None)
+    if data is None:
+        raise ValueError("train needs --data (the dataset folder) or --config FILE naming one")
+    return TrainRun(str(data), str(args.out), planner, tc)
 
 
 def run(args) -> int:
-    from ..models.planner import PlannerConfig
-    from ..train.trainer import TrainConfig, train
+    import os
+    from pathlib import Path
 
-    kw = {"modalities": tuple(m.strip() for m in args.modalities.split(",") if m.strip())}
-    if args.plan_view:
-        kw["plan_view"] = args.plan_view
-    config = PlannerConfig.named(args.size, **kw).with_options(args.planner_options)   # ValueError: `error:`
-    tc = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, eval_every=args.eval_every,
-                     max_episodes=args.max_episodes, seed=args.seed, threads=args.threads,
-                     recovery=args.recovery, dagger=args.dagger, dagger_path=args.dagger_path,
-                     refiner_steps=args.refiner_steps if args.refiner else 0, refiner_standin=args.refiner_standin)
-    r = train(args.data, args.out, config, tc, overwrite=args.overwrite)
+    from ..experiments.configs import save_train_config
+    from ..train.trainer import train
+
+    spec = train_run(args)
+    first = int(os.environ.get("RANK", "0")) == 0     # the one process of a torchrun that writes config.json
+    if first and not (Path(spec.out) / "checkpoint.pt").exists():
+        save_train_config(spec)                       # a new run: its settings, before its first step
+    r = train(spec.data, spec.out, spec.planner, spec.train, overwrite=args.overwrite)
+    if first:
+        save_train_config(spec)                       # a resumed one: once its checkpoint has taken them
     if r.get("rank", 0) == 0:
         joint = ""
         if r["joint_step"]:
