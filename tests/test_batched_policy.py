@@ -93,7 +93,7 @@ def test_an_episodes_samples_do_not_depend_on_its_batch_mates(policy, plan, N):
         alone = []
         for b in range(3):
             st, g = policy.reset(tasks[b]), torch.Generator().manual_seed(100 + b)
-            alone.append([policy.sample(*frames[b][i], poses[b], N, g, refine=refine, state=st) for i in range(2)])
+            alone.append([policy.sample(st, *frames[b][i], poses[b], N, g, refine=refine) for i in range(2)])
         # together, the three in one batch, then episodes 2 and 0 with a new mate in place of episode 1
         states = [policy.reset(t) for t in tasks]
         gens = [torch.Generator().manual_seed(100 + b) for b in range(3)]
@@ -114,10 +114,52 @@ def test_episode_states_never_share_a_history(policy, plan):
     a, b = policy.reset(Task("point", plan, goal)), policy.reset(Task("point", plan, goal))
     (rgb, depth), = _frames(3, 1)
     pose = np.array([goal[0] - 2.0, goal[1], 0.0])
-    policy.sample(rgb, depth, pose, 2, torch.Generator().manual_seed(0), state=a)
+    policy.sample(a, rgb, depth, pose, 2, torch.Generator().manual_seed(0))
     assert len(a.frames) == 1 and len(b.frames) == 0 and b.depth is None
     with pytest.raises(ValueError, match="same episode state twice"):
         policy.sample_batch([a, a], [(rgb, depth, pose)] * 2, 2, [torch.Generator(), torch.Generator()])
     with pytest.raises(RuntimeError, match="sample"):
         policy.sdf(b)
     assert policy.sdf(a).values.shape == tuple(policy.refiner.grid.shape)
+
+
+def _episodes(policy, plan, B):
+    goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
+    states = [policy.reset(Task("point", plan, goal + [0.3 * b, -0.2 * b])) for b in range(B)]
+    frames = [(*f, np.array([goal[0] - 1.5 + 0.2 * b, goal[1], 0.3 * b])) for b, f in enumerate(_frames(20, B))]
+    return states, frames
+
+
+def test_conditions_are_a_pure_function_of_states_and_frames(policy, plan):
+    """Building the conditions changes no state (`observe` does); twice gives the same numbers."""
+    states, frames = _episodes(policy, plan, 3)
+    policy.sample_batch(states, frames, 2, [torch.Generator().manual_seed(b) for b in range(3)])   # one frame kept
+    before = [(len(s.frames), len(s.poses), len(s.walked), s.depth) for s in states]
+    a, fa = policy.conditions(states, frames)
+    b, _ = policy.conditions(states, frames)
+    assert torch.equal(a, b) and a.shape == (3, policy.config.cond_dim) and len(fa) == 3
+    assert [(len(s.frames), len(s.poses), len(s.walked), s.depth) for s in states] == before
+    policy.observe(states[0], fa[0], frames[0][2], frames[0][1])
+    assert len(states[0].frames) == min(2, policy.config.history) and len(states[0].walked) == 2
+
+
+def test_batched_conditions_equal_each_episode_alone(policy, plan, monkeypatch):
+    """B conditions built in one pass equal each built alone: bit for bit on one machine (every row is computed
+    as it is alone, `models.rowwise`), and within fp32 rounding of the ordinary batched layers."""
+    import contextlib
+
+    from floverse_lite.models import policy as policy_module
+
+    states, frames = _episodes(policy, plan, 5)
+    together, _ = policy.conditions(states, frames)
+    alone = torch.cat([policy.conditions([s], [f])[0] for s, f in zip(states, frames)])
+    assert torch.equal(together, alone)
+    monkeypatch.setattr(policy_module, "rows_alone", lambda m: contextlib.nullcontext(m))
+    plain, _ = policy.conditions(states, frames)                   # one many-row product per layer, oneDNN convs
+    torch.testing.assert_close(plain, together)                    # fp32 tolerances (rtol 1.3e-6, atol 1e-5)
+
+
+def test_the_policy_keeps_no_episode(policy, plan):
+    assert not any(isinstance(v, type(policy.reset(Task("point", plan, np.zeros(2))))) for v in vars(policy).values())
+    with pytest.raises(TypeError):
+        policy.sample(*_frames(1, 1)[0], np.zeros(3), 2, torch.Generator())      # no state given

@@ -1,20 +1,21 @@
 """`PlannerPolicy`: a trained ThreeDiff planner that the evaluator drives (paper §5.1, §6; CONTRACT).
 
     policy = PlannerPolicy.load("data_samples/planner_lite_route.pt")
-    policy.reset(Task(goal_type="point", floor_plan=plan, goal_xy=goal, category=None, goal_image=None))
-    wps = policy.sample(obs["rgb"], obs["depth"], obs["pose"], n=30, generator=torch.Generator().manual_seed(0))
-    # wps: (30, 16, 2) agent-frame waypoints (x forward, y left, m), cumulative, waypoint 0 the first step ahead
+    states = [policy.reset(Task("point", plan, goal_xy=goal)) for goal in goals]            # B episodes
+    wps = policy.sample_batch(states, [(obs["rgb"], obs["depth"], obs["pose"]) for obs in views], n=30,
+                              generators=[torch.Generator().manual_seed(b) for b in range(len(states))])
+    # wps: (B, 30, 16, 2) agent-frame waypoints (x forward, y left, m), cumulative, waypoint 0 the first step ahead
 
 What the policy is given (and nothing else): the task (goal type, the level's floor plan,
 the goal position only when `Task.goal_xy` is set, the category or the goal image) and, per
 step, the RGB-D view and the agent's world pose. Each episode's history lives in its own
-`EpisodeState`, which `reset` returns and the caller owns: each step's frame is encoded once
-and its features cached there (`history` frames, oldest dropped), so a step costs one frame's
-encoders plus N samples of K = 10 denoising steps in one batch. One loaded policy serves any
-number of episodes: `sample_batch(states, frames, n, generators)` answers B episodes' steps in
-one U-Net pass per denoising step (what the lock-step evaluator calls), and `sample(...,
-state=)` one of them; without `state`, `sample` uses the last `reset`'s episode, as above.
-The inputs are built by `models.inputs`, the functions training samples are built with.
+`EpisodeState`, which `reset` returns and the caller owns; the policy holds no episode. A step
+of B episodes (`sample_batch`) builds their B conditions in one pass (`conditions`, a pure
+function of the states and the new frames: one encoder call for the B frames, one
+`model.condition` call), records each new frame's features in its state (`observe`: encoded
+once, `history` frames kept, oldest dropped), and denoises the B x n samples of K = 10 steps in
+one U-Net pass per step. `sample(state, rgb, depth, pose, n, generator)` is the same step for one
+episode. The inputs are built by `models.inputs`, the functions training samples are built with.
 
 Floor-plan views at inference (`models.planviews`): `global` encodes the resized plan once per
 task; `egocentric` crops it at each pose; `route` needs `Task.goal_xy` (point goals always; object and
@@ -36,6 +37,7 @@ from .labels import EMBED_DIM, LabelEmbeddings
 from .planner import PlannerConfig, ThreeDiffPlanner
 from .planviews import EgocentricView, RouteField, global_view, plan_image_view, uses_route
 from .refiner import TrajectoryRefiner
+from .rowwise import rows_alone
 from .sdf import LocalSDF
 
 
@@ -67,15 +69,14 @@ def route_tensor(route, pose, lookahead: float, device) -> torch.Tensor:
 
 
 class PlannerPolicy:
-    """A planner loaded from a checkpoint; `reset(task)` then `sample(...)` at each step."""
+    """A planner loaded from a checkpoint; `reset(task)` gives an episode's state, `sample_batch` steps episodes."""
 
     def __init__(self, model: ThreeDiffPlanner, device="cpu", refiner: TrajectoryRefiner | None = None):
         self.model = model.to(device).eval()
         self.config: PlannerConfig = model.config
         self.device = torch.device(device)
         self.refiner = refiner.to(device).eval() if refiner is not None else None   # §5.2, models/refiner.py
-        self._state: EpisodeState | None = None     # the default episode (the last reset), for one-episode calls
-        self._labels = None
+        self._labels = None                         # the category embeddings, loaded at the first object goal
 
     @classmethod
     def load(cls, path, device="cpu", refiner=None) -> "PlannerPolicy":
@@ -83,7 +84,7 @@ class PlannerPolicy:
 
         refiner: a refiner checkpoint path (`train-refiner`) or a `TrajectoryRefiner` to refine the
         planner's samples with; None uses the one stored in the planner checkpoint under "refiner",
-        if any (then `sample(..., refine=True)` returns refined trajectories).
+        if any (then `sample_batch(..., refine=True)` returns refined trajectories).
         """
         model, stored = load_planner(path)
         if refiner is None:
@@ -96,28 +97,18 @@ class PlannerPolicy:
     def reset(self, task: Task) -> "EpisodeState":
         """Start an episode: a fresh `EpisodeState` (empty frame-feature cache, the goal and floor-plan inputs).
 
-        The caller owns the state and passes it to `sample` / `sample_batch`; one policy serves any number
-        of episodes at once. The state is also kept as this policy's default episode, for the
-        one-episode calls (`sample(...)` without `state`).
+        The caller owns the state and passes it to every call of that episode; the policy keeps none, so
+        one policy serves any number of episodes at once.
         """
-        if task.goal_type not in GOAL_TYPES:
-            raise ValueError(f"goal_type must be one of {GOAL_TYPES}, not {task.goal_type!r}")
+        _check_task(task, self.config.modalities)
         c, dev = self.config, self.device
-        if task.goal_type == "point" and task.goal_xy is None:
-            raise ValueError("a point-goal Task needs goal_xy")
-        if task.goal_type == "object" and not task.category:
-            raise ValueError("an object-goal Task needs a category")
-        if task.goal_type == "image" and task.goal_image is None:
-            raise ValueError("an image-goal Task needs goal_image")
-        if task.goal_type not in c.modalities:
-            raise ValueError(f"this planner was trained for {c.modalities} goals, not {task.goal_type!r}")
         goal_xy = None if task.goal_xy is None else np.asarray(task.goal_xy, float).reshape(2)
         label = torch.zeros(1, EMBED_DIM, device=dev)
         if task.goal_type == "object":
             if self._labels is None:
                 self._labels = LabelEmbeddings()
             label = torch.from_numpy(self._labels.vector(task.category)).to(dev)[None]
-        with torch.no_grad():
+        with torch.no_grad(), rows_alone(self.model):
             goal_image_feat = None
             if task.goal_type == "image":
                 g = torch.from_numpy(image_input(np.asarray(task.goal_image, np.uint8), c.image_size)).to(dev)
@@ -126,9 +117,9 @@ class PlannerPolicy:
             if c.plan_view == "global":
                 p = torch.from_numpy(global_view(task.floor_plan, c.plan_size)).to(dev)[None, None]
                 plan_feat = self.model.encode_plan(p)
-        state = EpisodeState(
+        return EpisodeState(
             task=task, frames=deque(maxlen=c.history), poses=deque(maxlen=c.history),
-            walked=deque(maxlen=64),
+            walked=deque(maxlen=WALKED),
             goal_mask=torch.tensor([[GOAL_TYPES.index(task.goal_type) == i for i in range(3)]],
                                    dtype=torch.float32, device=dev),
             goal_xy=goal_xy, label=label, goal_image_feat=goal_image_feat, plan_feat=plan_feat,
@@ -136,90 +127,31 @@ class PlannerPolicy:
             ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution)
                  if plan_image_view(c.plan_view) == "egocentric"
                  else None))
-        self._state = state
-        return state
 
-    def _episode(self, state: "EpisodeState | None") -> "EpisodeState":
-        state = self._state if state is None else state
-        if state is None:
-            raise RuntimeError("call reset(task) before sample()")
-        return state
-
-    @property
-    def task(self) -> Task | None:
-        """The task of the default episode (the last `reset`), or None."""
-        return None if self._state is None else self._state.task
-
-    @property
-    def _frames(self):
-        return self._episode(None).frames
-
-    @property
-    def route(self) -> RouteField | None:
-        """The route field of the default episode (plan_view "route" or "ego_route" with a known goal position),
-        else None."""
-        return None if self._state is None else self._state.route
-
-    def route_subgoal(self, pose, state: "EpisodeState | None" = None) -> np.ndarray | None:
-        """(2,) agent-frame sub-goal the route view gives at `pose`, or None when there is none."""
-        route = self._episode(state).route if (state is not None or self._state is not None) else None
+    def route_subgoal(self, state: "EpisodeState", pose) -> np.ndarray | None:
+        """(2,) agent-frame sub-goal the episode's route view gives at world `pose` (3,), or None when there is none."""
+        route = state.route
         return None if route is None else route.subgoal(np.asarray(pose, float), self.config.route_lookahead)
 
+    # ------------------------------------------------------------------ one step of B episodes
     @torch.no_grad()
-    def condition(self, rgb, depth, pose, state: "EpisodeState | None" = None) -> torch.Tensor:
-        """Encode the new frame (once: its features join the episode's cache) and return the condition (1, cond_dim).
+    def sample_batch(self, states: list, frames: list, n: int, generators: list, refine: bool = True) -> np.ndarray:
+        """One inference step of B episodes: (B, n, 16, 2) float64 agent-frame waypoints (x forward, y left,
+        m; cumulative positions, waypoint 0 the first step ahead), episode b's at its pose.
 
-        state: the episode (`reset`'s return; None: the default episode).
-        """
-        st = self._episode(state)
-        c, dev, m = self.config, self.device, self.model
-        r, d = frame_tensors(rgb, depth, c.image_size, dev)
-        pose = np.asarray(pose, float).reshape(3)
-        st.frames.append(m.encode_frames(r, d))
-        st.poses.append(pose)
-        st.walked.append(pose[:2])
-        feats, hist_pose, hist_mask = history_tensors(st.frames, st.poses, pose, c.history, dev)
-        gp = goal_point_tensor(st.goal_xy if st.task.goal_type == "point" else None, pose, dev)
-        gfeat = torch.zeros(1, 2 * c.feat_dim, device=dev)
-        if st.goal_image_feat is not None:
-            gfeat = torch.cat([m.encode_goal_view(r), st.goal_image_feat], -1)
-        plan_feat, route = st.plan_feat, None
-        if st.ego is not None:
-            plan_feat = m.encode_plan(torch.from_numpy(st.ego.crop(pose)).to(dev)[None, None])
-        if uses_route(c.plan_view):
-            route = route_tensor(st.route, pose, c.route_lookahead, dev)
-        path = None
-        if c.path_points:
-            path = torch.from_numpy(path_input(np.stack(list(st.walked)), pose, c.path_points, PATH_SPACING)
-                                    .astype(np.float32)).to(dev)[None]
-        return m.condition(feats, hist_pose, hist_mask, gp, gfeat, st.label, st.goal_mask, plan_feat, route, path)
+        states: B `EpisodeState`s (distinct episodes, `reset`'s returns); frames: B (rgb (H, W, 3) uint8,
+        depth (H, W) or (H, W, 1) float32 metres, pose (3,) world [x, y, yaw]); generators: B CPU
+        torch.Generators, one per episode (the samples are then reproducible). With a refiner and
+        refine=True, each episode's n samples are refined (§5.2: depth -> BEV -> SDF, one map per episode)
+        and the refined trajectories returned; refine=False returns the planner's own.
 
-    @torch.no_grad()
-    def sample(self, rgb, depth, pose, n: int, generator: torch.Generator, refine: bool = True,
-               state: "EpisodeState | None" = None) -> np.ndarray:
-        """(n, 16, 2) float64 agent-frame waypoints at `pose` (x forward, y left, m; cumulative positions).
-
-        rgb (H, W, 3) uint8; depth (H, W) or (H, W, 1) float32 metres; pose (3,) world [x, y, yaw];
-        generator: a CPU torch.Generator (the samples are then reproducible). With a refiner and
-        refine=True, the planner's n samples are each refined (§5.2: depth -> BEV -> SDF, one map for
-        all n) and the refined trajectories returned; refine=False returns the planner's own.
-        state: the episode (`reset`'s return; None: the default episode). The same numbers as
-        `sample_batch` with this one episode.
-        """
-        return self.sample_batch([self._episode(state)], [(rgb, depth, pose)], n, [generator], refine)[0]
-
-    @torch.no_grad()
-    def sample_batch(self, states: list, frames: list, n: int, generators: list, refine: bool = True) -> list:
-        """One inference step of B episodes at once: a list of B (n, 16, 2) float64 arrays (as `sample`).
-
-        states: B `EpisodeState`s (distinct episodes); frames: B (rgb, depth, pose) as `sample` takes
-        them; generators: B CPU generators, one per episode. Each episode's frame is encoded and its
-        condition built on its own (torch's matrix products round a one-row batch differently from a
-        many-row one, so this keeps an episode's numbers independent of its batch mates); the B x n
-        trajectories are then denoised together, one U-Net pass per step, each episode's condition
-        broadcast over its n samples, and refined likewise with one SDF per episode. Episode b's result
-        equals a one-episode call's: bit for bit at the protocol's n = 30 on this project's CPU, within
-        ~1e-7 m at some other n, where oneDNN's convolutions round a batch's rows differently (tested).
+        The step is: `conditions` (a pure function of the states and frames: the B frames encoded in one
+        call, the B conditions in one `model.condition` call), then `observe` (each state records its new
+        frame's features, pose and depth: the only change to the states), then the B x n trajectories
+        denoised together, one U-Net pass per denoising step. Episode b's result is the one it gets in a
+        batch of its own, bit for bit on one machine (`models.rowwise`; at the protocol's n = 30, where
+        the U-Net's convolutions round a batch's rows alike; within ~1e-7 m at some other n), and within
+        fp32 rounding of that on another CPU.
         """
         B = len(states)
         if not (B == len(frames) == len(generators)) or B == 0:
@@ -227,34 +159,132 @@ class PlannerPolicy:
                              f"{B}, {len(frames)}, {len(generators)}")
         if len({id(s) for s in states}) != B:
             raise ValueError("sample_batch got the same episode state twice; each episode needs its own reset()")
-        cond = torch.cat([self.condition(rgb, depth, pose, st) for st, (rgb, depth, pose) in zip(states, frames)])
-        out = self.model.sample_actions_batch(cond, n, generators)                     # (B, n, T, 2)
-        for st, (_, depth, _) in zip(states, frames):
-            d = np.asarray(depth, np.float32)
-            st.depth, st.sdf = (d[..., 0] if d.ndim == 3 else d), None
+        cond, feats = self.conditions(states, frames)                                   # (B, C), B frame features
+        for st, f, (_, depth, pose) in zip(states, feats, frames):
+            self.observe(st, f, pose, depth)
+        out = self.model.sample_actions_batch(cond, n, generators)                      # (B, n, T, 2)
         if self.refiner is not None and refine:
             sdfs = torch.cat([self.refiner.sdf_from_depth(st.depth) for st in states])   # (B, rows, cols)
             out = self.refiner.refine_batch(out.cpu(), sdfs, generators)
             for b, st in enumerate(states):
                 st.sdf = LocalSDF(sdfs[b], self.refiner.grid)
-        return list(out.double().cpu().numpy())
+        return out.double().cpu().numpy()
 
-    def sdf(self, state: "EpisodeState | None" = None) -> LocalSDF:
-        """The SDF of the last depth frame given to `sample` (`models.sdf.LocalSDF`, agent frame of that pose).
+    def sample(self, state: "EpisodeState", rgb, depth, pose, n: int, generator: torch.Generator,
+               refine: bool = True) -> np.ndarray:
+        """(n, 16, 2) float64 waypoints of one episode: `sample_batch` with this episode alone."""
+        return self.sample_batch([state], [(rgb, depth, pose)], n, [generator], refine)[0]
 
-        `sdf().clearance(trajs)` reads the distance to the nearest obstacle seen at waypoints (..., 2),
-        e.g. to pick the safest of the samples. The refiner's grid and camera when there is a refiner,
-        the paper's 20 x 50 grid and the kit's camera otherwise. state: the episode (None: the default).
+    @torch.no_grad()
+    def conditions(self, states: list, frames: list) -> tuple[torch.Tensor, list]:
+        """The conditions (B, cond_dim) of B episodes at their new frames, and each new frame's features.
+
+        A pure function: the states are read, not changed (`observe` records a frame). The B frames are
+        encoded in one encoder call and the B episodes' inputs (histories with the new frame last, goal
+        inputs, plan views, route and path inputs) stacked into batched tensors for one `model.condition`
+        call, every row computed as it would be alone (`models.rowwise.rows_alone`). Returns (cond,
+        [{"rgb", "depth"} (1, F) each] per episode).
         """
-        st = self._state if state is None else state
-        if st is None or st.depth is None:
-            raise RuntimeError("sdf() needs a depth frame: call sample() first")
-        if st.sdf is None:
+        c, dev, m = self.config, self.device, self.model
+        t = [frame_tensors(rgb, depth, c.image_size, dev) for rgb, depth, _ in frames]
+        r, d = torch.cat([x[0] for x in t]), torch.cat([x[1] for x in t])              # (B, 3, S, S), (B, 1, S, S)
+        poses = [np.asarray(pose, float).reshape(3) for _, _, pose in frames]
+        with rows_alone(m):
+            f = m.encode_frames(r, d)                                                   # {"rgb", "depth"} (B, F)
+            new = [{k: v[b:b + 1] for k, v in f.items()} for b in range(len(frames))]
+            hist = [history_tensors(_then(st.frames, x, c.history), _then(st.poses, p, c.history), p, c.history, dev)
+                    for st, x, p in zip(states, new, poses)]                              # the new frame last
+            feats = {k: torch.cat([h[0][k] for h in hist]) for k in ("rgb", "depth")}  # (B, L, F) each
+            hist_pose, hist_mask = torch.cat([h[1] for h in hist]), torch.cat([h[2] for h in hist])
+            gp = torch.cat([goal_point_tensor(st.goal_xy if st.task.goal_type == "point" else None, p, dev)
+                            for st, p in zip(states, poses)])                            # (B, 2)
+            cond = m.condition(feats, hist_pose, hist_mask, gp, self._goal_image_inputs(states, r),
+                               torch.cat([st.label for st in states]), torch.cat([st.goal_mask for st in states]),
+                               self._plan_inputs(states, poses), self._route_inputs(states, poses),
+                               self._path_inputs(states, poses))
+        return cond, new
+
+    def observe(self, state: "EpisodeState", features: dict, pose, depth) -> None:
+        """Record a step's frame in its episode: its features (`conditions`), world pose (3,) and depth (H, W) m."""
+        pose = np.asarray(pose, float).reshape(3)
+        state.frames.append(features)
+        state.poses.append(pose)
+        state.walked.append(pose[:2])
+        d = np.asarray(depth, np.float32)
+        state.depth, state.sdf = (d[..., 0] if d.ndim == 3 else d), None
+
+    def _goal_image_inputs(self, states, rgb: torch.Tensor) -> torch.Tensor:
+        """(B, 2F): [E(I_t), E(g_image)] of the image-goal episodes (their views in one call), zeros elsewhere."""
+        F = self.config.feat_dim
+        out = torch.zeros(len(states), 2 * F, device=self.device)
+        image = [b for b, st in enumerate(states) if st.goal_image_feat is not None]
+        if image:
+            now = self.model.encode_goal_view(rgb[image])                                # (I, F)
+            out[image] = torch.cat([now, torch.cat([states[b].goal_image_feat for b in image])], -1)
+        return out
+
+    def _plan_inputs(self, states, poses) -> torch.Tensor | None:
+        """(B, F) plan features: the task's global ones, or the egocentric crops at `poses` in one call."""
+        if states[0].ego is not None:
+            crops = np.stack([st.ego.crop(p) for st, p in zip(states, poses)])          # (B, P, P)
+            return self.model.encode_plan(torch.from_numpy(crops).to(self.device)[:, None])
+        if states[0].plan_feat is not None:
+            return torch.cat([st.plan_feat for st in states])
+        return None
+
+    def _route_inputs(self, states, poses) -> torch.Tensor | None:
+        """(B, 3) route inputs at `poses` (`models.inputs.route_input`), or None without a route view."""
+        if not uses_route(self.config.plan_view):
+            return None
+        return torch.cat([route_tensor(st.route, p, self.config.route_lookahead, self.device)
+                          for st, p in zip(states, poses)])
+
+    def _path_inputs(self, states, poses) -> torch.Tensor | None:
+        """(B, K, 2) walked-path inputs, the new pose last (`models.inputs.path_input`), or None without one."""
+        c = self.config
+        if not c.path_points:
+            return None
+        paths = [path_input(np.stack(_then(st.walked, p[:2], WALKED)), p, c.path_points, PATH_SPACING)
+                 for st, p in zip(states, poses)]
+        return torch.from_numpy(np.stack(paths).astype(np.float32)).to(self.device)
+
+    def sdf(self, state: "EpisodeState") -> LocalSDF:
+        """The SDF of the episode's last depth frame (`models.sdf.LocalSDF`, agent frame of that pose).
+
+        `sdf(state).clearance(trajs)` reads the distance to the nearest obstacle seen at waypoints (..., 2),
+        e.g. to pick the safest of the samples. The refiner's grid and camera when there is a refiner,
+        the paper's 20 x 50 grid and the kit's camera otherwise.
+        """
+        if state.depth is None:
+            raise RuntimeError("sdf() needs a depth frame: call sample_batch() with this episode first")
+        if state.sdf is None:
             if self.refiner is not None:
-                st.sdf = LocalSDF(self.refiner.sdf_from_depth(st.depth)[0], self.refiner.grid)
+                state.sdf = LocalSDF(self.refiner.sdf_from_depth(state.depth)[0], self.refiner.grid)
             else:
-                st.sdf = LocalSDF.from_depth(st.depth)
-        return st.sdf
+                state.sdf = LocalSDF.from_depth(state.depth)
+        return state.sdf
+
+
+WALKED = 64   # world positions an episode keeps for the path input (far more than its K points 10 cm apart need)
+
+
+def _then(kept, item, k: int) -> list:
+    """The last k of `kept` (a state's deque) followed by `item`, without changing `kept`."""
+    return [*kept, item][-k:]
+
+
+def _check_task(task: Task, modalities) -> None:
+    """Raise ValueError unless `task` is complete for its goal type and a goal type the planner serves."""
+    if task.goal_type not in GOAL_TYPES:
+        raise ValueError(f"goal_type must be one of {GOAL_TYPES}, not {task.goal_type!r}")
+    if task.goal_type == "point" and task.goal_xy is None:
+        raise ValueError("a point-goal Task needs goal_xy")
+    if task.goal_type == "object" and not task.category:
+        raise ValueError("an object-goal Task needs a category")
+    if task.goal_type == "image" and task.goal_image is None:
+        raise ValueError("an image-goal Task needs goal_image")
+    if task.goal_type not in modalities:
+        raise ValueError(f"this planner was trained for {modalities} goals, not {task.goal_type!r}")
 
 
 @dataclass
