@@ -432,20 +432,23 @@ class FakePolicy:
         self.calls = []
 
     def reset(self, task):
-        self.goal = np.asarray(task.goal_xy, float)
+        return {"goal": np.asarray(task.goal_xy, float)}                  # the episode's state, the caller's
 
-    def sample(self, rgb, depth, pose, n, generator, refine=True):
+    def sample_batch(self, states, frames, n, generators, refine=True):
         import torch
 
         from floverse_lite.geometry.frames import to_agent_frame
 
-        self.calls.append((n, refine, depth.shape))
-        g = to_agent_frame(self.goal[None], pose)[0]
-        base = (g / np.linalg.norm(g))[None] * 0.1 * np.arange(1, 17)[:, None]          # (16, 2)
-        noise = torch.randn((n, 16, 2), generator=generator).numpy() * 0.02
-        return base[None] + noise
+        out = []
+        for st, (rgb, depth, pose), generator in zip(states, frames, generators):
+            self.calls.append((n, refine, depth.shape))
+            g = to_agent_frame(st["goal"][None], pose)[0]
+            base = (g / np.linalg.norm(g))[None] * 0.1 * np.arange(1, 17)[:, None]      # (16, 2)
+            noise = torch.randn((n, 16, 2), generator=generator).numpy() * 0.02
+            out.append(base[None] + noise)
+        return np.stack(out)                                                # (B, n, 16, 2)
 
-    def sdf(self):
+    def sdf(self, state):
         return lambda p: np.full(len(p), 1.0)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from floverse_lite.evaluation import runner
+from floverse_lite.evaluation import episodes, runner
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import EvalConfig, evaluate, read_records
 from floverse_lite.samples import SAMPLES_DIR
@@ -80,19 +80,25 @@ def _wall_start(scenes):
     raise AssertionError("no wall found")
 
 
-@pytest.mark.parametrize("redraws", [runner.MAX_REDRAWS, 0])
-def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, tmp_path, monkeypatch, redraws):
-    wall = _wall_start(scenes)
-    draw = runner.draw_episodes
+def _first_draw_against_the_wall(monkeypatch, wall):
+    """Episode 0's first draw starts at `wall` (every other draw as drawn): the simulator refuses it."""
+    draw = episodes.draw_episodes
 
-    def against_the_wall(maps, scene_name, indices, cfg):
-        out = draw(maps, scene_name, indices, cfg)
+    def against_the_wall(level_maps, scene_name, indices, cfg):
+        out = draw(level_maps, scene_name, indices, cfg)
         k, ep, reason = out[0]
-        out[0] = (k, type(ep)(**{**ep.__dict__, "start": np.array([wall[0], wall[1], 0.0])}), reason)
+        if k == 0:
+            out[0] = (k, type(ep)(**{**ep.__dict__, "start": np.array([wall[0], wall[1], 0.0])}), reason)
         return out
 
-    monkeypatch.setattr(runner, "draw_episodes", against_the_wall)
-    monkeypatch.setattr(runner, "MAX_REDRAWS", redraws)
+    monkeypatch.setattr(episodes, "draw_episodes", against_the_wall)
+
+
+@pytest.mark.parametrize("redraws", [episodes.MAX_REDRAWS, 0])
+def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, tmp_path, monkeypatch, redraws):
+    wall = _wall_start(scenes)
+    _first_draw_against_the_wall(monkeypatch, wall)
+    monkeypatch.setattr(episodes, "MAX_REDRAWS", redraws)
     cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=20))
     summary = evaluate("straight", scenes, tmp_path / "out", cfg, progress=False)
     recs = read_records(tmp_path / "out" / "episodes.jsonl")
@@ -107,6 +113,36 @@ def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, t
         assert len(recs) == 1 and summary["not_made"] == 1
         assert not_made[0]["episode_id"] == "apartment_0000_0000_point"
         assert "touches scene geometry" in not_made[0]["reason"]
+
+
+@pytest.mark.parametrize("agent", ["straight", "learned"])
+def test_a_redrawn_episode_replays_to_the_record_evaluate_wrote(scenes, tmp_path, monkeypatch, agent):
+    """evaluate and replay_episode set episodes up alike (`episodes.prepare_episodes`): the episode drawn again
+    after the simulator refused its first draw replays to its record (all but the wall time `seconds`)."""
+    from floverse_lite.evaluation.learned import learned_factory
+
+    wall = _wall_start(scenes)
+    _first_draw_against_the_wall(monkeypatch, wall)
+    if agent == "learned":
+        agent = learned_factory(SAMPLES_DIR / "planner_lite_route.pt")
+    cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=30))
+    evaluate(agent, scenes, tmp_path / "out", cfg, progress=False)
+    recs = {r["episode_id"]: r for r in read_records(tmp_path / "out" / "episodes.jsonl")}
+    written = recs["apartment_0000_0000_point"]
+    assert np.hypot(written["start"][0] - wall[0], written["start"][1] - wall[1]) > 0.05    # it was redrawn
+    again, trace, plan = runner.replay_episode(agent, scenes, "apartment_0000_0000_point", cfg)
+    written.pop("seconds"), again.pop("seconds")
+    assert json.loads(json.dumps(again)) == written and len(trace) == again["inferences"]
+
+
+def test_draw_episodes_takes_every_level_s_maps(scenes):
+    from floverse_lite.geometry.sceneio import load_scene
+
+    level_maps = episodes.build_level_maps(load_scene(scenes / "apartment_0000"))
+    with pytest.raises(TypeError, match=r"\{level: LevelMaps\}.*\{0: maps\}"):
+        episodes.draw_episodes(level_maps[0], "apartment_0000", [0], EvalConfig())
+    [(k, ep, reason)] = episodes.draw_episodes(level_maps, "apartment_0000", [0], EvalConfig())
+    assert k == 0 and ep.episode_id == "apartment_0000_0000_point" and reason == ""
 
 
 def test_lockstep_jobs_join_scene_chunks_to_keep_the_batch_full():

@@ -1,4 +1,4 @@
-"""The refiner inside PlannerPolicy (§5.2, CONTRACT): sample(refine=True/False), sdf(), loading."""
+"""The refiner inside PlannerPolicy (§5.2, CONTRACT): sample(refine=True/False), sdf(state), loading."""
 import numpy as np
 import pytest
 import torch
@@ -37,25 +37,25 @@ def test_policy_refines_and_gives_the_frames_sdf(tmp_path):
     planner = ThreeDiffPlanner(PlannerConfig.lite(**TINY))
     refiner = TrajectoryRefiner(RefinerConfig(down_dims=(8, 16), embed_dim=16))
     pol = PlannerPolicy(planner, refiner=refiner)
-    pol.reset(Task("point", plan(), goal_xy=np.array([5.0, 1.0])))
+    st = pol.reset(Task("point", plan(), goal_xy=np.array([5.0, 1.0])))
     with pytest.raises(RuntimeError, match="sample"):
-        pol.sdf()
+        pol.sdf(st)
     rgb, depth, pose = np.zeros((96, 96, 3), np.uint8), wall_depth(), np.array([1.0, 1.0, 0.0])
-    a = pol.sample(rgb, depth, pose, 5, torch.Generator().manual_seed(0), refine=True)
-    pol.reset(Task("point", plan(), goal_xy=np.array([5.0, 1.0])))
-    b = pol.sample(rgb, depth, pose, 5, torch.Generator().manual_seed(0), refine=False)
+    a = pol.sample(st, rgb, depth, pose, 5, torch.Generator().manual_seed(0), refine=True)
+    st = pol.reset(Task("point", plan(), goal_xy=np.array([5.0, 1.0])))
+    b = pol.sample(st, rgb, depth, pose, 5, torch.Generator().manual_seed(0), refine=False)
     assert a.shape == b.shape == (5, 16, 2) and a.dtype == np.float64
     assert not np.allclose(a, b)                               # the refiner changed the planner's samples
-    s = pol.sdf()
+    s = pol.sdf(st)
     assert isinstance(s, LocalSDF) and s.values.shape == (20, 50)
     # the wall 1.03 m ahead lies in row 10 (x in [1.0, 1.1)): its centre reads 0, row 0's centre 1.0 m
     c = s.clearance(np.array([[1.05, 0.0], [0.05, 0.0]]))
     assert c[0] == pytest.approx(0.0, abs=1e-5) and c[1] == pytest.approx(1.0, abs=1e-5)
     # no refiner: sdf() still works (paper grid, kit camera)
     plain = PlannerPolicy(planner)
-    plain.reset(Task("point", plan(), goal_xy=np.array([5.0, 1.0])))
-    plain.sample(rgb, depth, pose, 2, torch.Generator().manual_seed(0))
-    np.testing.assert_allclose(plain.sdf().values.numpy(), s.values.numpy())
+    ps = plain.reset(Task("point", plan(), goal_xy=np.array([5.0, 1.0])))
+    plain.sample(ps, rgb, depth, pose, 2, torch.Generator().manual_seed(0))
+    np.testing.assert_allclose(plain.sdf(ps).values.numpy(), s.values.numpy())
 
     # loading: a refiner path beside the planner checkpoint, or one stored inside it
     ck = tmp_path / "planner.pt"
@@ -68,8 +68,8 @@ def test_policy_refines_and_gives_the_frames_sdf(tmp_path):
     save_checkpoint(tmp_path / "both.pt", {**state, "refiner": rstate})
     p3 = PlannerPolicy.load(tmp_path / "both.pt")
     for p in (p2, p3):
-        p.reset(Task("point", plan(), goal_xy=np.array([5.0, 1.0])))
-        np.testing.assert_allclose(p.sample(rgb, depth, pose, 5, torch.Generator().manual_seed(0)), a, atol=1e-6)
+        ps = p.reset(Task("point", plan(), goal_xy=np.array([5.0, 1.0])))
+        np.testing.assert_allclose(p.sample(ps, rgb, depth, pose, 5, torch.Generator().manual_seed(0)), a, atol=1e-6)
     with pytest.raises(FloverseError, match="does not exist"):
         PlannerPolicy.load(ck, refiner=tmp_path / "missing.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
@@ -93,5 +93,5 @@ def test_safest_aggregation_reads_the_real_policys_sdf():
     traj = agent.act(obs)
     assert traj.shape[1] == 2 and np.isfinite(traj).all()
     # the read-out is the frame's SDF: 0 on the wall 1.03 m ahead, 1 m at the agent
-    read = _sdf_function(pol)
+    read = _sdf_function(pol, agent.state)
     np.testing.assert_allclose(read(np.array([[1.05, 0.0], [0.05, 0.0]])), [0.0, 1.0], atol=1e-5)

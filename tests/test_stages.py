@@ -5,10 +5,10 @@ from floverse_lite.bench.stages import STAGES, setup, time_stages
 
 
 def test_time_stages_shapes_and_closed_loop():
-    policy, env, ep, _ = setup()
+    policy, task, env, ep, _ = setup()
     try:
         start = ep.start[:2].copy()
-        t = time_stages(policy, env, ep, repeats=3, n=2, execute=10)
+        t = time_stages(policy, task, env, ep, repeats=3, n=2, execute=10)
         moved = np.linalg.norm(env.pose[:2] - start)
     finally:
         env.close()

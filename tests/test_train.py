@@ -46,8 +46,8 @@ def test_log_checkpoint_and_resume(run):
     from floverse_lite.geometry.floorplan import FloorPlan
 
     plan = FloorPlan.load(DATA / "scenes" / "apartment_0000" / "floorplan_0.png")
-    pol.reset(Task("point", plan, goal_xy=plan.pixel_to_world(np.array(plan.image.shape) / 2)))
-    w = pol.sample(np.zeros((96, 96, 3), np.uint8), np.ones((96, 96), np.float32),
+    st = pol.reset(Task("point", plan, goal_xy=plan.pixel_to_world(np.array(plan.image.shape) / 2)))
+    w = pol.sample(st, np.zeros((96, 96, 3), np.uint8), np.ones((96, 96), np.float32),
                    np.array([*plan.pixel_to_world(np.array(plan.image.shape) / 3), 0.0]), 4,
                    torch.Generator().manual_seed(0))
     assert w.shape == (4, 16, 2) and np.isfinite(w).all()

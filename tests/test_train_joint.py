@@ -121,10 +121,8 @@ def test_checkpoint_carries_the_refiner_into_the_policy(joint_run, tmp_path):
     for path in (out / "checkpoint.pt", stripped):
         pol = PlannerPolicy.load(path)
         assert pol.refiner is not None and pol.refiner.config == RefinerConfig()
-        pol.reset(task)
-        a = pol.sample(rgb, depth, pose, 4, torch.Generator().manual_seed(0), refine=True)
-        pol.reset(task)
-        b = pol.sample(rgb, depth, pose, 4, torch.Generator().manual_seed(0), refine=False)
+        a = pol.sample(pol.reset(task), rgb, depth, pose, 4, torch.Generator().manual_seed(0), refine=True)
+        b = pol.sample(pol.reset(task), rgb, depth, pose, 4, torch.Generator().manual_seed(0), refine=False)
         assert a.shape == b.shape == (4, 16, 2) and np.isfinite(a).all()
         assert not np.allclose(a, b)
 

@@ -5,7 +5,7 @@ reports 0.18 s per step on an RTX 4090, about 0.09 s for each of its two stages)
 
 One inference, in the order the evaluator runs it (`evaluation.learned.LearnedAgent.act`, `protocol.run_episode`):
 
-- encode: the new RGB-D frame's encoders and the condition (`PlannerPolicy.condition`);
+- encode: the new RGB-D frame's encoders and the condition (`PlannerPolicy.conditions`, then `observe`);
 - plan: N trajectories by K = 10 denoising steps in one batch (`ThreeDiffPlanner.sample_actions`);
 - refine: depth -> BEV -> SDF and the refiner's denoising of the N samples (`TrajectoryRefiner.refine_frame`),
   then the mean of the N (`evaluation.aggregation.aggregate`, the paper's choice);
@@ -13,7 +13,7 @@ One inference, in the order the evaluator runs it (`evaluation.learned.LearnedAg
   per waypoint; after a collision the agent is put back, as the safety mechanism does) and rendering the
   frame the next inference sees.
 
-These are the calls `PlannerPolicy.sample` makes, timed apart: the policy is driven closed loop through an
+These are the calls `PlannerPolicy.sample_batch` makes for one episode, timed apart: the policy is driven closed loop through an
 episode of a bundled apartment (restarted, untimed, when the episode ends). The paper's figure covers the
 first three stages; its simulator (Habitat) is not in it.
 """
@@ -27,12 +27,12 @@ import numpy as np
 STAGES = ("encode", "plan", "refine", "simulator")
 
 
-def time_stages(policy, env, episode, repeats: int = 20, n: int = 30, execute: int = 10, seed: int = 0,
+def time_stages(policy, task, env, episode, repeats: int = 20, n: int = 30, execute: int = 10, seed: int = 0,
                 warmup: int = 1) -> dict:
     """Seconds of each stage of `repeats` inferences (after `warmup` untimed ones), closed loop in `env`.
 
-    policy: a `PlannerPolicy` already `reset` for the episode's task; env: a `ProtocolEnv`; episode: the
-    `Episode` it restarts from. Returns {stage: (repeats,) float64 seconds, "waypoints": (repeats,) int
+    policy: a `PlannerPolicy`; task: the episode's `Task` (the policy is reset with it at every start);
+    env: a `ProtocolEnv`; episode: the `Episode` it restarts from. Returns {stage: (repeats,) float64 seconds, "waypoints": (repeats,) int
     waypoints executed per inference (fewer than `execute` when a collision or the episode's end stops it)}.
     """
     import torch
@@ -42,11 +42,13 @@ def time_stages(policy, env, episode, repeats: int = 20, n: int = 30, execute: i
 
     g = torch.Generator().manual_seed(seed)
     obs, _ = env.reset(options={"episode": episode})
+    state = policy.reset(task)
     out = {k: [] for k in (*STAGES, "waypoints")}
     for i in range(warmup + repeats):
         rgb, depth, pose = obs["rgb"], obs["depth"][..., 0], env.pose.copy()     # rendered here, before timing
         t0 = time.perf_counter()
-        cond = policy.condition(rgb, depth, pose)                                # (1, cond_dim)
+        cond, feats = policy.conditions([state], [(rgb, depth, pose)])           # (1, cond_dim)
+        policy.observe(state, feats[0], pose, depth)
         t1 = time.perf_counter()
         coarse = policy.model.sample_actions(cond, n, g)                         # (n, 16, 2) agent frame, m
         t2 = time.perf_counter()
@@ -75,13 +77,13 @@ def time_stages(policy, env, episode, repeats: int = 20, n: int = 30, execute: i
             out["waypoints"].append(k)
         if done:
             obs, _ = env.reset(options={"episode": episode})
-            policy.reset(policy.task)
+            state = policy.reset(task)
     return {k: np.asarray(v, int if k == "waypoints" else float) for k, v in out.items()}
 
 
 def setup(scene_name: str = "apartment_0003", size: int = 96, seed: int = 0):
-    """(policy, env, episode, maps): the bundled planner with its refiner, reset for a point-goal episode
-    of a bundled apartment under the protocol (`size` x `size` frames, no segmentation)."""
+    """(policy, task, env, episode, maps): the bundled planner with its refiner and a point-goal episode of a
+    bundled apartment under the protocol (`size` x `size` frames, no segmentation), with its task."""
     from .. import samples
     from ..data.episodes import LevelMaps, episode_rng, sample_episode
     from ..evaluation.protocol import ProtocolConfig, ProtocolEnv
@@ -94,8 +96,7 @@ def setup(scene_name: str = "apartment_0003", size: int = 96, seed: int = 0):
                       floor_plan=maps.floorplan, navmap=maps.navmap)
     ep, _ = sample_episode(maps, "point", episode_rng(seed, scene.name, 0, 0), "speed", "eval")
     policy = PlannerPolicy.load(samples.PLANNER_CHECKPOINT, refiner=samples.REFINER_CHECKPOINT)
-    policy.reset(Task("point", maps.floorplan, ep.goal))
-    return policy, env, ep, maps
+    return policy, Task("point", maps.floorplan, ep.goal), env, ep, maps
 
 
 def main(argv=None) -> int:
@@ -107,9 +108,9 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
-    policy, env, ep, _ = setup()
+    policy, task, env, ep, _ = setup()
     try:
-        t = time_stages(policy, env, ep, args.repeats, args.samples)
+        t = time_stages(policy, task, env, ep, args.repeats, args.samples)
     finally:
         env.close()
     print(f"{args.repeats} inferences of {args.samples} samples, torch threads {torch.get_num_threads()}; "

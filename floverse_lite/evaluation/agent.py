@@ -19,6 +19,12 @@ An agent answers `act(obs)` with (K, 2) waypoints in its agent frame at
 `obs["pose"]` (metres, x forward, y left), cumulative positions (waypoint 0 is
 the first future position), K >= 1; the protocol executes the first
 `ProtocolConfig.execute` (10) of them.
+
+A group of agents, one per episode, stepped together (the lock-step evaluator,
+`evaluation.lockstep`) is answered by `act_batch(agents, observations)`: each
+agent class's own `act_batch` for its members (one batched inference for the
+learned agents of one policy, `LearnedAgent.act_batch`; classical agents loop
+over `act`, `act_each`), and `act` for an agent whose class has none.
 """
 from __future__ import annotations
 
@@ -40,3 +46,31 @@ class Agent(Protocol):
 
     def act(self, obs: dict) -> np.ndarray:
         """(K, 2) agent-frame waypoints at obs["pose"] (x forward, y left, metres, cumulative)."""
+
+    @staticmethod
+    def act_batch(agents: list, observations: list) -> list:
+        """Each agent's `act` answer to its observation (agents of this class; override to batch)."""
+        return act_each(agents, observations)
+
+
+def act_each(agents: list, observations: list) -> list:
+    """[agent.act(obs)] for each agent and its observation: the batch method of an agent that does not batch."""
+    if len(agents) != len(observations):
+        raise ValueError(f"{len(agents)} agents need {len(observations)} observations")
+    return [a.act(o) for a, o in zip(agents, observations)]
+
+
+def act_batch(agents: list, observations: list) -> list:
+    """Every agent's answer to its observation, in order: the agents grouped by class, each group answered by
+    its class's `act_batch(group, observations)` (`act_each` for a class without one)."""
+    if len(agents) != len(observations):
+        raise ValueError(f"{len(agents)} agents need {len(observations)} observations")
+    groups: dict = {}
+    for i, a in enumerate(agents):
+        groups.setdefault(type(a), []).append(i)
+    out: list = [None] * len(agents)
+    for cls, idx in groups.items():
+        answers = getattr(cls, "act_batch", act_each)([agents[i] for i in idx], [observations[i] for i in idx])
+        for i, w in zip(idx, answers):
+            out[i] = w
+    return out

@@ -45,7 +45,7 @@ from ..geometry.astar import PLANNING_CELL, GoalField, plan_path, resample_path
 from ..geometry.frames import to_agent_frame
 from ..geometry.grid import GridFrame, any_pool
 from ..sim.simulator import SimConfig
-from .agent import Task
+from .agent import Agent, Task
 from .occupancy import ObstacleGrid, clearance_map, depth_obstacles
 
 BASELINES = ("straight", "astar-plan", "astar-plan-depth", "astar-oracle")
@@ -61,8 +61,8 @@ def straight_waypoints(pose, goal_xy, n: int = 16, spacing: float = 0.10) -> np.
     return (g / dist)[None] * s[:, None] if dist > 0 else np.zeros((n, 2))
 
 
-class StraightAgent:
-    """Straight line to the goal point."""
+class StraightAgent(Agent):
+    """Straight line to the goal point (`act_batch`: each agent's `act`)."""
 
     name = "straight"
     privileged = False
@@ -80,8 +80,9 @@ class StraightAgent:
         return straight_waypoints(obs["pose"], self.goal, self.predict, self.spacing)
 
 
-class AStarAgent:
-    """A* replanned every inference on the floor plan, the plan plus depth, or the true map (see the module)."""
+class AStarAgent(Agent):
+    """A* replanned every inference on the floor plan, the plan plus depth, or the true map (see the module;
+    `act_batch`: each agent's `act`)."""
 
     def __init__(self, source: str, camera: SimConfig | None = None, maps: LevelMaps | None = None,
                  predict: int = 16, spacing: float = 0.10, cell: float = PLANNING_CELL, max_range: float = 5.0,
@@ -187,8 +188,17 @@ def _clear_disc(free: np.ndarray, frame: GridFrame, xy, radius: float) -> None:
     free[rr, cc] |= (rr - rc[0]) ** 2 + (cc - rc[1]) ** 2 <= r * r
 
 
-def make_baseline(name: str, camera: SimConfig | None = None, maps: LevelMaps | None = None, predict: int = 16):
-    """A classical agent by name (one of BASELINES)."""
+def make_baseline(name: str, maps: LevelMaps | None = None, camera: SimConfig | None = None, config=None):
+    """A classical agent by name (one of BASELINES), called as an agent factory is: (maps, camera, config).
+
+    maps: the level's `LevelMaps` (astar-oracle plans on its true map); camera: the agent's camera
+    (`SimConfig`, for depth points and the agent radius); config: the `EvalConfig` of the evaluation
+    (its protocol's `predict` waypoints per answer; None: 16).
+    """
+    if maps is not None and not isinstance(maps, LevelMaps):
+        raise TypeError(f"make_baseline(name, maps, camera, config): maps must be one level's LevelMaps, "
+                        f"not {type(maps).__name__}")
+    predict = 16 if config is None else config.protocol.predict
     if name == "straight":
         return StraightAgent(predict)
     if name in BASELINES:

@@ -6,7 +6,7 @@ believed pose (the planner, then the refiner when the checkpoint has one and
 `refine` is on; the w/o refiner ablation turns it off), and
 `aggregation.aggregate` turns them into the one trajectory the protocol
 executes: "mean" (the paper), "sample", "safest" by the SDF of the last
-depth frame (`PlannerPolicy.sdf()`, the released code's choice), or "seen", the
+depth frame (`PlannerPolicy.sdf(state)`, the released code's choice), or "seen", the
 mean checked against every obstacle depth has shown in the episode (the agent
 keeps an `occupancy.ObstacleGrid` on the plan's planning grid, as A* on plan +
 depth does; its camera model is the one the runner gives every agent).
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry.frames import to_world_frame
-from .agent import Task
+from .agent import Agent, Task
 from .aggregation import aggregate
 from .baselines import plan_blocked
 from .occupancy import ObstacleGrid, depth_obstacles
@@ -30,8 +30,9 @@ from .protocol import ProtocolConfig
 _POLICIES: dict = {}   # one loaded policy per (checkpoint, process): jobs reuse it
 
 
-class LearnedAgent:
-    """Wraps a `PlannerPolicy`-like object (`floverse_lite.models.policy`: reset(task), sample(rgb, depth, pose, n, generator)) as an `Agent`.
+class LearnedAgent(Agent):
+    """Wraps a `PlannerPolicy`-like object (`floverse_lite.models.policy`: reset(task) -> state,
+    sample_batch(states, frames, n, generators, refine), sdf(state)) as an `Agent`.
 
     The agent owns its episode: `reset` keeps the `EpisodeState` the policy returns, and every
     inference passes it, so many agents can share one loaded policy (`act_batch`: one batched
@@ -44,7 +45,7 @@ class LearnedAgent:
         self.policy, self.config, self.refine, self.name, self.camera = policy, config, refine, name, camera
         self.privileged = False
         self._rng = np.random.default_rng(0)
-        self._generator = None
+        self.generator = None         # the policy's sampling generator (torch), seeded per episode by `seed`
         self.state = None
         self.seen = None              # "seen": the obstacles depth has shown this episode (world grid)
 
@@ -53,26 +54,47 @@ class LearnedAgent:
         import torch
 
         self._rng = np.random.default_rng(seed)
-        self._generator = torch.Generator().manual_seed(int(seed))
+        self.generator = torch.Generator().manual_seed(int(seed))
 
     def reset(self, task: Task) -> None:
-        if self._generator is None:
+        if self.generator is None:
             self.seed(0)
         self.state = self.policy.reset(_policy_task(task))
         if self.config.aggregation == "seen":
             self.seen = ObstacleGrid(plan_blocked(task.floor_plan)[1])     # the planning grid's frame, 5 cm
 
     def act(self, obs: dict) -> np.ndarray:
-        return act_batch([self], [obs])[0]
+        return LearnedAgent.act_batch([self], [obs])[0]
 
-    def _samples(self, obs: dict) -> np.ndarray:
-        """(n, 16, 2) samples of this agent alone (a policy without `sample_batch`)."""
-        cfg = self.config
-        kw = {} if self.state is None else {"state": self.state}
-        return np.asarray(self.policy.sample(obs["rgb"], obs["depth"], obs["pose"], cfg.n_samples, self._generator,
-                                             refine=self.refine, **kw), float)
+    @staticmethod
+    def act_batch(agents: list, observations: list) -> list:
+        """Each agent's answer to its observation, with one batched inference per policy they share.
 
-    def _aggregate(self, samples: np.ndarray, obs: dict | None = None) -> np.ndarray:
+        agents: reset `LearnedAgent`s (one per episode); observations: their requests
+        (`protocol.episode_steps`). Agents of one policy, refine flag and sample count are answered by one
+        `policy.sample_batch` (each episode sampling with its own generator), so the answers are those each
+        agent's `act` gives alone; each then aggregates its own samples.
+        """
+        if len(agents) != len(observations):
+            raise ValueError(f"{len(agents)} agents need {len(observations)} observations")
+        if any(a.state is None for a in agents):
+            raise RuntimeError("a LearnedAgent answers only after reset(task)")
+        groups: dict = {}
+        for i, a in enumerate(agents):
+            groups.setdefault((id(a.policy), a.refine, a.config.n_samples), []).append(i)
+        out: list = [None] * len(agents)
+        for idx in groups.values():
+            group, obs = [agents[i] for i in idx], [observations[i] for i in idx]
+            a0 = group[0]
+            samples = a0.policy.sample_batch([a.state for a in group], [(o["rgb"], o["depth"], o["pose"]) for o in obs],
+                                             a0.config.n_samples, [a.generator for a in group], refine=a0.refine)
+            for i, a, s, o in zip(idx, group, samples, obs):
+                out[i] = a.aggregate(s, o)
+        return out
+
+    def aggregate(self, samples: np.ndarray, obs: dict) -> np.ndarray:
+        """The one trajectory (K, 2) this agent executes from its policy's samples (n, K, 2) at `obs`
+        (`ProtocolConfig.aggregation`; "seen" adds this frame's depth obstacles to the episode's grid)."""
         cfg = self.config
         sdf = _sdf_function(self.policy, self.state) if cfg.aggregation == "safest" else None
         if cfg.aggregation == "seen":
@@ -89,38 +111,18 @@ class LearnedAgent:
         return lambda pts: self.seen.clearance(to_world_frame(np.asarray(pts, float), pose))
 
 
-def act_batch(agents: list, observations: list) -> list:
-    """Each agent's answer to its observation, with one batched inference where they share a policy.
-
-    agents: `LearnedAgent`s (one per episode) of the same policy, refine flag and sample count;
-    observations: their requests (`protocol.episode_steps`). The answers are those each agent's `act`
-    gives alone (each episode samples with its own generator: `PlannerPolicy.sample_batch`).
-    """
-    if not agents:
-        return []
-    a0 = agents[0]
-    same = all(a.policy is a0.policy and a.refine == a0.refine and a.config.n_samples == a0.config.n_samples
-               for a in agents)
-    if not same or not hasattr(a0.policy, "sample_batch") or any(a.state is None for a in agents):
-        return [a._aggregate(a._samples(o), o) for a, o in zip(agents, observations)]
-    samples = a0.policy.sample_batch([a.state for a in agents],
-                                     [(o["rgb"], o["depth"], o["pose"]) for o in observations],
-                                     a0.config.n_samples, [a._generator for a in agents], refine=a0.refine)
-    return [a._aggregate(s, o) for a, s, o in zip(agents, samples, observations)]
-
-
 def _policy_task(task: Task) -> Task:
     """The task as the policy takes it (`Task` is the policy's own type: nothing to convert)."""
     return task
 
 
-def _sdf_function(policy, state=None):
-    """A function (M, 2) agent-frame points -> (M,) metres from what `policy.sdf()` returns.
+def _sdf_function(policy, state):
+    """A function (M, 2) agent-frame points -> (M,) metres from what `policy.sdf(state)` returns.
 
-    A `models.sdf.LocalSDF` (what `PlannerPolicy.sdf()` returns: read with its `clearance`), a
+    A `models.sdf.LocalSDF` (what `PlannerPolicy.sdf(state)` returns: read with its `clearance`), a
     function already, or an SDF map the policy's refiner reads (`refiner.clearance(sdf, xy)`).
     """
-    s = policy.sdf() if state is None else policy.sdf(state)
+    s = policy.sdf(state)
     if hasattr(s, "clearance"):
         return s.clearance
     if callable(s):

@@ -7,8 +7,9 @@ inference request and is sent the agent's waypoints. `run_lockstep(runs, make_ag
 - B > 1: up to B episodes at once, each in its own view of the level's environment
   (`ProtocolEnv.fork`: its own pose, counters and path over the one simulator, whose queries are
   pure functions of the pose they are given). At every round the pending requests of all running
-  episodes are answered by one call (`learned.act_batch`: one `PlannerPolicy.sample_batch` for
-  all of them); an episode that ends frees its slot, which the next episode of the job takes.
+  episodes are answered by one call of the agents' public batch method (`agent.act_batch`: for
+  learned agents of one policy `LearnedAgent.act_batch`, one `PlannerPolicy.sample_batch` for all
+  of them); an episode that ends frees its slot, which the next episode of the job takes.
 
 Each episode keeps its own generators (pose noise, the policy's sampling), so its record is the
 one it gets alone (tested), apart from `seconds`, its wall time including its batch mates' turns.
@@ -18,7 +19,7 @@ of a record, and the others go on.
 from __future__ import annotations
 
 from ..errors import EpisodeError
-from .learned import act_batch
+from .agent import act_batch
 from .protocol import ProtocolConfig, episode_steps, run_episode
 
 

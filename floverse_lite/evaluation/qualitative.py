@@ -32,8 +32,9 @@ def initial_trajectories(policy, scene, level_height: float, task: Task, starts:
     out = []
     with Simulator(scene, cam, level=0, level_height=level_height) as sim:
         for i, pose in enumerate(np.asarray(starts, float).reshape(-1, 3)):
-            policy.reset(_policy_task(task))
+            state = policy.reset(_policy_task(task))
             view = sim.render(*pose, segmentation=False)
-            s = policy.sample(view.rgb, view.depth, pose, n, torch.Generator().manual_seed(seed + i), refine=refine)
+            s = policy.sample(state, view.rgb, view.depth, pose, n, torch.Generator().manual_seed(seed + i),
+                              refine=refine)
             out.append(to_world_frame(np.asarray(s, float).mean(axis=0), pose))     # (T, 2) world
     return np.stack(out)

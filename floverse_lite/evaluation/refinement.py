@@ -65,11 +65,12 @@ def coarse_and_refined(policy, data: SceneEpisodes, ep: Episode, t: int, n: int,
     """
     a, P = data.arrays[ep.episode_id], data.poses(ep)
     stride = policy.config.history_stride
-    policy.reset(Task(ep.goal_type, data.plan, goal_xy=np.asarray(ep.goal), category=ep.category or None,
-                      goal_image=a.get("goal_rgb")))
+    state = policy.reset(Task(ep.goal_type, data.plan, goal_xy=np.asarray(ep.goal), category=ep.category or None,
+                              goal_image=a.get("goal_rgb")))
     if t >= stride:
-        policy.sample(a["rgb"][t - stride], data.depth(ep, t - stride), P[t - stride], 1, generator, refine=False)
-    coarse = policy.sample(a["rgb"][t], data.depth(ep, t), P[t], n, generator, refine=False)   # (n, T, 2)
+        policy.sample(state, a["rgb"][t - stride], data.depth(ep, t - stride), P[t - stride], 1, generator,
+                      refine=False)
+    coarse = policy.sample(state, a["rgb"][t], data.depth(ep, t), P[t], n, generator, refine=False)   # (n, T, 2)
     refined, local = policy.refiner.refine_frame(coarse, data.depth(ep, t), generator)           # (n, T, 2)
     return P[t], coarse, refined, local
 

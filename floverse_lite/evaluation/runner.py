@@ -6,8 +6,10 @@
    `episodes_per_scene` - 1: level k mod levels, goal type
    `goal_types[k mod len]`, drawn by `data.episodes.sample_episode` with the
    generator `episode_rng(seed, scene, level, k)` in the "eval" split (so
-   unseen categories can be goals). An episode is a pure function of (seed,
-   scene, level, k): shards, workers and reruns draw the same ones.
+   unseen categories can be goals), and drawn again when the simulator refuses
+   its start (`episodes.prepare_episodes`, the set-up `replay_episode` uses too).
+   An episode is a pure function of (seed, scene, level, k): shards, workers,
+   reruns and replays draw the same ones.
 2. Jobs. The episodes of a scene are cut into chunks of `chunk` episodes; a
    job loads its scene, builds the level maps and one simulator, runs its
    episodes with a fresh agent per episode and closes everything, so memory
@@ -39,16 +41,16 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..data.collect import find_scenes
-from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
 from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write, atomic_write_json
 from ..geometry.sceneio import load_scene
 from ..sim.episode import GOAL_TYPES
-from ..sim.simulator import SimConfig
-from .agent import Task
 from .baselines import BASELINES, make_baseline
+from .episodes import (SceneSetup, build_level_maps, draw_episodes, make_task, parse_episode_id,  # noqa: F401
+                       prepare_episodes)
+from .episodes import episode_id as _episode_id
 from .metrics import summarize_by
-from .protocol import ProtocolConfig, ProtocolEnv, run_episode
+from .protocol import ProtocolConfig, run_episode
 
 RUN_FORMAT = "floverse-lite-evaluation/1"
 
@@ -192,66 +194,34 @@ def read_records(path, repair: bool = False) -> list[dict]:
     return out
 
 
-def draw_episodes(maps: dict, scene_name: str, indices, cfg: EvalConfig):
-    """[(k, Episode | None, reason)]: the episodes of `indices` in a scene (see the module docstring)."""
-    n_levels = len(maps)
-    out = []
-    for k in indices:
-        level = k % n_levels
-        gt = cfg.goal_types[k % len(cfg.goal_types)]
-        eid = _episode_id(scene_name, k, cfg)
-        try:
-            ep, _ = sample_episode(maps[level], gt, episode_rng(cfg.seed, scene_name, level, k), eid, "eval")
-            out.append((k, ep, ""))
-        except EpisodeError as e:
-            out.append((k, None, str(e)))
-    return out
-
-
-def make_task(ep, maps: LevelMaps, plan, goal_image, cfg: EvalConfig) -> Task:
-    """What the agent is given for episode `ep` (see `agent`): own modality only, unless goal position given."""
-    given = ep.goal_type == "point" or cfg.protocol.goal_position_given
-    return Task(ep.goal_type, plan, ep.goal.copy() if given else None,
-                ep.category if ep.goal_type == "object" else None,
-                goal_image if ep.goal_type == "image" else None)
-
-
-MAX_REDRAWS = 5   # draws after the first when the simulator refuses an episode (its start touches geometry)
-
-
 def run_job(job) -> tuple[list[dict], list[dict]]:
     """Run one job: chunks of scenes' episodes; returns (records, episodes not made).
 
     job: (parts, agent, name, cfg, batch) with parts [(scene_path, indices), ...] (a lock-step job may
     span scenes, so that its batch stays full), or (scene_path, indices, agent, name, cfg[, batch]).
-    A learned agent with batch > 1 runs `batch` episodes in lock-step (`lockstep.run_lockstep`: one
-    batched inference for all of them, a slot refilled when its episode ends); baselines and batch 1
-    run one episode at a time. An episode the simulator refuses (`ProtocolEnv.check_episode`: the
-    agent at its start touches scene geometry, ...) is drawn again, up to MAX_REDRAWS times, from the
-    same episode generator continued (so still a pure function of seed, scene, level and index); one
-    never made goes to not_made.jsonl with the reason, and the job goes on. Records come back in
-    (scene, index) order.
+    Each scene's episodes are set up by `episodes.prepare_episodes` (drawn, checked by the simulator,
+    drawn again where it refuses one, up to `episodes.MAX_REDRAWS` times; one never made goes to
+    not_made.jsonl with the reason, and the job goes on). A learned agent with batch > 1 runs `batch`
+    episodes in lock-step (`lockstep.run_lockstep`: one batched inference for all of them, a slot
+    refilled when its episode ends); baselines and batch 1 run one episode at a time. Records come back
+    in (scene, index) order.
     """
     from .lockstep import run_lockstep
 
     if isinstance(job[0], (str, Path)):
         job = ([(job[0], job[1])], *job[2:5], job[5] if len(job) > 5 else 1)
     parts, agent, name, cfg, batch = job
-    camera = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
-    records, failures, closers, runs, maps_of = [], [], [], [], {}
+    records, failures, setups, runs, maps_of = [], [], [], [], {}
     try:
         for p, (scene_path, indices) in enumerate(parts):
-            scene_runs, scene_failures, maps, envs = _prepare_scene(scene_path, indices, cfg, camera)
-            closers += [env for env, _ in envs.values()]
+            scene = load_scene(scene_path)
+            setups.append(SceneSetup(scene, build_level_maps(scene, seed=cfg.seed), cfg))
+            scene_runs, scene_failures = prepare_episodes(setups[-1], indices)
             failures += scene_failures
-            runs += [((p, k), ep, env, task, rng) for k, ep, env, task, rng in scene_runs]
-            for _, ep, _, _, _ in scene_runs:
-                maps_of[ep.scene] = maps
-
-        def make_agent(ep):
-            m = maps_of[ep.scene][ep.level]
-            return make_baseline(agent, camera, m, cfg.protocol.predict) if isinstance(agent, str) else agent(m, camera,
-                                                                                                               cfg)
+            runs += [r._replace(key=(p, r.key)) for r in scene_runs]
+            maps_of[scene.name] = setups[-1].level_maps
+        camera = setups[0].camera if setups else None
+        make_agent = lambda ep: make_agent_for(agent, maps_of[ep.scene][ep.level], camera, cfg)  # noqa: E731
         lockstep = batch > 1 and not isinstance(agent, str)
         for (p, k), r in run_lockstep(runs, make_agent, cfg.protocol, batch if lockstep else 1):
             if "reason" in r:
@@ -261,62 +231,15 @@ def run_job(job) -> tuple[list[dict], list[dict]]:
             r["agent"] = name
             records.append(((p, k), r))
     finally:
-        for env in closers:
-            env.close()
+        for setup in setups:
+            setup.close()
     return [r for _, r in sorted(records, key=lambda kr: kr[0])], failures
 
 
-def _prepare_scene(scene_path, indices, cfg: EvalConfig, camera: SimConfig):
-    """One scene's part of a job: (runs [(k, episode, env, task, rng)], not made, level maps, envs by level)."""
-    from .perturb import agent_plan
-
-    scene = load_scene(scene_path)
-    n_levels = max(1, len(scene.levels))
-    maps = {lv: LevelMaps.build(scene, lv, EpisodeConfig(), seed=cfg.seed) for lv in range(n_levels)}
-    runs, failures, envs = [], [], {}
-    try:
-        for k, ep, reason in draw_episodes(maps, scene.name, indices, cfg):
-            if ep is not None:
-                if ep.level not in envs:
-                    m = maps[ep.level]
-                    envs[ep.level] = (ProtocolEnv(scene, ep.level, cfg.protocol, sim_config=camera,
-                                                  floor_plan=m.floorplan, navmap=m.navmap), agent_plan(scene, m, cfg))
-                ep, reason = _usable(envs[ep.level][0], maps, scene.name, k, ep, cfg)
-            if ep is None:
-                failures.append({"episode_id": _episode_id(scene.name, k, cfg), "scene": scene.name, "reason": reason})
-                continue
-            env, plan = envs[ep.level]
-            goal_image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
-            runs.append((k, ep, env, make_task(ep, maps[ep.level], plan, goal_image, cfg),
-                         episode_rng(cfg.seed + 1, scene.name, ep.level, k)))
-    except BaseException:
-        for env, _ in envs.values():
-            env.close()
-        raise
-    return runs, failures, maps, envs
-
-
-def _usable(env: ProtocolEnv, maps: dict, scene_name: str, k: int, ep, cfg: EvalConfig):
-    """(episode, "") the simulator accepts: `ep`, or one drawn again (see `run_job`); else (None, reason)."""
-    try:
-        env.check_episode(ep)
-        return ep, ""
-    except EpisodeError as e:
-        first = str(e)
-    rng = episode_rng(cfg.seed, scene_name, ep.level, k)
-    eid = _episode_id(scene_name, k, cfg)
-    try:
-        sample_episode(maps[ep.level], ep.goal_type, rng, eid, "eval")       # the first draw, refused
-        for _ in range(MAX_REDRAWS):
-            again, _ = sample_episode(maps[ep.level], ep.goal_type, rng, eid, "eval")
-            try:
-                env.check_episode(again)
-                return again, ""
-            except EpisodeError:
-                continue
-    except EpisodeError as e:
-        return None, f"{first}; drawing it again failed: {e}"
-    return None, f"{first}; {MAX_REDRAWS} more draws were refused too"
+def make_agent_for(agent, maps, camera, cfg):
+    """A fresh agent for one episode: a baseline by name or a factory, called alike (maps, camera, config)."""
+    factory = (lambda m, c, g: make_baseline(agent, m, c, g)) if isinstance(agent, str) else agent
+    return factory(maps, camera, cfg)
 
 
 JOBS_PER_PROCESS = 4   # a worker process is replaced after this many jobs (see _run_jobs)
@@ -361,10 +284,6 @@ def _run_jobs(jobs, workers: int):
             yield run_job(job)
 
 
-def _episode_id(scene_name: str, k: int, cfg: EvalConfig) -> str:
-    return f"{scene_name}_{k:04d}_{cfg.goal_types[k % len(cfg.goal_types)]}"
-
-
 def _labels(agent, cfg: EvalConfig) -> dict:
     privileged = isinstance(agent, str) and agent == "astar-oracle"
     return {**cfg.protocol.labels(), "privileged_map": privileged, "plan": cfg.plan, "plan_shift": cfg.plan_shift,
@@ -391,40 +310,28 @@ def _progress(total: int, enabled: bool, name: str):
     return tqdm(total=total, disable=not enabled or total == 0, unit="episode", desc=f"evaluate {name}")
 
 
-def replay_episode(agent, scenes_dir, episode_id: str, config: EvalConfig | None = None):
+def replay_episode(agent, scenes_dir, episode_id: str, config: EvalConfig | None = None, label: str | None = None):
     """Run one episode of an evaluation again, recording every inference.
 
-    Returns (record, trace, plan): the episode's record (as in episodes.jsonl; the
-    same episode and generator, so the same result for a deterministic agent), the
+    label: the agent's name in the record (as `evaluate`'s). Returns (record, trace, plan): the episode's
+    record (as in episodes.jsonl: the same set-up as
+    `evaluate`'s, `episodes.prepare_episodes`, so the same episode, redrawn where the simulator refused
+    its first draw, and the same generator: the same result for a deterministic agent), the
     per-inference trace of `protocol.run_episode` and the floor plan the agent had.
     """
-    from .perturb import agent_plan
-
     cfg = config or EvalConfig()
-    try:
-        k = int(episode_id.rsplit("_", 2)[-2])
-        scene_name = episode_id.rsplit("_", 2)[0]
-    except (ValueError, IndexError):
-        raise ValueError(f"{episode_id!r} is not an episode id of this evaluation (SCENE_KKKK_GOALTYPE)")
+    scene_name, k, _ = parse_episode_id(episode_id)
     scene_dir = Path(scenes_dir) / scene_name
     if not (scene_dir / "scene.json").is_file():
         raise EpisodeError(f"episode {episode_id}: no scene folder {scene_dir}")
     scene = load_scene(scene_dir)
-    n_levels = max(1, len(scene.levels))
-    maps = {lv: LevelMaps.build(scene, lv, EpisodeConfig(), seed=cfg.seed) for lv in range(n_levels)}
-    [(_, ep, reason)] = draw_episodes(maps, scene.name, [k], cfg)
-    if ep is None:
-        raise EpisodeError(f"episode {episode_id} could not be drawn: {reason}")
-    m = maps[ep.level]
-    camera = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
-    env = ProtocolEnv(scene, ep.level, cfg.protocol, sim_config=camera, floor_plan=m.floorplan, navmap=m.navmap)
-    try:
-        plan = agent_plan(scene, m, cfg)
-        a = make_baseline(agent, camera, m, cfg.protocol.predict) if isinstance(agent, str) else agent(m, camera, cfg)
-        goal_image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
+    with SceneSetup(scene, build_level_maps(scene, seed=cfg.seed), cfg) as setup:
+        runs, not_made = prepare_episodes(setup, [k])
+        if not_made:
+            raise EpisodeError(f"episode {episode_id} could not be made: {not_made[0]['reason']}")
+        [(_, ep, env, task, rng)] = runs
+        a = make_agent_for(agent, setup.level_maps[ep.level], setup.camera, cfg)
         trace: list = []
-        r = run_episode(env, a, ep, make_task(ep, m, plan, goal_image, cfg), cfg.protocol,
-                        episode_rng(cfg.seed + 1, scene.name, ep.level, k), trace=trace)
-    finally:
-        env.close()
-    return r, trace, plan
+        r = run_episode(env, a, ep, task, cfg.protocol, rng, trace=trace)
+    r["agent"] = label or (agent if isinstance(agent, str) else getattr(agent, "label", "agent"))
+    return r, trace, task.floor_plan
