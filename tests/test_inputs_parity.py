@@ -26,6 +26,14 @@ def setup():
     return policy, ep, samples
 
 
+def _condition_then_observe(policy, state, rgb, depth, pose):
+    """The episode's condition (1, cond_dim) at this frame, then the frame recorded in its history (a step's
+    inputs, as `PlannerPolicy.sample_batch` builds them, without the sampling)."""
+    cond, feats = policy.conditions([state], [(rgb, depth, pose)])
+    policy.observe(state, feats[0], pose, depth)
+    return cond
+
+
 @pytest.mark.parametrize("t_index", [0, 1, 5])
 def test_a_training_samples_condition_is_the_policys_from_the_same_frames(setup, t_index):
     """t_index 0 and 1: the history starts before the episode (masked, padded); 5: a full history."""
@@ -46,7 +54,7 @@ def test_a_training_samples_condition_is_the_policys_from_the_same_frames(setup,
     def closed_loop(frame):
         state = policy.reset(Task("point", plan, ep.goal[:2]))
         for h in hist:                                 # the policy's history is its own past steps
-            cond = policy.condition(*frame(h), poses[h], state)
+            cond = _condition_then_observe(policy, state, *frame(h), poses[h])
         return cond
 
     # the frames as the sample stores them (48 x 48, depth in float16): the same numbers but for the
@@ -78,8 +86,8 @@ def test_the_walked_path_input_is_the_same_in_training_and_closed_loop(t_index):
     plan = FloorPlan.load(DATA / "scenes" / ep.scene / f"floorplan_{ep.level}.png")
     state = policy.reset(Task("point", plan, ep.goal[:2]))
     for h in range(t + 1):
-        cond = policy.condition(samples.rgb[h // STRIDE], samples.depth[h // STRIDE].astype(np.float32), poses[h],
-                                state)
+        cond = _condition_then_observe(policy, state, samples.rgb[h // STRIDE],
+                                       samples.depth[h // STRIDE].astype(np.float32), poses[h])
     with torch.no_grad():
         trained = policy.model.condition_from_batch(b)
     np.testing.assert_allclose(cond.numpy(), trained.numpy(), rtol=0, atol=2e-5)

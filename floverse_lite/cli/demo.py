@@ -101,43 +101,38 @@ def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]
 
     from ..data.episodes import episode_rng
     from ..evaluation.baselines import make_baseline
+    from ..evaluation.episodes import SceneSetup
     from ..evaluation.learned import learned_factory
-    from ..evaluation.perturb import agent_plan
-    from ..evaluation.protocol import ProtocolEnv, run_episode
-    from ..evaluation.runner import EvalConfig, make_task
+    from ..evaluation.protocol import run_episode
+    from ..evaluation.runner import EvalConfig
     from ..plots import plot_episode
     from ..samples import THREEDIFF_CHECKPOINT
-    from ..sim.simulator import SimConfig
 
     cfg = EvalConfig()                               # the evaluation's settings: 96 px, 30 samples, mean, d = 1 m
-    camera = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
-    env = ProtocolEnv(scene, maps.level, cfg.protocol, sim_config=camera, floor_plan=maps.floorplan,
-                      navmap=maps.navmap)
-    hits: list = []                                  # where each collision stopped the agent (the record has none)
-    step = env.step
-
-    def step_and_mark(action):
-        result = step(action)
-        if result[4]["collided"]:
-            hits[-1].append(env.pose[:2].copy())
-        return result
-
-    env.step = step_and_mark
-    plan = agent_plan(scene, maps, cfg)
     seen = replace(cfg, protocol=replace(cfg.protocol, aggregation="seen"))
-    agents = (("ThreeDiff", learned_factory(THREEDIFF_CHECKPOINT)(maps, camera, cfg), cfg),
-              ("ThreeDiff, seen check", learned_factory(THREEDIFF_CHECKPOINT)(maps, camera, seen), seen),
-              ("A* on plan + depth", make_baseline("astar-plan-depth", camera, maps, cfg.protocol.predict), cfg))
+    hits: list = []                                  # where each collision stopped the agent (the record has none)
     fig, axes = plt.subplots(1, 3, figsize=(18, 6.2))
     records = []
-    try:
+    with SceneSetup(scene, {maps.level: maps}, cfg) as setup:
+        env, camera, step = setup.env(maps.level), setup.camera, setup.env(maps.level).step
+
+        def step_and_mark(action):
+            result = step(action)
+            if result[4]["collided"]:
+                hits[-1].append(env.pose[:2].copy())
+            return result
+
+        env.step = step_and_mark
+        agents = (("ThreeDiff", learned_factory(THREEDIFF_CHECKPOINT)(maps, camera, cfg), cfg),
+                  ("ThreeDiff, seen check", learned_factory(THREEDIFF_CHECKPOINT)(maps, camera, seen), seen),
+                  ("A* on plan + depth", make_baseline("astar-plan-depth", maps, camera, cfg), cfg))
         for ax, (name, agent, c) in zip(axes, agents):
             hits.append([])
             trace: list = []
-            r = run_episode(env, agent, episode, make_task(episode, maps, plan, None, c), c.protocol,
-                            episode_rng(seed + 1, scene.name, maps.level, 0), trace=trace)
+            _, ep, _, task, rng = setup.ready(0, episode, episode_rng(seed + 1, scene.name, maps.level, 0))
+            r = run_episode(env, agent, ep, task, c.protocol, rng, trace=trace)
             records.append(r)
-            plot_episode(r, plan, ax=ax, trace=trace)
+            plot_episode(r, task.floor_plan, ax=ax, trace=trace)
             if expert is not None:
                 ax.plot(expert[:, 0], expert[:, 1], "--", color="0.45", lw=1.0, zorder=2)
             if hits[-1]:
@@ -150,8 +145,7 @@ def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]
             print(f"closed loop, {name}: {verdict}, SPL {r['spl']:.3f} (walked {r['path_length']:.2f} m, shortest "
                   f"{r['spl_reference']:.2f} m to within 1 m of the goal), {r['collisions']} collisions, "
                   f"{r['steps']} steps, {r['inferences']} inferences, {r['seconds']:.1f} s")
-    finally:
-        env.close()
+        plan = setup.plan(maps.level)
     x0, x1, y0, y1 = plan.frame.extent()
     for ax in axes:                                  # the same window on all: the whole level
         ax.set_xlim(x0, x1)

@@ -47,11 +47,11 @@ from ..fileio import atomic_write_json
 from ..geometry.sceneio import load_scene
 from ..models.checkpoint import peek
 from ..sim.episode import GOAL_TYPES
-from ..sim.simulator import SimConfig
+from .episodes import SceneSetup
 from .learned import learned_factory
 from .lockstep import run_lockstep
-from .protocol import ProtocolConfig, ProtocolEnv
-from .runner import EvalConfig, make_task
+from .protocol import ProtocolConfig
+from .runner import EvalConfig
 
 
 def dagger_folder(round_: int) -> str:
@@ -176,40 +176,30 @@ def _run_scene(root, scene, todo, factory, cfg: EvalConfig, ecfg, folder: str, r
                per_episode: int, contact_share: float, batch: int, served=GOAL_TYPES) -> None:
     """Run and label the episodes `todo` of one scene, writing each episode's file as it ends.
 
+    The episodes are the dataset's own, on its stored level maps (`data.recovery.dataset_level_maps`),
+    made ready by the evaluator's set-up (`episodes.SceneSetup.ready`) with the round's generators.
     served: the planner's goal types; an episode of another type runs as a point goal to its goal position.
     """
-    from .perturb import agent_plan
-
-    camera = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
-    maps, envs, runs, picks, traces = {}, {}, [], {}, {}
-    try:
+    level_maps = {L: dataset_level_maps(root, scene, L, ecfg, cfg.seed) for L in sorted({ep.level for ep in todo})}
+    runs, picks, traces = [], {}, {}
+    with SceneSetup(scene, level_maps, cfg) as setup:
         for k, ep in enumerate(todo):
-            L = ep.level
-            if L not in maps:
-                maps[L] = dataset_level_maps(root, scene, L, ecfg, cfg.seed)
-                envs[L] = ProtocolEnv(scene, L, cfg.protocol, sim_config=camera, floor_plan=maps[L].floorplan,
-                                      navmap=maps[L].navmap)
-            env = envs[L]
             if ep.goal_type not in served:
                 ep = replace(ep, goal_type="point")                     # the same start and goal position
-            goal_image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
             run_rng, picks[k] = dagger_rngs(seed, round_, ep.episode_id)
             traces[k] = []
-            runs.append((k, ep, env, make_task(ep, maps[L], agent_plan(scene, maps[L], cfg), goal_image, cfg), run_rng))
-        make_agent = lambda ep: factory(maps[ep.level], camera, cfg)  # noqa: E731
+            runs.append(setup.ready(k, ep, run_rng))
+        make_agent = lambda ep: factory(level_maps[ep.level], setup.camera, cfg)  # noqa: E731
         for k, r in run_lockstep(runs, make_agent, cfg.protocol, batch, traces):
             ep = todo[k]
             poses, contact = visited_states(traces.pop(k))
-            items, source = label_states(maps[ep.level], envs[ep.level].sim, ep.goal[:2], poses, contact,
+            items, source = label_states(level_maps[ep.level], setup.env(ep.level).sim, ep.goal[:2], poses, contact,
                                          per_episode, contact_share, picks[k])
             arrays = pack_samples(items, source, (cfg.resolution, cfg.resolution))
             arrays.update(contact=contact[arrays["source"]], visited=poses.astype(np.float32),
                           visited_contact=contact, success=np.bool_(r.get("success", False)),
                           collisions=np.int64(r.get("collisions", 0)), steps=np.int64(r.get("steps", 0)))
             save_samples(recovery_path(root, ep, folder), arrays)
-    finally:
-        for env in envs.values():
-            env.close()
 
 
 def write_round_summary(root, round_: int, names, episodes_per_scene, settings: dict) -> dict:
