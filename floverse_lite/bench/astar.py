@@ -86,38 +86,29 @@ def episodes(n: int, seed: int = 0) -> None:
     field (the default) and with A* from the pose at every inference (before), the same episodes."""
     import os
 
-    from ..data.episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
+    from ..data.episodes import EpisodeConfig, LevelMaps
     from ..evaluation.baselines import AStarAgent
-    from ..evaluation.perturb import agent_plan
-    from ..evaluation.protocol import ProtocolEnv, run_episode
-    from ..evaluation.runner import EvalConfig, make_task
+    from ..evaluation.episodes import SceneSetup, prepare_episodes
+    from ..evaluation.protocol import run_episode
+    from ..evaluation.runner import EvalConfig
     from ..samples import load_real_house
-    from ..sim.simulator import SimConfig
 
     house = load_real_house()
-    maps = LevelMaps.build(house, 0, EpisodeConfig(), seed=seed)
-    cfg = EvalConfig()
-    cam = SimConfig(width=96, height=96, segmentation=False)
-    env = ProtocolEnv(house, 0, cfg.protocol, sim_config=cam, floor_plan=maps.floorplan, navmap=maps.navmap)
-    plan = agent_plan(house, maps, cfg)
-    eps = [sample_episode(maps, "point", episode_rng(seed, house.name, 0, k), f"house_{k}", "eval")[0]
-           for k in range(n)]
-    try:
+    cfg = EvalConfig(seed=seed)                                        # 96 px frames, the §6.1 protocol
+    with SceneSetup(house, {0: LevelMaps.build(house, 0, EpisodeConfig(), seed=seed)}, cfg) as setup:
+        runs, _ = prepare_episodes(setup, range(n))                    # the evaluator's set-up, on level 0
         for field in (True, False):
             secs, sr, inf = [], [], 0
-            for k, ep in enumerate(eps):
-                agent = AStarAgent("plan", cam, maps, cfg.protocol.predict, goal_field=field)
+            for k, ep, env, task, rng in (setup.ready(r.key, r.episode) for r in runs):   # fresh generators
+                agent = AStarAgent("plan", setup.camera, setup.level_maps[0], cfg.protocol.predict, goal_field=field)
                 t0 = time.perf_counter()
-                r = run_episode(env, agent, ep, make_task(ep, maps, plan, None, cfg), cfg.protocol,
-                                episode_rng(seed + 1, house.name, 0, k))
+                r = run_episode(env, agent, ep, task, cfg.protocol, rng)
                 secs.append(time.perf_counter() - t0)
                 sr.append(r["success"])
                 inf += r["inferences"]
-            print(f"astar-plan, {'goal field per episode' if field else 'A* at every inference'}: {n} episodes on "
-                  f"the real house, mean {np.mean(secs):.2f} s, max {max(secs):.2f} s per episode "
+            print(f"astar-plan, {'goal field per episode' if field else 'A* at every inference'}: {len(runs)} "
+                  f"episodes on the real house, mean {np.mean(secs):.2f} s, max {max(secs):.2f} s per episode "
                   f"({inf} inferences, SR {100 * np.mean(sr):.0f} %); load average {os.getloadavg()[0]:.1f}")
-    finally:
-        env.close()
 
 
 def field_scaling(free: np.ndarray, frame, tiles: int = 3, queries: int = 5, seed: int = 0) -> None:

@@ -85,18 +85,22 @@ def setup(scene_name: str = "apartment_0003", size: int = 96, seed: int = 0):
     """(policy, task, env, episode, maps): the bundled planner with its refiner and a point-goal episode of a
     bundled apartment under the protocol (`size` x `size` frames, no segmentation), with its task."""
     from .. import samples
-    from ..data.episodes import LevelMaps, episode_rng, sample_episode
-    from ..evaluation.protocol import ProtocolConfig, ProtocolEnv
-    from ..models.policy import PlannerPolicy, Task
-    from ..sim.simulator import SimConfig
+    from ..data.episodes import LevelMaps
+    from ..evaluation.episodes import SceneSetup, prepare_episodes
+    from ..evaluation.protocol import ProtocolConfig
+    from ..evaluation.runner import EvalConfig
+    from ..models.policy import PlannerPolicy
 
     scene = samples.load_sample_scene(scene_name)
-    maps = LevelMaps.build(scene, 0)
-    env = ProtocolEnv(scene, 0, ProtocolConfig(), sim_config=SimConfig(width=size, height=size, segmentation=False),
-                      floor_plan=maps.floorplan, navmap=maps.navmap)
-    ep, _ = sample_episode(maps, "point", episode_rng(seed, scene.name, 0, 0), "speed", "eval")
+    setup = SceneSetup(scene, {0: LevelMaps.build(scene, 0)}, EvalConfig(resolution=size, seed=seed,
+                                                                         protocol=ProtocolConfig()))
+    try:
+        [(_, ep, env, task, _)], _ = prepare_episodes(setup, [0])      # the evaluator's episode 0, a point goal
+    except BaseException:
+        setup.close()
+        raise
     policy = PlannerPolicy.load(samples.PLANNER_CHECKPOINT, refiner=samples.REFINER_CHECKPOINT)
-    return policy, Task("point", maps.floorplan, ep.goal), env, ep, maps
+    return policy, task, env, ep, setup.level_maps[0]
 
 
 def main(argv=None) -> int:

@@ -4,8 +4,8 @@
 the success region. An evaluation folder's records store what an agent did
 (success, path length, start, goal); what l needs beyond that (every success
 position of an object goal, the level's planning grid) comes from the scene:
-an episode is a pure function of (seed, scene, level, k) (`runner`), so it is
-drawn again in its scene, checked against the record (start, goal and
+an episode is a pure function of (seed, scene, level, k) (`episodes`), so it is
+set up again in its scene (drawn again where the simulator refused its start), checked against the record (start, goal and
 geodesic must agree to the millimetre, else the scenes are not the ones the
 evaluation ran in and nothing is written), and its l measured on the grid the
 evaluator uses. Each record's `spl_reference` and `spl` are rewritten
@@ -27,12 +27,12 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from ..data.episodes import EpisodeConfig, LevelMaps
 from ..errors import EpisodeError, FloverseError
 from ..fileio import atomic_write, atomic_write_json
 from ..geometry.sceneio import load_scene
+from .episodes import SceneSetup, build_level_maps, parse_episode_id
 from .metrics import episode_spl_reference, spl, summarize_by
-from .runner import EvalConfig, draw_episodes, read_records
+from .runner import EvalConfig, read_records
 
 TOLERANCE = 2e-3   # m: records round positions to 1 mm and lengths to 0.1 mm
 
@@ -96,29 +96,35 @@ def _seed(folder: Path) -> int:
 
 
 def _scene_references(scenes_dir: Path, scene_name: str, wanted) -> dict:
-    """{(seed, episode_id): {"reference", "start", "goal", "geodesic"}} for the episodes of one scene."""
+    """{(seed, episode_id): {"reference", "start", "goal", "geodesic"}} for the episodes of one scene.
+
+    Each episode is set up as the evaluation set it up (`episodes.SceneSetup.draw`: drawn, and drawn again
+    where the simulator refused its start), so a redrawn episode gets its own reference.
+    """
     where = scenes_dir / scene_name
     if not (where / "scene.json").is_file():
         raise FloverseError(f"no scene folder {where}: give --scenes the folder the evaluation ran in")
     scene = load_scene(where)
-    n_levels = max(1, len(scene.levels))
-    out = {}
-    for seed in sorted({s for s, _ in wanted}):
-        maps = {lv: LevelMaps.build(scene, lv, EpisodeConfig(), seed=seed) for lv in range(n_levels)}
-        for s, eid in sorted(wanted):
-            if s != seed:
-                continue
-            try:
-                k, goal_type = int(eid.rsplit("_", 2)[-2]), eid.rsplit("_", 1)[-1]
-            except (ValueError, IndexError):
-                raise FloverseError(f"{eid!r} is not an evaluation episode id (SCENE_KKKK_GOALTYPE)") from None
-            # one goal type cycled over k draws the same episode k as the evaluation's cycle did
-            [(_, ep, reason)] = draw_episodes(maps, scene_name, [k], EvalConfig(goal_types=(goal_type,), seed=seed))
-            if ep is None:
-                raise EpisodeError(f"episode {eid} cannot be drawn again in {where}: {reason}")
-            m = maps[ep.level]
-            out[(s, eid)] = {"reference": episode_spl_reference(ep, m.plan_free, m.plan_frame),
-                             "start": ep.start, "goal": ep.goal, "geodesic": ep.geodesic_distance}
+    groups = defaultdict(list)                                   # (seed, goal type) -> [(episode id, k)]
+    for s, eid in sorted(wanted):
+        try:
+            _, k, goal_type = parse_episode_id(eid)
+        except ValueError as e:
+            raise FloverseError(str(e)) from None
+        groups[s, goal_type].append((eid, k))
+    out, maps_of = {}, {}
+    for (seed, goal_type), ids in sorted(groups.items()):
+        if seed not in maps_of:
+            maps_of[seed] = build_level_maps(scene, seed=seed)
+        # one goal type cycled over k draws the same episode k as the evaluation's cycle did
+        with SceneSetup(scene, maps_of[seed], EvalConfig(goal_types=(goal_type,), seed=seed)) as setup:
+            for eid, k in ids:
+                ep, reason = setup.draw(k)
+                if ep is None:
+                    raise EpisodeError(f"episode {eid} cannot be drawn again in {where}: {reason}")
+                m = maps_of[seed][ep.level]
+                out[(seed, eid)] = {"reference": episode_spl_reference(ep, m.plan_free, m.plan_frame),
+                                    "start": ep.start, "goal": ep.goal, "geodesic": ep.geodesic_distance}
     return out
 
 
