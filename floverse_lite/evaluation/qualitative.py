@@ -29,12 +29,11 @@ def initial_trajectories(policy, scene, level_height: float, task: Task, starts:
     from .learned import _policy_task
 
     cam = camera or SimConfig(segmentation=False)
-    out = []
+    poses = np.asarray(starts, float).reshape(-1, 3)
     with Simulator(scene, cam, level=0, level_height=level_height) as sim:
-        for i, pose in enumerate(np.asarray(starts, float).reshape(-1, 3)):
-            state = policy.reset(_policy_task(task))
-            view = sim.render(*pose, segmentation=False)
-            s = policy.sample(state, view.rgb, view.depth, pose, n, torch.Generator().manual_seed(seed + i),
-                              refine=refine)
-            out.append(to_world_frame(np.asarray(s, float).mean(axis=0), pose))     # (T, 2) world
-    return np.stack(out)
+        views = [sim.render(*pose, segmentation=False) for pose in poses]
+    states = [policy.reset(_policy_task(task)) for _ in poses]                      # one episode per start
+    samples = policy.sample_batch(states, [(v.rgb, v.depth, pose) for v, pose in zip(views, poses)], n,
+                                  [torch.Generator().manual_seed(seed + i) for i in range(len(poses))],
+                                  refine=refine)                                    # (S, n, T, 2) agent frames
+    return np.stack([to_world_frame(np.asarray(s, float).mean(axis=0), pose) for s, pose in zip(samples, poses)])
