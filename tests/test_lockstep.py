@@ -135,6 +135,50 @@ def test_a_redrawn_episode_replays_to_the_record_evaluate_wrote(scenes, tmp_path
     assert json.loads(json.dumps(again)) == written and len(trace) == again["inferences"]
 
 
+class _UserAgent:
+    """An agent written by a user: reset and act only (no batch method of its own)."""
+
+    name = "user"
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def reset(self, task):
+        self.inner.reset(task)
+
+    def act(self, obs):
+        return self.inner.act(obs)
+
+
+def test_classical_and_user_agents_run_in_lock_step_with_their_one_at_a_time_records(scenes, tmp_path):
+    """A baseline name and a factory are called alike (maps, camera, config); a factory's agents run in lock-step
+    through the public batch method (`agent.act_batch`: a class's own, or `act` one by one)."""
+    from floverse_lite.evaluation.agent import Task, act_batch
+    from floverse_lite.evaluation.baselines import StraightAgent, make_baseline
+
+    cfg = EvalConfig(episodes_per_scene=3, resolution=32, protocol=ProtocolConfig(max_steps=40))
+    evaluate("straight", scenes, tmp_path / "name", cfg, progress=False)
+    factory = lambda maps, camera, config: make_baseline("straight", maps, camera, config)  # noqa: E731
+    user = lambda maps, camera, config: _UserAgent(factory(maps, camera, config))           # noqa: E731
+    evaluate(factory, scenes, tmp_path / "factory", cfg, progress=False, batch=2)
+    evaluate(user, scenes, tmp_path / "user", cfg, progress=False, batch=3)
+    strip = lambda recs: [{k: v for k, v in r.items() if k != "agent"} for r in recs]      # noqa: E731
+    one = strip(_records(tmp_path / "name"))
+    assert len(one) == 3 and strip(_records(tmp_path / "factory")) == one == strip(_records(tmp_path / "user"))
+    with pytest.raises(TypeError, match="one level's LevelMaps"):
+        make_baseline("astar-oracle", {0: None})
+    agents = [StraightAgent(), _UserAgent(StraightAgent())]
+    from floverse_lite.geometry.floorplan import FloorPlan
+
+    plan = FloorPlan.load(SAMPLES_DIR / "dataset" / "scenes" / "apartment_0000" / "floorplan_0.png")
+    task = Task("point", plan, np.array([2.0, 0.0]))
+    for a in agents:
+        a.reset(task)
+    obs = [{"pose": np.zeros(3)}, {"pose": np.array([1.0, 0.0, 0.0])}]
+    for got, a, o in zip(act_batch(agents, obs), agents, obs):
+        np.testing.assert_array_equal(got, a.act(o))
+
+
 def test_draw_episodes_takes_every_level_s_maps(scenes):
     from floverse_lite.geometry.sceneio import load_scene
 
