@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from floverse_lite.evaluation import runner
+from floverse_lite.evaluation import episodes, runner
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import EvalConfig, evaluate, read_records
 from floverse_lite.samples import SAMPLES_DIR
@@ -68,7 +68,7 @@ def _wall_start(scenes):
 
     scene = load_scene(scenes / "apartment_0000")
     m = LevelMaps.build(scene, 0, EpisodeConfig(), seed=0)
-    env = ProtocolEnv(scene, 0, ProtocolConfig(), floor_plan=m.floorplan, navmap=m.navmap)
+    env = ProtocolEnv(scene, 0, ProtocolConfig(), floor_plan=m.floor_plan, navmap=m.navmap)
     try:
         x0, x1, y0, y1 = env.bounds
         for x in np.linspace(x0 + 0.5, x1 - 0.5, 40):
@@ -80,19 +80,25 @@ def _wall_start(scenes):
     raise AssertionError("no wall found")
 
 
-@pytest.mark.parametrize("redraws", [runner.MAX_REDRAWS, 0])
-def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, tmp_path, monkeypatch, redraws):
-    wall = _wall_start(scenes)
-    draw = runner.draw_episodes
+def _first_draw_against_the_wall(monkeypatch, wall):
+    """Episode 0's first draw starts at `wall` (every other draw as drawn): the simulator refuses it."""
+    draw = episodes.draw_episodes
 
-    def against_the_wall(maps, scene_name, indices, cfg):
-        out = draw(maps, scene_name, indices, cfg)
+    def against_the_wall(level_maps, scene_name, indices, cfg):
+        out = draw(level_maps, scene_name, indices, cfg)
         k, ep, reason = out[0]
-        out[0] = (k, type(ep)(**{**ep.__dict__, "start": np.array([wall[0], wall[1], 0.0])}), reason)
+        if k == 0:
+            out[0] = (k, type(ep)(**{**ep.__dict__, "start": np.array([wall[0], wall[1], 0.0])}), reason)
         return out
 
-    monkeypatch.setattr(runner, "draw_episodes", against_the_wall)
-    monkeypatch.setattr(runner, "MAX_REDRAWS", redraws)
+    monkeypatch.setattr(episodes, "draw_episodes", against_the_wall)
+
+
+@pytest.mark.parametrize("redraws", [episodes.MAX_REDRAWS, 0])
+def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, tmp_path, monkeypatch, redraws):
+    wall = _wall_start(scenes)
+    _first_draw_against_the_wall(monkeypatch, wall)
+    monkeypatch.setattr(episodes, "MAX_REDRAWS", redraws)
     cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=20))
     summary = evaluate("straight", scenes, tmp_path / "out", cfg, progress=False)
     recs = read_records(tmp_path / "out" / "episodes.jsonl")
@@ -107,6 +113,80 @@ def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, t
         assert len(recs) == 1 and summary["not_made"] == 1
         assert not_made[0]["episode_id"] == "apartment_0000_0000_point"
         assert "touches scene geometry" in not_made[0]["reason"]
+
+
+@pytest.mark.parametrize("agent", ["straight", "learned"])
+def test_a_redrawn_episode_replays_to_the_record_evaluate_wrote(scenes, tmp_path, monkeypatch, agent):
+    """evaluate and replay_episode set episodes up alike (`episodes.prepare_episodes`): the episode drawn again
+    after the simulator refused its first draw replays to its record (all but the wall time `seconds`)."""
+    from floverse_lite.evaluation.learned import learned_factory
+
+    wall = _wall_start(scenes)
+    _first_draw_against_the_wall(monkeypatch, wall)
+    if agent == "learned":
+        agent = learned_factory(SAMPLES_DIR / "planner_lite_route.pt")
+    cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=30))
+    evaluate(agent, scenes, tmp_path / "out", cfg, progress=False)
+    recs = {r["episode_id"]: r for r in read_records(tmp_path / "out" / "episodes.jsonl")}
+    written = recs["apartment_0000_0000_point"]
+    assert np.hypot(written["start"][0] - wall[0], written["start"][1] - wall[1]) > 0.05    # it was redrawn
+    again, trace, plan = runner.replay_episode(agent, scenes, "apartment_0000_0000_point", cfg)
+    written.pop("seconds"), again.pop("seconds")
+    assert json.loads(json.dumps(again)) == written and len(trace) == again["inferences"]
+
+
+class _UserAgent:
+    """An agent written by a user: reset and act only (no batch method of its own)."""
+
+    name = "user"
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def reset(self, task):
+        self.inner.reset(task)
+
+    def act(self, obs):
+        return self.inner.act(obs)
+
+
+def test_classical_and_user_agents_run_in_lock_step_with_their_one_at_a_time_records(scenes, tmp_path):
+    """A baseline name and a factory are called alike (maps, camera, config); a factory's agents run in lock-step
+    through the public batch method (`agent.act_batch`: a class's own, or `act` one by one)."""
+    from floverse_lite.evaluation.agent import Task, act_batch
+    from floverse_lite.evaluation.baselines import StraightAgent, make_baseline
+
+    cfg = EvalConfig(episodes_per_scene=3, resolution=32, protocol=ProtocolConfig(max_steps=40))
+    evaluate("straight", scenes, tmp_path / "name", cfg, progress=False)
+    factory = lambda maps, camera, config: make_baseline("straight", maps, camera, config)  # noqa: E731
+    user = lambda maps, camera, config: _UserAgent(factory(maps, camera, config))           # noqa: E731
+    evaluate(factory, scenes, tmp_path / "factory", cfg, progress=False, batch=2)
+    evaluate(user, scenes, tmp_path / "user", cfg, progress=False, batch=3)
+    strip = lambda recs: [{k: v for k, v in r.items() if k != "agent"} for r in recs]      # noqa: E731
+    one = strip(_records(tmp_path / "name"))
+    assert len(one) == 3 and strip(_records(tmp_path / "factory")) == one == strip(_records(tmp_path / "user"))
+    with pytest.raises(TypeError, match="one level's LevelMaps"):
+        make_baseline("astar-oracle", {0: None})
+    agents = [StraightAgent(), _UserAgent(StraightAgent())]
+    from floverse_lite.geometry.floorplan import FloorPlan
+
+    plan = FloorPlan.load(SAMPLES_DIR / "dataset" / "scenes" / "apartment_0000" / "floorplan_0.png")
+    task = Task("point", plan, np.array([2.0, 0.0]))
+    for a in agents:
+        a.reset(task)
+    obs = [{"pose": np.zeros(3)}, {"pose": np.array([1.0, 0.0, 0.0])}]
+    for got, a, o in zip(act_batch(agents, obs), agents, obs):
+        np.testing.assert_array_equal(got, a.act(o))
+
+
+def test_draw_episodes_takes_every_level_s_maps(scenes):
+    from floverse_lite.geometry.sceneio import load_scene
+
+    level_maps = episodes.build_level_maps(load_scene(scenes / "apartment_0000"))
+    with pytest.raises(TypeError, match=r"\{level: LevelMaps\}.*\{0: maps\}"):
+        episodes.draw_episodes(level_maps[0], "apartment_0000", [0], EvalConfig())
+    [(k, ep, reason)] = episodes.draw_episodes(level_maps, "apartment_0000", [0], EvalConfig())
+    assert k == 0 and ep.episode_id == "apartment_0000_0000_point" and reason == ""
 
 
 def test_lockstep_jobs_join_scene_chunks_to_keep_the_batch_full():

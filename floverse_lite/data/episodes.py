@@ -104,12 +104,6 @@ class LevelMaps:
     floor_plan: FloorPlan
     config: EpisodeConfig
 
-    @property
-    def floorplan(self) -> FloorPlan:
-        """`floor_plan` by a second name (read by `evaluation.runner`, `evaluation.dagger`, `cli.demo`,
-        `bench.stages`)."""
-        return self.floor_plan
-
     @staticmethod
     def build(scene, level: int = 0, config: EpisodeConfig | None = None, seed: int = 0,
               navmap: NavMap | None = None, floor_plan: FloorPlan | None = None) -> "LevelMaps":
