@@ -8,8 +8,9 @@ throughout: metres, Z up, yaw in radians counter-clockwise from +x.
 The package is in layers, one sub-package each, in import order; a module
 imports only from its own layer or earlier ones:
 
-- `errors`, `fileio`, `validate`: the kit's exceptions, atomic file writing,
-  and the checks of arguments where they enter the kit;
+- `errors`, `fileio`, `validate`, `provenance`: the kit's exceptions, atomic
+  file writing, the checks of arguments where they enter the kit, and what
+  made a run folder (settings, the agent's fingerprint);
 - `geometry`: scenes, floor plans, navigable maps, object goals, A* (§3);
 - `sim`: the pybullet simulator, the episode record, the Gymnasium env (§4);
 - `data`: expert episodes, dataset collection, training samples (§3.3);
@@ -17,8 +18,10 @@ imports only from its own layer or earlier ones:
 - `train`: their training loops (§5.3);
 - `evaluation`: the §6 protocol, metrics, classical and learned agents, and
   the studies built on them;
-- `plots`, `samples`, `notebook`, `cli`, `bench`: pictures, the bundled
-  samples, notebook setup, the command line and benchmarks.
+- `plots`, `samples`, `notebook`: pictures, the bundled samples, notebook setup;
+- `experiments`: kit commands as typed settings, and the whole reproduction
+  as a graph of jobs with its results page;
+- `cli`, `bench`: the command line and benchmarks.
 
 Exported here: the exceptions (`FloverseError` and its kinds `SceneError`,
 `MeshError`, `FloorPlanError`, `PlanningError`, `EpisodeError`); scenes

@@ -13,6 +13,7 @@ from floverse_lite.evaluation.baselines import make_baseline
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import EvalConfig, evaluate
 from floverse_lite.evaluation.sweeps import sweep_config
+from floverse_lite.experiments.reproduction import ReproduceConfig
 from floverse_lite.geometry.camera import Camera
 from floverse_lite.geometry.floorplan import FloorPlanConfig
 from floverse_lite.geometry.navmap import NavMapConfig
@@ -27,6 +28,8 @@ from floverse_lite.train.trainer import TrainConfig
 
 # (config class, keyword arguments, phrases the message must hold): the field, the value and what is allowed
 BAD = [
+    (ReproduceConfig, dict(workers=0), ["ReproduceConfig", "workers=0", ">= 1"]),
+    (ReproduceConfig, dict(episodes=2.5), ["episodes=2.5", "whole numbers"]),
     (ProtocolConfig, dict(aggregation="average"),
      ["aggregation must be one of 'mean', 'sample', 'safest', 'seen', not 'average'"]),
     (ProtocolConfig, dict(execute=20), ["execute", "between 1 and 16", "20"]),

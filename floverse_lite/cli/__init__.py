@@ -14,6 +14,8 @@ Commands, one module each in this package:
 - evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
 - reproduce   the whole pipeline to the paper-style tables (resumable; --quick on the samples)
 
+Beside them, `common`: the options several commands share, each defined once.
+
 A command module has `register(subparsers)`, which adds its parser and sets
 `func` to the function that runs it (`importmesh` is the `import` command's,
 `train_refiner` the `train-refiner` command's). An option that several commands take is

@@ -2,7 +2,8 @@
 and the studies built on them.
 
 Modules, one concept each. The evaluator:
-- `agent`       what an agent is given (`Task`) and what it must do (`Agent`: reset, act)
+- `agent`       what an agent is given (`Task`) and what it must do (`Agent`: reset, act, act_batch)
+- `episodes`    one episode set-up for every closed loop: draw, check in the simulator, redraw, the `Task`
 - `protocol`    §6.1 in the simulator: predict, execute the first 10 waypoints, the safety mechanism
 - `metrics`     SR and SPL (habitat's definition), 95% intervals, splits by difficulty and category
 - `aggregation` how N sampled trajectories become one (mean, one sample, safest by an SDF, seen)
@@ -15,7 +16,7 @@ Modules, one concept each. The evaluator:
 - `rescore`     recorded evaluations scored again with the kit's SPL, without running an agent
 The studies built on it:
 - `sweeps`      robustness curves: one knob of the evaluation varied
-- `variants`    the planner variants of the ablations: names, `train` options, goal types, table titles
+- `variants`    the planner variants and recipes of the ablations as typed configs: names, goal types, titles
 - `tables`      Markdown tables in the layout of the paper's Tables 2, 3, 4, 6, beside its numbers (`paper_tables`)
 - `qualitative` the mean initial trajectories of §6.2's figure
 - `refinement`  the refiner on the planner's own plans, frame by frame (§5.2, notebook 08)
