@@ -138,24 +138,24 @@ def test_policy_caches_frames_and_samples():
     plan = corridor_plan()
     with pytest.raises(ValueError, match="goal_xy"):
         pol.reset(Task("point", plan))
-    pol.reset(Task("point", plan, goal_xy=np.array([5.0, 1.0])))
+    st = pol.reset(Task("point", plan, goal_xy=np.array([5.0, 1.0])))
     calls = []
     enc = pol.model.encode_frames
     pol.model.encode_frames = lambda r, d: calls.append(r.shape) or enc(r, d)
     rgb = np.zeros((96, 96, 3), np.uint8)
     depth = np.ones((96, 96, 1), np.float32)
     g = torch.Generator().manual_seed(0)
-    out = pol.sample(rgb, depth, np.array([1.0, 1.0, 0.0]), 7, g)
-    out2 = pol.sample(rgb, depth, np.array([1.2, 1.0, 0.0]), 7, g)
+    out = pol.sample(st, rgb, depth, np.array([1.0, 1.0, 0.0]), 7, g)
+    out2 = pol.sample(st, rgb, depth, np.array([1.2, 1.0, 0.0]), 7, g)
     assert out.shape == (7, 16, 2) and out.dtype == np.float64 and out2.shape == (7, 16, 2)
     assert calls == [(1, 3, 16, 16), (1, 3, 16, 16)]          # one new frame encoded per step
-    assert len(pol._frames) == cfg.history
-    assert pol.route_subgoal(np.array([1.0, 1.0, 0.0]))[1] > 0.3
-    pol.reset(Task("object", plan, category="sofa"))
-    assert len(pol._frames) == 0 and pol.route is None         # no goal position: no route
-    assert pol.sample(rgb, depth[..., 0], np.array([1.0, 1.0, 0.0]), 3, g).shape == (3, 16, 2)
-    pol.reset(Task("image", plan, goal_image=rgb))
-    assert pol.sample(rgb, depth, np.array([1.0, 1.0, 0.0]), 3, g).shape == (3, 16, 2)
+    assert len(st.frames) == cfg.history
+    assert pol.route_subgoal(st, np.array([1.0, 1.0, 0.0]))[1] > 0.3
+    st = pol.reset(Task("object", plan, category="sofa"))
+    assert len(st.frames) == 0 and st.route is None            # no goal position: no route
+    assert pol.sample(st, rgb, depth[..., 0], np.array([1.0, 1.0, 0.0]), 3, g).shape == (3, 16, 2)
+    st = pol.reset(Task("image", plan, goal_image=rgb))
+    assert pol.sample(st, rgb, depth, np.array([1.0, 1.0, 0.0]), 3, g).shape == (3, 16, 2)
 
 
 def test_ego_route_reads_both_the_crop_and_the_route_and_the_policy_gives_each_where_it_can():
@@ -172,8 +172,8 @@ def test_ego_route_reads_both_the_crop_and_the_route_and_the_policy_gives_each_w
     assert st.route is not None and st.ego is not None
     st = pol.reset(Task("object", plan, category="sofa"))
     assert st.route is None and st.ego is not None             # no goal position: the crop only
-    out = pol.sample(np.zeros((96, 96, 3), np.uint8), np.ones((96, 96), np.float32), np.array([1.0, 1.0, 0.0]), 3,
-                     torch.Generator().manual_seed(0))
+    out = pol.sample(st, np.zeros((96, 96, 3), np.uint8), np.ones((96, 96), np.float32), np.array([1.0, 1.0, 0.0]),
+                     3, torch.Generator().manual_seed(0))
     assert out.shape == (3, 16, 2) and np.isfinite(out).all()
 
 
