@@ -102,14 +102,16 @@ def test_mish_matches_torch():
 
 @pytest.mark.parametrize("blocks", [1, 2])
 def test_shared_condition_equals_repeated_rows(blocks):
-    """One condition row and a scalar step (all samples of a planner step) give what n repeated rows give."""
+    """One condition row and a scalar step (all samples of a planner step) give what n repeated rows give, within
+    fp32 rounding: the two batch layouts may sum in another order (measured up to 2.3e-6 on outputs of about 1.4
+    with oneDNN held to SSE4.1), so the tolerance scales with the outputs' magnitude."""
     torch.manual_seed(0)
     net = ConditionalUnet1D(2, 8, down_dims=(8, 16, 32), blocks=blocks).eval()
     x, c = torch.randn(5, 16, 2), torch.randn(1, 8)
     with torch.no_grad():
         shared = net(x, torch.tensor(3), c)
         repeated = net(x, torch.full((5,), 3), c.expand(5, -1))
-    assert torch.allclose(shared, repeated, atol=1e-6)
+    torch.testing.assert_close(shared, repeated, rtol=1e-5, atol=1e-5 * float(repeated.abs().max()))
 
 
 def test_one_block_unet_is_smaller():
