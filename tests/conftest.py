@@ -59,3 +59,51 @@ def _cut_bundled_dataset(root, train_scene: str = "apartment_0003", eval_scene: 
     for name in meta["splits"]:
         shutil.copytree(src / "scenes" / name, root / "scenes" / name)
     return root
+
+
+@pytest.fixture(scope="session")
+def batch_invariant():
+    """A function n -> bool: whether this CPU's kernels give each episode's n rows of the bundled planner's
+    and refiner's U-Nets (`data_samples/planner_lite_route.pt`, one torch thread, as the evaluator runs) the
+    same bits alone as among two or three episodes' rows.
+
+    "Batch B equals one episode at a time" (records, DAgger files) holds bit for bit only on a machine where it
+    does: on the one that made the kit's records it does at n = 30 and 4, while another CPU's oneDNN may pick
+    another convolution for another batch size and round a row otherwise (by ~1e-7). Tests check the exact
+    identity where this says True, and what holds everywhere (within fp32 rounding) otherwise.
+    """
+    import torch
+
+    from floverse_lite.models.policy import PlannerPolicy
+    from floverse_lite.samples import SAMPLES_DIR
+
+    policy, known = PlannerPolicy.load(SAMPLES_DIR / "planner_lite_route.pt"), {}
+
+    def rows_alone_equal_rows_in_a_batch(net, per_row: bool, n: int) -> bool:
+        unet, steps, g = net.unet, net.diffusion.timesteps, torch.Generator().manual_seed(0)
+        for G in (2, 3):
+            x = torch.randn(G * n, net.diffusion.horizon, unet.input_dim, generator=g)
+            cond = torch.randn(G * n if per_row else G, unet.global_cond_dim, generator=g)
+            films = unet.film_table(steps, cond, per_row=per_row, groups=G if per_row else 1)
+            for k in (0, len(steps) - 1):
+                together = unet.forward_films(x, films[k])
+                for j in range(G):
+                    rows = slice(j * n, (j + 1) * n)
+                    one = unet.film_table(steps, cond[rows] if per_row else cond[j:j + 1], per_row=per_row)
+                    if not torch.equal(unet.forward_films(x[rows], one[k]), together[rows]):
+                        return False
+        return True
+
+    def probe(n: int) -> bool:
+        if n not in known:
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)
+            try:
+                with torch.no_grad():
+                    known[n] = all(rows_alone_equal_rows_in_a_batch(net, per_row, n)
+                                   for net, per_row in ((policy.model, False), (policy.refiner, True)))
+            finally:
+                torch.set_num_threads(threads)
+        return known[n]
+
+    return probe

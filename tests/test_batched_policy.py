@@ -25,8 +25,8 @@ def _scheduler_sample(diff, model_fn, cond, n, g):
 
 @pytest.fixture(autouse=True)
 def one_thread():
-    """The evaluator samples with one torch thread (`evaluation.learned`); bit-for-bit equality is its claim.
-    With more threads a convolution may split its reductions by batch shape and round otherwise."""
+    """The evaluator samples with one torch thread (`evaluation.learned`); bit-for-bit equality on one machine is
+    its claim. With more threads a convolution may split its reductions by batch shape and round otherwise."""
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
@@ -50,6 +50,10 @@ def _frames(seed, k):
 
 
 def test_precomputed_step_and_film_table_are_the_schedulers_bit_for_bit(policy):
+    """The precomputed reverse step is the scheduler's bit for bit: both call the U-Net the same way on the same
+    shapes, and the step is the same element-wise fp32 arithmetic in the same order, no reduction. The FiLM table
+    (a batched one-row product, `ConditionalUnet1D.film_table`) gives `forward`'s numbers bit for bit where BLAS
+    evaluates it as a single row, as on the machine that made the kit; elsewhere within fp32 rounding."""
     torch.manual_seed(0)
     with torch.no_grad():
         for net, cond, per_row in ((policy.model, torch.randn(1, 256), False),
@@ -59,10 +63,12 @@ def test_precomputed_step_and_film_table_are_the_schedulers_bit_for_bit(policy):
             films = net.unet.film_table(net.diffusion.timesteps, cond, per_row=per_row)
             fast = net.diffusion.sample_groups(lambda x, i: net.unet.forward_films(x, films[i]), 7,
                                                [torch.Generator().manual_seed(3)])
-            assert torch.equal(fast, ref)
+            torch.testing.assert_close(fast, ref, rtol=1e-5, atol=1e-5)       # normalised actions in [-1, 1]
 
 
 def test_film_groups_apply_each_condition_to_its_own_rows():
+    """Bit for bit on the machine that made the kit; the FiLM table's batched one-row product and the batch of
+    12 rows against 4 may round otherwise on another CPU, so compared within fp32 rounding of the outputs."""
     torch.manual_seed(1)
     net = ConditionalUnet1D(2, 8, (8, 16), n_groups=4, blocks=2).eval()
     cond, x = torch.randn(3, 8), torch.randn(12, 16, 2)
@@ -71,16 +77,17 @@ def test_film_groups_apply_each_condition_to_its_own_rows():
         out = net.forward_films(x, films[1])
         for g in range(3):
             alone = net(x[4 * g:4 * g + 4], torch.tensor(2), cond[g:g + 1])
-            assert torch.equal(out[4 * g:4 * g + 4], alone)
+            torch.testing.assert_close(out[4 * g:4 * g + 4], alone, rtol=1e-5, atol=1e-5 * float(alone.abs().max()))
         with pytest.raises(ValueError, match="FiLM groups"):
             net.forward_films(x[:10], films[0])
 
 
 @pytest.mark.parametrize("N", [30, 6])
-def test_an_episodes_samples_do_not_depend_on_its_batch_mates(policy, plan, N):
-    """Bit for bit at the protocol's 30 samples; at other sample counts oneDNN's convolutions may round a
-    batch's rows differently (measured ~1e-7 at 6 and 8 samples per episode), so there only closely."""
-    same = np.testing.assert_array_equal if N == 30 else (
+def test_an_episodes_samples_do_not_depend_on_its_batch_mates(policy, plan, N, batch_invariant):
+    """Bit for bit where this CPU's U-Net kernels round an episode's rows alone as in a batch (`batch_invariant`:
+    on the machine that made the kit at the protocol's 30 samples, not at 6 or 8, ~1e-7 there); otherwise
+    within 1e-5 m, fp32 rounding of trajectories of a few metres."""
+    same = np.testing.assert_array_equal if batch_invariant(N) else (
         lambda a, b: np.testing.assert_allclose(a, b, rtol=0, atol=1e-5))
     goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
     tasks = [Task("point", plan, goal), Task("point", plan, goal + [0.5, -0.3]),

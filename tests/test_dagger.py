@@ -26,7 +26,10 @@ def _files(root):
     return {p.name: p.read_bytes() for p in sorted((root / "scenes" / SCENE / "dagger_1").glob("*.npz"))}
 
 
-def test_dagger_round(tmp_path, cut_bundled_dataset):
+def test_dagger_round(tmp_path, cut_bundled_dataset, batch_invariant):
+    """The resumed round (each episode alone) writes the uninterrupted one's files (two episodes in a batch) byte
+    for byte on one machine only, one whose U-Net kernels round an episode's 4 rows alone as among its mate's
+    (`batch_invariant`, as on the machine that made the kit); elsewhere the same file names."""
     # the bundled dataset cut to one train scene and its eval scene, twice
     a, b = cut_bundled_dataset(tmp_path / "a", SCENE), cut_bundled_dataset(tmp_path / "b", SCENE)
     # a: the other shard of two (the one train scene is the first's: nothing to do), then stopped after one
@@ -40,7 +43,9 @@ def test_dagger_round(tmp_path, cut_bundled_dataset):
                  "--round", "1", "--per-episode", "4", "--batch", "2", "--n-samples", "4", "--max-steps", "40",
                  "--episodes-per-scene", "2"]) == 0
     files = _files(a)
-    assert len(files) == 2 and files == _files(b)                        # resumed == uninterrupted, byte for byte
+    assert len(files) == 2 and files.keys() == _files(b).keys()
+    if batch_invariant(FAST["protocol"].n_samples):
+        assert files == _files(b)                                        # resumed == uninterrupted, byte for byte
     assert not (a / "scenes" / "apartment_0012" / "dagger_1").exists()    # eval split: none
     summary = json.loads((a / "dagger_1.json").read_text())
     assert summary["episodes"] == 2 and summary["kept"] > 0 and summary["visited"] >= summary["kept"]

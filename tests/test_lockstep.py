@@ -35,7 +35,9 @@ def test_classical_agents_give_the_records_of_the_code_before_the_generator_prot
     became a generator (`run_episode` calling `agent.act` itself), with the same command; spl and
     spl_reference were rewritten with the region SPL. (astar-plan is not among them: it now follows a
     per-episode goal field, `geometry.astar.GoalField`, whose paths cost what A*'s do but may break ties
-    otherwise; `test_goal_field.py`.)"""
+    otherwise; `test_goal_field.py`.) The file was written on one machine; classical agents compute in float64
+    and records round to 0.1 mm, so another CPU's last-bit differences would have to fall on a rounding boundary
+    or a decision (a collision, a grid cell) to show."""
     ref = json.loads(REFERENCE.read_text())
     for agent in ("astar-plan-depth", "straight"):
         cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=120))
@@ -45,8 +47,13 @@ def test_classical_agents_give_the_records_of_the_code_before_the_generator_prot
 
 
 @pytest.mark.parametrize("how", ["mean", "seen"])
-def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_path, how):
-    """Each episode's records do not depend on its batch mates; "seen" keeps one obstacle grid per episode."""
+def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_path, how, batch_invariant):
+    """Each episode's records do not depend on its batch mates; "seen" keeps one obstacle grid per episode.
+
+    Bit for bit on one machine only, one whose U-Net kernels round an episode's 30 rows alone as among its mates'
+    (`batch_invariant`; the machine that made the kit's records does). Elsewhere a difference of ~1e-7 m may
+    send a closed-loop episode another way (an obstacle met a step later), so only the episodes, their number
+    and the run's settings are compared there."""
     from floverse_lite.evaluation.learned import learned_factory
 
     factory = learned_factory(SAMPLES_DIR / "planner_lite_route.pt")
@@ -54,10 +61,16 @@ def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_pa
     evaluate(factory, scenes, tmp_path / "b1", cfg, progress=False, batch=1)
     evaluate(factory, scenes, tmp_path / "b2", cfg, progress=False, batch=2)     # a slot is refilled
     one, two = _records(tmp_path / "b1"), _records(tmp_path / "b2")
-    assert len(one) == 3 and one == two
+    assert len(one) == len(two) == 3
+    drawn = lambda recs: sorted((r["episode_id"], r["start"], r["goal"]) for r in recs)  # noqa: E731
+    assert drawn(one) == drawn(two)
     assert len({json.dumps(r["positions"]) for r in one}) == 3
     assert json.loads((tmp_path / "b2" / "run.json").read_text())["batch"] == 2
     assert json.loads((tmp_path / "b1" / "run.json").read_text())["batch"] == 1
+    if not batch_invariant(cfg.protocol.n_samples):
+        pytest.skip(f"this CPU's U-Net kernels round an episode's {cfg.protocol.n_samples} rows in a batch otherwise "
+                    "than alone: records with batch B equal one episode at a time on such a CPU only by chance")
+    assert one == two
 
 
 def _wall_start(scenes):
