@@ -160,9 +160,10 @@ def test_sdf_encoder_shapes_and_both_grids():
         assert out.shape == (3, 64) and torch.isfinite(out).all()
         # f_SDF sees the obstacle and where it is: three maps, three different embeddings
         assert (out[0] - out[1]).abs().max() > 1e-3 and (out[1] - out[2]).abs().max() > 1e-3
-        # and each row is its own map's alone (the released code leaked SDFs across a batch, REFERENCE §6)
+        # and each row is its own map's alone (the released code leaked SDFs across a batch, REFERENCE §6), within
+        # fp32 rounding of the embedding's scale: a batch of 3 and of 1 may sum in another order on another CPU
         alone = enc(signed_distance(occ[1:2], g))
-        torch.testing.assert_close(alone[0], out[1], rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(alone[0], out[1], rtol=1e-5, atol=1e-5 * float(out[1].detach().abs().max()))
 
 
 def box(name, lo, hi):

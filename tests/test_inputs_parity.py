@@ -50,9 +50,10 @@ def test_a_training_samples_condition_is_the_policys_from_the_same_frames(setup,
         return cond
 
     # the frames as the sample stores them (48 x 48, depth in float16): the same numbers but for the
-    # rounding of the encoders' matrix products over a batch of L frames instead of one
+    # rounding of the encoders' matrix products over a batch of L frames instead of one (measured up to 8.5e-6
+    # on conditions of about 1, on two instruction sets; 5e-5 leaves room for another CPU's sums)
     stored = closed_loop(lambda h: (samples.rgb[h // STRIDE], samples.depth[h // STRIDE].astype(np.float32)))
-    np.testing.assert_allclose(stored.numpy(), trained.numpy(), rtol=0, atol=2e-5)
+    np.testing.assert_allclose(stored.numpy(), trained.numpy(), rtol=0, atol=5e-5 * np.abs(trained.numpy()).max())
     # the full-size frames the evaluator would give: also their resizing is shared (float16 storage aside)
     full = closed_loop(lambda h: (a["rgb"][h], a["depth"][h].astype(np.float32) / 1000.0))
     np.testing.assert_allclose(full.numpy(), trained.numpy(), rtol=0, atol=5e-3)
