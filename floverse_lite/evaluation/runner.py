@@ -92,7 +92,7 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
     the outputs (default: the baseline name, or the factory's `label` attribute).
     on_job: called with the records of each finished job (e.g. to log memory).
     batch: episodes a learned agent runs in lock-step per job (`lockstep`; the same records as one at
-    a time, faster); written in run.json. Baselines always run one episode at a time.
+    a time on one machine, faster); written in run.json. Baselines always run one episode at a time.
     """
     cfg = config or EvalConfig()
     i, n = shard

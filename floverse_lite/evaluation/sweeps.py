@@ -54,7 +54,8 @@ def run_sweep(agent, scenes_dir, out_dir, sweep: str, base: EvalConfig | None = 
               workers: int = 1, progress: bool = False, label: str | None = None, batch: int = 1) -> list[dict]:
     """Evaluate `agent` at every value of `sweep`; returns the curve (one row per value).
 
-    batch: episodes a learned agent runs in lock-step (`runner.evaluate`; the same records, faster)."""
+    batch: episodes a learned agent runs in lock-step (`runner.evaluate`; the same records on one machine,
+    faster)."""
     base = base or EvalConfig()
     rows = []
     for v in values if values is not None else SWEEPS[sweep]:

@@ -296,8 +296,8 @@ class ThreeDiffPlanner(nn.Module):
         """n trajectories for each of G conditions (G, C) in one U-Net pass per step: (G, n, T, 2) metres.
 
         generators: G CPU generators, one per condition (episode): row g equals
-        `sample_actions(cond[g:g+1], n, generators[g])`, whatever the other rows (bit for bit at n = 30;
-        see `PlannerPolicy.sample_batch`). The step
+        `sample_actions(cond[g:g+1], n, generators[g])`, whatever the other rows (bit for bit at n = 30 on one
+        machine, this project's CPU, within fp32 rounding elsewhere; see `PlannerPolicy.sample_batch`). The step
         embeddings and every block's FiLM for the K steps are computed once (`ConditionalUnet1D.film_table`).
         """
         G = cond.shape[0]

@@ -184,8 +184,9 @@ class TrajectoryRefiner(nn.Module):
         """G episodes' samples refined in one U-Net pass per step: coarse (G, n, T, 2) metres, sdf (G, rows,
         cols) metres, one map per episode, generators: G -> refined (G, n, T, 2) metres.
 
-        Row g equals `refine(coarse[g], sdf[g:g+1], generators[g])` (bit for bit at n = 30; each episode's condition
-        is computed on its own, the FiLM of every step at once: `ConditionalUnet1D.film_table`).
+        Row g equals `refine(coarse[g], sdf[g:g+1], generators[g])` (bit for bit at n = 30 on one machine, one whose
+        convolutions round a row alike in any batch, as this project's CPU; within fp32 rounding elsewhere; each
+        episode's condition is computed on its own, the FiLM of every step at once: `ConditionalUnet1D.film_table`).
         """
         G, n = coarse.shape[:2]
         if sdf.shape[0] != G or len(generators) != G:

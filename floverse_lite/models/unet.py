@@ -189,7 +189,8 @@ class ConditionalUnet1D(nn.Module):
         the batch. per_row=False (one condition per group of samples, as the planner's n samples of an
         episode; `forward` applied each step's FiLM Linear to that single row): every row is a one-row
         product (`torch.bmm` over rows, which BLAS evaluates as a one-row product), the numbers of
-        `forward` bit for bit. per_row=True (a condition per sample, as the refiner): the G rows are cut
+        `forward` bit for bit on one machine (this project's CPU; within fp32 rounding where another BLAS
+        evaluates the two otherwise). per_row=True (a condition per sample, as the refiner): the G rows are cut
         into `groups` equal groups (episodes) and each group's K steps are one product of its own, so a
         group's FiLM never depends on the other groups.
         """

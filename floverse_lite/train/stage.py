@@ -13,7 +13,8 @@ then every `log_every` steps (and at the last) `on_log(step, records, lr)` with 
 since the last call (`record` says which parts, under which names, as floats) and the scheduler's
 (first group's) learning rate, and every `save_every` steps (and at the last) `on_save(step)`.
 The loss function draws its own batch and noise from the stage's generator, so a stage resumed from a
-checkpoint (its step, weights, optimiser, scheduler and generator restored) continues bit for bit.
+checkpoint (its step, weights, optimiser, scheduler and generator restored) continues bit for bit on one
+machine (the same CPU, torch build and thread count; another CPU may round fp32 sums otherwise).
 """
 from __future__ import annotations
 
