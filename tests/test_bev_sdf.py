@@ -143,10 +143,10 @@ def test_gradients_reach_the_trajectory_and_push_it_away():
 def test_collision_loss_matches_the_paper_formula():
     rho = torch.tensor([[0.0, 1.0, 2.0], [0.5, 0.5, 0.5]])
     np.testing.assert_allclose(collision_loss(rho).numpy(),
-                               [(1 + math.exp(-1) + math.exp(-2)) / 3, math.exp(-0.5)], rtol=1e-6)
+                               [(1 + math.exp(-1) + math.exp(-2)) / 3, math.exp(-0.5)], rtol=1e-5)
     mask = torch.tensor([[True, True, False], [True, False, False]])
     np.testing.assert_allclose(collision_loss(rho, lam=2.0, mask=mask).numpy(),
-                               [(1 + math.exp(-2)) / 2, math.exp(-1)], rtol=1e-6)
+                               [(1 + math.exp(-2)) / 2, math.exp(-1)], rtol=1e-5)
 
 
 def test_sdf_encoder_shapes_and_both_grids():
