@@ -35,7 +35,7 @@ def test_classical_agents_give_the_records_of_the_code_before_the_generator_prot
     became a generator (`run_episode` calling `agent.act` itself), with the same command; spl and
     spl_reference were rewritten with the region SPL. (astar-plan is not among them: it now follows a
     per-episode goal field, `geometry.astar.GoalField`, whose paths cost what A*'s do but may break ties
-    otherwise; `test_goal_field.py`.) The file was written on one machine; classical agents compute in float64
+    otherwise; `test_goal_field.py`.) The file comes from one machine; classical agents compute in float64
     and records round to 0.1 mm, so another CPU's last-bit differences would have to fall on a rounding boundary
     or a decision (a collision, a grid cell) to show."""
     ref = json.loads(REFERENCE.read_text())
