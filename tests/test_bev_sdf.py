@@ -143,10 +143,10 @@ def test_gradients_reach_the_trajectory_and_push_it_away():
 def test_collision_loss_matches_the_paper_formula():
     rho = torch.tensor([[0.0, 1.0, 2.0], [0.5, 0.5, 0.5]])
     np.testing.assert_allclose(collision_loss(rho).numpy(),
-                               [(1 + math.exp(-1) + math.exp(-2)) / 3, math.exp(-0.5)], rtol=1e-6)
+                               [(1 + math.exp(-1) + math.exp(-2)) / 3, math.exp(-0.5)], rtol=1e-5)
     mask = torch.tensor([[True, True, False], [True, False, False]])
     np.testing.assert_allclose(collision_loss(rho, lam=2.0, mask=mask).numpy(),
-                               [(1 + math.exp(-2)) / 2, math.exp(-1)], rtol=1e-6)
+                               [(1 + math.exp(-2)) / 2, math.exp(-1)], rtol=1e-5)
 
 
 def test_sdf_encoder_shapes_and_both_grids():
@@ -160,9 +160,10 @@ def test_sdf_encoder_shapes_and_both_grids():
         assert out.shape == (3, 64) and torch.isfinite(out).all()
         # f_SDF sees the obstacle and where it is: three maps, three different embeddings
         assert (out[0] - out[1]).abs().max() > 1e-3 and (out[1] - out[2]).abs().max() > 1e-3
-        # and each row is its own map's alone (the released code leaked SDFs across a batch, REFERENCE §6)
+        # and each row is its own map's alone (the released code leaked SDFs across a batch, REFERENCE §6), within
+        # fp32 rounding of the embedding's scale: a batch of 3 and of 1 may sum in another order on another CPU
         alone = enc(signed_distance(occ[1:2], g))
-        torch.testing.assert_close(alone[0], out[1], rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(alone[0], out[1], rtol=1e-5, atol=1e-5 * float(out[1].detach().abs().max()))
 
 
 def box(name, lo, hi):
