@@ -188,17 +188,17 @@ def _clear_disc(free: np.ndarray, frame: GridFrame, xy, radius: float) -> None:
     free[rr, cc] |= (rr - rc[0]) ** 2 + (cc - rc[1]) ** 2 <= r * r
 
 
-def make_baseline(name: str, maps: LevelMaps | None = None, camera: SimConfig | None = None, config=None):
-    """A classical agent by name (one of BASELINES), called as an agent factory is: (maps, camera, config).
+def make_baseline(name: str, maps: LevelMaps | None = None, camera: SimConfig | None = None, eval_config=None):
+    """A classical agent by name (one of BASELINES), called as an agent factory is: (maps, camera, eval_config).
 
     maps: the level's `LevelMaps` (astar-oracle plans on its true map); camera: the agent's camera
-    (`SimConfig`, for depth points and the agent radius); config: the `EvalConfig` of the evaluation
+    (`SimConfig`, for depth points and the agent radius); eval_config: the `EvalConfig` of the evaluation
     (its protocol's `predict` waypoints per answer; None: 16).
     """
     if maps is not None and not isinstance(maps, LevelMaps):
-        raise TypeError(f"make_baseline(name, maps, camera, config): maps must be one level's LevelMaps, "
+        raise TypeError(f"make_baseline(name, maps, camera, eval_config): maps must be one level's LevelMaps, "
                         f"not {type(maps).__name__}")
-    predict = 16 if config is None else config.protocol.predict
+    predict = 16 if eval_config is None else eval_config.protocol.predict
     if name == "straight":
         return StraightAgent(predict)
     if name in BASELINES:

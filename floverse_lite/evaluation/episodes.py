@@ -73,7 +73,7 @@ def parse_episode_id(eid: str) -> tuple[str, int, str]:
         raise ValueError(f"{eid!r} is not an episode id of an evaluation (SCENE_KKKK_GOALTYPE)") from None
 
 
-def draw_episodes(level_maps: dict[int, LevelMaps], scene_name: str, indices, cfg) -> list:
+def draw_episodes(level_maps: dict[int, LevelMaps], scene_name: str, indices, eval_config) -> list:
     """[(k, Episode | None, reason)]: the first draw of each episode k of `indices` in a scene (step 1 of the
     module docstring; `SceneSetup.draw` adds the simulator's check and the redraws).
 
@@ -82,20 +82,20 @@ def draw_episodes(level_maps: dict[int, LevelMaps], scene_name: str, indices, cf
     _check_level_maps(level_maps)
     out = []
     for k in indices:
-        level, gt = k % len(level_maps), cfg.goal_types[k % len(cfg.goal_types)]
+        level, gt = k % len(level_maps), eval_config.goal_types[k % len(eval_config.goal_types)]
         try:
-            ep, _ = sample_episode(level_maps[level], gt, episode_rng(cfg.seed, scene_name, level, k),
-                                   episode_id(scene_name, k, cfg), "eval")
+            ep, _ = sample_episode(level_maps[level], gt, episode_rng(eval_config.seed, scene_name, level, k),
+                                   episode_id(scene_name, k, eval_config), "eval")
             out.append((k, ep, ""))
         except EpisodeError as e:
             out.append((k, None, str(e)))
     return out
 
 
-def make_task(ep, maps: LevelMaps, plan, goal_image, cfg) -> Task:
+def make_task(ep, maps: LevelMaps, floor_plan, goal_image, eval_config) -> Task:
     """What the agent is given for episode `ep` (see `agent`): own modality only, unless goal position given."""
-    given = ep.goal_type == "point" or cfg.protocol.goal_position_given
-    return Task(ep.goal_type, plan, ep.goal.copy() if given else None,
+    given = ep.goal_type == "point" or eval_config.protocol.goal_position_given
+    return Task(ep.goal_type, floor_plan, ep.goal.copy() if given else None,
                 ep.category if ep.goal_type == "object" else None,
                 goal_image if ep.goal_type == "image" else None)
 
@@ -104,13 +104,14 @@ class SceneSetup:
     """A scene's episodes under one EvalConfig: the level maps, and per level (opened on first use) one
     `ProtocolEnv` and the plan the agent gets. A context manager: leaving it closes the environments.
 
-    camera: the agents' camera (default: `cfg.resolution` square, no segmentation, as the evaluator's).
+    camera: the agents' camera (default: `eval_config.resolution` square, no segmentation, as the evaluator's).
     """
 
-    def __init__(self, scene, level_maps: dict[int, LevelMaps], cfg, camera: SimConfig | None = None):
+    def __init__(self, scene, level_maps: dict[int, LevelMaps], eval_config, camera: SimConfig | None = None):
         _check_level_maps(level_maps)
-        self.scene, self.level_maps, self.cfg = scene, level_maps, cfg
-        self.camera = camera or SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
+        self.scene, self.level_maps, self.cfg = scene, level_maps, eval_config
+        res = eval_config.resolution
+        self.camera = camera or SimConfig(width=res, height=res, segmentation=False)
         self._envs: dict = {}
         self._plans: dict = {}
 

@@ -42,10 +42,10 @@ class LearnedAgent(Agent):
     inference for several of them) without sharing a history.
     """
 
-    def __init__(self, policy, config: ProtocolConfig, refine: bool = True, name: str = "learned", camera=None):
-        if config.aggregation == "seen" and camera is None:
+    def __init__(self, policy, protocol: ProtocolConfig, refine: bool = True, name: str = "learned", camera=None):
+        if protocol.aggregation == "seen" and camera is None:
             raise ValueError("aggregation 'seen' needs the agent's camera (a SimConfig) to place depth points")
-        self.policy, self.config, self.refine, self.name, self.camera = policy, config, refine, name, camera
+        self.policy, self.protocol, self.refine, self.name, self.camera = policy, protocol, refine, name, camera
         self.privileged = False
         self._rng = np.random.default_rng(0)
         self.generator = None         # the policy's sampling generator (torch), seeded per episode by `seed`
@@ -63,7 +63,7 @@ class LearnedAgent(Agent):
         if self.generator is None:
             self.seed(0)
         self.state = self.policy.reset(_policy_task(task))
-        if self.config.aggregation == "seen":
+        if self.protocol.aggregation == "seen":
             self.seen = ObstacleGrid(plan_blocked(task.floor_plan)[1])     # the planning grid's frame, 5 cm
 
     def act(self, obs: dict) -> np.ndarray:
@@ -84,13 +84,13 @@ class LearnedAgent(Agent):
             raise RuntimeError("a LearnedAgent answers only after reset(task)")
         groups: dict = {}
         for i, a in enumerate(agents):
-            groups.setdefault((id(a.policy), a.refine, a.config.n_samples), []).append(i)
+            groups.setdefault((id(a.policy), a.refine, a.protocol.n_samples), []).append(i)
         out: list = [None] * len(agents)
         for idx in groups.values():
             group, obs = [agents[i] for i in idx], [observations[i] for i in idx]
             a0 = group[0]
             samples = a0.policy.sample_batch([a.state for a in group], [(o["rgb"], o["depth"], o["pose"]) for o in obs],
-                                             a0.config.n_samples, [a.generator for a in group], refine=a0.refine)
+                                             a0.protocol.n_samples, [a.generator for a in group], refine=a0.refine)
             for i, a, s, o in zip(idx, group, samples, obs):
                 out[i] = a.aggregate(s, o)
         return out
@@ -98,7 +98,7 @@ class LearnedAgent(Agent):
     def aggregate(self, samples: np.ndarray, obs: dict) -> np.ndarray:
         """The one trajectory (K, 2) this agent executes from its policy's samples (n, K, 2) at `obs`
         (`ProtocolConfig.aggregation`; "seen" adds this frame's depth obstacles to the episode's grid)."""
-        cfg = self.config
+        cfg = self.protocol
         sdf = _sdf_function(self.policy, self.state) if cfg.aggregation == "safest" else None
         if cfg.aggregation == "seen":
             sdf = self._seen_clearance(obs)
@@ -162,8 +162,8 @@ class learned_factory:
         """What identifies this agent in a run folder: the checkpoint's sha256 and size, and `refine`."""
         return {**checkpoint_fingerprint(self.checkpoint), "refine": bool(self.refine)}
 
-    def __call__(self, maps, camera, config):
-        return LearnedAgent(_policy(self.checkpoint), config.protocol, refine=self.refine, name=self.label,
+    def __call__(self, maps, camera, eval_config):
+        return LearnedAgent(_policy(self.checkpoint), eval_config.protocol, refine=self.refine, name=self.label,
                             camera=camera)
 
 

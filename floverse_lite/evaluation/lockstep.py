@@ -23,7 +23,7 @@ from .agent import act_batch
 from .protocol import ProtocolConfig, episode_steps, run_episode
 
 
-def run_lockstep(runs, make_agent, config: ProtocolConfig, batch: int = 1, traces: dict | None = None):
+def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, traces: dict | None = None):
     """Yield (k, record or {"reason": str}) for each of `runs`, in the order the episodes end.
 
     runs: (k, episode, env, task, rng) tuples, env the level's `ProtocolEnv`; make_agent(episode) ->
@@ -34,7 +34,7 @@ def run_lockstep(runs, make_agent, config: ProtocolConfig, batch: int = 1, trace
     if batch <= 1:
         for k, ep, env, task, rng in runs:
             try:
-                yield k, run_episode(env, make_agent(ep), ep, task, config, rng, traces.get(k))
+                yield k, run_episode(env, make_agent(ep), ep, task, protocol, rng, traces.get(k))
             except EpisodeError as e:
                 yield k, {"reason": str(e)}
         return
@@ -45,7 +45,7 @@ def run_lockstep(runs, make_agent, config: ProtocolConfig, batch: int = 1, trace
         """Start the next episode that can start; returns its slot, or None when none is left."""
         for k, ep, env, task, rng in pending:
             agent = make_agent(ep)
-            steps = episode_steps(env.fork(), agent, ep, task, config, rng, traces.get(k))
+            steps = episode_steps(env.fork(), agent, ep, task, protocol, rng, traces.get(k))
             try:
                 return [k, agent, steps, next(steps)]
             except EpisodeError as e:

@@ -97,7 +97,7 @@ class EvalConfig:
         return d
 
 
-def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, workers: int = 1,
+def evaluate(agent, scenes_dir, out_dir, eval_config: EvalConfig | None = None, workers: int = 1,
              shard: tuple[int, int] = (0, 1), progress: bool = True, label: str | None = None,
              on_job=None, batch: int = 1, overwrite: bool = False) -> dict:
     """Run (or finish) an evaluation; returns the summary written to OUT/summary.json.
@@ -111,7 +111,7 @@ def evaluate(agent, scenes_dir, out_dir, config: EvalConfig | None = None, worke
     stderr; without it a rerun whose settings or agent differ from OUT/run.json is refused
     (`provenance.RunMismatch`, naming each difference). Not with a shard of several: shards share OUT.
     """
-    cfg = config or EvalConfig()
+    cfg = eval_config or EvalConfig()
     i, n = shard
     if not (n >= 1 and 0 <= i < n):
         raise ValueError(f"shard must be i/N with 0 <= i < N, got {i}/{n}")
@@ -371,7 +371,7 @@ def _progress(total: int, enabled: bool, name: str):
     return tqdm(total=total, disable=not enabled or total == 0, unit="episode", desc=f"evaluate {name}")
 
 
-def replay_episode(agent, scenes_dir, episode_id: str, config: EvalConfig | None = None, label: str | None = None):
+def replay_episode(agent, scenes_dir, episode_id: str, eval_config: EvalConfig | None = None, label: str | None = None):
     """Run one episode of an evaluation again, recording every inference.
 
     label: the agent's name in the record (as `evaluate`'s). Returns (record, trace, plan): the episode's
@@ -380,7 +380,7 @@ def replay_episode(agent, scenes_dir, episode_id: str, config: EvalConfig | None
     its first draw, and the same generator: the same result for a deterministic agent), the
     per-inference trace of `protocol.run_episode` and the floor plan the agent had.
     """
-    cfg = config or EvalConfig()
+    cfg = eval_config or EvalConfig()
     scene_name, k, _ = parse_episode_id(episode_id)
     scene_dir = Path(scenes_dir) / scene_name
     if not (scene_dir / "scene.json").is_file():
