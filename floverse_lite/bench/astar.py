@@ -27,9 +27,11 @@ from ..geometry.astar import PLANNING_CELL, downsample_free, plan_path
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="floverse_lite.bench astar", description=__doc__.splitlines()[0])
     ap.add_argument("--cell", type=float, default=PLANNING_CELL, help=f"planning cell, m (default {PLANNING_CELL})")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="timed repetitions; the median is reported (default %(default)s)")
     ap.add_argument("--queries", type=int, default=100, help="random queries >= 5 m apart")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0,
+                    help="seed of the episodes drawn (default %(default)s)")
     ap.add_argument("--episodes", type=int, default=5, help="astar-plan episodes on the house (0: none)")
     args = ap.parse_args(argv)
 

@@ -16,8 +16,10 @@ from pathlib import Path
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench collect")
     ap.add_argument("--scenes", type=int, default=3, help="generated apartments to use")
-    ap.add_argument("--episodes-per-scene", type=int, default=6)
-    ap.add_argument("--resolution", type=int, default=96)
+    ap.add_argument("--episodes-per-scene", type=int, default=6,
+                    help="expert episodes per scene (default %(default)s)")
+    ap.add_argument("--resolution", type=int, default=96,
+                    help="image width and height, pixels (default %(default)s)")
     args = ap.parse_args(argv)
 
     from floverse_lite.data.collect import CollectConfig, collect

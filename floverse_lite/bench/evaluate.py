@@ -41,7 +41,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench evaluate")
     ap.add_argument("--episodes", type=int, default=100, help="episodes in all")
     ap.add_argument("--agent", default="straight", help="a baseline name, or a planner checkpoint (learned mode)")
-    ap.add_argument("--resolution", type=int, default=96)
+    ap.add_argument("--resolution", type=int, default=96,
+                    help="image width and height, pixels (default %(default)s)")
     ap.add_argument("--batch", type=int, default=8, help="learned mode: episodes in lock-step per job")
     ap.add_argument("--workers", type=int, default=2, help="learned mode: worker processes")
     args = ap.parse_args(argv)

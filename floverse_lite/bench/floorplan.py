@@ -25,7 +25,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench floorplan")
     ap.add_argument("--n", type=int, default=50, help="single-storey apartments (seeds seed..seed+n-1)")
     ap.add_argument("--two-storey", type=int, default=10, help="two-storey apartments for level estimation")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0,
+                    help="seed of the apartments generated (default %(default)s)")
     ap.add_argument("--house", type=Path, default=REAL_HOUSE, help="folder with small_house_visual.glb")
     args = ap.parse_args(argv)
     from floverse_lite.geometry.floorplan import FloorPlanConfig, floor_plan, floor_plans

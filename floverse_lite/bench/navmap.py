@@ -26,7 +26,8 @@ def main(argv=None) -> None:
     default = NavMapConfig()
     ap = argparse.ArgumentParser(prog="floverse_lite.bench navmap", description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", type=float, default=default.resolution, help="metres per pixel")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="timed repetitions; the median is reported (default %(default)s)")
     args = ap.parse_args(argv)
 
     t = time.perf_counter()

@@ -13,7 +13,7 @@ Default: the bundled planner data_samples/planner_lite_route.pt (refiner inside,
 per level), then the same planner with a refiner of the default `RefinerConfig()` (one block per level, what
 `train --refiner` trains; random weights, which cost what trained ones do); a point goal with the route view on a bundled floor plan. Targets: at batch 8,
 at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
-`--configs lite,paper` times random-weight planners of those configs instead (no refiner).
+`--sizes lite,paper` times random-weight planners of those model sizes instead (no refiner).
 
 Run: python -m floverse_lite.bench planner [--batches 1,8,16] [--samples 30] [--repeats 5] [--threads 1]
 """
@@ -54,10 +54,14 @@ def time_batch(policy, task, pose, B: int, n: int, repeats: int, refine: bool, r
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="floverse_lite.bench planner", description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", default=None, help="planner checkpoint (default the bundled route planner)")
-    ap.add_argument("--configs", default=None, help="time random-weight planners of these configs instead")
+    ap.add_argument("--sizes", default=None,
+                    help="time random-weight planners of these model sizes instead, e.g. lite,paper (default: the "
+                         "bundled planner)")
     ap.add_argument("--batches", default="1,8,16", help="episodes per call")
-    ap.add_argument("--samples", type=int, default=30)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--samples", type=int, default=30,
+                    help="trajectories sampled per inference (ProtocolConfig.n_samples; default %(default)s)")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="timed repetitions; the median is reported (default %(default)s)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the evaluator)")
     args = ap.parse_args(argv)
 
@@ -74,9 +78,9 @@ def main(argv=None) -> None:
     plan = FloorPlan.load(SAMPLES_DIR / "dataset" / "scenes" / "apartment_0000" / "floorplan_0.png")
     goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
     pose = np.array([goal[0] - 2.0, goal[1], 0.0])
-    if args.configs:
+    if args.sizes:
         torch.manual_seed(0)
-        policies = [(n, PlannerPolicy(ThreeDiffPlanner(PlannerConfig.named(n)))) for n in args.configs.split(",")]
+        policies = [(n, PlannerPolicy(ThreeDiffPlanner(PlannerConfig.named(n)))) for n in args.sizes.split(",")]
     else:
         ckpt = args.checkpoint or SAMPLES_DIR / "planner_lite_route.pt"
         policies = [(str(ckpt), PlannerPolicy.load(ckpt))]

@@ -51,9 +51,12 @@ def main(argv=None) -> int:
     from ..models.checkpoint import load_refiner
 
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench refiner", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--checkpoint", default=str(SAMPLES_DIR / "checkpoints" / "refiner.pt"))
-    ap.add_argument("--samples", type=int, default=30)
-    ap.add_argument("--repeats", type=int, default=10)
+    ap.add_argument("--checkpoint", default=str(SAMPLES_DIR / "checkpoints" / "refiner.pt"),
+                    help="the refiner checkpoint to time (default %(default)s)")
+    ap.add_argument("--samples", type=int, default=30,
+                    help="trajectories refined per inference (ProtocolConfig.n_samples; default %(default)s)")
+    ap.add_argument("--repeats", type=int, default=10,
+                    help="timed repetitions; the median is reported (default %(default)s)")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: leave torch's default)")
     args = ap.parse_args(argv)
     if args.threads:

@@ -10,8 +10,10 @@ import numpy as np
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench scenes")
-    ap.add_argument("--n", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n", type=int, default=100,
+                    help="apartments to generate (default %(default)s)")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="seed of the first apartment (default %(default)s)")
     args = ap.parse_args(argv)
     from floverse_lite.geometry.sceneio import save_scene
     from floverse_lite.geometry.scenes import generate_apartment

@@ -105,8 +105,10 @@ def setup(scene_name: str = "apartment_0003", size: int = 96, seed: int = 0):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench stages", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--samples", type=int, default=30)
+    ap.add_argument("--repeats", type=int, default=20,
+                    help="timed inferences; the median is reported (default %(default)s)")
+    ap.add_argument("--samples", type=int, default=30,
+                    help="trajectories sampled per inference (ProtocolConfig.n_samples; default %(default)s)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the notebooks)")
     args = ap.parse_args(argv)
     import torch

@@ -132,7 +132,10 @@ def summarize_by(records: list[dict]) -> dict:
 
     records: episode records with goal_type, difficulty (geodesic / straight-line distance) and, for
     object and image goals, category_seen. "by_difficulty" holds one `summarize` per DIFFICULTY_BINS name;
-    "by_category" one for "seen" and one for "unseen" categories.
+    "by_category" one for "seen" and one for "unseen" categories. This is the "by_goal_type" entry of an
+    evaluation's summary (`runner.evaluate`'s return and OUT/summary.json), which adds the agent, its
+    labels and the episode counts around it. SR and SPL are fractions in [0, 1] here and in every record;
+    the command line and the tables print them in percent.
     """
     out = {}
     for g in sorted({r["goal_type"] for r in records}):
