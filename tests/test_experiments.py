@@ -152,23 +152,23 @@ TINY = ["--set", "width=4", "--set", "feat_dim=16", "--set", "d_model=16", "--se
 
 
 def test_train_saves_its_config_and_trains_the_same_run_from_it(tmp_path):
-    """`train` writes RUN/config.json; `train --config RUN/config.json --out NEW` trains the same run again (the
+    """`train` writes RUN/run.json; `train --config RUN/run.json --out NEW` trains the same run again (the
     same settings and losses), and the options given override the file."""
     first = tmp_path / "first"
     assert main(["train", "--data", str(SAMPLES_DIR / "dataset"), "--out", str(first), "--steps", "2", "--batch-size",
                  "8", "--eval-every", "1", "--max-episodes", "4", "--lr", "1e-3", "--threads", "1", *TINY]) == 0
-    saved = json.loads((first / "config.json").read_text())
-    assert saved["format"] == "floverse-lite-train/1" and saved["train"]["steps"] == 2
-    assert saved["planner"]["width"] == 4 and saved["data"] == str(SAMPLES_DIR / "dataset")
+    saved = json.loads((first / "run.json").read_text())
+    assert saved["format"] == "floverse-lite-training/1" and saved["train"]["steps"] == 2
+    assert saved["model"]["width"] == 4 and saved["data"] == str((SAMPLES_DIR / "dataset").resolve())
     again = tmp_path / "again"
-    assert main(["train", "--config", str(first / "config.json"), "--out", str(again)]) == 0
-    assert json.loads((again / "config.json").read_text()) == saved
+    assert main(["train", "--config", str(first / "run.json"), "--out", str(again)]) == 0
+    assert json.loads((again / "run.json").read_text()) == saved
     logs = [[(r["step"], r["loss"], r["heldout_loss"]) for r in read_log(d / "log.csv")] for d in (first, again)]
     assert logs[0] == logs[1] and len(logs[0]) == 2
-    args = _parse([sys.executable, "-m", "floverse_lite", "train", "--config", str(first / "config.json"), "--out",
+    args = _parse([sys.executable, "-m", "floverse_lite", "train", "--config", str(first / "run.json"), "--out",
                    "o", "--steps", "5", "--set", "width=8"])
     run = train_run(args)
-    assert run.train == replace(load_train_run(first / "config.json").train, steps=5)
+    assert run.train == replace(load_train_run(first / "run.json").train, steps=5)
     assert run.planner.width == 8 and run.planner.feat_dim == 16 and run.data == saved["data"]
 
 
@@ -194,7 +194,7 @@ def test_evaluate_takes_its_run_json_back(tmp_path, capsys):
 
 
 def test_a_config_file_with_an_unknown_field_or_of_another_command_is_refused(tmp_path, capsys):
-    run = TrainRun("ds", str(tmp_path / "run"), PlannerConfig.lite(), TrainConfig(steps=3))
+    run = TrainRun(str((tmp_path / "ds").resolve()), str(tmp_path / "run"), PlannerConfig.lite(), TrainConfig(steps=3))
     path = save_train_config(run)
     assert load_train_run(path) == run
     d = json.loads(path.read_text())
@@ -202,8 +202,8 @@ def test_a_config_file_with_an_unknown_field_or_of_another_command_is_refused(tm
     bad.write_text(json.dumps({**d, "train": {**d["train"], "stepz": 4}}))
     with pytest.raises(ValueError, match=r"'train' has unknown fields \['stepz'\]; the fields are \[.*'steps'"):
         load_train_run(bad)
-    bad.write_text(json.dumps({**d, "planner": {**d["planner"], "widht": 4}}))
-    with pytest.raises(ValueError, match=r"'planner' has unknown fields \['widht'\]"):
+    bad.write_text(json.dumps({**d, "model": {**d["model"], "widht": 4}}))
+    with pytest.raises(ValueError, match=r"'model' has unknown fields \['widht'\]"):
         load_train_run(bad)
     evaluation = tmp_path / "run.json"
     evaluation.write_text(json.dumps({"format": RUN_FORMAT, "agent": "straight",
@@ -213,7 +213,7 @@ def test_a_config_file_with_an_unknown_field_or_of_another_command_is_refused(tm
     for argv, says in ((["train", "--config", str(evaluation), "--out", str(tmp_path / "o")],
                         "is a file of `evaluate` (an evaluation folder's run.json); train --config takes"),
                        (["evaluate", "--agent", "straight", "--scenes", "s", "--out", str(tmp_path / "o"), "--config",
-                         str(path)], "is a file of `train` (a run folder's config.json); evaluate --config takes"),
+                         str(path)], "is a file of `train` (a training run folder's run.json); evaluate --config takes"),
                        (["train", "--config", str(path), "--size", "paper", "--out", str(tmp_path / "o")],
                         "--size paper sets every model size at once, and")):
         assert main(argv) == 2

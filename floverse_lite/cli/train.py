@@ -14,11 +14,11 @@ def register(sub) -> None:
 def add_arguments(p) -> None:
     """train's options on parser `p` (the `develop` command takes them too)."""
     add_dataset(p, required=False, tail="; with --config FILE, default: the one that file names")
-    add_output(p, "the run's checkpoint.pt, log.csv and config.json, its resolved settings (rerun the same "
+    add_output(p, "the run's checkpoint.pt, log.csv and run.json, its resolved settings (rerun the same "
                   "command to resume)")
     add_overwrite(p)
     p.add_argument("--config", default=None, metavar="FILE",
-                   help="a run's saved RUN/config.json: train with its settings; the options given here override "
+                   help="a training run's saved RUN/run.json: train with its settings; the options given here override "
                         "them (with --out RUN: resume that run; default: none)")
     p.add_argument("--size", default="lite", choices=("lite", "paper"),
                    help="model sizes: lite (PlannerConfig.lite()) or paper (PlannerConfig.paper()); default "
@@ -109,19 +109,10 @@ def train_run(args):
 
 
 def run(args) -> int:
-    import os
-    from pathlib import Path
-
-    from ..experiments.configs import save_train_config
     from ..train.trainer import train
 
     spec = train_run(args)
-    first = int(os.environ.get("RANK", "0")) == 0     # the one process of a torchrun that writes config.json
-    if first and not (Path(spec.out) / "checkpoint.pt").exists():
-        save_train_config(spec)                       # a new run: its settings, before its first step
-    r = train(spec.data, spec.out, spec.planner, spec.train, overwrite=args.overwrite)
-    if first:
-        save_train_config(spec)                       # a resumed one: once its checkpoint has taken them
+    r = train(spec.data, spec.out, spec.planner, spec.train, overwrite=args.overwrite)   # writes RUN/run.json
     if r.get("rank", 0) == 0:
         joint = ""
         if r["joint_step"]:

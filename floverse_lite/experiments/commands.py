@@ -54,7 +54,7 @@ class TrainRun:
     """One `train` command: the dataset, the run folder and the resolved configs."""
 
     data: str                                                     # dataset folder written by `collect`
-    out: str                                                      # run folder (checkpoint.pt, log.csv, config.json)
+    out: str                                                      # run folder (checkpoint.pt, log.csv, run.json)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 

@@ -1,8 +1,8 @@
 """The resolved configuration a run folder holds, written as JSON and read back into the config dataclasses.
 
-- `train` writes OUT/config.json: {"format": TRAIN_FORMAT, "data": the dataset folder as given,
-  "planner": `PlannerConfig.to_dict()`, "train": the `TrainConfig` fields}; `train --config OUT/config.json`
-  reads it back (`load_train_run`) and trains the same run again.
+- `train` writes OUT/run.json (`train.trainer.run_manifest`: the `PlannerConfig` as "model", the
+  `TrainConfig` as "train", the dataset as "data"); `train --config OUT/run.json` reads it back
+  (`load_train_run`) and trains the same run again.
 - `evaluate` writes OUT/run.json (`evaluation.runner`), whose "config" is the `EvalConfig`;
   `evaluate --config OUT/run.json` reads it back (`load_eval_config`).
 
@@ -12,41 +12,35 @@ the file and what to do.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, fields
+from dataclasses import fields
 from pathlib import Path
 
 from ..evaluation.protocol import ProtocolConfig
 from ..evaluation.runner import RUN_FORMAT, EvalConfig
 from ..fileio import atomic_write_json
 from ..models.planner import PlannerConfig
-from ..train.trainer import TrainConfig
+from ..train.trainer import RUN_FORMAT as TRAIN_FORMAT
+from ..train.trainer import TrainConfig, run_manifest
 from .commands import TrainRun
 
-TRAIN_FORMAT = "floverse-lite-train/1"
-CONFIG_FILE = "config.json"            # a train run folder's resolved configuration
-WRITTEN_BY = {TRAIN_FORMAT: "`train` (a run folder's config.json)",
+WRITTEN_BY = {TRAIN_FORMAT: "`train` (a training run folder's run.json)",
               RUN_FORMAT: "`evaluate` (an evaluation folder's run.json)"}
 
 
-def train_config_json(run: TrainRun) -> dict:
-    """What OUT/config.json holds for `run`."""
-    return {"format": TRAIN_FORMAT, "data": str(run.data), "planner": run.planner.to_dict(),
-            "train": asdict(run.train)}
-
-
 def save_train_config(run: TrainRun) -> Path:
-    """Write `run`'s resolved configuration to its folder's config.json (atomically); returns the path."""
-    return atomic_write_json(Path(run.out) / CONFIG_FILE, train_config_json(run))
+    """Write `run`'s resolved configuration to RUN/run.json as `train` writes it before its first step
+    (atomically); returns the path."""
+    return atomic_write_json(Path(run.out) / "run.json", run_manifest(run.data, run.planner, run.train))
 
 
 def load_train_run(path) -> TrainRun:
-    """The `TrainRun` saved in `path` (a train run's config.json); its `out` is the folder the file is in."""
-    p, d = _read(path, TRAIN_FORMAT, "train --config takes a train run folder's config.json")
-    _known(p, "the file", d, {"format", "data", "planner", "train"})
-    _known(p, "'planner'", d.get("planner", {}), {f.name for f in fields(PlannerConfig)})
+    """The `TrainRun` saved in `path` (a training run's run.json); its `out` is the folder the file is in."""
+    p, d = _read(path, TRAIN_FORMAT, "train --config takes a training run folder's run.json")
+    _known(p, "the file", d, {"format", "data", "model", "train", "kit"})
+    _known(p, "'model'", d.get("model", {}), {f.name for f in fields(PlannerConfig)})
     _known(p, "'train'", d.get("train", {}), {f.name for f in fields(TrainConfig)})
     try:
-        planner = PlannerConfig.from_dict(d.get("planner", {}))
+        planner = PlannerConfig.from_dict(d.get("model", {}))
         train = TrainConfig(**d.get("train", {}))
     except (TypeError, ValueError) as e:
         raise ValueError(f"{p}: {e}") from None

@@ -371,15 +371,24 @@ def _clear_run(out: Path, rank: int, world: int) -> None:
         dist.barrier()
 
 
+def run_manifest(data, config: PlannerConfig, tc: TrainConfig) -> dict:
+    """What RUN/run.json holds: {"format", "model": `PlannerConfig.to_dict()`, "train": the `TrainConfig`
+    fields, "data": the dataset folder (absolute), "kit": the kit's version}. `train --config RUN/run.json`
+    reads it back (`experiments.configs.load_train_run`) and trains the same run again."""
+    from ..provenance import kit_version
+
+    return {"format": RUN_FORMAT, "model": config.to_dict(), "train": asdict(tc),
+            "data": str(Path(data).resolve()), "kit": kit_version()}
+
+
 def _start_run(data, out: Path, config: PlannerConfig, tc: TrainConfig, rank: int, world: int) -> None:
     """RUN/run.json (`provenance`): the model and training settings that made the run, checked against
     the stored ones when the folder holds a checkpoint (a refused rerun names every change; a folder
     without a checkpoint is fresh). The model's configuration is checked first, against the checkpoint
     itself (`models.checkpoint.check_config`). Rank 0 alone writes; the other processes wait for it."""
-    from ..provenance import check_manifest, kit_version, write_manifest
+    from ..provenance import check_manifest, write_manifest
 
-    manifest = {"format": RUN_FORMAT, "model": config.to_dict(), "train": asdict(tc),
-                "data": str(Path(data).resolve()), "kit": kit_version()}
+    manifest = run_manifest(data, config, tc)
     if rank == 0:
         check_manifest(out / "run.json", manifest, (out / "checkpoint.pt").exists(), ignore=RUN_FREE,
                        grows=("train.steps",), what="a training run", error=CheckpointError)
