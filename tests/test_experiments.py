@@ -16,8 +16,12 @@ from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import RUN_FORMAT, EvalConfig
 from floverse_lite.evaluation.variants import (CHAIN, EXTRA_ROWS, JOINT, RECIPE, ROWS, VARIANTS, Recipe, Row, Variant,
                                               goal_types)
+from floverse_lite.cli.collect import collect_config_from_args
+from floverse_lite.cli.dagger import dagger_run
+from floverse_lite.cli.develop import options_from_config_file, train_options
 from floverse_lite.experiments.commands import EvalRun, TrainRun, command_argv, evaluate_argv, train_argv
-from floverse_lite.experiments.configs import load_eval_config, load_train_run, save_train_config
+from floverse_lite.experiments.configs import (load_collect_config, load_dagger_run, load_eval_config, load_train_run,
+                                               save_train_config)
 from floverse_lite.experiments.reproduction import ReproduceConfig, full_jobs, quick_jobs
 from floverse_lite.models.planner import PlannerConfig
 from floverse_lite.samples import SAMPLES_DIR, sample_scene_dir
@@ -222,3 +226,102 @@ def test_a_config_file_with_an_unknown_field_or_of_another_command_is_refused(tm
     assert not (tmp_path / "o").exists()
     same = [sys.executable, "-m", "floverse_lite", "train", "--config", str(path), "--size", "lite", "--out", "o"]
     assert train_run(_parse(same)) == replace(run, out="o")          # the size it holds is no change
+
+
+def _one_error_line(argv, says, capsys) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0], err
+
+
+def _tree(root: Path) -> dict:
+    return {str(f.relative_to(root)): f.read_bytes() for f in sorted(root.rglob("*")) if f.is_file()}
+
+
+def test_collect_takes_its_dataset_json_back(tmp_path, capsys):
+    """`collect --config DATA/dataset.json` into a fresh folder collects the same dataset, file for file; the
+    options given override the file, and a file of another command is refused."""
+    scenes = tmp_path / "scenes"
+    scenes.mkdir()
+    (scenes / "apartment_0003").symlink_to(sample_scene_dir("apartment_0003"), target_is_directory=True)
+    first, again = tmp_path / "first", tmp_path / "again"
+    assert main(["collect", "--scenes", str(scenes), "--out", str(first), "--episodes-per-scene", "1",
+                 "--resolution", "32", "--goal-types", "point", "--seed", "5", "--margin", "0.05"]) == 0
+    cfg = load_collect_config(first / "dataset.json")
+    assert (cfg.episodes_per_scene, cfg.resolution, cfg.goal_types, cfg.seed, cfg.episode.margin) == \
+        (1, 32, ("point",), 5, 0.05)
+    assert main(["collect", "--scenes", str(scenes), "--out", str(again), "--config", str(first / "dataset.json")]) == 0
+    files = _tree(first)
+    assert any(k.endswith(".npz") for k in files) and _tree(again) == files
+    args = _parse([sys.executable, "-m", "floverse_lite", "collect", "--scenes", "s", "--out", "o", "--config",
+                   str(first / "dataset.json"), "--episodes-per-scene", "3", "--margin", "0"])
+    assert collect_config_from_args(args) == replace(cfg, episodes_per_scene=3, episode=replace(cfg.episode, margin=0.0))
+    capsys.readouterr()
+    _one_error_line(["collect", "--scenes", str(scenes), "--out", str(tmp_path / "o")],
+                    "collect needs --episodes-per-scene N (or --config FILE", capsys)
+    save_train_config(TrainRun("ds", str(tmp_path / "run")))
+    _one_error_line(["collect", "--scenes", str(scenes), "--out", str(tmp_path / "o"), "--config",
+                     str(tmp_path / "run" / "run.json")], "is a file of `train` (a training run folder's run.json); "
+                    "collect --config takes a dataset folder's dataset.json", capsys)
+    assert not (tmp_path / "o").exists()
+    bad = tmp_path / "bad.json"
+    meta = json.loads((first / "dataset.json").read_text())
+    bad.write_text(json.dumps({**meta, "config": {**meta["config"], "episode": {"margn": 0.1}}}))
+    with pytest.raises(ValueError, match=r"'config.episode' has unknown fields \['margn'\]; the fields are"):
+        load_collect_config(bad)
+
+
+def test_dagger_takes_its_round_json_back(tmp_path, cut_bundled_dataset, capsys):
+    """`dagger --config DATA/dagger_K.json` runs the round with its settings (into a fresh copy of the dataset:
+    the same round file); the options given override it, and a file of another command is refused."""
+    scenes, planner = SAMPLES_DIR / "scenes", SAMPLES_DIR / "planner_lite_route.pt"
+    first, again = cut_bundled_dataset(tmp_path / "first"), cut_bundled_dataset(tmp_path / "again")
+    how = ["--scenes", str(scenes), "--batch", "2", "--episodes-per-scene", "1"]
+    assert main(["dagger", "--data", str(first), "--checkpoint", str(planner), "--round", "1", "--per-episode", "3",
+                 "--contact-share", "0.25", "--samples", "4", "--max-steps", "30", "--seed", "2", *how]) == 0
+    saved = load_dagger_run(first / "dagger_1.json")
+    assert (saved.data, saved.checkpoint, saved.round, saved.per_episode, saved.contact_share, saved.seed) == \
+        (str(first), str(planner.resolve()), 1, 3, 0.25, 2)
+    assert saved.protocol == ProtocolConfig(n_samples=4, max_steps=30)
+    assert main(["dagger", "--config", str(first / "dagger_1.json"), "--data", str(again), *how]) == 0
+    written = json.loads((first / "dagger_1.json").read_text())
+    assert written["episodes"] == 1 and json.loads((again / "dagger_1.json").read_text()) == written
+    args = _parse([sys.executable, "-m", "floverse_lite", "dagger", "--config", str(first / "dagger_1.json"),
+                   "--scenes", "s", "--round", "2", "--per-episode", "5", "--samples", "7"])
+    assert dagger_run(args) == replace(saved, round=2, per_episode=5, protocol=replace(saved.protocol, n_samples=7))
+    capsys.readouterr()
+    _one_error_line(["dagger", "--config", str(first / "dataset.json"), *how],
+                    "is a file of `collect` (a dataset folder's dataset.json); dagger --config takes a dataset "
+                    "folder's dagger_<K>.json", capsys)
+    _one_error_line(["collect", "--config", str(first / "dagger_1.json"), "--scenes", str(scenes), "--out",
+                     str(tmp_path / "o")], "is a file of `dagger` (a dataset folder's dagger_<K>.json); collect "
+                    "--config takes", capsys)
+    _one_error_line(["dagger", "--data", str(first), *how], "dagger needs --checkpoint (or --config FILE", capsys)
+    assert not (tmp_path / "o").exists() and not (first / "dagger_2.json").exists()
+
+
+def test_develop_takes_its_develop_train_json_back(tmp_path, capsys):
+    """`develop --config RUN/develop_train.json` trains with the options it records (the same training run, and
+    the same develop_train.json in the new folder); options given override it; another command's file is
+    refused before anything is written."""
+    def develop(*argv):
+        args = _parse([sys.executable, "-m", "floverse_lite", "develop", *map(str, argv)])
+        options_from_config_file(args)
+        return args
+
+    first = develop("--data", "ds", "--out", tmp_path / "first", "--steps", "7", "--recovery", *TINY)
+    saved = tmp_path / "first" / "develop_train.json"
+    saved.parent.mkdir()
+    saved.write_text(json.dumps(train_options(first), indent=1))       # as `develop` writes it
+    again = develop("--config", saved, "--out", tmp_path / "again")
+    assert train_options(again) == json.loads(saved.read_text())
+    assert train_run(again) == replace(train_run(first), out=str(tmp_path / "again"))
+    changed = train_run(develop("--config", saved, "--out", "o", "--steps", "9", "--set", "width=8"))
+    assert changed.train == replace(train_run(first).train, steps=9) and changed.planner.width == 8
+    meta = tmp_path / "ds" / "dataset.json"
+    meta.parent.mkdir()
+    meta.write_text(json.dumps({"format": "floverse-lite-dataset/1", "config": {}}))
+    _one_error_line(["develop", "--config", str(meta), "--out", str(tmp_path / "o")],
+                    "is a file of `collect` (a dataset folder's dataset.json); develop --config takes a development "
+                    "run folder's develop_train.json or a training run folder's run.json", capsys)
+    assert not (tmp_path / "o").exists()

@@ -107,7 +107,7 @@ def add_threads(p) -> None:
 
 def add_episodes(p, what: str, default: int | None = None, required: bool = False) -> None:
     """`--episodes-per-scene`: episodes in each scene; `what` says which."""
-    tail = "" if required or "%(default)" in what else " (default %(default)s)"
+    tail = "" if required or "%(default)" in what or "default: " in what else " (default %(default)s)"
     p.add_argument("--episodes-per-scene", type=int, default=default, required=required, metavar="N",
                    help=f"{what}{tail}")
 

@@ -15,6 +15,9 @@ def register(sub) -> None:
     add_train_arguments(p)
     trained_with = tuple(a.dest for a in p._actions
                          if a.dest not in ("help", "out", "overwrite"))      # train's own options
+    next(a for a in p._actions if a.dest == "config").help = (
+        "a development run's saved RUN/develop_train.json (train with the options it records), or a training run's "
+        "RUN/run.json (train with its settings); the options given here override them (default: none)")
     p.add_argument("--checkpoint", default=None,
                    help="evaluate this checkpoint as the variant, without training (default: train "
                         "OUT/checkpoint.pt)")
@@ -51,6 +54,7 @@ def run(args) -> int:
     from ..fileio import atomic_write
     from ..samples import THREEDIFF_CHECKPOINT
 
+    options_from_config_file(args)
     out = Path(args.out)
     baseline = Path(args.baseline) if args.baseline else THREEDIFF_CHECKPOINT
     if not baseline.is_file():
@@ -72,9 +76,9 @@ def run(args) -> int:
         variant = out / "checkpoint.pt"
         # train resumes by itself; a finished run with the same options is not even re-prepared
         done = out / "develop_train.json"
-        if not (variant.is_file() and done.is_file() and json.loads(done.read_text()) == _train_options(args)):
+        if not (variant.is_file() and done.is_file() and json.loads(done.read_text()) == train_options(args)):
             train(args)
-            atomic_write(done, json.dumps(_train_options(args), indent=1).encode())
+            atomic_write(done, json.dumps(train_options(args), indent=1).encode())
     result = run_development(variant, baseline, scenes, out / "dev_eval", out.parent / "dev_eval", cfg,
                              variant_name=out.name, workers=args.workers, batch=args.batch,
                              overwrite=args.overwrite)
@@ -86,6 +90,21 @@ def run(args) -> int:
     return 0
 
 
-def _train_options(args) -> dict:
+def options_from_config_file(args) -> None:
+    """With --config RUN/develop_train.json, train's options left out (None) take the values it records, its
+    "config" included (a training run's run.json, or none); a training run's run.json goes to `train` as it is."""
+    if not args.config:
+        return
+    from ..experiments.configs import TRAIN_FORMAT, config_kind, load_develop_options
+
+    if config_kind(args.config) == TRAIN_FORMAT:
+        return
+    saved = load_develop_options(args.config, args.train_options)     # ValueError naming the file: `error:`
+    for k in args.train_options:
+        if k == "config" or getattr(args, k) is None:
+            setattr(args, k, saved.get(k))
+
+
+def train_options(args) -> dict:
     """The options of `train` given to this run (what its finished checkpoint was trained with)."""
     return {k: getattr(args, k) for k in args.train_options}

@@ -5,6 +5,7 @@ as typed settings, and their command lines are made from those settings here, in
 
 - `TrainRun` (a `train` command: dataset, run folder, `PlannerConfig`, `TrainConfig`) -> `train_argv`;
 - `EvalRun` (an `evaluate` command: agent, scenes, output folder, `EvalConfig`, how it runs) -> `evaluate_argv`;
+- `DaggerRun` (a `dagger` round's settings, as `dagger --config` reads them back);
 - `command_argv(command, **options)` for the commands whose options are passed as they are (scenes,
   collect, dagger).
 
@@ -57,6 +58,19 @@ class TrainRun:
     out: str                                                      # run folder (checkpoint.pt, log.csv, run.json)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+
+
+@dataclass(frozen=True)
+class DaggerRun:
+    """One `dagger` round's settings (the scene folder, the episodes per scene and how it runs aside)."""
+
+    data: str                                                     # dataset folder the round adds to
+    checkpoint: str                                               # the planner run (a `train` checkpoint)
+    round: int                                                    # K >= 1: the dagger_<K> files
+    per_episode: int = 8                                          # visited states labelled per episode
+    contact_share: float = 0.5                                    # fraction of them right after a collision
+    seed: int = 0
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,14 @@
   (`load_train_run`) and trains the same run again.
 - `evaluate` writes OUT/run.json (`evaluation.runner`), whose "config" is the `EvalConfig`;
   `evaluate --config OUT/run.json` reads it back (`load_eval_config`).
+- `collect` writes DATA/dataset.json (`data.collect`), whose "config" is the `CollectConfig`;
+  `collect --config DATA/dataset.json` reads it back (`load_collect_config`).
+- `dagger` writes DATA/dagger_<K>.json (`evaluation.dagger`), the round's settings and counts, with no
+  "format" field (it is known by its fields); `dagger --config DATA/dagger_<K>.json` reads the settings back
+  (`load_dagger_run`), the dataset being the folder the file is in.
+- `develop` writes RUN/develop_train.json, train's options as given on its command line (None: left out),
+  also with no "format" field; `develop --config RUN/develop_train.json` reads them back
+  (`load_develop_options`), and its training run's RUN/run.json is train's file.
 
 A file of another command, a field the dataclass does not have or a value it refuses is a ValueError naming
 the file and what to do.
@@ -15,16 +23,30 @@ import json
 from dataclasses import fields
 from pathlib import Path
 
+from ..data.collect import DATASET_FORMAT, CollectConfig
+from ..data.episodes import EpisodeConfig
+from ..evaluation.dagger import ROUND_FREE
 from ..evaluation.protocol import ProtocolConfig
 from ..evaluation.runner import RUN_FORMAT, EvalConfig
 from ..fileio import atomic_write_json
+from ..geometry.navmap import NavMapConfig
 from ..models.planner import PlannerConfig
 from ..train.trainer import RUN_FORMAT as TRAIN_FORMAT
 from ..train.trainer import TrainConfig, run_manifest
-from .commands import TrainRun
+from .commands import DaggerRun, TrainRun
 
+# the files that have no "format" field, known by the fields they always hold
+DAGGER_ROUND = "dagger round"
+DEVELOP_TRAIN = "develop options"
+SHAPES = {DAGGER_ROUND: {"round", "per_episode", "contact_share", "protocol"},
+          DEVELOP_TRAIN: {"data", "config", "size", "steps", "planner_options"}}
 WRITTEN_BY = {TRAIN_FORMAT: "`train` (a training run folder's run.json)",
-              RUN_FORMAT: "`evaluate` (an evaluation folder's run.json)"}
+              RUN_FORMAT: "`evaluate` (an evaluation folder's run.json)",
+              DATASET_FORMAT: "`collect` (a dataset folder's dataset.json)",
+              DAGGER_ROUND: "`dagger` (a dataset folder's dagger_<K>.json)",
+              DEVELOP_TRAIN: "`develop` (a development run folder's develop_train.json)"}
+# the settings of a DAgger round in its dagger_<K>.json (the rest are counts, or say what ran and how)
+DAGGER_SETTINGS = ("round", "checkpoint", "seed", "per_episode", "contact_share", "protocol")
 
 
 def save_train_config(run: TrainRun) -> Path:
@@ -71,18 +93,85 @@ def eval_config_from_json(d: dict) -> EvalConfig:
     return EvalConfig(**d, protocol=ProtocolConfig(**protocol))
 
 
-def _read(path, fmt: str, usage: str) -> tuple[Path, dict]:
-    """(path, its JSON object), checked to be a file of format `fmt`."""
+def load_collect_config(path) -> CollectConfig:
+    """The `CollectConfig` of a dataset folder's dataset.json at `path` (its expert's `EpisodeConfig` and
+    navigable-map settings included)."""
+    p, d = _read(path, DATASET_FORMAT, "collect --config takes a dataset folder's dataset.json")
+    c = d.get("config")
+    if not isinstance(c, dict):
+        raise ValueError(f"{p} records no settings ('config'); give collect its options instead of --config")
+    c = dict(c)
+    _known(p, "'config'", c, {f.name for f in fields(CollectConfig)})
+    episode = dict(c.pop("episode", {}))
+    _known(p, "'config.episode'", episode, {f.name for f in fields(EpisodeConfig)})
+    navmap = episode.pop("navmap", {})
+    _known(p, "'config.episode.navmap'", navmap, {f.name for f in fields(NavMapConfig)})
+    if "goal_types" in c:
+        c["goal_types"] = tuple(c["goal_types"])
+    try:
+        return CollectConfig(**c, episode=EpisodeConfig(**episode, navmap=NavMapConfig(**navmap)))
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{p}: {e}") from None
+
+
+def load_dagger_run(path) -> DaggerRun:
+    """The settings of the DAgger round whose dagger_<K>.json is at `path`; its `data` is the folder the file
+    is in (the dataset the round was added to)."""
+    p, d = _read(path, DAGGER_ROUND, "dagger --config takes a dataset folder's dagger_<K>.json")
+    _known(p, "the file", d, {*DAGGER_SETTINGS, "fingerprint", *(k.split(".")[0] for k in ROUND_FREE)})
+    missing = [k for k in DAGGER_SETTINGS if k not in d]
+    if missing:
+        raise ValueError(f"{p} lacks the settings {missing}; give dagger its options instead of --config")
+    protocol = d["protocol"] if isinstance(d["protocol"], dict) else {}
+    _known(p, "'protocol'", protocol, {f.name for f in fields(ProtocolConfig)})
+    try:
+        return DaggerRun(data=str(p.parent), checkpoint=d["checkpoint"], round=d["round"],
+                         per_episode=d["per_episode"], contact_share=d["contact_share"], seed=d["seed"],
+                         protocol=ProtocolConfig(**protocol))
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{p}: {e}") from None
+
+
+def load_develop_options(path, options) -> dict:
+    """{option: value} of a development run's develop_train.json at `path`: train's options as the `develop`
+    command line gave them (None: left out). `options` names train's options (argparse's dest names); a
+    field that is not one of them is a ValueError."""
+    p, d = _read(path, DEVELOP_TRAIN, "develop --config takes a development run folder's develop_train.json "
+                                      "or a training run folder's run.json")
+    _known(p, "the file", d, set(options))
+    return d
+
+
+def config_kind(path) -> str | None:
+    """The kind of configuration file at `path` (a key of WRITTEN_BY), or None when it is none of them (or
+    cannot be read)."""
+    try:
+        return _kind(json.loads(Path(path).read_text()))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+
+
+def _kind(d) -> str | None:
+    if not isinstance(d, dict):
+        return None
+    if "format" in d:
+        return d["format"] if d["format"] in WRITTEN_BY else None
+    return next((kind for kind, keys in SHAPES.items() if keys <= set(d)), None)
+
+
+def _read(path, kind: str, usage: str) -> tuple[Path, dict]:
+    """(path, its JSON object), checked to be a file of `kind` (a key of WRITTEN_BY)."""
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"config file {p} does not exist; {usage}")
     try:
         d = json.loads(p.read_text())
-    except json.JSONDecodeError as e:
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"{p} is not JSON ({e}); {usage}") from None
-    if not isinstance(d, dict) or d.get("format") != fmt:
-        got = d.get("format") if isinstance(d, dict) else None
-        whose = f"a file of {WRITTEN_BY[got]}" if got in WRITTEN_BY else f"not a run's configuration (format {got!r})"
+    got = _kind(d)
+    if got != kind:
+        fmt = d.get("format") if isinstance(d, dict) else None
+        whose = f"a file of {WRITTEN_BY[got]}" if got else f"not a run's configuration (format {fmt!r})"
         raise ValueError(f"{p} is {whose}; {usage}")
     return p, d
 
