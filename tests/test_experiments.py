@@ -297,6 +297,13 @@ def test_dagger_takes_its_round_json_back(tmp_path, cut_bundled_dataset, capsys)
                      str(tmp_path / "o")], "is a file of `dagger` (a dataset folder's dagger_<K>.json); collect "
                     "--config takes", capsys)
     _one_error_line(["dagger", "--data", str(first), *how], "dagger needs --checkpoint (or --config FILE", capsys)
+    bad = tmp_path / "bad" / "dagger_1.json"
+    bad.parent.mkdir()
+    bad.write_text(json.dumps({**written, "fingerprint": {**written["fingerprint"], "sha256": "0" * 64}}))
+    _one_error_line(["dagger", "--config", str(bad), *how], "holds other weights than the round was made with "
+                    "(sha256 000000000000 -> ", capsys)                 # a checkpoint retrained in place
+    assert dagger_run(_parse([sys.executable, "-m", "floverse_lite", "dagger", "--config", str(bad), "--scenes", "s",
+                              "--checkpoint", "other.pt"])).checkpoint == "other.pt"
     assert not (tmp_path / "o").exists() and not (first / "dagger_2.json").exists()
 
 

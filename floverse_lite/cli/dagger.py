@@ -53,7 +53,8 @@ def dagger_run(args):
     if args.config:
         from ..experiments.configs import load_dagger_run
 
-        saved = load_dagger_run(args.config)                # ValueError naming the file: `error:`
+        # ValueError naming the file (`error:`), also when its checkpoint changed and no other is given
+        saved = load_dagger_run(args.config, check_checkpoint=args.checkpoint is None)
     else:
         for flag, v in (("--data", args.data), ("--checkpoint", args.checkpoint), ("--round", args.round)):
             if v is None:

@@ -3,8 +3,9 @@
 Modules, one concept each:
 - `commands`     a kit command as typed settings (`TrainRun`, `EvalRun`) and the command line made from them
                  (`train_argv`, `evaluate_argv`; every option's spelling in `FLAGS`)
-- `configs`      the resolved configuration a run folder holds (train's and evaluate's run.json),
-                 read back into the config dataclasses
+- `configs`      the resolved configuration a run folder holds (train's and evaluate's run.json, collect's
+                 dataset.json, dagger's dagger_<K>.json, develop's develop_train.json), read back into the
+                 config dataclasses
 - `jobs`         a pipeline as a graph of commands, run `workers` at a time, resumable, timed per stage
 - `reproduction` the job graph of `reproduce` (`full_jobs`, `quick_jobs`), built from `ReproduceConfig`, the
                  recipe and the variants (`evaluation.variants`)

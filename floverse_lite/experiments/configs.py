@@ -31,6 +31,7 @@ from ..evaluation.runner import RUN_FORMAT, EvalConfig
 from ..fileio import atomic_write_json
 from ..geometry.navmap import NavMapConfig
 from ..models.planner import PlannerConfig
+from ..provenance import SHOWN_HASH, file_sha256
 from ..train.trainer import RUN_FORMAT as TRAIN_FORMAT
 from ..train.trainer import TrainConfig, run_manifest
 from .commands import DaggerRun, TrainRun
@@ -114,22 +115,35 @@ def load_collect_config(path) -> CollectConfig:
         raise ValueError(f"{p}: {e}") from None
 
 
-def load_dagger_run(path) -> DaggerRun:
+def load_dagger_run(path, check_checkpoint: bool = True) -> DaggerRun:
     """The settings of the DAgger round whose dagger_<K>.json is at `path`; its `data` is the folder the file
-    is in (the dataset the round was added to)."""
+    is in (the dataset the round was added to).
+
+    check_checkpoint: refuse (ValueError) when the checkpoint file the round names holds other bytes than those
+    the round was made with (its recorded sha256); pass False when another checkpoint is given in its place.
+    """
     p, d = _read(path, DAGGER_ROUND, "dagger --config takes a dataset folder's dagger_<K>.json")
     _known(p, "the file", d, {*DAGGER_SETTINGS, "fingerprint", *(k.split(".")[0] for k in ROUND_FREE)})
     missing = [k for k in DAGGER_SETTINGS if k not in d]
     if missing:
         raise ValueError(f"{p} lacks the settings {missing}; give dagger its options instead of --config")
-    protocol = d["protocol"] if isinstance(d["protocol"], dict) else {}
-    _known(p, "'protocol'", protocol, {f.name for f in fields(ProtocolConfig)})
+    if not isinstance(d["protocol"], dict):
+        raise ValueError(f"{p}: 'protocol' must be a ProtocolConfig's fields, not {d['protocol']!r}")
+    _known(p, "'protocol'", d["protocol"], {f.name for f in fields(ProtocolConfig)})
     try:
-        return DaggerRun(data=str(p.parent), checkpoint=d["checkpoint"], round=d["round"],
-                         per_episode=d["per_episode"], contact_share=d["contact_share"], seed=d["seed"],
-                         protocol=ProtocolConfig(**protocol))
+        run = DaggerRun(data=str(p.parent), checkpoint=d["checkpoint"], round=d["round"],
+                        per_episode=d["per_episode"], contact_share=d["contact_share"], seed=d["seed"],
+                        protocol=ProtocolConfig(**d["protocol"]))
     except (TypeError, ValueError) as e:
         raise ValueError(f"{p}: {e}") from None
+    want = (d.get("fingerprint") or {}).get("sha256")
+    if check_checkpoint and want and Path(run.checkpoint).is_file():
+        got = file_sha256(run.checkpoint)
+        if got != want:
+            raise ValueError(f"{p}: checkpoint {run.checkpoint} holds other weights than the round was made with "
+                             f"(sha256 {want[:SHOWN_HASH]} -> {got[:SHOWN_HASH]}); give --checkpoint to run a "
+                             "round with the file as it is")
+    return run
 
 
 def load_develop_options(path, options) -> dict:
