@@ -45,6 +45,9 @@ def main(argv=None) -> int:
                     help="image width and height, pixels (default %(default)s)")
     ap.add_argument("--batch", type=int, default=8, help="learned mode: episodes in lock-step per job")
     ap.add_argument("--workers", type=int, default=2, help="learned mode: worker processes")
+    ap.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+                    help="learned mode: where the workers run the planner (auto: CUDA when torch sees a GPU, else "
+                         "the CPU; the workers share one GPU, the simulator stays on the CPU; default %(default)s)")
     args = ap.parse_args(argv)
     if Path(args.agent).is_file():
         return learned(args)
@@ -102,7 +105,7 @@ def learned(args) -> int:
 
     per_scene = 10
     n_scenes = -(-args.episodes // per_scene)
-    factory = learned_factory(args.agent)
+    factory = learned_factory(args.agent, device=args.device)
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(n_scenes):

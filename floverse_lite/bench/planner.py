@@ -63,6 +63,9 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=5,
                     help="timed repetitions; the median is reported (default %(default)s)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the evaluator)")
+    ap.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+                    help="where the networks run: auto (CUDA when torch sees a GPU, else the CPU), cpu or cuda; "
+                         "on CUDA the wall time is the figure to read (default %(default)s)")
     args = ap.parse_args(argv)
 
     import torch
@@ -70,30 +73,33 @@ def main(argv=None) -> None:
     from ..geometry.floorplan import FloorPlan
     from ..models.planner import PlannerConfig, ThreeDiffPlanner, count_parameters
     from ..models.policy import PlannerPolicy
+    from ..models.device import resolve_device
     from ..models.refiner import RefinerConfig, TrajectoryRefiner
     from ..sim.episode import Task
     from ..samples import SAMPLES_DIR
 
     torch.set_num_threads(args.threads)
+    device = resolve_device(args.device)
     plan = FloorPlan.load(SAMPLES_DIR / "dataset" / "scenes" / "apartment_0000" / "floorplan_0.png")
     goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
     pose = np.array([goal[0] - 2.0, goal[1], 0.0])
     if args.sizes:
         torch.manual_seed(0)
-        policies = [(n, PlannerPolicy(ThreeDiffPlanner(PlannerConfig.named(n)))) for n in args.sizes.split(",")]
+        policies = [(n, PlannerPolicy(ThreeDiffPlanner(PlannerConfig.named(n)), device))
+                    for n in args.sizes.split(",")]
     else:
         ckpt = args.checkpoint or SAMPLES_DIR / "planner_lite_route.pt"
-        policies = [(str(ckpt), PlannerPolicy.load(ckpt))]
+        policies = [(str(ckpt), PlannerPolicy.load(ckpt, device=device))]
         if policies[0][1].refiner is not None and policies[0][1].refiner.config != RefinerConfig():
             # the same planner with the refiner `train --refiner` makes (RefinerConfig(): one block per
             # level); random weights cost what trained ones do
             torch.manual_seed(0)
-            other = PlannerPolicy.load(ckpt)
-            other.refiner = TrajectoryRefiner(RefinerConfig()).eval()
+            other = PlannerPolicy.load(ckpt, device=device)
+            other.refiner = TrajectoryRefiner(RefinerConfig()).to(device).eval()
             policies.append((f"{ckpt} with a RefinerConfig() refiner (random weights)", other))
     batches = [int(b) for b in args.batches.split(",")]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"torch threads {torch.get_num_threads()}; {args.samples} samples per episode x 10 denoising steps, "
+    print(f"device {device}; torch threads {torch.get_num_threads()}; {args.samples} samples per episode x 10 denoising steps, "
           f"new 96x96 frame per episode; median of {args.repeats} calls; load average {load:.2f} at start")
     for name, pol in policies:
         c = pol.config

@@ -105,6 +105,14 @@ def add_threads(p) -> None:
                         "busy machine)")
 
 
+def add_device(p) -> None:
+    """`--device auto|cpu|cuda`: where the networks run (`models.device.resolve_device`); not a setting of a run."""
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+                   help="where the planner's networks run: auto (a CUDA GPU when torch sees one, else the CPU), "
+                        "cpu or cuda (an error without a GPU); the simulator always runs on the CPU, and the "
+                        "records do not depend on it (default %(default)s)")
+
+
 def add_episodes(p, what: str, default: int | None = None, required: bool = False) -> None:
     """`--episodes-per-scene`: episodes in each scene; `what` says which."""
     tail = "" if required or "%(default)" in what else " (default %(default)s)"

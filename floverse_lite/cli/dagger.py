@@ -1,8 +1,8 @@
 """`dagger`: one DAgger round: the planner's own closed-loop states in the train split, labelled by the A* expert."""
 from __future__ import annotations
 
-from .common import (add_batch, add_dataset, add_episodes, add_overwrite, add_protocol, add_scenes, add_seed, add_shard,
-                     protocol_from_args)
+from .common import (add_batch, add_dataset, add_device, add_episodes, add_overwrite, add_protocol, add_scenes, add_seed,
+                     add_shard, protocol_from_args)
 
 
 def register(sub) -> None:
@@ -19,6 +19,7 @@ def register(sub) -> None:
                    help="fraction in [0, 1] of them taken right after a collision, where the safety mechanism "
                         "left the agent (default %(default)s)")
     add_batch(p)
+    add_device(p)
     add_episodes(p, "only the first N train episodes of each scene (default: all)")
     add_protocol(p)
     add_shard(p, "train scene")
@@ -32,7 +33,7 @@ def run(args) -> int:
 
     r = dagger_round(args.data, args.scenes, args.checkpoint, args.round, args.per_episode, args.contact_share,
                      args.batch, args.seed, protocol_from_args(args), args.episodes_per_scene,
-                     shard=args.shard, overwrite=args.overwrite)
+                     shard=args.shard, overwrite=args.overwrite, device=args.device)
     sr = "n/a" if r["success_rate"] is None else f"{r['success_rate']}%"
     print(f"round {r['round']}: {r['episodes']} train episodes, planner SR {sr}; "
           f"{r['visited']} states visited ({r['visited_contact']} after a collision), {r['kept']} labelled "

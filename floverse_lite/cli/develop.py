@@ -14,7 +14,7 @@ def register(sub) -> None:
                                        "development apartments (closed loop; rerun to resume)")
     add_train_arguments(p)
     trained_with = tuple(a.dest for a in p._actions
-                         if a.dest not in ("help", "out", "overwrite"))      # train's own options
+                         if a.dest not in ("help", "out", "overwrite", "device"))   # train's own settings
     p.add_argument("--checkpoint", default=None,
                    help="evaluate this checkpoint as the variant, without training (default: train "
                         "OUT/checkpoint.pt)")
@@ -77,7 +77,7 @@ def run(args) -> int:
             atomic_write(done, json.dumps(_train_options(args), indent=1).encode())
     result = run_development(variant, baseline, scenes, out / "dev_eval", out.parent / "dev_eval", cfg,
                              variant_name=out.name, workers=args.workers, batch=args.batch,
-                             overwrite=args.overwrite)
+                             overwrite=args.overwrite, device=args.device)
     report = development_report(result, title=f"Development apartments ({scenes})")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "dev_report.md", report.encode())

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from .common import (add_batch, add_episodes, add_goal_types, add_output, add_overwrite, add_plan, add_protocol,
+from .common import (add_batch, add_device, add_episodes, add_goal_types, add_output, add_overwrite, add_plan, add_protocol,
                      add_resolution, add_scenes, add_seed, add_shard, add_workers, goal_types_from_args,
                      protocol_from_args, settings_from_config_file)
 
@@ -23,6 +23,7 @@ def register(sub) -> None:
     add_seed(p, "the episodes and of every random choice: the agents' sampling, the pose noise")
     add_workers(p)
     add_batch(p)
+    add_device(p)
     add_shard(p, "scene")
     add_resolution(p)
     add_protocol(p, conditions=True)
@@ -120,7 +121,7 @@ def run(args) -> int:
             raise ValueError(f"--agent {agent!r} is neither a baseline ({', '.join(BASELINES)}) nor a checkpoint file")
         from ..evaluation.learned import learned_factory
 
-        agent = learned_factory(agent, refine=not args.no_refiner)
+        agent = learned_factory(agent, refine=not args.no_refiner, device=args.device)
     if args.batch < 1:
         raise ValueError(f"--batch must be >= 1, not {args.batch}")
     summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=args.shard, batch=args.batch,

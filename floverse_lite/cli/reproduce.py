@@ -21,7 +21,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from ..experiments.reproduction import ReproduceConfig
-from .common import add_episodes, add_output, add_workers
+from .common import add_device, add_episodes, add_output, add_workers
 
 SIZE = ReproduceConfig()      # the full run's defaults
 
@@ -45,6 +45,7 @@ def register(sub) -> None:
     p.add_argument("--refiner-steps", type=int, default=SIZE.refiner_steps,
                    help="joint planner + refiner steps (§5.3, Table 6; default %(default)s)")
     add_workers(p, "jobs at a time, one core each", default=SIZE.workers)
+    add_device(p)
     p.add_argument("--tables-only", action="store_true",
                    help="only write DIR/results.md from the evaluations under DIR/eval/<goal>/<agent>/ (made by "
                         "this command or by `evaluate --out DIR/eval/<goal>/<agent>`); runs nothing")
@@ -61,7 +62,7 @@ def run(args) -> int:
     say = lambda msg: print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
     if not args.tables_only:
         size = ReproduceConfig(**{f.name: getattr(args, f.name) for f in fields(ReproduceConfig)})
-        jobs = quick_jobs(out) if args.quick else full_jobs(size, out)
+        jobs = quick_jobs(out, args.device) if args.quick else full_jobs(size, out)
         say(f"{len(jobs)} jobs, {args.workers} at a time; logs in {out / 'jobs'}")
         # one torch thread per job: `workers` jobs use `workers` cores
         run_jobs(jobs, out / "jobs", args.workers, say, env={"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})

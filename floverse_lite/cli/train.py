@@ -2,7 +2,7 @@
 (paper §5.3; see `floverse_lite.train.trainer`)."""
 from __future__ import annotations
 
-from .common import add_dataset, add_output, add_overwrite, add_seed, add_threads, settings_from_config_file
+from .common import add_dataset, add_device, add_output, add_overwrite, add_seed, add_threads, settings_from_config_file
 
 
 def register(sub) -> None:
@@ -43,6 +43,7 @@ def add_arguments(p) -> None:
     p.add_argument("--max-episodes", type=int, default=None,
                    help="use at most this many training episodes (default: all)")
     add_threads(p)
+    add_device(p)
     p.add_argument("--recovery", action="store_true",
                    help="add the dataset's recovery samples, DATA/scenes/<scene>/recovery/ (made by "
                         "`python -m floverse_lite recovery`)")
@@ -112,7 +113,8 @@ def run(args) -> int:
     from ..train.trainer import train
 
     spec = train_run(args)
-    r = train(spec.data, spec.out, spec.planner, spec.train, overwrite=args.overwrite)   # writes RUN/run.json
+    r = train(spec.data, spec.out, spec.planner, spec.train, overwrite=args.overwrite,
+              device=args.device)                                                      # writes RUN/run.json
     if r.get("rank", 0) == 0:
         joint = ""
         if r["joint_step"]:

@@ -111,10 +111,12 @@ def label_states(maps, sim, goal_xy, poses, contact, per_episode: int, contact_s
 def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8, contact_share: float = 0.5,
                  batch: int = 8, seed: int = 0, protocol: ProtocolConfig | None = None,
                  episodes_per_scene: int | None = None, max_episodes: int | None = None,
-                 progress: bool = True, shard: tuple[int, int] = (0, 1), overwrite: bool = False) -> dict:
+                 progress: bool = True, shard: tuple[int, int] = (0, 1), overwrite: bool = False,
+                 device: str = "cpu") -> dict:
     """Run one DAgger round (module docstring); returns the round's summary (also DS/dagger_<K>.json).
 
     max_episodes: stop after running this many episodes in this call (the rest on a rerun).
+    device: where the planner runs ("cpu", "cuda", "auto": `learned.learned_factory`; not a setting of the round).
     shard (i, N): only every N-th train scene from the i-th. N processes with i = 0..N-1 make the files one
     process makes (each episode's generators depend on its id alone, and lock-step batch mates do not change
     an episode); each rewrites DS/dagger_<K>.json counting every file so far, so the last to end counts all.
@@ -144,7 +146,7 @@ def dagger_round(root, scenes_dir, checkpoint, round_: int, per_episode: int = 8
     meta, res, ecfg, names = train_split(root)
     cfg = EvalConfig(resolution=res, protocol=protocol or ProtocolConfig(), seed=int(meta["config"].get("seed", 0)))
     folder = dagger_folder(round_)
-    factory = learned_factory(checkpoint)
+    factory = learned_factory(checkpoint, device=device)
     settings = {"checkpoint": str(Path(checkpoint).resolve()), "seed": seed, "per_episode": per_episode,
                 "contact_share": contact_share, "protocol": cfg.protocol.to_json(),
                 "fingerprint": factory.fingerprint(), "kit": kit_version()}

@@ -84,7 +84,7 @@ def config_digest(eval_config: EvalConfig, scenes_dir) -> str:
 
 def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, eval_config: EvalConfig,
                     variant_name: str = "variant", workers: int = 1, batch: int = 8,
-                    progress: bool = True, overwrite: bool = False) -> dict:
+                    progress: bool = True, overwrite: bool = False, device: str = "cpu") -> dict:
     """Evaluate checkpoints `variant` and `baseline` on the same episodes, one evaluation per goal type.
 
     eval_config: the episodes and protocol; its goal_types are run one at a time (each with episodes_per_scene
@@ -94,6 +94,7 @@ def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, eval_
     Every folder holds its run.json (`runner.evaluate`): a variant retrained in place is refused there, naming the
     change, unless `overwrite` clears the variant's folders first (the baseline's cache is never cleared: a
     changed baseline file is refused in its cache folder; delete that folder to remake it).
+    device: where the planners run ("cpu", "cuda", "auto": `learned.learned_factory`; not in the records).
     Returns {"variant": (name, records), "baseline": (name, records),
     "summaries": {name: {"by_goal_type": ..., "labels": ...}}}.
     """
@@ -105,7 +106,7 @@ def run_development(variant, baseline, scenes_dir, variant_dir, cache_dir, eval_
         raise ValueError(f"the variant and the baseline are both named {base_name!r}: give the variant another name")
     out = {"summaries": {}}
     for key, (name, ckpt, where) in zip(("variant", "baseline"), agents):
-        factory = learned_factory(ckpt, label=name)
+        factory = learned_factory(ckpt, label=name, device=device)
         fresh = overwrite and key == "variant"
         row = out["summaries"].setdefault(name, {"by_goal_type": {}, "labels": {}})
         records = []

@@ -28,7 +28,7 @@ from .baselines import plan_blocked
 from .occupancy import ObstacleGrid, depth_obstacles
 from .protocol import ProtocolConfig
 
-_POLICIES: dict = {}   # checkpoint sha256 -> its loaded policy, one per content and process: jobs reuse it
+_POLICIES: dict = {}   # (checkpoint sha256, device) -> its loaded policy, one per content and process: jobs reuse it
 _HASHES: dict = {}     # (path, size, mtime_ns, inode) -> the file's sha256, so an unchanged file is hashed once
 _LOADED: dict = {}     # path -> the sha256 of its last loaded content
 
@@ -150,12 +150,22 @@ class learned_factory:
     label: the agent's name in records and tables; by default the run's name (`provenance.run_name`:
     the checkpoint's stem, or its folder's name for a generic stem such as checkpoint.pt, so that
     `runs/abl_no_plan/checkpoint.pt` is "abl_no_plan"), with "-no-refiner" when `refine` is off.
-    Loaded policies are shared within a process by the checkpoint's content (`_policy`): a file
-    rewritten by training is loaded again, an unchanged one is not.
+    Loaded policies are shared within a process by the checkpoint's content and device (`_policy`): a
+    file rewritten by training is loaded again, an unchanged one is not.
+
+    device: where each process runs the policy's networks, "cpu" (the default), "cuda" or "auto"
+    (`models.device.resolve_device`, resolved in the process that loads it). With CUDA, the evaluation's
+    worker processes each load the policy onto the one GPU and share it; the simulator, the rendering
+    and the aggregation stay on the CPU, one core per worker. The device is not part of the records
+    (`fingerprint`): one seed draws the same noise on every device (`models.device`).
     """
 
-    def __init__(self, checkpoint, refine: bool = True, label: str | None = None):
+    def __init__(self, checkpoint, refine: bool = True, label: str | None = None, device: str = "cpu"):
+        from .. import validate
+        from ..models.device import DEVICES
+
         self.checkpoint, self.refine = str(Path(checkpoint).resolve()), refine
+        self.device = validate.check_choice("device", str(device), DEVICES)
         self.label = label or (run_name(checkpoint) + ("" if refine else "-no-refiner"))
 
     def fingerprint(self) -> dict:
@@ -163,14 +173,14 @@ class learned_factory:
         return {**checkpoint_fingerprint(self.checkpoint), "refine": bool(self.refine)}
 
     def __call__(self, maps, camera, eval_config):
-        return LearnedAgent(_policy(self.checkpoint), eval_config.protocol, refine=self.refine, name=self.label,
+        return LearnedAgent(_policy(self.checkpoint, self.device), eval_config.protocol, refine=self.refine, name=self.label,
                             camera=camera)
 
 
-def _policy(checkpoint: str):
-    """The `PlannerPolicy` of a checkpoint file, loaded once per content and process.
+def _policy(checkpoint: str, device: str = "cpu"):
+    """The `PlannerPolicy` of a checkpoint file on `device`, loaded once per content, device and process.
 
-    The file's sha256 is the key (`_POLICIES`); it is computed again only when the file's size,
+    The file's sha256 and the device are the key (`_POLICIES`); the sha256 is computed again only when the file's size,
     modification time or inode changed (`_HASHES`), so a checkpoint retrained in place is read anew
     and every episode of an unchanged one costs one `stat`.
     """
@@ -181,9 +191,10 @@ def _policy(checkpoint: str):
         digest = _HASHES[key] = file_sha256(checkpoint)
     stale = _LOADED.get(checkpoint)
     if stale is not None and stale != digest and stale not in {d for c, d in _LOADED.items() if c != checkpoint}:
-        _POLICIES.pop(stale, None)                   # the file's old weights: no path names them any more
+        for key in [k for k in _POLICIES if k[0] == stale]:
+            del _POLICIES[key]                       # the file's old weights: no path names them any more
     _LOADED[checkpoint] = digest
-    if digest not in _POLICIES:
+    if (digest, device) not in _POLICIES:
         import torch
 
         from ..models.policy import PlannerPolicy
@@ -191,5 +202,5 @@ def _policy(checkpoint: str):
         # one thread per process: an evaluation parallelises over worker processes, and torch's
         # thread pool fighting other processes for the cores made inference ~10x slower (measured)
         torch.set_num_threads(1)
-        _POLICIES[digest] = PlannerPolicy.load(checkpoint)
-    return _POLICIES[digest]
+        _POLICIES[digest, device] = PlannerPolicy.load(checkpoint, device=device)
+    return _POLICIES[digest, device]

@@ -31,14 +31,15 @@ FLAGS = {
     "collect": {"scenes": "--scenes", "out": "--out", "episodes_per_scene": "--episodes-per-scene",
                 "workers": "--workers"},
     "dagger": {"data": "--data", "scenes": "--scenes", "checkpoint": "--checkpoint", "round": "--round",
-               "episodes_per_scene": "--episodes-per-scene", "shard": "--shard"},
+               "episodes_per_scene": "--episodes-per-scene", "shard": "--shard", "device": "--device"},
     "train": {"data": "--data", "out": "--out", "size": "--size", "plan_view": "--plan-view",
               "modalities": "--modalities", "planner_field": "--set",
               "steps": "--steps", "batch_size": "--batch-size", "lr": "--lr", "eval_every": "--eval-every",
               "max_episodes": "--max-episodes", "threads": "--threads", "recovery": "--recovery",
               "dagger": "--dagger", "dagger_path": "--dagger-path", "refiner": "--refiner",
-              "refiner_steps": "--refiner-steps", "refiner_standin": "--refiner-standin", "seed": "--seed"},
-    "evaluate": {"agent": "--agent", "scenes": "--scenes", "out": "--out", "workers": "--workers",
+              "refiner_steps": "--refiner-steps", "refiner_standin": "--refiner-standin", "seed": "--seed",
+              "device": "--device"},
+    "evaluate": {"agent": "--agent", "scenes": "--scenes", "out": "--out", "workers": "--workers", "device": "--device",
                  "batch": "--batch", "shard": "--shard", "refine": "--no-refiner", "sweep": "--sweep",
                  "goal_types": "--goal-types", "episodes_per_scene": "--episodes-per-scene", "seed": "--seed",
                  "resolution": "--resolution", "plan": "--plan", "plan_shift": "--plan-shift",
@@ -57,6 +58,7 @@ class TrainRun:
     out: str                                                      # run folder (checkpoint.pt, log.csv, run.json)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    device: str = "auto"              # where it trains (`models.device`; not a setting of the run, not in run.json)
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,7 @@ class EvalRun:
     workers: int = 1                  # parallel processes (records do not depend on it)
     batch: int = 8                    # learned agents' episodes in lock-step (records do not depend on it)
     shard: tuple = (0, 1)             # (i, n): every n-th scene from the i-th
+    device: str = "auto"              # where learned agents run (`models.device`; records do not depend on it)
 
     def resolved(self) -> EvalConfig:
         """The config the evaluation runs with: `config`, with the sweep point set when there is one."""
@@ -111,6 +114,7 @@ def train_argv(run: TrainRun) -> list[str]:
     for k in (x.name for x in fields(p) if x.name not in ("name", "plan_view", "modalities")):
         if getattr(p, k) != getattr(preset, k):
             argv += [f["planner_field"], f"{k}={_text(getattr(p, k))}"]
+    argv += [] if run.device == "auto" else [f["device"], run.device]      # the command's default: left off
     return cli("train", *argv, *_train_options(run.train, f))
 
 
@@ -140,6 +144,7 @@ def evaluate_argv(run: EvalRun) -> list[str]:
     argv = [f["agent"], run.agent, f["scenes"], run.scenes, f["out"], run.out, f["workers"], run.workers,
             f["batch"], run.batch, f["shard"], f"{run.shard[0]}/{run.shard[1]}"]
     argv += [] if run.refine else [f["refine"]]
+    argv += [] if run.device == "auto" else [f["device"], run.device]      # the command's default: left off
     for k in (x.name for x in fields(c) if x.name != "protocol"):
         v = getattr(c, k)
         if v == getattr(base, k):

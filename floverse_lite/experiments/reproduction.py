@@ -29,6 +29,7 @@ import shutil
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
+from .. import validate
 from .jobs import Job
 
 TRAIN_SEED, EVAL_SEED = 1000, 50000
@@ -53,12 +54,15 @@ class ReproduceConfig:
     train_steps: int = 2500            # planner steps per training run
     refiner_steps: int = 300           # joint planner + refiner steps (§5.3, Table 6)
     workers: int = 2                   # jobs at a time, one core each
+    device: str = "auto"               # where the training, DAgger and learned evaluation jobs run their networks
+                                       # (`models.device`: auto, cpu, cuda); the records do not depend on it
 
     def __post_init__(self):
-        bad = [f"{f.name}={getattr(self, f.name)!r}" for f in fields(self)
-               if not isinstance(getattr(self, f.name), int) or getattr(self, f.name) < 1]
+        bad = [f"{f.name}={getattr(self, f.name)!r}" for f in fields(self) if f.name != "device"
+               and (not isinstance(getattr(self, f.name), int) or getattr(self, f.name) < 1)]
         if bad:
             raise ValueError(f"ReproduceConfig needs whole numbers >= 1; got {', '.join(bad)}")
+        validate.check_choice("ReproduceConfig.device", self.device, ("auto", "cpu", "cuda"))
 
 
 def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
@@ -84,7 +88,8 @@ def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
                         before=lambda: _copy_run(ck / "threediff", ck / JOINT)))
     jobs += _evaluations(rc, sc / "eval", ck, out)
     jobs += _sweep_jobs(ck / "threediff" / "checkpoint.pt", _subset(sc / "eval", sc / "sweep", SWEEP_SCENES),
-                        out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",))
+                        out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",),
+                        device=rc.device)
     # ThreeDiff's own evaluations right after its training, before the other variants': the headline rows come
     # first, and a run stopped part way has them
     head = [j for j in jobs
@@ -102,7 +107,7 @@ def _train_job(variant, rc: ReproduceConfig, ds: Path, ck: Path, after: tuple, s
     from .commands import TrainRun, train_argv
 
     run = TrainRun(str(ds), str(ck / variant.name), variant.planner_config(RECIPE),
-                   variant.train_config(RECIPE, steps=rc.train_steps, **more))
+                   variant.train_config(RECIPE, steps=rc.train_steps, **more), device=rc.device)
     return Job(f"train/{variant.name}", train_argv(run), stage, after=after)
 
 
@@ -114,11 +119,13 @@ def _chain_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path) -> list[Job]:
 
     shards = max(1, rc.workers)
 
+    on = {} if rc.device == "auto" else {"device": rc.device}          # the command's default: left off
+
     def dagger(k, planner):
         # one round in `shards` processes over disjoint train scenes: the files one process makes (`dagger --shard`)
         return [Job(f"dagger/{k}/{i}", command_argv("dagger", data=ds, scenes=sc / "train",
                                                     checkpoint=ck / planner / "checkpoint.pt", round=k,
-                                                    episodes_per_scene=DAGGER_EPISODES, shard=f"{i}/{shards}"),
+                                                    episodes_per_scene=DAGGER_EPISODES, shard=f"{i}/{shards}", **on),
                     "chain", after=(f"train/{planner}",)) for i in range(shards)]
 
     rounds1 = tuple(f"dagger/1/{i}" for i in range(shards))
@@ -139,12 +146,14 @@ def _evaluations(rc: ReproduceConfig, scenes: Path, ck: Path, out: Path) -> list
     learned = [("threediff", "", per, 1), ("threediff", SEEN, per, 1)]
     learned += [(n, s, per, every) for n in [*VARIANTS, JOINT] if n != "threediff"
                 for s in ((SEEN,) if n == "threediff_wo_f" else ()) + ("",)]
-    return _eval_jobs(learned, {n: ck / n / "checkpoint.pt" for n in [*VARIANTS, JOINT]}, scenes, out, per)
+    return _eval_jobs(learned, {n: ck / n / "checkpoint.pt" for n in [*VARIANTS, JOINT]}, scenes, out, per,
+                      device=rc.device)
 
 
-def quick_jobs(out) -> list[Job]:
+def quick_jobs(out, device: str = "auto") -> list[Job]:
     """The evaluation jobs on 3 bundled sample apartments with the bundled planners: one learned episode per
-    apartment (every goal type for ThreeDiff, PointNav for the others) and one sweep point on 2 apartments."""
+    apartment (every goal type for ThreeDiff, PointNav for the others) and one sweep point on 2 apartments;
+    device: where the learned agents run (`ReproduceConfig.device`)."""
     from ..evaluation.variants import BUNDLED
     from ..samples import SAMPLE_SCENES, SAMPLES_DIR
 
@@ -152,16 +161,17 @@ def quick_jobs(out) -> list[Job]:
     scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3)
     ckpts = {BUNDLED.get(p.stem, p.stem): p for p in sorted(SAMPLES_DIR.glob("*.pt"))}
     learned = [(n, s, 1, 1) for n in ckpts for s in (("", SEEN) if n == "threediff" else ("",))]
-    jobs = _eval_jobs(learned, ckpts, scenes, out, 2, after=(), quick=True)
+    jobs = _eval_jobs(learned, ckpts, scenes, out, 2, after=(), quick=True, device=device)
     return jobs + _sweep_jobs(ckpts["threediff"], _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2), out,
-                              1, {"classical": {"pose_xy": (0.25,)}, "learned": {"pose_xy": (0.25,)}}, (), ())
+                              1, {"classical": {"pose_xy": (0.25,)}, "learned": {"pose_xy": (0.25,)}}, (), (),
+                              device=device)
 
 
 def eval_run(agent, scenes: Path, folder: Path, goal: str, per_scene: int, label: str = "",
-             shard: tuple = (0, 1), sweep: tuple | None = None):
+             shard: tuple = (0, 1), sweep: tuple | None = None, device: str = "auto"):
     """The `EvalRun` of one of reproduce's evaluations: `agent` on goal type `goal`, `per_scene` episodes per
     apartment, one process, LEARNED_BATCH episodes in lock-step, with the evaluation settings of row `label`
-    (`variants.ROWS`; the defaults for any other)."""
+    (`variants.ROWS`; the defaults for any other); device: where a learned agent runs (`ReproduceConfig.device`)."""
     from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig
     from ..evaluation.variants import ROWS
@@ -170,11 +180,11 @@ def eval_run(agent, scenes: Path, folder: Path, goal: str, per_scene: int, label
     config = EvalConfig(goal_types=(goal,), episodes_per_scene=per_scene,
                         protocol=ProtocolConfig(**ROWS[label].protocol) if label in ROWS else ProtocolConfig())
     return EvalRun(str(agent), str(scenes), str(folder), config, sweep=sweep, workers=1, batch=LEARNED_BATCH,
-                   shard=shard)
+                   shard=shard, device=device)
 
 
 def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scene: int, after=None,
-               quick: bool = False) -> list[Job]:
+               quick: bool = False, device: str = "auto") -> list[Job]:
     """Evaluation jobs: (variant, label suffix, episodes per apartment, every N-th apartment) for each learned row
     on its goal types, then the classical agents on PointNav. A learned job waits for its variant's training
     (unless `after`)."""
@@ -187,7 +197,7 @@ def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scen
         label = name + suffix
         for goal in goal_types(label, quick=quick):
             run = eval_run(ckpts[name], scenes, out / "eval" / goal / label, goal, per_scene, label,
-                           shard=(0, every))
+                           shard=(0, every), device=device)
             jobs.append(Job(f"eval/{goal}/{label}", evaluate_argv(run), "evaluate",
                             after=(f"train/{name}",) if after is None else after))
     for agent, _ in BASELINE_ROWS:
@@ -198,7 +208,7 @@ def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scen
 
 
 def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values: dict, after: tuple,
-                learned_after: tuple) -> list[Job]:
+                learned_after: tuple, device: str = "auto") -> list[Job]:
     """Sweep jobs: the unperturbed run (zero/0) and each value of values["classical"] for the A* agents and of
     values["learned"] for ThreeDiff (mean and seen); the A* jobs wait for `after`, ThreeDiff's also for
     `learned_after`."""
@@ -212,7 +222,7 @@ def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values
         points = [("zero", 0, None)] + [(s, v, (s, v)) for s, vs in values[kind].items() for v in vs]
         for sweep, v, point in points:
             run = eval_run(agent, scenes, out / "sweeps" / label / sweep / f"{v:g}", "point", per_scene, label,
-                           sweep=point)
+                           sweep=point, device=device if kind == "learned" else "auto")
             jobs.append(Job(f"sweep/{label}/{sweep}/{v:g}", evaluate_argv(run), "sweeps", after=wait))
     return jobs
 

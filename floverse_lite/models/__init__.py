@@ -17,5 +17,6 @@ The depth-based refiner (§5.2):
 - `sdf`: the BEV map's signed distance field, its read-out at waypoints, the collision loss, f_SDF;
 - `refiner`: `RefinerConfig` and `TrajectoryRefiner`, the second conditional diffusion model.
 And:
-- `checkpoint`: every checkpoint of the kit, planner or refiner: one file format, one tag, one error type.
+- `checkpoint`: every checkpoint of the kit, planner or refiner: one file format, one tag, one error type;
+- `device`: the torch device the networks run on (`resolve_device`: auto, cpu, cuda).
 """

@@ -153,7 +153,7 @@ def depth_points(depth, camera: Camera | None = None) -> torch.Tensor:
     """Metric z-depth -> (B, H, W, 3) points: agent-frame x (forward), y (left), z above the floor, metres."""
     camera = as_camera(camera)
     d = _as_batch(depth)
-    rays = camera_rays(camera, d.shape[-2], d.shape[-1])           # (H, W, 3)
+    rays = camera_rays(camera, d.shape[-2], d.shape[-1]).to(d.device)   # (H, W, 3)
     pts = d[..., None] * rays                                      # (B, H, W, 3) from the camera
     return torch.cat([pts[..., :2], pts[..., 2:] + camera.camera_height], dim=-1)
 
@@ -180,9 +180,9 @@ def occupancy(depth, grid: BEVGrid | None = None, camera: Camera | None = None,
         (z >= (camera.agent_bottom if z_min is None else z_min)) & (z <= (camera.agent_top if z_max is None else z_max)))
     hit = (camera.saw(d) & band
            & (row >= 0) & (row < grid.rows) & (col >= 0) & (col < grid.cols))
-    b = torch.arange(B).view(B, 1, 1).expand_as(row)
+    b = torch.arange(B, device=d.device).view(B, 1, 1).expand_as(row)
     flat = (b * grid.rows + row) * grid.cols + col                 # (B, H, W) index into the flat maps
-    occ = torch.ones(B * grid.rows * grid.cols)
+    occ = torch.ones(B * grid.rows * grid.cols, device=d.device)
     occ[flat[hit]] = 0.0
     return occ.view(B, grid.rows, grid.cols)
 

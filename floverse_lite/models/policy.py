@@ -32,6 +32,7 @@ import torch
 
 from ..sim.episode import GOAL_TYPES, Task
 from .checkpoint import load_planner, load_refiner
+from .device import resolve_device
 from .inputs import PATH_SPACING, depth_input, goal_point_input, history_input, image_input, path_input, route_input
 from .labels import EMBED_DIM, LabelEmbeddings
 from .planner import PlannerConfig, ThreeDiffPlanner
@@ -72,15 +73,21 @@ class PlannerPolicy:
     """A planner loaded from a checkpoint; `reset(task)` gives an episode's state, `sample_batch` steps episodes."""
 
     def __init__(self, model: ThreeDiffPlanner, device="cpu", refiner: TrajectoryRefiner | None = None):
+        self.device = device = resolve_device(device)
         self.model = model.to(device).eval()
         self.config: PlannerConfig = model.config
-        self.device = torch.device(device)
         self.refiner = refiner.to(device).eval() if refiner is not None else None   # §5.2, models/refiner.py
         self._labels = None                         # the category embeddings, loaded at the first object goal
 
     @classmethod
     def load(cls, path, device="cpu", refiner=None) -> "PlannerPolicy":
         """A policy from a checkpoint written by `train` (its EMA weights), fp16 or fp32.
+
+        device: where the networks run, "cpu" (the default), "cuda", "auto" (`models.device.resolve_device`)
+        or a `torch.device`; the checkpoint is read onto the CPU and moved there, so a file saved on
+        any machine loads on any other. Only the networks and their inputs move: frames, poses and
+        the refiner's depth -> SDF stay on the CPU, generators are CPU ones (`models.device`), and
+        `sample_batch` returns CPU float64 numpy on every device.
 
         refiner: a refiner checkpoint path (`train-refiner`) or a `TrajectoryRefiner` to refine the
         planner's samples with; None uses the one stored in the planner checkpoint under "refiner",
@@ -141,7 +148,8 @@ class PlannerPolicy:
 
         states: B `EpisodeState`s (distinct episodes, `reset`'s returns); frames: B (rgb (H, W, 3) uint8,
         depth (H, W) or (H, W, 1) float32 metres, pose (3,) world [x, y, yaw]); generators: B CPU
-        torch.Generators, one per episode (the samples are then reproducible). With a refiner and
+        torch.Generators, one per episode (the samples are then reproducible, and equal within fp32
+        rounding on another device: the noise is drawn on the CPU and moved, `models.device`). With a refiner and
         refine=True, each episode's n samples are refined (§5.2: depth -> BEV -> SDF, one map per episode)
         and the refined trajectories returned; refine=False returns the planner's own.
 
@@ -164,8 +172,8 @@ class PlannerPolicy:
             self.observe(st, f, pose, depth)
         out = self.model.sample_actions_batch(cond, n, generators)                      # (B, n, T, 2)
         if self.refiner is not None and refine:
-            sdfs = torch.cat([self.refiner.sdf_from_depth(st.depth) for st in states])   # (B, rows, cols)
-            out = self.refiner.refine_batch(out.cpu(), sdfs, generators)
+            sdfs = torch.cat([self.refiner.sdf_from_depth(st.depth) for st in states])   # (B, rows, cols) CPU
+            out = self.refiner.refine_batch(out, sdfs.to(out.device), generators)
             for b, st in enumerate(states):
                 st.sdf = LocalSDF(sdfs[b], self.refiner.grid)
         return out.double().cpu().numpy()

@@ -220,7 +220,8 @@ class TrajectoryRefiner(nn.Module):
         """
         from .sdf import LocalSDF
 
-        sdf = self.sdf_from_depth(depth)                                              # (1, rows, cols)
-        c = torch.as_tensor(coarse).float()
-        refined = self.refine(c, sdf, generator)
-        return refined.double().numpy(), LocalSDF(sdf[0], self.grid)
+        sdf = self.sdf_from_depth(depth)                                              # (1, rows, cols), CPU
+        dev = next(self.parameters()).device
+        c = torch.as_tensor(coarse).float().to(dev)
+        refined = self.refine(c, sdf.to(dev), generator)
+        return refined.double().cpu().numpy(), LocalSDF(sdf[0], self.grid)

@@ -93,7 +93,7 @@ def _attention(mha: nn.MultiheadAttention, x: torch.Tensor, pad) -> torch.Tensor
     q, k, v = (t.reshape(B, L, h, d // h).transpose(1, 2) for t in qkv.chunk(3, -1))   # (B, h, L, d_h) each
     scores = q @ k.transpose(-1, -2) / math.sqrt(d // h)                         # (B, h, L, L)
     if pad is not None:
-        add = torch.zeros(B, L).masked_fill(pad, float("-inf")) if pad.dtype == torch.bool else pad
+        add = torch.zeros(B, L, device=pad.device).masked_fill(pad, float("-inf")) if pad.dtype == torch.bool else pad
         scores = scores + add.to(scores.dtype)[:, None, None, :]
     out = (scores.softmax(-1) @ v).transpose(1, 2).reshape(B, L, d)              # (B, L, d)
     return linear_rows(out, mha.out_proj.weight, mha.out_proj.bias)

@@ -44,7 +44,8 @@ from .bev import BEVGrid
 def signed_distance(occ, grid: BEVGrid | None = None, max_distance: float | None = None) -> torch.Tensor:
     """(B, rows, cols) occupancy (1 free, 0 obstacle; numpy or torch) -> (B, rows, cols) float32 SDF, metres.
 
-    (rows, cols) input gives (1, rows, cols). See the module docstring for the values.
+    (rows, cols) input gives (1, rows, cols). See the module docstring for the values. The transform runs
+    on the CPU (scipy); a torch input gets its result on its own device.
     """
     grid = grid or BEVGrid()
     o = occ.detach().cpu().numpy() if torch.is_tensor(occ) else np.asarray(occ)
@@ -64,7 +65,7 @@ def signed_distance(occ, grid: BEVGrid | None = None, max_distance: float | None
         else:
             inside = np.zeros(o.shape[1:])
         out[b] = np.minimum((outside - inside) * grid.cell, cap)
-    return torch.from_numpy(out)
+    return torch.from_numpy(out).to(occ.device) if torch.is_tensor(occ) else torch.from_numpy(out)
 
 
 def read_sdf(sdf: torch.Tensor, xy: torch.Tensor, grid: BEVGrid | None = None) -> torch.Tensor:
@@ -136,13 +137,13 @@ class SDFEncoder(nn.Module):
 class LocalSDF:
     """The SDF of one depth frame on its grid, with a read-out: what `PlannerPolicy.sdf()` returns.
 
-    values: (rows, cols) float32 metres on `grid` (agent frame of the pose the frame was taken at).
+    values: (rows, cols) float32 metres on `grid` (agent frame of the pose the frame was taken at), kept on the CPU.
     `clearance(xy)` reads it at agent-frame points (..., 2) -> (...) metres (bilinear, border outside),
     e.g. for choosing the safest of N sampled trajectories (the one with the largest minimum clearance).
     """
 
     def __init__(self, values, grid: BEVGrid):
-        v = torch.as_tensor(np.asarray(values) if not torch.is_tensor(values) else values).float()
+        v = torch.as_tensor(np.asarray(values) if not torch.is_tensor(values) else values).float().cpu()
         if tuple(v.shape) != grid.shape:
             raise ValueError(f"values must be {grid.shape} for this grid, got {tuple(v.shape)}")
         self.values, self.grid = v, grid

@@ -69,8 +69,10 @@ class JointModel(nn.Module):
         with torch.no_grad():
             sdf = self.refiner.sdf_from_depth(b["depth"][:, -1])                     # (B, rows, cols) m
             if self.standin > 0:
-                swap = torch.rand(B, generator=generator) < self.standin              # (B,) rows to replace
-                stand = perturb_towards_obstacles(b["target"], sdf, self.refiner, generator)
+                # drawn on the CPU with the run's CPU generator, then moved (the same draws on every device)
+                swap = (torch.rand(B, generator=generator) < self.standin).to(coarse.device)   # (B,) rows replaced
+                stand = perturb_towards_obstacles(b["target"].cpu(), sdf.cpu(), self.refiner,
+                                                  generator).to(coarse.device)
                 coarse = torch.where(swap[:, None, None], stand, coarse)
         r = self.refiner.loss(b["target"], coarse, sdf, generator)
         return {"loss": planner_loss + r["loss"], "planner": planner_loss, "refiner": r["loss"],

@@ -23,7 +23,14 @@ loop `train.stage.run_stage` (the refiner alone, `train.refiner.train_refiner`, 
   a rerun with other training settings is refused naming each change, more `steps` extend the run,
   the threads and `refiner_steps` may change, and `overwrite=True` (`--overwrite`) clears the run first;
 - under `torchrun --nproc_per_node N` (gloo on CPU), each process takes batch_size / N samples
-  per step and DDP averages the gradients; rank 0 writes the log and the checkpoint.
+  per step and DDP averages the gradients; rank 0 writes the log and the checkpoint;
+- `device` ("cpu", "cuda" or "auto", `models.device.resolve_device`): the models, their optimiser and
+  EMA, and every batch live there; the samples are built and every random draw (sample order,
+  modalities, noise, steps) is made on the CPU with the run's CPU generator, then moved, so a run's
+  draws do not depend on the device. The checkpoint is saved from CPU copies and loads anywhere
+  (`torch.load(map_location="cpu", weights_only=True)`); the device is not a setting of the run
+  (not in RUN/run.json): a run may resume on another device. CUDA training is one process on one GPU
+  (torchrun's processes train on the CPU).
 
 The joint stage (§5.3, `train --refiner`): with `refiner_steps > 0`, after the planner's `steps`
 a new refiner (`models.refiner.TrajectoryRefiner(RefinerConfig())`) and the planner are trained
@@ -57,6 +64,7 @@ import torch
 from .. import validate
 from ..fileio import atomic_write
 from ..models.checkpoint import CheckpointError, check_config, load_checkpoint, refiner_state, save_checkpoint
+from ..models.device import to_cpu, to_device
 from ..models.goals import draw_modality
 from ..models.planner import PlannerConfig, ThreeDiffPlanner
 from ..models.refiner import RefinerConfig, TrajectoryRefiner
@@ -139,7 +147,7 @@ def heldout_metrics(model: ThreeDiffPlanner, held: PlannerSamples, n: int, modal
     gm, route = draw_conditions(held, idx, modalities, g)
     keep = gm.sum(1) > 0
     idx, gm, route = idx[keep.numpy()], gm[keep], route[keep]
-    b = held.batch(idx, gm, route)
+    b = to_device(held.batch(idx, gm, route), next(model.parameters()).device)   # built on the CPU, then moved
     model.eval()
     loss = float(model.loss(b, g))
     cond = model.condition_from_batch(b)
@@ -175,13 +183,14 @@ def read_log(path) -> list[dict]:
 
 
 def train(data, out, config: PlannerConfig, tc: TrainConfig, progress: bool = True,
-          overwrite: bool = False) -> dict:
+          overwrite: bool = False, device="cpu") -> dict:
     """Train (or resume) a planner, then (refiner_steps > 0) planner and refiner jointly; returns {"step" (all
     steps, both stages), "joint_step", "checkpoint", "log", "seconds", ...}. See the module docstring.
 
     overwrite: clear the run folder's checkpoint, log and run.json first (and say so on stderr), so that
-    training starts afresh; without it a rerun whose settings differ from RUN/run.json is refused."""
-    run = _Run(data, out, config, tc, progress, overwrite)
+    training starts afresh; without it a rerun whose settings differ from RUN/run.json is refused.
+    device: where the models train ("cpu", "cuda", "auto"; the module docstring)."""
+    run = _Run(data, out, config, tc, progress, overwrite, device)
     run_stage(run.planner_stage(), run.show)
     if tc.refiner_steps > 0 or run.resumed_joint:
         run_stage(run.joint_stage(), run.show)
@@ -192,7 +201,14 @@ class _Run:
     """One `train` call's state: processes, samples, the planner with its optimiser, schedule and EMA, the
     generator, the log rows, the checkpoint; `planner_stage` and `joint_stage` give its two stages."""
 
-    def __init__(self, data, out, config: PlannerConfig, tc: TrainConfig, progress: bool, overwrite: bool = False):
+    def __init__(self, data, out, config: PlannerConfig, tc: TrainConfig, progress: bool, overwrite: bool = False,
+                 device="cpu"):
+        from ..models.device import resolve_device
+
+        self.device = resolve_device(device)
+        if self.device.type != "cpu" and int(os.environ.get("WORLD_SIZE", "1")) > 1:
+            raise ValueError(f"--device {device}: training in several processes (torchrun) runs on the CPU (gloo); "
+                             "CUDA training is one process on one GPU: run without torchrun, or use --device cpu")
         self.rank, self.world = rank, world = _dist()
         if tc.threads:
             torch.set_num_threads(tc.threads)
@@ -224,13 +240,13 @@ class _Run:
         self.prep_s = time.time() - t0
 
         torch.manual_seed(tc.seed)
-        self.model = model = ThreeDiffPlanner(config)
+        self.model = model = ThreeDiffPlanner(config).to(self.device)   # initialised on the CPU, then moved
         self.opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
         self.sched = torch.optim.lr_scheduler.CosineAnnealingLR(self.opt, T_max=tc.steps)
         self.ema = EMA(model, tc.ema_decay)
         self.step, self.rows, self.elapsed = 0, [], 0.0
         self.g = torch.Generator().manual_seed(tc.seed * 1000 + rank)
-        if state is not None:
+        if state is not None:   # CPU tensors, copied into the device's parameters (the optimiser state moved)
             model.load_state_dict(state["model"])
             self.ema.model.load_state_dict(state["ema"])
             self.opt.load_state_dict(state["optimizer"])
@@ -264,7 +280,7 @@ class _Run:
 
     def joint_stage(self) -> Stage:
         """Planner and refiner together for `refiner_steps` (`train.joint`), log rows past the planner's steps."""
-        self.joint = j = _joint_stage(self.model, self.tc, self.state)
+        self.joint = j = _joint_stage(self.model, self.tc, self.state, self.device)
         jnet = j["module"] if self.world == 1 else torch.nn.parallel.DistributedDataParallel(
             j["module"], find_unused_parameters=True)
         self.t_last = time.time()
@@ -286,7 +302,7 @@ class _Run:
         keep = (gm.sum(1) > 0).numpy()
         if not keep.all():   # samples whose episode has none of the trained modalities
             idx, gm, route = idx[keep], gm[keep], route[keep]
-        return fit.batch(idx, gm, route)
+        return to_device(fit.batch(idx, gm, route), self.device)     # built on the CPU, then moved
 
     # ------------------------------------------------------------------ log and checkpoint
     def log_row(self, at: int, losses: list, lr: float, extra: dict):
@@ -327,10 +343,11 @@ class _Run:
             extra = {"refiner": refiner_state(j["ema"].model, None, None, jstep, log),
                      "joint": {"step": jstep, "refiner": j["refiner"].state_dict(),
                                "optimizer": j["optimizer"].state_dict(), "scheduler": j["scheduler"].state_dict()}}
-        save_checkpoint(self.ckpt_path, {"config": self.config.to_dict(), "train": asdict(self.tc), "step": self.step,
-                                         "model": self.model.state_dict(), "ema": self.ema.model.state_dict(),
-                                         "optimizer": self.opt.state_dict(), "scheduler": self.sched.state_dict(),
-                                         "rng": rngs, "seconds": self.elapsed, **extra})
+        save_checkpoint(self.ckpt_path, to_cpu({"config": self.config.to_dict(), "train": asdict(self.tc),
+                                                "step": self.step, "model": self.model.state_dict(),
+                                                "ema": self.ema.model.state_dict(), "optimizer": self.opt.state_dict(),
+                                                "scheduler": self.sched.state_dict(), "rng": rngs,
+                                                "seconds": self.elapsed, **extra}))   # loads on any machine
         _write_log(self.log_path, self.rows)
 
     def finish(self) -> dict:
@@ -400,7 +417,7 @@ def _start_run(data, out: Path, config: PlannerConfig, tc: TrainConfig, rank: in
         dist.barrier()
 
 
-def _joint_stage(planner: ThreeDiffPlanner, tc: TrainConfig, state: dict | None) -> dict:
+def _joint_stage(planner: ThreeDiffPlanner, tc: TrainConfig, state: dict | None, device="cpu") -> dict:
     """The joint stage's refiner, module, EMA, optimiser and schedule, new or from a checkpoint's "joint".
 
     The refiner is initialised from its own seed (`tc.seed + 1`), so an interrupted and an uninterrupted
@@ -408,7 +425,7 @@ def _joint_stage(planner: ThreeDiffPlanner, tc: TrainConfig, state: dict | None)
     the cosine factor 0.5 (1 + cos(pi j / refiner_steps)) is computed from the joint step j alone.
     """
     torch.manual_seed(tc.seed + 1)
-    refiner = TrajectoryRefiner(RefinerConfig())
+    refiner = TrajectoryRefiner(RefinerConfig()).to(device)         # initialised on the CPU, then moved
     module = JointModel(planner, refiner, tc.refiner_standin)
     ema = EMA(refiner, tc.ema_decay)
     opt = torch.optim.AdamW([{"params": planner.parameters(), "lr": tc.lr * tc.joint_planner_lr},
