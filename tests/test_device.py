@@ -122,6 +122,22 @@ def test_a_policy_step_on_an_explicit_cpu_device(plan):
     np.testing.assert_array_equal(out, same)
 
 
+def test_the_denoising_passes_run_on_another_device_with_cpu_noise():
+    """The U-Net passes of planner and refiner on the "meta" device (shapes only, no numbers): every tensor they
+    make follows the condition's device, the noise is drawn by the CPU generators and moved."""
+    policy = PlannerPolicy.load(CKPT, device="meta")
+    cond = torch.zeros(2, policy.config.cond_dim, device="meta")                      # (B, C)
+    gens = [torch.Generator().manual_seed(b) for b in range(2)]
+    out = policy.model.sample_actions_batch(cond, 4, gens)                              # (B, n, 16, 2)
+    assert out.device.type == "meta" and out.shape == (2, 4, 16, 2)
+    depth = np.random.default_rng(0).uniform(0.3, 5.0, (2, 96, 96)).astype(np.float32)
+    sdfs = policy.refiner.sdf_from_depth(depth)                                         # numpy depth: on the CPU
+    assert sdfs.device.type == "cpu"
+    refined = policy.refiner.refine_batch(out, sdfs.to(out.device), gens)
+    assert refined.device.type == "meta" and refined.shape == out.shape
+    assert gens[0].device.type == "cpu"
+
+
 @needs_cuda
 def test_a_policy_step_on_cuda_equals_the_cpu_within_fp32_rounding(plan):
     cpu, _ = _step(PlannerPolicy.load(CKPT, device="cpu"), plan)

@@ -30,6 +30,7 @@ from floverse_lite.train.trainer import TrainConfig
 BAD = [
     (ReproduceConfig, dict(workers=0), ["ReproduceConfig", "workers=0", ">= 1"]),
     (ReproduceConfig, dict(episodes=2.5), ["episodes=2.5", "whole numbers"]),
+    (ReproduceConfig, dict(device="gpu"), ["ReproduceConfig.device", "'auto', 'cpu', 'cuda'", "'gpu'"]),
     (ProtocolConfig, dict(aggregation="average"),
      ["aggregation must be one of 'mean', 'sample', 'safest', 'seen', not 'average'"]),
     (ProtocolConfig, dict(execute=20), ["execute", "between 1 and 16", "20"]),
