@@ -15,7 +15,7 @@ per level), then the same planner with a refiner of the default `RefinerConfig()
 at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
 `--sizes lite,paper` times random-weight planners of those model sizes instead (no refiner).
 
-Run: python -m floverse_lite.bench planner [--batches 1,8,16] [--samples 30] [--repeats 5] [--threads 1]
+Run: python -m floverse_lite.bench planner [--batches 1,8,16] [--samples 30] [--repeats 5] [--threads 1] [--device auto]
 """
 from __future__ import annotations
 

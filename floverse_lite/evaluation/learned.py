@@ -161,11 +161,10 @@ class learned_factory:
     """
 
     def __init__(self, checkpoint, refine: bool = True, label: str | None = None, device: str = "cpu"):
-        from .. import validate
-        from ..models.device import DEVICES
+        from ..models.device import resolve_device
 
-        self.checkpoint, self.refine = str(Path(checkpoint).resolve()), refine
-        self.device = validate.check_choice("device", str(device), DEVICES)
+        resolve_device(device)              # refused here, before any worker starts: an unknown name, cuda without one
+        self.checkpoint, self.refine, self.device = str(Path(checkpoint).resolve()), refine, str(device)
         self.label = label or (run_name(checkpoint) + ("" if refine else "-no-refiner"))
 
     def fingerprint(self) -> dict:
