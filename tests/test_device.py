@@ -16,7 +16,7 @@ from floverse_lite.models.device import resolve_device, to_cpu
 from floverse_lite.models.planner import PlannerConfig
 from floverse_lite.models.policy import PlannerPolicy, Task
 from floverse_lite.samples import SAMPLES_DIR
-from floverse_lite.train.trainer import TrainConfig, train
+from floverse_lite.train.trainer import TrainConfig, read_log, train
 
 CKPT = SAMPLES_DIR / "planner_lite_route.pt"
 DATA = SAMPLES_DIR / "dataset"
@@ -138,16 +138,23 @@ def test_the_denoising_passes_run_on_another_device_with_cpu_noise():
     assert gens[0].device.type == "cpu"
 
 
+@pytest.fixture
+def no_tf32(monkeypatch):
+    """Plain fp32 on CUDA (torch lets cuDNN convolutions use TF32 by default, ~1e-3 relative)."""
+    monkeypatch.setattr(torch.backends.cudnn, "allow_tf32", False)
+    monkeypatch.setattr(torch.backends.cuda.matmul, "allow_tf32", False)
+
+
 @needs_cuda
-def test_a_policy_step_on_cuda_equals_the_cpu_within_fp32_rounding(plan):
+def test_a_policy_step_on_cuda_equals_the_cpu_within_fp32_rounding(plan, no_tf32):
     cpu, _ = _step(PlannerPolicy.load(CKPT, device="cpu"), plan)
     gpu_policy = PlannerPolicy.load(CKPT, device="cuda")
     assert next(gpu_policy.model.parameters()).is_cuda and next(gpu_policy.refiner.parameters()).is_cuda
     gpu, states = _step(gpu_policy, plan)
     assert gpu.dtype == np.float64
     assert gpu_policy.sdf(states[0]).values.device.type == "cpu"
-    # the same CPU-drawn noise; the kernels round differently (TF32 off: torch's default for convolutions is on)
-    np.testing.assert_allclose(gpu, cpu, atol=2e-3)
+    # the same CPU-drawn noise and weights; only the kernels' rounding differs (metres)
+    np.testing.assert_allclose(gpu, cpu, atol=1e-4, rtol=1e-4)
 
 
 # ---------------------------------------------------------------------------------------------- a training step
@@ -167,14 +174,17 @@ def test_a_training_step_on_an_explicit_cpu_device_saves_cpu_tensors(tmp_path):
 
 
 @needs_cuda
-def test_a_training_step_on_cuda(tmp_path):
+def test_a_training_step_on_cuda(tmp_path, no_tf32):
     r, cfg = _train(tmp_path / "gpu", "cuda", refiner_steps=1, refiner_standin=0.5)
     state = torch.load(r["checkpoint"], map_location="cpu", weights_only=True)
     assert all(t.device.type == "cpu" for t in state["model"].values())
     assert all(t.device.type == "cpu" for s in state["optimizer"]["state"].values() for t in s.values()
                if torch.is_tensor(t))
     c, _ = _train(tmp_path / "cpu", "cpu", refiner_steps=1, refiner_standin=0.5)
-    a, b = torch.load(c["checkpoint"], weights_only=True)["model"], state["model"]
-    for k in a:     # the same draws, moved: one step of AdamW from the same start, within fp32 rounding
-        torch.testing.assert_close(b[k].float(), a[k].float(), atol=1e-4, rtol=1e-3)
+    # the same start and draws (CPU-initialised weights, CPU generator): the first step's loss agrees within
+    # fp32 rounding. Nothing after AdamW's first update is compared: it moves each weight by about +-lr whatever
+    # the gradient's size, so a gradient near 0 may step either way on the two devices.
+    gpu_log, cpu_log = read_log(r["log"]), read_log(c["log"])
+    assert len(gpu_log) == len(cpu_log) == 2 and np.isfinite(gpu_log[1]["refiner_noise"])
+    np.testing.assert_allclose(gpu_log[0]["loss"], cpu_log[0]["loss"], rtol=1e-4)
     PlannerPolicy.load(r["checkpoint"], device="cpu")   # a CUDA run's checkpoint loads on the CPU
