@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import math
 
-from .common import (add_batch, add_device, add_episodes, add_goal_types, add_output, add_overwrite, add_plan, add_protocol,
-                     add_resolution, add_scenes, add_seed, add_shard, add_workers, goal_types_from_args,
+from .common import (add_batch, add_device, add_episodes, add_goal_types, add_output, add_overwrite, add_plan,
+                     add_protocol, add_resolution, add_scenes, add_seed, add_shard, add_workers, goal_types_from_args,
                      protocol_from_args, settings_from_config_file)
 
 

@@ -172,8 +172,8 @@ class learned_factory:
         return {**checkpoint_fingerprint(self.checkpoint), "refine": bool(self.refine)}
 
     def __call__(self, maps, camera, eval_config):
-        return LearnedAgent(_policy(self.checkpoint, self.device), eval_config.protocol, refine=self.refine, name=self.label,
-                            camera=camera)
+        return LearnedAgent(_policy(self.checkpoint, self.device), eval_config.protocol, refine=self.refine,
+                            name=self.label, camera=camera)
 
 
 def _policy(checkpoint: str, device: str = "cpu"):
