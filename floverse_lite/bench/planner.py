@@ -15,7 +15,11 @@ per level), then the same planner with a refiner of the default `RefinerConfig()
 at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
 `--sizes lite,paper` times random-weight planners of those model sizes instead (no refiner).
 
-Run: python -m floverse_lite.bench planner [--batches 1,8,16] [--samples 30] [--repeats 5] [--threads 1]
+`--sampler ddim --denoise-steps 3` (and `--samples N`) times that setting beside the paper's preset
+(30 samples x 10 DDPM steps) in the same run, planner and refiner both sampling with it.
+
+Run: python -m floverse_lite.bench planner [--batches 1,8,16] [--samples 30] [--sampler ddpm] [--denoise-steps K]
+     [--repeats 5] [--threads 1]
 """
 from __future__ import annotations
 
@@ -31,7 +35,11 @@ def _frames(rng, B):
             for _ in range(B)]
 
 
-def time_batch(policy, task, pose, B: int, n: int, repeats: int, refine: bool, rng) -> tuple[float, float]:
+PRESET = ("ddpm", None, 30)   # the paper's sampling: DDPM, all 10 trained steps, 30 samples
+
+
+def time_batch(policy, task, pose, B: int, n: int, repeats: int, refine: bool, rng, sampler: str = "ddpm",
+               denoise_steps: int | None = None) -> tuple[float, float]:
     """(CPU seconds, wall seconds): the medians of one `sample_batch` call of B episodes (after one warm-up
     call), divided by B. CPU time is this process's: on a shared machine it is what the wall time would
     be with a core to itself (one thread)."""
@@ -43,7 +51,8 @@ def time_batch(policy, task, pose, B: int, n: int, repeats: int, refine: bool, r
     for i in range(repeats + 1):
         frames = [(rgb, depth, pose) for rgb, depth in _frames(rng, B)]
         t, c = time.perf_counter(), time.process_time()
-        out = policy.sample_batch(states, frames, n, gens, refine=refine)
+        out = policy.sample_batch(states, frames, n, gens, refine=refine, sampler=sampler,
+                                  denoise_steps=denoise_steps)
         if i:
             cpu.append(time.process_time() - c)
             wall.append(time.perf_counter() - t)
@@ -60,6 +69,10 @@ def main(argv=None) -> None:
     ap.add_argument("--batches", default="1,8,16", help="episodes per call")
     ap.add_argument("--samples", type=int, default=30,
                     help="trajectories sampled per inference (ProtocolConfig.n_samples; default %(default)s)")
+    ap.add_argument("--sampler", default="ddpm", choices=("ddpm", "ddim", "dpm"),
+                    help="the denoising sampler timed beside the paper's preset (default %(default)s)")
+    ap.add_argument("--denoise-steps", type=int, default=None, metavar="K",
+                    help="its reverse steps, 1 to the trained steps (default: the trained steps, 10)")
     ap.add_argument("--repeats", type=int, default=5,
                     help="timed repetitions; the median is reported (default %(default)s)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the evaluator)")
@@ -92,9 +105,17 @@ def main(argv=None) -> None:
             other.refiner = TrajectoryRefiner(RefinerConfig()).eval()
             policies.append((f"{ckpt} with a RefinerConfig() refiner (random weights)", other))
     batches = [int(b) for b in args.batches.split(",")]
+    from ..models.diffusion import sampler_steps
+
+    trained = policies[0][1].model.diffusion.num_steps
+    chosen = (args.sampler, args.denoise_steps, args.samples)
+    steps = sampler_steps(args.sampler, args.denoise_steps, trained)
+    settings = [("preset", PRESET)] + ([("chosen", chosen)] if (args.sampler, steps, args.samples) !=
+                                        ("ddpm", trained, PRESET[2]) else [])
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"torch threads {torch.get_num_threads()}; {args.samples} samples per episode x 10 denoising steps, "
-          f"new 96x96 frame per episode; median of {args.repeats} calls; load average {load:.2f} at start")
+    print(f"torch threads {torch.get_num_threads()}; preset: {PRESET[2]} samples per episode x {trained} DDPM steps"
+          + (f"; chosen: {args.samples} samples x {steps} {args.sampler.upper()} steps" if len(settings) > 1 else "")
+          + f"; new 96x96 frame per episode; median of {args.repeats} calls; load average {load:.2f} at start")
     for name, pol in policies:
         c = pol.config
         ref = pol.refiner
@@ -105,12 +126,13 @@ def main(argv=None) -> None:
         rng = np.random.default_rng(0)
         task = Task("point", plan, goal)
         for B in batches:
-            tp, wp = time_batch(pol, task, pose, B, args.samples, args.repeats, False, rng)
-            line = f"  batch {B:3d}: planner {1000 * tp:6.1f} ms"
-            if ref is not None:
-                tr, wr = time_batch(pol, task, pose, B, args.samples, args.repeats, True, rng)
-                line += f", planner + refiner {1000 * tr:6.1f} ms"
-            print(line + f" CPU per episode-step (wall {1000 * wp:.1f}" + (f" / {1000 * wr:.1f}" if ref else "")
-                  + " ms)")
+            for what, (sampler, k, n) in settings:
+                tp, wp = time_batch(pol, task, pose, B, n, args.repeats, False, rng, sampler, k)
+                line = f"  batch {B:3d} {what:6s}: planner {1000 * tp:6.1f} ms"
+                if ref is not None:
+                    tr, wr = time_batch(pol, task, pose, B, n, args.repeats, True, rng, sampler, k)
+                    line += f", planner + refiner {1000 * tr:6.1f} ms"
+                print(line + f" CPU per episode-step (wall {1000 * wp:.1f}" + (f" / {1000 * wr:.1f}" if ref else "")
+                      + " ms)")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average {load:.2f} at the end (2 cores: above ~1 the figures include waiting for a core)")

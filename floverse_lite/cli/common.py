@@ -149,10 +149,13 @@ def add_mesh_input(p, what: str) -> None:
                         "size, yaw}, ...]); default: none")
 
 
+SAMPLERS = ("ddpm", "ddim", "dpm")   # `models.diffusion.SAMPLERS`, spelled here so the CLI starts without torch
+
+
 def add_protocol(p, conditions: bool = False) -> None:
     """The §6.1 protocol's options (`evaluation.protocol.ProtocolConfig`); read with `protocol_from_args`.
 
-    Always the sample count and the step limit; with `conditions`, also the evaluation conditions (aggregation,
+    Always the sample count, the sampler and its denoising steps, and the step limit; with `conditions`, also the evaluation conditions (aggregation,
     safety, privileged information, pose noise) that label a run.
     """
     from ..evaluation.aggregation import AGGREGATIONS   # numpy only: the CLI starts without torch
@@ -160,6 +163,12 @@ def add_protocol(p, conditions: bool = False) -> None:
     p.add_argument("--samples", type=int, default=30,
                    help="learned agents: trajectories sampled per inference (ProtocolConfig.n_samples; "
                         "default %(default)s)")
+    p.add_argument("--sampler", default="ddpm", choices=SAMPLERS,
+                   help="learned agents: the denoising sampler, ddpm the paper's (ProtocolConfig.sampler; "
+                        "default %(default)s)")
+    p.add_argument("--denoise-steps", type=int, default=None, metavar="K",
+                   help="learned agents: reverse denoising steps, 1 to the trained steps (ProtocolConfig."
+                        "denoise_steps; default: the trained steps, 10 for the bundled planners)")
     p.add_argument("--max-steps", type=int, default=500,
                    help="T_max: executed waypoints per episode (ProtocolConfig.max_steps; default %(default)s)")
     if not conditions:
@@ -185,7 +194,8 @@ def protocol_from_args(args, base=None):
 
     from ..evaluation.protocol import ProtocolConfig
 
-    kw = {"n_samples": args.samples, "max_steps": args.max_steps}
+    kw = {"n_samples": args.samples, "max_steps": args.max_steps, "sampler": getattr(args, "sampler", None),
+          "denoise_steps": getattr(args, "denoise_steps", None)}
     if hasattr(args, "aggregation"):
         noise = args.pose_noise
         kw.update(aggregation=args.aggregation, oracle_recovery=args.oracle_recovery,

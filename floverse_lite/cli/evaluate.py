@@ -51,7 +51,8 @@ def register(sub) -> None:
 
 
 # evaluate's options that are fields of the EvalConfig (those a --config FILE holds)
-SETTINGS = ("goal_types", "episodes_per_scene", "seed", "resolution", "samples", "max_steps", "aggregation",
+SETTINGS = ("goal_types", "episodes_per_scene", "seed", "resolution", "samples", "sampler", "denoise_steps",
+            "max_steps", "aggregation",
             "no_safety", "oracle_recovery", "goal_position_given", "pose_noise", "plan", "plan_shift",
             "plan_rotate", "plan_scale")
 

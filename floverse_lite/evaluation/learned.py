@@ -35,7 +35,8 @@ _LOADED: dict = {}     # path -> the sha256 of its last loaded content
 
 class LearnedAgent(Agent):
     """Wraps a `PlannerPolicy`-like object (`floverse_lite.models.policy`: reset(task) -> state,
-    sample_batch(states, frames, n, generators, refine), sdf(state)) as an `Agent`.
+    sample_batch(states, frames, n, generators, refine[, sampler, denoise_steps]), sdf(state)) as an `Agent`;
+    the protocol's `sampler` and `denoise_steps` are passed when they are not the defaults (DDPM, trained steps).
 
     The agent owns its episode: `reset` keeps the `EpisodeState` the policy returns, and every
     inference passes it, so many agents can share one loaded policy (`act_batch`: one batched
@@ -76,7 +77,8 @@ class LearnedAgent(Agent):
         agents: reset `LearnedAgent`s (one per episode); observations: their requests
         (`protocol.episode_steps`). Agents of one policy, refine flag and sample count are answered by one
         `policy.sample_batch` (each episode sampling with its own generator), so the answers are those each
-        agent's `act` gives alone; each then aggregates its own samples.
+        agent's `act` gives alone; each then aggregates its own samples. (Sampler and denoising steps
+        split groups too.)
         """
         if len(agents) != len(observations):
             raise ValueError(f"{len(agents)} agents need {len(observations)} observations")
@@ -84,13 +86,16 @@ class LearnedAgent(Agent):
             raise RuntimeError("a LearnedAgent answers only after reset(task)")
         groups: dict = {}
         for i, a in enumerate(agents):
-            groups.setdefault((id(a.policy), a.refine, a.protocol.n_samples), []).append(i)
+            p = a.protocol
+            groups.setdefault((id(a.policy), a.refine, p.n_samples, p.sampler, p.denoise_steps), []).append(i)
         out: list = [None] * len(agents)
         for idx in groups.values():
             group, obs = [agents[i] for i in idx], [observations[i] for i in idx]
-            a0 = group[0]
+            a0, p = group[0], group[0].protocol
+            kw = {} if (p.sampler, p.denoise_steps) == ("ddpm", None) else \
+                {"sampler": p.sampler, "denoise_steps": p.denoise_steps}
             samples = a0.policy.sample_batch([a.state for a in group], [(o["rgb"], o["depth"], o["pose"]) for o in obs],
-                                             a0.protocol.n_samples, [a.generator for a in group], refine=a0.refine)
+                                             p.n_samples, [a.generator for a in group], refine=a0.refine, **kw)
             for i, a, s, o in zip(idx, group, samples, obs):
                 out[i] = a.aggregate(s, o)
         return out

@@ -73,6 +73,8 @@ from .agent import Agent, Task
 from .aggregation import AGGREGATIONS
 from .metrics import difficulty, spl
 
+SAMPLERS = ("ddpm", "ddim", "dpm")   # `models.diffusion.SAMPLERS`, named here without importing torch
+
 
 @dataclass(frozen=True)
 class ProtocolConfig:
@@ -91,6 +93,8 @@ class ProtocolConfig:
     pose_noise_xy: float = 0.0         # m, std of the noise on each coordinate of the believed pose
     pose_noise_yaw: float = 0.0        # rad, std of the noise on its yaw
     max_step_distance: float = 2.0     # m, longest single waypoint motion (longer ones are shortened)
+    sampler: str = "ddpm"              # learned agents' denoising sampler: "ddpm" (the paper) | "ddim" | "dpm"
+    denoise_steps: int | None = None   # reverse steps K' <= the trained ones (None: all of them, 10)
 
     def __post_init__(self):
         validate.positive_int("predict", self.predict)
@@ -106,12 +110,20 @@ class ProtocolConfig:
         validate.finite("pose_noise_xy", self.pose_noise_xy, minimum=0.0)
         validate.finite("pose_noise_yaw", self.pose_noise_yaw, minimum=0.0)
         validate.finite("max_step_distance", self.max_step_distance, above=0.0)
+        validate.check_choice("sampler", self.sampler, SAMPLERS)
+        if self.denoise_steps is not None:       # its upper bound is the checkpoint's trained steps (at sampling)
+            validate.positive_int("denoise_steps", self.denoise_steps)
 
     def labels(self) -> dict:
-        """The flags every output carries, so a result using privileged information says so."""
-        return {"oracle_recovery": self.oracle_recovery, "goal_position_given": self.goal_position_given,
-                "aggregation": self.aggregation, "pose_noise_xy": self.pose_noise_xy,
-                "pose_noise_yaw": self.pose_noise_yaw}
+        """The flags every output carries, so a result using privileged information says so; the sampler
+        and its steps only when they are not the paper's (DDPM, all trained steps), so default records are
+        labelled as before."""
+        out = {"oracle_recovery": self.oracle_recovery, "goal_position_given": self.goal_position_given,
+               "aggregation": self.aggregation, "pose_noise_xy": self.pose_noise_xy,
+               "pose_noise_yaw": self.pose_noise_yaw}
+        if (self.sampler, self.denoise_steps) != ("ddpm", None):
+            out.update(sampler=self.sampler, denoise_steps=self.denoise_steps)
+        return out
 
     def to_json(self) -> dict:
         return asdict(self)

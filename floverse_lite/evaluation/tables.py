@@ -77,6 +77,9 @@ def label(name: str, summary: dict | None) -> str:
     lab = (summary or {}).get("labels", {})
     marks = [t for k, t in (("privileged_map", "true map"), ("goal_position_given", "goal position given"),
                             ("oracle_recovery", "oracle fallback")) if lab.get(k)]
+    if lab.get("sampler"):        # present only off the paper's DDPM in all trained steps
+        steps = lab.get("denoise_steps")
+        marks.append(f"{lab['sampler'].upper()}" + (f", {steps} steps" if steps else ""))
     return name + (f" ({', '.join(marks)})" if marks else "")
 
 

@@ -43,7 +43,7 @@ FLAGS = {
                  "goal_types": "--goal-types", "episodes_per_scene": "--episodes-per-scene", "seed": "--seed",
                  "resolution": "--resolution", "plan": "--plan", "plan_shift": "--plan-shift",
                  "plan_rotate": "--plan-rotate", "plan_scale": "--plan-scale", "n_samples": "--samples",
-                 "max_steps": "--max-steps",
+                 "sampler": "--sampler", "denoise_steps": "--denoise-steps", "max_steps": "--max-steps",
                  "aggregation": "--aggregation", "safety": "--no-safety", "oracle_recovery": "--oracle-recovery",
                  "goal_position_given": "--goal-position-given", "pose_noise": "--pose-noise"},
 }

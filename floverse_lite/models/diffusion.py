@@ -10,6 +10,23 @@ x_K ~ N(0, I) and runs the K = 10 reverse steps of `diffusers.DDPMScheduler`
 with the `squaredcos_cap_v2` (cosine) noise schedule, clipping the clean
 estimate to [-1, 1] at every step (`clip_sample`), as the authors' code does.
 
+Samplers (`SAMPLERS`, `sampler_steps`): the same epsilon network can be sampled in
+K' <= K steps by three `diffusers` schedulers, all on the cosine schedule and
+clipping the clean estimate to [-1, 1]:
+
+- "ddpm" (the default and the paper's): `DDPMScheduler`, stochastic;
+- "ddim": `DDIMScheduler` with eta = 0 (deterministic after the initial noise;
+  Song et al. 2021);
+- "dpm": `DPMSolverMultistepScheduler`, DPM-Solver++ of order 2 (Lu et al. 2022),
+  deterministic, its clip being `thresholding` with `sample_max_value` = 1.
+
+With K' < K the steps are "trailing" (K' steps from the noisiest, t = K - 1).
+DDPM and DDIM step by a closed form whose coefficients are computed once, from
+the scheduler itself (`_step_coefficients`, `_ddim_coefficients`); DPM-Solver's
+multistep update mixes the last two clean estimates, so its batch is stepped by
+a fresh scheduler's own `step` (`_dpm_loop`). At K' = K, "ddpm" is the
+paper's sampler bit for bit.
+
 Action normalisation (the only place it is defined)
 ---------------------------------------------------
 A trajectory is given to the kit as T cumulative positions in the agent frame
@@ -33,7 +50,19 @@ from typing import Callable
 
 import torch
 
+from .. import validate
+
 STEP_SCALE = 0.125   # metres per unit of a normalised displacement (see the module docstring)
+SAMPLERS = ("ddpm", "ddim", "dpm")   # see the module docstring
+
+
+def sampler_steps(sampler: str, denoise_steps: int | None, trained_steps: int) -> int:
+    """The number of reverse steps K' for `sampler` ("ddpm" | "ddim" | "dpm"): `denoise_steps`, or the
+    trained steps K when None; a ValueError names the allowed values (1 <= K' <= K)."""
+    validate.check_choice("sampler", sampler, SAMPLERS)
+    if denoise_steps is None:
+        return int(trained_steps)
+    return validate.positive_int("denoise_steps", denoise_steps, maximum=int(trained_steps))
 
 
 def normalize_actions(positions: torch.Tensor, step_scale: float = STEP_SCALE) -> torch.Tensor:
@@ -65,6 +94,35 @@ class TrajectoryDiffusion:
         self.scheduler.set_timesteps(self.num_steps)
         self.timesteps = self.scheduler.timesteps.clone()                 # (K,) long, K-1 .. 0
         self._steps = [_step_coefficients(self.scheduler, int(k)) for k in self.timesteps]
+        self._plans = {("ddpm", self.num_steps): (self.timesteps, self._steps)}
+
+    def plan(self, sampler: str = "ddpm", denoise_steps: int | None = None) -> tuple:
+        """(timesteps (K',) long, from the noisiest down, the steps' precomputed coefficients or None for
+        "dpm") of `sampler` in `denoise_steps` K' steps (None: the trained K); computed once per setting."""
+        k = sampler_steps(sampler, denoise_steps, self.num_steps)
+        if (sampler, k) not in self._plans:
+            sched = self._scheduler(sampler, k)
+            ts = sched.timesteps.clone()
+            coef = (None if sampler == "dpm" else
+                    [(_step_coefficients if sampler == "ddpm" else _ddim_coefficients)(sched, int(t)) for t in ts])
+            self._plans[(sampler, k)] = (ts, coef)
+        return self._plans[(sampler, k)]
+
+    def _scheduler(self, sampler: str, k: int):
+        """A fresh `diffusers` scheduler of `sampler` on this schedule, set to k trailing steps."""
+        import diffusers
+
+        common = dict(num_train_timesteps=self.num_steps, beta_schedule="squaredcos_cap_v2",
+                      prediction_type="epsilon", timestep_spacing="trailing")
+        if sampler == "ddpm":
+            sched = diffusers.DDPMScheduler(clip_sample=True, clip_sample_range=1.0, **common)
+        elif sampler == "ddim":
+            sched = diffusers.DDIMScheduler(clip_sample=True, clip_sample_range=1.0, set_alpha_to_one=True, **common)
+        else:
+            sched = diffusers.DPMSolverMultistepScheduler(thresholding=True, sample_max_value=1.0, solver_order=2,
+                                                          algorithm_type="dpmsolver++", **common)
+        sched.set_timesteps(k)
+        return sched
 
     def random_timesteps(self, n: int, generator: torch.Generator | None = None, device="cpu") -> torch.Tensor:
         """(n,) long steps drawn uniformly from [0, K)."""
@@ -85,15 +143,16 @@ class TrajectoryDiffusion:
 
     @torch.no_grad()
     def sample(self, model_fn: Callable, cond: torch.Tensor, n: int,
-               generator: torch.Generator | None = None, return_steps: bool = False):
-        """Draw n trajectories in one batch by the K reverse steps.
+               generator: torch.Generator | None = None, return_steps: bool = False,
+               sampler: str = "ddpm", denoise_steps: int | None = None):
+        """Draw n trajectories in one batch by the K' reverse steps of `sampler` (see `plan`).
 
         model_fn(x_t (n, T, D), t () long, the step shared by all n, cond (1 or n, C)) -> eps (n, T, D).
         cond: (C,) or (1, C), shared by the n samples (passed to model_fn as one row, which the U-Net
         broadcasts), or (n, C). generator: a CPU torch.Generator for
         the initial noise and every step's noise (the result is then reproducible).
         Returns (n, T, D) normalised actions in [-1, 1]; with return_steps also the list of
-        the K + 1 intermediate x_t, from pure noise to the result.
+        the K' + 1 intermediate x_t, from pure noise to the result.
         """
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
@@ -102,34 +161,42 @@ class TrajectoryDiffusion:
             raise ValueError(f"cond must have 1 or n={n} rows, got {cond.shape[0]}")
         device = cond.device
         steps = []
+        timesteps = self.plan(sampler, denoise_steps)[0]
 
         def eps_fn(x, i):
             steps.append(x)
-            return model_fn(x, torch.tensor(int(self.timesteps[i]), dtype=torch.long, device=device), cond)
+            return model_fn(x, torch.tensor(int(timesteps[i]), dtype=torch.long, device=device), cond)
 
-        x = self.sample_groups(eps_fn, n, [generator], device)
+        x = self.sample_groups(eps_fn, n, [generator], device, sampler, denoise_steps)
         steps.append(x)
         return (x, steps) if return_steps else x
 
     @torch.no_grad()
-    def sample_groups(self, eps_fn: Callable, n: int, generators: list, device="cpu") -> torch.Tensor:
+    def sample_groups(self, eps_fn: Callable, n: int, generators: list, device="cpu",
+                      sampler: str = "ddpm", denoise_steps: int | None = None) -> torch.Tensor:
         """G groups of n trajectories denoised together: (G * n, T, D) normalised actions, group g in rows
         g n .. (g + 1) n - 1.
 
-        eps_fn(x_t (G n, T, D), i) -> eps (G n, T, D) at the i-th step of `timesteps`. generators: G CPU
+        eps_fn(x_t (G n, T, D), i) -> eps (G n, T, D) at the i-th of `plan(sampler, denoise_steps)`'s
+        timesteps (`timesteps` at the defaults). generators: G CPU
         generators (None: torch's global one); group g's initial and per-step noise come from its own, in
         the order a one-group call draws them, so a group's samples do not depend on the other groups.
         The reverse step is `diffusers.DDPMScheduler.step` with its coefficients computed once (at
-        construction, from the scheduler itself: `_step_coefficients`), the same arithmetic in the same order.
+        construction, from the scheduler itself: `_step_coefficients`), the same arithmetic in the same order;
+        "ddim" likewise (`_ddim_coefficients`, no noise after the initial one at eta = 0); "dpm" steps the
+        whole batch with a fresh `DPMSolverMultistepScheduler.step` (`_dpm_loop`).
         """
         if n < 1 or not generators:
             raise ValueError(f"need n >= 1 and at least one generator, got n={n}, {len(generators)} generators")
         shape = (n, self.horizon, self.action_dim)
-        x = torch.cat([torch.randn(shape, generator=g) for g in generators]).to(device)
-        for i, (sqrt_beta, sqrt_alpha, c_x0, c_x, sigma) in enumerate(self._steps):
+        timesteps, coefficients = self.plan(sampler, denoise_steps)
+        x = torch.cat([torch.randn(shape, generator=g) for g in generators]).to(device)   # (G n, T, D) x_K
+        if sampler == "dpm":
+            return _dpm_loop(self._scheduler(sampler, len(timesteps)), eps_fn, x)
+        for i, (sqrt_beta, sqrt_alpha, c_x0, c_x, sigma) in enumerate(coefficients):
             eps = eps_fn(x, i)
             x0 = ((x - sqrt_beta * eps) / sqrt_alpha).clamp(-1.0, 1.0)          # clip_sample, range 1
-            x = c_x0 * x0 + c_x * x
+            x = c_x0 * x0 + c_x * (x if sampler == "ddpm" else eps)             # DDIM: x_prev from x0 and eps
             if sigma is not None:
                 noise = torch.cat([torch.randn(shape, generator=g, dtype=eps.dtype) for g in generators])
                 x = x + sigma * noise.to(device)
@@ -153,3 +220,26 @@ def _step_coefficients(sched, t: int) -> tuple:
     c_x = current_alpha_t ** (0.5) * beta_prod_t_prev / beta_prod_t
     sigma = sched._get_variance(t) ** 0.5 if t > 0 else None
     return beta_prod_t ** (0.5), alpha_prod_t ** (0.5), c_x0, c_x, sigma
+
+
+def _ddim_coefficients(sched, t: int) -> tuple:
+    """The numbers `DDIMScheduler.step` computes for step t at eta = 0 (epsilon prediction, clipped x0):
+    (sqrt(1 - abar_t), sqrt(abar_t), coefficient of the clipped x0, of eps, None: no noise), as 0-d float32
+    tensors by the scheduler's own expressions; x_prev = sqrt(abar_prev) x0 + sqrt(1 - abar_prev) eps, with
+    the scheduler's previous step t - K / K' (abar = 1 past the last)."""
+    if sched.config.prediction_type != "epsilon" or sched.config.thresholding:
+        raise ValueError("the precomputed DDIM step covers epsilon prediction without thresholding only")
+    prev_t = t - sched.config.num_train_timesteps // sched.num_inference_steps
+    alpha_prod_t = sched.alphas_cumprod[t]
+    alpha_prod_t_prev = sched.alphas_cumprod[prev_t] if prev_t >= 0 else sched.final_alpha_cumprod
+    beta_prod_t = 1 - alpha_prod_t
+    return beta_prod_t ** (0.5), alpha_prod_t ** (0.5), alpha_prod_t_prev ** (0.5), (1 - alpha_prod_t_prev) ** (0.5), None
+
+
+def _dpm_loop(sched, eps_fn: Callable, x: torch.Tensor) -> torch.Tensor:
+    """DPM-Solver++ by the scheduler's own `step` on the whole batch x (B, T, D); deterministic, and each row's
+    update reads only that row, so a group's samples do not depend on the others. Returns (B, T, D) in [-1, 1]
+    (the last step returns the clipped clean estimate)."""
+    for i, t in enumerate(sched.timesteps):
+        x = sched.step(eps_fn(x, i), t, x).prev_sample
+    return x

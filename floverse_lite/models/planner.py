@@ -289,9 +289,12 @@ class ThreeDiffPlanner(nn.Module):
 
     @torch.no_grad()
     def sample_actions(self, cond: torch.Tensor, n: int, generator: torch.Generator | None = None,
-                       return_steps: bool = False):
-        """n trajectories for one condition (1, C) or (n, C): (n, T, 2) agent-frame positions, metres."""
-        out = self.diffusion.sample(self.unet, cond, n, generator, return_steps=return_steps)
+                       return_steps: bool = False, sampler: str = "ddpm", denoise_steps: int | None = None):
+        """n trajectories for one condition (1, C) or (n, C): (n, T, 2) agent-frame positions, metres.
+
+        sampler, denoise_steps: `diffusion.SAMPLERS` and K' <= the trained steps (None: all of them)."""
+        out = self.diffusion.sample(self.unet, cond, n, generator, return_steps=return_steps, sampler=sampler,
+                                    denoise_steps=denoise_steps)
         if return_steps:
             x, steps = out
             return unnormalize_actions(x, self.config.step_scale), steps
@@ -299,20 +302,22 @@ class ThreeDiffPlanner(nn.Module):
 
 
     @torch.no_grad()
-    def sample_actions_batch(self, cond: torch.Tensor, n: int, generators: list) -> torch.Tensor:
+    def sample_actions_batch(self, cond: torch.Tensor, n: int, generators: list, sampler: str = "ddpm",
+                             denoise_steps: int | None = None) -> torch.Tensor:
         """n trajectories for each of G conditions (G, C) in one U-Net pass per step: (G, n, T, 2) metres.
 
         generators: G CPU generators, one per condition (episode): row g equals
-        `sample_actions(cond[g:g+1], n, generators[g])`, whatever the other rows (bit for bit at n = 30 on one
+        `sample_actions(cond[g:g+1], n, generators[g], sampler=..., denoise_steps=...)`, whatever the other rows (bit for bit at n = 30 on one
         machine, this project's CPU, within fp32 rounding elsewhere; see `PlannerPolicy.sample_batch`). The step
-        embeddings and every block's FiLM for the K steps are computed once (`ConditionalUnet1D.film_table`).
+        embeddings and every block's FiLM for the K' steps are computed once (`ConditionalUnet1D.film_table`).
         """
         G = cond.shape[0]
         if len(generators) != G:
             raise ValueError(f"{G} conditions need {G} generators, got {len(generators)}")
-        films = self.unet.film_table(self.diffusion.timesteps.to(cond.device), cond)
+        timesteps = self.diffusion.plan(sampler, denoise_steps)[0]                          # (K',) long
+        films = self.unet.film_table(timesteps.to(cond.device), cond)
         x = self.diffusion.sample_groups(lambda x, i: self.unet.forward_films(x, films[i]), n, generators,
-                                         cond.device)
+                                         cond.device, sampler, denoise_steps)
         return unnormalize_actions(x, self.config.step_scale).view(G, n, *x.shape[1:])
 
 

@@ -135,7 +135,8 @@ class PlannerPolicy:
 
     # ------------------------------------------------------------------ one step of B episodes
     @torch.no_grad()
-    def sample_batch(self, states: list, frames: list, n: int, generators: list, refine: bool = True) -> np.ndarray:
+    def sample_batch(self, states: list, frames: list, n: int, generators: list, refine: bool = True,
+                     sampler: str = "ddpm", denoise_steps: int | None = None) -> np.ndarray:
         """One inference step of B episodes: (B, n, 16, 2) float64 agent-frame waypoints (x forward, y left,
         m; cumulative positions, waypoint 0 the first step ahead), episode b's at its pose.
 
@@ -143,7 +144,9 @@ class PlannerPolicy:
         depth (H, W) or (H, W, 1) float32 metres, pose (3,) world [x, y, yaw]); generators: B CPU
         torch.Generators, one per episode (the samples are then reproducible). With a refiner and
         refine=True, each episode's n samples are refined (§5.2: depth -> BEV -> SDF, one map per episode)
-        and the refined trajectories returned; refine=False returns the planner's own.
+        and the refined trajectories returned; refine=False returns the planner's own. sampler and
+        denoise_steps (`models.diffusion.SAMPLERS`, K' <= the trained steps, None: all) are used by the
+        planner and the refiner alike; the defaults are the paper's DDPM in 10 steps.
 
         The step is: `conditions` (a pure function of the states and frames: the B frames encoded in one
         call, the B conditions in one `model.condition` call), then `observe` (each state records its new
@@ -162,18 +165,18 @@ class PlannerPolicy:
         cond, feats = self.conditions(states, frames)                                   # (B, C), B frame features
         for st, f, (_, depth, pose) in zip(states, feats, frames):
             self.observe(st, f, pose, depth)
-        out = self.model.sample_actions_batch(cond, n, generators)                      # (B, n, T, 2)
+        out = self.model.sample_actions_batch(cond, n, generators, sampler, denoise_steps)  # (B, n, T, 2)
         if self.refiner is not None and refine:
             sdfs = torch.cat([self.refiner.sdf_from_depth(st.depth) for st in states])   # (B, rows, cols)
-            out = self.refiner.refine_batch(out.cpu(), sdfs, generators)
+            out = self.refiner.refine_batch(out.cpu(), sdfs, generators, sampler, denoise_steps)
             for b, st in enumerate(states):
                 st.sdf = LocalSDF(sdfs[b], self.refiner.grid)
         return out.double().cpu().numpy()
 
     def sample(self, state: "EpisodeState", rgb, depth, pose, n: int, generator: torch.Generator,
-               refine: bool = True) -> np.ndarray:
+               refine: bool = True, sampler: str = "ddpm", denoise_steps: int | None = None) -> np.ndarray:
         """(n, 16, 2) float64 waypoints of one episode: `sample_batch` with this episode alone."""
-        return self.sample_batch([state], [(rgb, depth, pose)], n, [generator], refine)[0]
+        return self.sample_batch([state], [(rgb, depth, pose)], n, [generator], refine, sampler, denoise_steps)[0]
 
     @torch.no_grad()
     def conditions(self, states: list, frames: list) -> tuple[torch.Tensor, list]:

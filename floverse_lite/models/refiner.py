@@ -184,21 +184,25 @@ class TrajectoryRefiner(nn.Module):
 
     @torch.no_grad()
     def refine(self, coarse: torch.Tensor, sdf: torch.Tensor,
-               generator: torch.Generator | None = None) -> torch.Tensor:
+               generator: torch.Generator | None = None, sampler: str = "ddpm",
+               denoise_steps: int | None = None) -> torch.Tensor:
         """Refined trajectories (n, T, 2) metres from coarse ones (n, T, 2) and the SDF (1 or n, rows, cols).
 
-        One DDPM sample per coarse trajectory (10 reverse steps, all n in one batch).
+        One sample per coarse trajectory, all n in one batch, by `sampler` in `denoise_steps` K' steps
+        (`diffusion.SAMPLERS`; the defaults: DDPM's trained 10 reverse steps).
         """
         cond = self.condition(coarse.float(), sdf.float())
-        x = self.diffusion.sample(self.unet, cond, coarse.shape[0], generator)
+        x = self.diffusion.sample(self.unet, cond, coarse.shape[0], generator, sampler=sampler,
+                                  denoise_steps=denoise_steps)
         return unnormalize_actions(x)
 
     @torch.no_grad()
-    def refine_batch(self, coarse: torch.Tensor, sdf: torch.Tensor, generators: list) -> torch.Tensor:
+    def refine_batch(self, coarse: torch.Tensor, sdf: torch.Tensor, generators: list, sampler: str = "ddpm",
+                     denoise_steps: int | None = None) -> torch.Tensor:
         """G episodes' samples refined in one U-Net pass per step: coarse (G, n, T, 2) metres, sdf (G, rows,
         cols) metres, one map per episode, generators: G -> refined (G, n, T, 2) metres.
 
-        Row g equals `refine(coarse[g], sdf[g:g+1], generators[g])` (bit for bit at n = 30 on one machine, one whose
+        Row g equals `refine(coarse[g], sdf[g:g+1], generators[g], sampler, denoise_steps)` (bit for bit at n = 30 on one machine, one whose
         convolutions round a row alike in any batch, as this project's CPU; within fp32 rounding elsewhere; each
         episode's condition is computed on its own, the FiLM of every step at once: `ConditionalUnet1D.film_table`).
         """
@@ -206,9 +210,10 @@ class TrajectoryRefiner(nn.Module):
         if sdf.shape[0] != G or len(generators) != G:
             raise ValueError(f"{G} episodes need {G} SDFs and generators, got {sdf.shape[0]} and {len(generators)}")
         cond = self.condition_batch(coarse.float(), sdf.float())                         # (G n, C)
-        films = self.unet.film_table(self.diffusion.timesteps.to(cond.device), cond, per_row=True, groups=G)
+        timesteps = self.diffusion.plan(sampler, denoise_steps)[0]                      # (K',) long
+        films = self.unet.film_table(timesteps.to(cond.device), cond, per_row=True, groups=G)
         x = self.diffusion.sample_groups(lambda x, i: self.unet.forward_films(x, films[i]), n, generators,
-                                         cond.device)
+                                         cond.device, sampler, denoise_steps)
         return unnormalize_actions(x).view(G, n, *x.shape[1:])
 
     @torch.no_grad()
