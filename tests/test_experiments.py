@@ -72,6 +72,10 @@ def test_reproduce_graph_is_the_one_recorded_before_it_was_data(graph, tmp_path)
         assert (j.stage, list(j.after), j.cores, j.before is not None, j.argv[3]) == \
             (w["stage"], w["after"], w["cores"], w["before"], w["command"]), j.name
         got = _settings(j.argv, rel)
+        if w["command"] == "evaluate":         # protocol fields added after the recording: at their defaults
+            proto, base = got["config"]["protocol"], ProtocolConfig().to_json()
+            for k in set(proto) - set(w["settings"]["config"]["protocol"]):
+                assert proto.pop(k) == base[k], (j.name, k)
         assert {k: got[k] for k in w["settings"]} == w["settings"], j.name
         assert set(got) == set(w["settings"]) or w["command"] not in ("train", "evaluate"), j.name
 

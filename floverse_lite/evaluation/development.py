@@ -76,8 +76,12 @@ def config_digest(eval_config: EvalConfig, scenes_dir) -> str:
     """8 hex digits naming (config, scene folder): the baseline cache of one development setting.
 
     The goal types are left out: each is evaluated alone (its own sub-folder), and its episodes do not
-    depend on which other goal types a run asks for."""
-    key = json.dumps({"config": replace(eval_config, goal_types=("point",)).to_json(),
+    depend on which other goal types a run asks for. At the paper's sampler (DDPM, all trained steps) the
+    sampler fields are left out too, so the digest of such a setting is the one its caches were made with."""
+    config = replace(eval_config, goal_types=("point",)).to_json()
+    if (config["protocol"]["sampler"], config["protocol"]["denoise_steps"]) == ("ddpm", None):
+        config["protocol"] = {k: v for k, v in config["protocol"].items() if k not in ("sampler", "denoise_steps")}
+    key = json.dumps({"config": config,
                       "scenes": str(Path(scenes_dir).resolve())}, sort_keys=True)
     return hashlib.sha1(key.encode()).hexdigest()[:8]
 
