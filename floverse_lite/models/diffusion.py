@@ -226,7 +226,9 @@ def _ddim_coefficients(sched, t: int) -> tuple:
     """The numbers `DDIMScheduler.step` computes for step t at eta = 0 (epsilon prediction, clipped x0):
     (sqrt(1 - abar_t), sqrt(abar_t), coefficient of the clipped x0, of eps, None: no noise), as 0-d float32
     tensors by the scheduler's own expressions; x_prev = sqrt(abar_prev) x0 + sqrt(1 - abar_prev) eps, with
-    the scheduler's previous step t - K / K' (abar = 1 past the last)."""
+    the scheduler's previous step t - K // K' (abar = 1 past the last). Where K' does not divide K (K' = 3 of
+    10: trailing steps 9, 6, 2) that previous step is not always the next one sampled (6 -> 3, then the network
+    is asked at t = 2): the scheduler's own arithmetic, kept so that the kit's DDIM is `diffusers`' DDIM."""
     if sched.config.prediction_type != "epsilon" or sched.config.thresholding:
         raise ValueError("the precomputed DDIM step covers epsilon prediction without thresholding only")
     prev_t = t - sched.config.num_train_timesteps // sched.num_inference_steps
