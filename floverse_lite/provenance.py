@@ -153,10 +153,12 @@ def differences(old: dict, new: dict, ignore=(), grows=()) -> list[str]:
 
 
 def check_manifest(path, new: dict, has_records: bool, ignore=(), grows=(), what: str = "results",
-                   error=RunMismatch) -> None:
+                   error=RunMismatch, defaults=None) -> None:
     """Refuse (raise `error`) a rerun whose manifest `new` differs from the one stored at `path`.
 
     Nothing is compared when the folder holds no records yet (`has_records` False) or has no manifest.
+    defaults: {dotted path: value} of fields added after older manifests were written, with the value
+    every such older run had; a stored manifest lacking one is compared as if it held that value.
     The message names every differing field and how to start fresh (see the module docstring).
     """
     if not has_records:
@@ -164,6 +166,13 @@ def check_manifest(path, new: dict, has_records: bool, ignore=(), grows=(), what
     old = read_manifest(path)
     if not old:
         return
+    for dotted, value in (defaults or {}).items():
+        *parents, leaf = dotted.split(".")
+        node = old
+        for k in parents:
+            node = node.get(k) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf not in node:
+            node[leaf] = value
     diff = differences(old, json.loads(json.dumps(new)), ignore, grows)
     if diff:
         raise error(f"{Path(path).parent} holds {what} made with other settings: {'; '.join(diff)}. Its records "

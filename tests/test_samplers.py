@@ -137,3 +137,19 @@ def test_learned_agent_passes_its_protocols_sampler():
         a.reset(None)
         a.act(obs)
         assert seen[-1] == want
+
+
+def test_a_run_recorded_before_the_sampler_fields_counts_as_ddpm(tmp_path):
+    import json
+
+    from floverse_lite.evaluation.protocol import ADDED_DEFAULTS, ProtocolConfig
+    from floverse_lite.provenance import RunMismatch, check_manifest
+
+    old = {"config": {"protocol": {k: v for k, v in ProtocolConfig().to_json().items() if k not in ADDED_DEFAULTS}}}
+    path = tmp_path / "run.json"
+    path.write_text(json.dumps(old))
+    defaults = {f"config.protocol.{k}": v for k, v in ADDED_DEFAULTS.items()}
+    check_manifest(path, {"config": {"protocol": ProtocolConfig().to_json()}}, True, defaults=defaults)
+    with pytest.raises(RunMismatch, match=r"config.protocol.sampler: 'ddpm' -> 'ddim'"):
+        check_manifest(path, {"config": {"protocol": ProtocolConfig(sampler="ddim").to_json()}}, True,
+                       defaults=defaults)

@@ -50,7 +50,7 @@ from ..sim.episode import GOAL_TYPES
 from .episodes import SceneSetup
 from .learned import learned_factory
 from .lockstep import run_lockstep
-from .protocol import ProtocolConfig
+from .protocol import ADDED_DEFAULTS, ProtocolConfig
 from .runner import EvalConfig
 
 
@@ -185,7 +185,8 @@ def _check_round(path: Path, settings: dict) -> None:
     has_files = any(path.parent.glob(f"scenes/*/{path.stem}/*.npz"))
     old = read_manifest(path)
     free = ROUND_FREE if "fingerprint" in old else ROUND_FREE[1:]     # an older round: its checkpoint's path
-    check_manifest(path, settings, has_files, ignore=free, what=f"DAgger round {path.stem}", error=FloverseError)
+    check_manifest(path, settings, has_files, ignore=free, what=f"DAgger round {path.stem}", error=FloverseError,
+                   defaults={f"protocol.{k}": v for k, v in ADDED_DEFAULTS.items()})
 
 
 def _run_scene(root, scene, todo, factory, cfg: EvalConfig, ecfg, folder: str, round_: int, seed: int,

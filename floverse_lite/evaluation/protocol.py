@@ -74,6 +74,8 @@ from .aggregation import AGGREGATIONS
 from .metrics import difficulty, spl
 
 SAMPLERS = ("ddpm", "ddim", "dpm")   # `models.diffusion.SAMPLERS`, named here without importing torch
+# ProtocolConfig fields that older run manifests lack, with the value those runs used (`provenance.check_manifest`)
+ADDED_DEFAULTS = {"sampler": "ddpm", "denoise_steps": None}
 
 
 @dataclass(frozen=True)

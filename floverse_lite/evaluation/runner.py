@@ -57,7 +57,7 @@ from .episodes import (SceneSetup, build_level_maps, draw_episodes, make_task, p
                        prepare_episodes)
 from .episodes import episode_id as _episode_id
 from .metrics import summarize_by
-from .protocol import ProtocolConfig, run_episode
+from .protocol import ADDED_DEFAULTS, ProtocolConfig, run_episode
 
 RUN_FORMAT = "floverse-lite-evaluation/1"
 PLANS = ("kit", "paper")   # the floor plan an agent gets: the kit's Algorithm A1 settings or the paper's (supp. A)
@@ -362,7 +362,8 @@ def _check_run(path: Path, run: dict) -> None:
     if "fingerprint" not in old and str(old.get("agent")).removesuffix("-no-refiner") in GENERIC_STEMS:
         free += ("agent",)        # an older run of a trained checkpoint, labelled by its file's generic stem
     check_manifest(path, run, has_records, ignore=free, grows=("config.episodes_per_scene",),
-                   what=f"an evaluation of {old.get('agent')!r}")
+                   what=f"an evaluation of {old.get('agent')!r}",
+                   defaults={f"config.protocol.{k}": v for k, v in ADDED_DEFAULTS.items()})
 
 
 def _progress(total: int, enabled: bool, name: str):
