@@ -1,8 +1,8 @@
 """`collect`: expert episodes with RGB-D for a folder of scenes (the dataset)."""
 from __future__ import annotations
 
-from .common import (add_episodes, add_goal_types, add_output, add_overwrite, add_resolution, add_scenes, add_seed,
-                     add_shard, add_workers, goal_types_from_args, settings_from_config_file)
+from .common import (add_config_file, add_episodes, add_goal_types, add_output, add_overwrite, add_resolution,
+                     add_scenes, add_seed, add_shard, add_workers, goal_types_from_args)
 
 
 def register(sub) -> None:
@@ -19,12 +19,8 @@ def register(sub) -> None:
     p.add_argument("--margin", type=float, default=0.10,
                    help="expert clearance margin beyond the agent radius, metres (0 = plain shortest path; "
                         "default %(default)s)")
-    p.add_argument("--config", default=None, metavar="FILE",
-                   help="a dataset's saved DATA/dataset.json: collect with its settings (the expert's included); the "
-                        "options given here override them (default: none)")
-    # an option left out takes its value from --config FILE, else from CollectConfig's defaults, which the
-    # defaults written above repeat
-    settings_from_config_file(p, SETTINGS)
+    add_config_file(p, "a dataset's saved DATA/dataset.json: collect with its settings (the expert's included)",
+                    SETTINGS)
     p.set_defaults(func=run)
 
 

@@ -214,6 +214,15 @@ def protocol_from_args(args, base=None):
     return replace(base or ProtocolConfig(), **{k: v for k, v in kw.items() if v is not None})
 
 
+def add_config_file(p, what: str, settings) -> None:
+    """`--config FILE`: a saved configuration (`what` names the file and what the command does with it), whose
+    values the options given on the line override; `settings` are the options such a file holds (see
+    `settings_from_config_file`). Call it after those options are added."""
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help=f"{what}; the options given here override them (default: none)")
+    settings_from_config_file(p, settings)
+
+
 def settings_from_config_file(p, settings) -> None:
     """Options of `p` that a saved configuration file (`--config FILE`) can hold: the parser leaves them None
     when they are not given, so that the command can tell an option given (applied over the file) from one

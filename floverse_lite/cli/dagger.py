@@ -1,8 +1,8 @@
 """`dagger`: one DAgger round: the planner's own closed-loop states in the train split, labelled by the A* expert."""
 from __future__ import annotations
 
-from .common import (add_batch, add_dataset, add_device, add_episodes, add_overwrite, add_protocol, add_scenes,
-                     add_seed, add_shard, protocol_from_args, settings_from_config_file)
+from .common import (add_batch, add_config_file, add_dataset, add_device, add_episodes, add_overwrite, add_protocol,
+                     add_scenes, add_seed, add_shard, protocol_from_args)
 
 
 def register(sub) -> None:
@@ -30,13 +30,8 @@ def register(sub) -> None:
     add_shard(p, "train scene")
     add_overwrite(p)
     add_seed(p, "the states kept per episode and the planner's sampling noise")
-    p.add_argument("--config", default=None, metavar="FILE",
-                   help="a round's saved DATA/dagger_<K>.json: run a round with its settings (checkpoint, round, "
-                        "--per-episode, --contact-share, protocol, seed) into the dataset that file is in; the "
-                        "options given here override them (default: none)")
-    # an option left out takes its value from --config FILE, else from dagger_round's defaults, which the
-    # defaults written above repeat
-    settings_from_config_file(p, SETTINGS)
+    add_config_file(p, "a round's saved DATA/dagger_<K>.json: run a round with its settings (checkpoint, round, "
+                       "--per-episode, --contact-share, protocol, seed) into the dataset that file is in", SETTINGS)
     p.set_defaults(func=run)
 
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import math
 
-from .common import (add_batch, add_device, add_episodes, add_goal_types, add_output, add_overwrite, add_plan,
-                     add_protocol, add_resolution, add_scenes, add_seed, add_shard, add_workers, goal_types_from_args,
-                     protocol_from_args, settings_from_config_file)
+from .common import (add_batch, add_config_file, add_device, add_episodes, add_goal_types, add_output, add_overwrite,
+                     add_plan, add_protocol, add_resolution, add_scenes, add_seed, add_shard, add_workers,
+                     goal_types_from_args, protocol_from_args)
 
 
 def register(sub) -> None:
@@ -42,12 +42,7 @@ def register(sub) -> None:
     p.add_argument("--strip", default=None, metavar="EPISODE_ID",
                    help="also write OUT/strip_<id>.png: the views and trajectories of one recorded episode "
                         "(default: none)")
-    p.add_argument("--config", default=None, metavar="FILE",
-                   help="an evaluation's saved RUN/run.json: evaluate with its settings; the options given here "
-                        "override them (default: none)")
-    # an option left out takes its value from --config FILE, else from EvalConfig's defaults, which the
-    # defaults written above repeat
-    settings_from_config_file(p, SETTINGS)
+    add_config_file(p, "an evaluation's saved RUN/run.json: evaluate with its settings", SETTINGS)
     p.set_defaults(func=run)
 
 

@@ -2,7 +2,7 @@
 (paper §5.3; see `floverse_lite.train.trainer`)."""
 from __future__ import annotations
 
-from .common import add_dataset, add_device, add_output, add_overwrite, add_seed, add_threads, settings_from_config_file
+from .common import add_config_file, add_dataset, add_device, add_output, add_overwrite, add_seed, add_threads
 
 
 def register(sub) -> None:
@@ -17,9 +17,6 @@ def add_arguments(p) -> None:
     add_output(p, "the run's checkpoint.pt, log.csv and run.json, its resolved settings (rerun the same "
                   "command to resume)")
     add_overwrite(p)
-    p.add_argument("--config", default=None, metavar="FILE",
-                   help="a training run's saved RUN/run.json: train with its settings; the options given here override "
-                        "them (with --out RUN: resume that run; default: none)")
     p.add_argument("--size", default="lite", choices=("lite", "paper"),
                    help="model sizes: lite (PlannerConfig.lite()) or paper (PlannerConfig.paper()); default "
                         "%(default)s")
@@ -64,7 +61,8 @@ def add_arguments(p) -> None:
     add_seed(p, "the weights' initialisation, the sample order and the diffusion noise")
     # an option left out takes its value from --config FILE, else from the configs' defaults
     # (PlannerConfig.named(--size), TrainConfig), which the defaults written above repeat
-    settings_from_config_file(p, SETTINGS)
+    add_config_file(p, "a training run's saved RUN/run.json: train with its settings (with --out RUN: resume that "
+                       "run)", SETTINGS)
 
 
 # train's options that are settings of the run (those a --config FILE can hold)

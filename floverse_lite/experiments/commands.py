@@ -159,13 +159,7 @@ def evaluate_argv(run: EvalRun) -> list[str]:
             f["batch"], run.batch, f["shard"], f"{run.shard[0]}/{run.shard[1]}"]
     argv += [] if run.refine else [f["refine"]]
     argv += [] if run.device == "auto" else [f["device"], run.device]      # the command's default: left off
-    for k in (x.name for x in fields(c) if x.name != "protocol"):
-        v = getattr(c, k)
-        if v == getattr(base, k):
-            continue
-        if k not in f:
-            raise ValueError(f"EvalConfig.{k}={v!r} has no `evaluate` option; keep it at its default "
-                             f"{getattr(base, k)!r}")
+    for k, v in _changed(c, base, f, skip=("protocol",)):
         argv += [f[k], ",".join(v) if k == "goal_types" else _degrees(v) if k == "plan_rotate" else v]
     argv += _protocol_options(c.protocol, f)
     if run.sweep is not None:
@@ -178,15 +172,24 @@ def _protocol_options(p: ProtocolConfig, f: dict) -> list:
     base, argv = ProtocolConfig(), []
     if (p.pose_noise_xy, p.pose_noise_yaw) != (base.pose_noise_xy, base.pose_noise_yaw):
         argv += [f["pose_noise"], p.pose_noise_xy, _degrees(p.pose_noise_yaw)]
-    for k in (x.name for x in fields(p) if not x.name.startswith("pose_noise")):
-        v = getattr(p, k)
-        if v == getattr(base, k):
-            continue
-        if k not in f:
-            raise ValueError(f"ProtocolConfig.{k}={v!r} has no `evaluate` option; keep it at its default "
-                             f"{getattr(base, k)!r}")
+    for k, v in _changed(p, base, f, skip=("pose_noise_xy", "pose_noise_yaw")):
         argv += [f[k]] if isinstance(v, bool) else [f[k], v]     # safety=False is --no-safety
     return argv
+
+
+def _changed(config, base, flags: dict, skip=()) -> list:
+    """[(field, value)] of the fields of `config` (a dataclass) that differ from `base`, in field order; a
+    ValueError for one that `evaluate` has no option for (`flags`), naming it and its default."""
+    out = []
+    for k in (x.name for x in fields(config) if x.name not in skip):
+        v = getattr(config, k)
+        if v == getattr(base, k):
+            continue
+        if k not in flags:
+            raise ValueError(f"{type(config).__name__}.{k}={v!r} has no `evaluate` option; keep it at its default "
+                             f"{getattr(base, k)!r}")
+        out.append((k, v))
+    return out
 
 
 def _text(v) -> str:
