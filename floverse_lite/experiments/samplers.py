@@ -1,0 +1,118 @@
+"""The sampler grid: how few denoising steps and samples a learned agent can take in closed loop.
+
+The planner is trained with 10 DDPM steps and the paper samples 30 trajectories of 10 steps per inference
+(`ProtocolConfig`: sampler "ddpm", all trained steps, n_samples 30). The same epsilon network can be
+sampled with DDIM or DPM-Solver in fewer steps (`models.diffusion.SAMPLERS`), and with fewer samples. Each
+setting of the grid is one `evaluate` run of the same agent on the same episodes, so the settings are
+compared episode by episode against the paper's preset (`metrics.paired`, exact McNemar) under each
+aggregation (the paper's mean and the kit's seen check).
+
+`grid_runs` makes the runs (one `EvalRun` each, output folder OUT/AGGREGATION/SAMPLER_K_nN), `grid_rows`
+reads their records back into rows, `grid_markdown` renders them. `python -m floverse_lite.bench samplers`
+runs the grid and writes the table; tune it on development apartments (seeds 70000 and up) only.
+
+Time per step is each episode's measured wall time over its executed waypoints, in whatever load the run
+had: compare it between settings of one run, and use `bench planner` for the network's cost alone.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from ..evaluation.metrics import paired, summarize
+from ..evaluation.runner import EvalConfig, folder_records
+from .commands import EvalRun
+
+PRESET = ("ddpm", 10, 30)                                   # the paper's 30 samples x 10 DDPM steps
+GRID_STEPS = (("ddpm", 10), ("ddim", 5), ("ddim", 3), ("ddim", 2))
+GRID_SAMPLES = (30, 16, 8)
+AGGREGATIONS = ("mean", "seen")
+
+
+@dataclass(frozen=True)
+class SamplerSetting:
+    """One point of the grid: a sampler, its denoising steps K and the samples N per inference."""
+
+    sampler: str
+    steps: int
+    n_samples: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.sampler}_{self.steps}_n{self.n_samples}"
+
+    @property
+    def label(self) -> str:
+        paper = " (paper's preset)" if self.key == PRESET else ""
+        return f"{self.sampler.upper()} {self.steps} steps x {self.n_samples} samples{paper}"
+
+    @property
+    def key(self) -> tuple:
+        return (self.sampler, self.steps, self.n_samples)
+
+
+def grid_settings(steps=GRID_STEPS, samples=GRID_SAMPLES) -> list[SamplerSetting]:
+    """Every (sampler, K) of `steps` with every N of `samples`, the paper's preset first."""
+    out = [SamplerSetting(s, k, n) for s, k in steps for n in samples]
+    return sorted(out, key=lambda s: s.key != PRESET)
+
+
+def grid_runs(agent: str, scenes: str, out, base: EvalConfig, settings=None, aggregations=AGGREGATIONS,
+              workers: int = 1, device: str = "auto") -> list[tuple[str, SamplerSetting, EvalRun]]:
+    """(aggregation, setting, run) for every aggregation and setting, on `base`'s episodes.
+
+    Every run differs from `base` only in its protocol's aggregation, sampler, denoise_steps and
+    n_samples, so all of them draw the same episodes. Output folders: OUT/AGGREGATION/SETTING.NAME.
+    """
+    runs = []
+    for agg in aggregations:
+        for s in settings or grid_settings():
+            protocol = replace(base.protocol, aggregation=agg, sampler=s.sampler, n_samples=s.n_samples,
+                               denoise_steps=None if s.key == PRESET else s.steps)
+            run = EvalRun(agent=agent, scenes=str(scenes), out=str(Path(out) / agg / s.name),
+                          config=replace(base, protocol=protocol), workers=workers, device=device)
+            runs.append((agg, s, run))
+    return runs
+
+
+def grid_rows(runs) -> list[dict]:
+    """One row per run with records: SR, SPL (percent), collisions per episode, ms per executed waypoint,
+    and the paired comparison with the paper's preset under the same aggregation (None for the preset
+    itself or where the preset has no records)."""
+    records = {(agg, s.key): folder_records(run.out) for agg, s, run in runs}
+    rows = []
+    for agg, s, run in runs:
+        rs = records[(agg, s.key)]
+        if not rs:
+            continue
+        summ = summarize(rs)
+        base = records.get((agg, PRESET), [])
+        cmp = paired(rs, base) if base and s.key != PRESET else None
+        steps = sum(r["steps"] for r in rs)
+        rows.append({"aggregation": agg, "setting": s, "n": summ["n"], "sr": 100 * summ["sr"],
+                     "spl": 100 * summ["spl"], "collisions": summ["collisions_mean"],
+                     "ms_per_step": 1000 * sum(r["seconds"] for r in rs) / max(steps, 1),
+                     "s_per_episode": sum(r["seconds"] for r in rs) / len(rs),
+                     "collision_failures": sum(r["failure"] == "collisions" for r in rs), "paired": cmp})
+    return rows
+
+
+def grid_markdown(rows) -> str:
+    """The rows as one Markdown table per aggregation (the paper's mean of N, the kit's seen check)."""
+    names = {"mean": "ThreeDiff's aggregation: the mean of N samples (paper)",
+             "seen": "the seen check over N samples (kit)"}
+    out = []
+    for agg in dict.fromkeys(r["aggregation"] for r in rows):
+        out += [f"**{names.get(agg, agg)}**", "",
+                "| sampler, steps x samples | n | SR % | SPL % | collisions / episode | collision failures "
+                "| s / episode | ms / waypoint | SR vs preset (paired) | p |",
+                "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in (r for r in rows if r["aggregation"] == agg):
+            c = r["paired"]
+            vs = (f"{100 * (c['sr_a'] - c['sr_b']):+.1f} ({c['only_a']} won, {c['only_b']} lost)", f"{c['p']:.2f}") \
+                if c else ("", "")
+            out.append(f"| {r['setting'].label} | {r['n']} | {r['sr']:.1f} | {r['spl']:.1f} | {r['collisions']:.2f} "
+                       f"| {r['collision_failures']} | {r['s_per_episode']:.2f} | {r['ms_per_step']:.0f} "
+                       f"| {vs[0]} | {vs[1]} |")
+        out.append("")
+    return "\n".join(out)
