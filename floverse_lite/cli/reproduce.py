@@ -3,9 +3,9 @@
 `python -m floverse_lite reproduce --out DIR` runs the jobs of `experiments.reproduction.full_jobs` (scenes,
 dataset, the DAgger chain, every variant, the evaluations, the sweeps; that module says what each makes
 where), skipping every job a previous run finished (each job's command also resumes its own work: a
-training run from its checkpoint, an evaluation episode by episode), then writes DIR/results.md (Tables 2,
-3, 4, 6 with 95% intervals beside the paper's numbers, plan views, difficulty, outcomes, paired
-comparisons, the stage times) and DIR/sweeps.png (`experiments.results`).
+training run from its checkpoint, an evaluation episode by episode), then writes DIR/results.md (or
+`--page FILE`: the paper's Tables 2, 3, 4 and 7 with 95% intervals beside the paper's numbers, plan views,
+difficulty, outcomes, paired comparisons, the stage times) and DIR/sweeps.png (`experiments.results`).
 
 Jobs run `--workers` at a time, one core each (one torch thread); the classical evaluations fill the second
 core while the chain, which is one job after another, holds the first. Each job's console is in
@@ -43,12 +43,15 @@ def register(sub) -> None:
     p.add_argument("--train-steps", type=int, default=SIZE.train_steps,
                    help="planner steps per training run (full run; default %(default)s)")
     p.add_argument("--refiner-steps", type=int, default=SIZE.refiner_steps,
-                   help="joint planner + refiner steps (§5.3, Table 6; default %(default)s)")
+                   help="joint planner + refiner steps (§5.3, the paper's Table 7; default %(default)s)")
     add_workers(p, "jobs at a time, one core each", default=SIZE.workers)
     add_device(p)
     p.add_argument("--tables-only", action="store_true",
                    help="only write DIR/results.md from the evaluations under DIR/eval/<goal>/<agent>/ (made by "
                         "this command or by `evaluate --out DIR/eval/<goal>/<agent>`); runs nothing")
+    p.add_argument("--page", metavar="FILE", default=None,
+                   help="write the results page to FILE instead (default: DIR/results.md); the bundled full run's "
+                        "page is docs/results.md")
     p.set_defaults(func=run)
 
 
@@ -57,7 +60,11 @@ def run(args) -> int:
     from ..experiments.reproduction import full_jobs, quick_jobs
     from ..experiments.results import write_results
 
+    from .. import validate
+
     out = Path(args.out)
+    if args.page is not None:
+        validate.writable_dir(Path(args.page).parent, "the folder of --page")
     t0 = time.perf_counter()
     say = lambda msg: print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", flush=True)  # noqa: E731
     if not args.tables_only:
@@ -66,6 +73,6 @@ def run(args) -> int:
         say(f"{len(jobs)} jobs, {args.workers} at a time; logs in {out / 'jobs'}")
         # one torch thread per job: `workers` jobs use `workers` cores
         run_jobs(jobs, out / "jobs", args.workers, say, env={"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
-    write_results(out, args.out, args.tables_only, args.quick, args.workers)
-    say(f"wrote {out / 'results.md'}" + ("" if args.tables_only else f", {out / 'stages.md'}"))
+    page = write_results(out, args.out, args.tables_only, args.quick, args.workers, page=args.page)
+    say(f"wrote {page}" + ("" if args.tables_only else f", {out / 'stages.md'}"))
     return 0

@@ -1,4 +1,5 @@
-"""Markdown tables of evaluation results in the layout of the paper's Tables 2, 3, 4 and 6, beside its numbers.
+"""Markdown tables of evaluation results in the layout of the paper's Tables 2, 3, 4 and 7 (the refiner), beside
+its numbers.
 
 `paper_tables(rows)` assembles all of them, as `reproduce` writes them to results.md; the
 functions below it draw one table each.
@@ -39,7 +40,7 @@ PAPER["table6"][EXTRA_ROWS[JOINT]] = PAPER["table6"]["ThreeDiff"]
 TITLES = {"table2": "Table 2: the floor plan (ThreeDiff vs w/o F)",
           "table3": "Table 3: single-modality training vs joint masking",
           "table4": "Table 4: baselines on PointNav (paper: HM3D)",
-          "table6": "Table 6: the refiner",
+          "table6": "Table 7: the refiner",
           "goal given": "Object and image goals with the goal position given (classical agents need it)",
           "tried": "What was tried on the learned planner (PointNav)",
           "views": "The floor-plan views (the kit's ablation)"}
@@ -184,12 +185,12 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
     names = learned_names(rows) if names is None else list(names)
     named = [(t, rows.get(a)) for a, t in BASELINE_ROWS]
     learned = {title(n): rows.get(n) for n in names}
-    # Table 6's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
+    # Table 7's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
     no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(n + NO_REFINER))
               for n in names if n == "threediff" or rows.get(n + NO_REFINER)]
     table6 = no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]
     if rows.get(JOINT) and not rows.get("threediff" + NO_REFINER):
-        # the second recipe's ThreeDiff has no refiner: Table 6 is it against itself + the joint stage (§5.3)
+        # the second recipe's ThreeDiff has no refiner: Table 7 is it against itself + the joint stage (§5.3)
         no_ref = [(n, s) for n, s in no_ref if n != "w/o refiner"]
         table6 = [("w/o refiner", learned.get("ThreeDiff")), (title(JOINT), rows[JOINT])]
     parts = {"table2": results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]),

@@ -5,12 +5,12 @@
 1. scenes:   DIR/scenes/train (varied apartments seeded 1000.., the bundled planner's) and DIR/scenes/eval
              (seeded 50000..: never trained on);
 2. dataset:  `collect` on the train scenes into DIR/dataset (`episodes_per_scene` expert episodes per apartment);
-3. chain:    the second recipe's DAgger chain (`variants.CHAIN`; README, "The second recipe"): a point-only
+3. chain:    the second recipe's DAgger chain (`variants.CHAIN`; docs/threediff.md): a point-only
              round-0 planner, DAgger round 1 on its states, the round-1 all-goal planner, DAgger round 2 on
              its states (each round in `workers` processes over disjoint train scenes);
 4. variants: every planner variant (`variants.VARIANTS`) trained with the recipe on the expert's samples and
              both DAgger rounds, and ThreeDiff continued with `refiner_steps` joint planner + refiner steps
-             (§5.3, Table 6);
+             (§5.3, the paper's Table 7);
 5. evaluate: the classical agents on PointNav and every variant on its goal types in the eval scenes
              (ThreeDiff's rows, mean and seen check, at `episodes` per goal type, the others at
              `episodes_other`, on ThreeDiff's episodes);
@@ -52,7 +52,7 @@ class ReproduceConfig:
     episodes: int = 200                # ThreeDiff's episodes per goal type
     episodes_other: int = 100          # episodes per goal type of every other row
     train_steps: int = 2500            # planner steps per training run
-    refiner_steps: int = 300           # joint planner + refiner steps (§5.3, Table 6)
+    refiner_steps: int = 300           # joint planner + refiner steps (§5.3, the paper's Table 7)
     workers: int = 2                   # jobs at a time, one core each
     device: str = "auto"               # where the training, DAgger and learned evaluation jobs run their networks
                                        # (`models.device`: auto, cpu, cuda); the records do not depend on it
@@ -82,7 +82,7 @@ def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
     jobs += _chain_jobs(rc, sc, ds, ck)
     rounds2 = tuple(f"dagger/2/{i}" for i in range(max(1, rc.workers)))
     jobs += [_train_job(v, rc, ds, ck, rounds2, dagger=2) for v in VARIANTS.values()]
-    # Table 6: ThreeDiff's finished planner continued with the joint stage (train resumes a copy of its run)
+    # the paper's Table 7: ThreeDiff's finished planner continued with the joint stage (train resumes a copy of its run)
     joint = replace(VARIANTS["threediff"], name=JOINT)
     jobs.append(replace(_train_job(joint, rc, ds, ck, ("train/threediff",), dagger=2, refiner_steps=rc.refiner_steps),
                         before=lambda: _copy_run(ck / "threediff", ck / JOINT)))
@@ -112,7 +112,7 @@ def _train_job(variant, rc: ReproduceConfig, ds: Path, ck: Path, after: tuple, s
 
 
 def _chain_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path) -> list[Job]:
-    """The DAgger chain (README, "The second recipe"; data_samples/README.md has the same commands): round 0,
+    """The DAgger chain (docs/threediff.md; data_samples/README.md has the same commands): round 0,
     DAgger round 1 on its states, round 1, DAgger round 2 on its states."""
     from ..evaluation.variants import CHAIN
     from .commands import command_argv

@@ -1,10 +1,12 @@
 """The results page of a reproduction: DIR/results.md and DIR/sweeps.png from the records under DIR.
 
-`write_results(DIR, ...)` reads DIR/eval/<goal>/<agent>/ (`tables.rows_from_folder`), DIR/sweeps/ and, when
-there, the job times of DIR/jobs/ (`jobs.stage_times`), and writes the paper-style tables
-(`tables.paper_tables`), the sweep tables (`tables.sweep_tables`) and the stage times to DIR/results.md, the
-sweep curves to DIR/sweeps.png and the stage times alone to DIR/stages.md. The page is made from the records
-only, so the same records give the same tables.
+`write_results(DIR, ...)` reads DIR/eval/<goal>/<agent>/ (`tables.rows_from_folder`), DIR/sweeps/ and the
+stage times (the job times of DIR/jobs/, `jobs.stage_times`, written to DIR/stages.md; without DIR/jobs/, the
+DIR/stages.md a run left, as bundled), and writes the paper-style tables (`tables.paper_tables`), the sweep
+tables (`tables.sweep_tables`) and the stage times to the page (DIR/results.md, or `page`) and the sweep curves
+to DIR/sweeps.png. The page is made from the records only, so the same records give the same page: the
+bundled full run's page is docs/results.md, `reproduce --out data_samples/results/full --tables-only --page
+docs/results.md`.
 """
 from __future__ import annotations
 
@@ -14,11 +16,14 @@ from pathlib import Path
 from .jobs import stage_table, stage_times
 
 
-def write_results(out, shown_out: str, tables_only: bool, quick: bool = False, workers: int = 2) -> Path:
-    """Write DIR/results.md (and DIR/sweeps.png, DIR/stages.md when there are sweeps, job times) for folder
-    `out`; returns the path of results.md. Its heading names the command that made it: `reproduce --out
-    shown_out` with `--tables-only` (tables_only), or the run itself (`--quick` when quick, `workers` jobs at a
-    time). FloverseError when `out` holds no evaluation summaries."""
+def write_results(out, shown_out: str, tables_only: bool, quick: bool = False, workers: int = 2,
+                  page=None, shown_page: str | None = None) -> Path:
+    """Write the results page of folder `out` (and DIR/sweeps.png, DIR/stages.md when there are sweeps, job
+    times); returns the page's path. page: the file to write (default DIR/results.md); shown_page: how the
+    command line named it (default `page`). Its heading names the command that made it: `reproduce --out
+    shown_out` with `--tables-only` (tables_only; with `--page shown_page` when a page was given), or the run
+    itself (`--quick` when quick, `workers` jobs at a time); the sweep picture is linked relative to the page.
+    FloverseError when `out` holds no evaluation summaries."""
     import platform
 
     from ..errors import FloverseError
@@ -31,27 +36,40 @@ def write_results(out, shown_out: str, tables_only: bool, quick: bool = False, w
     if not rows:
         raise FloverseError(f"no evaluation summaries under {out / 'eval'}/<goal>/<agent>/summary.json")
     times = stage_times(out / "jobs") if (out / "jobs").is_dir() else {}
+    default_page = page is None or Path(page) == out / "results.md"
+    page = out / "results.md" if page is None else Path(page)
+    shown_page = f"{shown_out}/results.md" if default_page else str(page) if shown_page is None else shown_page
     if tables_only:
+        line = f"python -m floverse_lite reproduce --out {shown_out} --tables-only" + (
+            "" if default_page else f" --page {shown_page}")
         parts = ["# floverse-lite results", "",
-                 f"Tables written by `python -m floverse_lite reproduce --out {shown_out} --tables-only` from the "
-                 f"evaluations in {out / 'eval'}/<goal>/<agent>/ (each folder's run.json holds the settings "
-                 "that made it).", ""]
+                 f"Tables written by `{line}` from the evaluations in {shown_out}/eval/<goal>/<agent>/ (each "
+                 "folder's run.json holds the settings that made it). SR and SPL are in percent, with the 95% "
+                 "interval of SR and the episode count n. A row named after the paper's method or one of its "
+                 "ablations (ThreeDiff, w/o F, the single-modality planners, the joint refiner) is that method as "
+                 "the kit trains it; a row in italics, *paper: ...*, is the paper's number (HM3D); the seen-obstacle "
+                 "check, the floor-plan views' ablation, the A* agents and the robustness sweeps are the kit's "
+                 "own.", ""]
     else:
         parts = [f"# floverse-lite reproduction ({'quick smoke run' if quick else 'full run'})", "",
                  f"Command: `python -m floverse_lite reproduce --out {shown_out}{' --quick' if quick else ''}`"
                  f" on {platform.processor() or platform.machine()} ({os.cpu_count()} CPUs), Python "
                  f"{platform.python_version()}, {workers} jobs at a time.", ""]
     if times:
-        parts += ["**Stage times** (wall: while at least one of the stage's jobs ran; job minutes summed over "
-                  "its jobs, one core each)", "", stage_table(times)]
         atomic_write(out / "stages.md", stage_table(times).encode())
+    stages = (out / "stages.md").read_text() if times or (out / "stages.md").is_file() else ""
+    if stages:
+        parts += ["**Stage times** (wall: while at least one of the stage's jobs ran; job minutes summed over "
+                  "its jobs, one core each)", "", stages]
     parts += paper_tables(rows, learned_names(rows), out / "eval").values()
     parts += sweep_tables(out / "sweeps").values()
-    atomic_write(out / "results.md", "\n".join(parts).encode())
     curves = {s: {row_title(a): c for a, c in by.items()} for s, by in curves_from_folder(out / "sweeps").items()}
     if curves:
         _save_sweeps_png(out / "sweeps.png", curves)
-    return out / "results.md"
+        picture = os.path.relpath(Path(shown_out) / "sweeps.png", Path(shown_page).parent)
+        parts += ["**The robustness sweeps as curves**", "", f"![PointNav SR under each perturbation]({picture})", ""]
+    atomic_write(page, "\n".join(parts).encode())
+    return page
 
 
 def _save_sweeps_png(path: Path, curves: dict) -> None:
