@@ -1,4 +1,4 @@
-"""The command line, as the README uses it."""
+"""The command line, as the README and docs/reference.md use it."""
 import json
 from pathlib import Path
 
@@ -211,9 +211,9 @@ def test_evaluate_sweep_option_is_the_sweeps_module_setting():
                                                "far"]))
 
 
-def test_bundled_full_run_tables_regenerate_and_are_the_readme_s(tmp_path):
-    """The bundled full reproduction: `reproduce --tables-only` on its records (gzipped, as bundled) writes the
-    tables of its results.md again, and the README shows those tables verbatim."""
+def test_bundled_full_run_tables_regenerate_and_are_the_docs_results(tmp_path):
+    """The bundled full reproduction: `reproduce --tables-only --page FILE` on its records (gzipped, as bundled)
+    writes the tables of docs/results.md again, to FILE (tests/test_docs.py checks the whole page)."""
     import shutil
 
     from floverse_lite.samples import SAMPLES_DIR
@@ -221,15 +221,19 @@ def test_bundled_full_run_tables_regenerate_and_are_the_readme_s(tmp_path):
     full = SAMPLES_DIR / "results" / "full"
     for part in ("eval", "sweeps"):
         shutil.copytree(full / part, tmp_path / part)
-    assert main(["reproduce", "--out", str(tmp_path), "--tables-only"]) == 0
+    page = tmp_path / "page" / "r.md"
+    (tmp_path / "page").write_text("a file where the page's folder should be")
+    assert main(["reproduce", "--out", str(tmp_path), "--tables-only", "--page", str(page)]) == 2
+    (tmp_path / "page").unlink()
+    assert main(["reproduce", "--out", str(tmp_path), "--tables-only", "--page", str(page)]) == 0
+    assert not (tmp_path / "results.md").exists()
 
     def tables(text):        # each Markdown table with its bold title: the blocks between blank lines
         blocks = [b.strip() for b in text.split("\n\n")]
         return [f"{t}\n\n{b}" for t, b in zip(blocks, blocks[1:]) if t.startswith("**") and b.startswith("| ")]
 
-    again, bundled = tables((tmp_path / "results.md").read_text()), tables((full / "results.md").read_text())
-    assert len(again) >= 14 and set(again) <= set(bundled)    # the bundled one also has the stage times
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "results.md").read_text()
+    again, bundled = tables(page.read_text()), tables(docs)
+    assert len(again) >= 14 and set(again) <= set(bundled)    # docs/results.md also has the stage times
+    assert [t for t in bundled if t not in again] == [t for t in bundled if t.startswith("**Stage times**")]
     assert (tmp_path / "sweeps.png").stat().st_size > 10_000
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    missing = [t.splitlines()[0] for t in again if t not in readme]
-    assert not missing, f"README tables not those of the bundled full run: {missing}"

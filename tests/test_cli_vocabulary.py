@@ -167,15 +167,15 @@ def test_recovery_and_dagger_say_what_they_add_under_data():
 
 
 def test_the_readmes_command_lines_use_these_names():
-    """Every `python -m floverse_lite COMMAND ...` line of a code block in the READMEs parses (lines with
-    placeholders, [optional] parts, shell variables or continuations are left out)."""
+    """Every `python -m floverse_lite COMMAND ...` line of a code block in the READMEs and docs/ parses (lines
+    with placeholders, [optional] parts, shell variables or continuations are left out)."""
     import re
     import shlex
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     parsed = 0
-    for readme in (root / "README.md", root / "data_samples" / "README.md"):
+    for readme in (root / "README.md", *sorted((root / "docs").glob("*.md")), root / "data_samples" / "README.md"):
         in_block = False
         for line in readme.read_text().splitlines():
             if line.startswith("```"):

@@ -213,7 +213,7 @@ def test_real_house_plan(house_dir):
     st = floor_plan_stages(house)
     assert len(st.levels) == 1 and abs(st.level.height) < 0.02   # no ceiling; one floor at z = 0
     cut = np.linalg.norm(st.segments[:, 1] - st.segments[:, 0], axis=1).sum()
-    assert 170 < cut < 210                                          # README: about 188 m of wall at 1.25 m
+    assert 170 < cut < 210                                          # about 188 m of wall at 1.25 m
     wall_m2 = st.floor_plan.walls.sum() * st.floor_plan.resolution ** 2
     assert 10 < wall_m2 < 35
     x0, x1, y0, y1 = st.floor_plan.frame.extent

@@ -1,5 +1,5 @@
 """Bring your own building: `import` (floverse_lite.geometry.importer), its simplified drawn copy, and the
-README's path from one large mesh file through import, floorplan and collect."""
+docs/reference.md's path ("Your own building") from one large mesh file through import, floorplan and collect."""
 import json
 
 import numpy as np
@@ -106,7 +106,8 @@ def test_simplified_copy_is_drawn_and_the_full_mesh_kept_for_maps(house_dir, tmp
 
 
 def test_one_large_mesh_file_through_import_floorplan_and_collect(house_dir, tmp_path, capsys):
-    """The README's commands on the issue's reproduction: both copies of the visual mesh as one mesh."""
+    """The commands of docs/reference.md ("Your own building") on one large mesh: both copies of the visual mesh
+    as one mesh."""
     from floverse_lite.data.collect import load_episode_npz
     from floverse_lite.geometry.meshfile import load_mesh
 

@@ -189,7 +189,7 @@ def test_real_house(house_dir):
     from floverse_lite.geometry.meshfile import load_mesh
 
     house = load_mesh(house_dir / "small_house_visual.glb")
-    # README: faces in the 0.3-2.0 m band at 5 cm leave ~157 m^2 free, 150 m^2 in one region
+    # faces in the 0.3-2.0 m band at 5 cm leave ~157 m^2 free, 150 m^2 in one region
     raw = navigable_map(house, config=NavMapConfig(resolution=0.05, agent_radius=0.0), keep="all")
     assert abs(raw.level_height) < 0.05                               # estimated by floorplan.estimate_levels
     _, areas = raw.regions()

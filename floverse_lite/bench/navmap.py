@@ -56,7 +56,7 @@ def main(argv=None) -> None:
         print(f"  radius {radius:.2f} m: free {every.free_area:6.1f} m^2 in {len(areas):3d} region(s), "
               f"main region {areas[0]:6.1f} m^2")
     print(f"  walkable before erosion {nav.walkable_area:.1f} m^2, occupied {nav.occupied.sum() * nav.pixel_area:.1f}"
-          f" m^2 (README: ~157 m^2 free, 150 m^2 in one region, at 5 cm without erosion)")
+          f" m^2 (expected: ~157 m^2 free, 150 m^2 in one region, at 5 cm without erosion)")
 
     t = time.perf_counter()
     goals = object_goals(house, nav)

@@ -178,7 +178,8 @@ def add_protocol(p, conditions: bool = False) -> None:
                    help="learned agents: reverse denoising steps, 1 to the trained steps (ProtocolConfig."
                         "denoise_steps; default: the trained steps, 10 for the bundled planners)")
     p.add_argument("--max-steps", type=int, default=500,
-                   help="T_max: executed waypoints per episode (ProtocolConfig.max_steps; default %(default)s)")
+                   help="T_max: executed 10 cm waypoints per episode, the evaluator's step (ProtocolConfig."
+                        "max_steps; not FloVerseEnv's step of 8 waypoints; default %(default)s)")
     if not conditions:
         return
     p.add_argument("--aggregation", default="mean", choices=AGGREGATIONS,
@@ -190,7 +191,7 @@ def add_protocol(p, conditions: bool = False) -> None:
                    help="object/image goals: also give the goal point (labelled in every output)")
     p.add_argument("--pose-noise", type=float, nargs=2, default=(0.0, 0.0), metavar=("M", "DEG"),
                    help="std of the noise on the pose the agent is given: metres per axis, degrees of yaw "
-                        "(default 0 0)")
+                        "(ProtocolConfig.pose_noise_yaw holds radians; default 0 0)")
 
 
 def protocol_from_args(args, base=None):

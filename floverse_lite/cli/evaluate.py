@@ -32,7 +32,8 @@ def register(sub) -> None:
     p.add_argument("--plan-shift", type=float, default=0.0,
                    help="plan shifted along +x, metres (default %(default)s)")
     p.add_argument("--plan-rotate", type=float, default=0.0,
-                   help="plan rotated about its centre, degrees (default %(default)s)")
+                   help="plan rotated about its centre, degrees (the library's plan_rotate holds radians; "
+                        "default %(default)s)")
     p.add_argument("--plan-scale", type=float, default=1.0,
                    help="plan scaled about its centre, a factor (default %(default)s)")
     p.add_argument("--sweep", nargs=2, default=None, metavar=("NAME", "VALUE"),

@@ -49,7 +49,7 @@ def add_arguments(p) -> None:
                         "`python -m floverse_lite dagger`; default %(default)s: none)")
     p.add_argument("--dagger-path", default="walked", choices=("walked", "none"),
                    help="a DAgger state's walked-path input: its own (walked), or none (the current position "
-                        "repeated), as the round-1 planner (README, the second recipe) was trained; default "
+                        "repeated), as the round-1 planner (docs/threediff.md) was trained; default "
                         "%(default)s")
     p.add_argument("--refiner", action="store_true",
                    help="then train planner and refiner jointly (§5.3; the refiner is stored in the checkpoint)")

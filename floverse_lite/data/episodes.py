@@ -54,7 +54,8 @@ from ..sim.episode import GOAL_TYPES, Episode
 class EpisodeConfig:
     """How episodes and expert trajectories are made (metres unless stated)."""
 
-    min_geodesic: float = 5.0          # start at least this far from the goal, geodesically (§3.3)
+    min_geodesic: float = 5.0          # start at least this far from the goal, geodesically (§3.3; FloVerseEnv's
+                                       # random episodes use 3 m straight-line, `sim.env.MIN_RANDOM_DISTANCE`)
     waypoint_spacing: float = 0.10     # expert waypoints every 10 cm (§3.3)
     plan_cell: float = 0.05            # A* grid cell; a multiple of the navigable map's pixel
     margin: float = 0.10               # expert clearance beyond the agent radius; 0 = plain shortest path

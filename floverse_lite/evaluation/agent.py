@@ -12,8 +12,10 @@ and then the flag is written in every output):
   `goal_xy` of an object or image goal is given only when the evaluator runs
   with `goal_position_given=True` (classical agents need it; it is labelled);
 - at every inference: `obs = {"rgb": (H, W, 3) uint8, "depth": (H, W) float32
-  metres (z-depth), "pose": (3,) float64 world [x, y, yaw]}`; the pose is the
-  one the agent believes (with pose noise when the evaluator adds it).
+  metres (z-depth), "pose": (3,) float64 world [x, y, yaw], yaw in radians}`;
+  the pose is the one the agent believes (with pose noise when the evaluator
+  adds it). The depth is (H, W): `FloVerseEnv`'s own observation is (H, W, 1)
+  (a Gymnasium Box keeps the channel), and the evaluator drops that axis.
 
 An agent answers `act(obs)` with (K, 2) waypoints in its agent frame at
 `obs["pose"]` (metres, x forward, y left), cumulative positions (waypoint 0 is

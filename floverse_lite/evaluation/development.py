@@ -1,8 +1,8 @@
 """The closed-loop development set: a variant and the baseline planner on the same development episodes.
 
 Choices about the learned planner are measured here, in closed loop, and never on the 40 evaluation
-apartments (seeds 50000-50039, touched only for the README's final rows). The development apartments are
-procedural apartments with their own seeds (DEV_SEED = 70000 onwards, varied appearance); `develop_scenes`
+apartments (seeds 50000-50039, touched only for the full run's evaluation, docs/results.md). The development
+apartments are procedural apartments with their own seeds (DEV_SEED = 70000 onwards, varied appearance); `develop_scenes`
 generates the missing ones and `check_not_evaluation` refuses a folder that holds an evaluation apartment.
 
 `run_development` evaluates two checkpoints (the variant and the baseline, by default the bundled ThreeDiff)
@@ -10,7 +10,8 @@ per goal type with one `runner.EvalConfig`, so both run the same episodes; the b
 in a folder named by the baseline and a digest of the config and the scene folder, so they are made once
 and reused by every variant. `development_report` is the Markdown of the comparison, made of the kit's own
 tables (`tables.results_table`, `failure_table`, `paired_table`). `recipe_row` and `recipe_table` gather
-many runs into the table of what was tried (the README's and notebook 07's).
+many runs into the table of what was tried (docs/threediff.md and notebook 07); `TRIED` lists the bundled runs
+(data_samples/results/development/) in the order they were tried.
 """
 from __future__ import annotations
 
@@ -31,6 +32,40 @@ from .tables import GOALS, failure_table, paired_table, results_table
 DEV_SEED = 70000                       # the first development apartment
 EVAL_SEEDS = range(50000, 50040)       # the evaluation apartments: never used for development
 _EVAL_NAME = re.compile(r"apartment_500[0-3]\d(\D|$)")
+
+# The bundled development runs (data_samples/results/development/<folder>/), in the order they were tried:
+# (folder, what changed, the row it is compared with or None).
+TRIED = [
+    ("first_recipe", "the first recipe's planner (RGB-D history of 2 frames at 48 px, U-Net 16/32/64 x 1, "
+     "route view, 1,500 x 64 steps, refiner)", None),
+    ("first_recipe_8", "the same, mean of 8 samples instead of 30", "first_recipe"),
+    ("depth_path", "depth-only tokens of one 64 px frame, the walked path (8 x 10 cm), U-Net 32/64/128 x 2, "
+     "route 2 m ahead, 2,500 x 128 steps, point goals, no refiner", "first_recipe"),
+    ("depth_path_8", "the same, mean of 8 samples", "depth_path"),
+    ("depth_path_rgb", "RGB + depth tokens instead of depth only", "depth_path"),
+    ("depth_path_frames", "the history as 2 frames 0.8 m apart instead of the walked path", "depth_path"),
+    ("depth_path_dagger", "+ DAgger round 1 (its own states in 486 train episodes, 3,074 labelled; "
+     "`--dagger-path none`)", "depth_path"),
+    ("depth_path_dagger_walked", "the same DAgger round, each state with its own walked path (`--dagger-path walked`)",
+     "depth_path_dagger"),
+    ("depth_path_dagger_safest", "the same planner, the safest of 30 samples instead of their mean",
+     "depth_path_dagger"),
+    ("all_goals", "depth_path for point, object and image goals, plan view ego_route", "depth_path"),
+    ("threediff_round1", "+ DAgger round 1 (`--dagger-path none`): the round-1 planner", "all_goals"),
+    ("threediff_round1_wo_f", "the same without a floor plan (w/o F)", "threediff_round1"),
+    ("threediff_round1_joint_refiner", "the round-1 planner + 300 joint steps with a refiner (§5.3)",
+     "threediff_round1"),
+    ("threediff", "+ DAgger round 2 (the round-1 planner's states), each DAgger state with its walked path: "
+     "the bundled ThreeDiff", "threediff_round1"),
+    ("threediff_wo_f", "the same without a floor plan (w/o F)", "threediff"),
+    ("threediff_refiner", "the bundled ThreeDiff + the stand-in refiner of `checkpoints/refiner.pt`", "threediff"),
+    ("threediff_seen", "the bundled ThreeDiff, aggregation `seen` instead of the mean (the kit's, not the paper's)",
+     "threediff"),
+    ("threediff_round3", "+ DAgger round 3 (the bundled ThreeDiff's states), mean of 30", "threediff"),
+    ("depth_path_dagger_walked_look1", "route sub-goal 1 m ahead instead of 2 m", "depth_path_dagger_walked"),
+    ("depth_path_dagger_walked_look3", "route sub-goal 3 m ahead instead of 2 m", "depth_path_dagger_walked"),
+    ("depth_path_dagger_walked_wide", "U-Net 64/128/256 instead of 32/64/128", "depth_path_dagger_walked"),
+]
 
 
 def check_not_evaluation(scenes_dir) -> None:

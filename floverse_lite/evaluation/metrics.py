@@ -3,7 +3,8 @@
 SPL follows Anderson et al. 2018 ("On Evaluation of Embodied Navigation
 Agents"): SPL_i = S_i * l_i / max(p_i, l_i), with S_i success, p_i the length
 of the path the agent walked and l_i the shortest-path length from the start
-to where success is declared. SR and SPL are the means over episodes.
+to where success is declared. SR and SPL are the means over episodes: fractions in [0, 1] in this
+module, in `summary.json` and in every record; the command line and the tables print them in percent.
 
 The kit's l (`spl_reference`, stored in every episode record as
 `spl_reference`): the shortest path from the start to the *success region*,

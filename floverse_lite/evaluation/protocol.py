@@ -19,7 +19,8 @@ The kit's reading, step by step (`run_episode`):
    the pose the agent believes; the body executes them from where it really is.
 2. Execution. The first `execute` = 10 waypoints are executed one by one, each
    a straight, collision-checked motion in `FloVerseEnv` (one env step each).
-3. A step is one executed waypoint, not one inference. Why: the expert's and
+3. A step is one executed waypoint, not one inference (nor one `FloVerseEnv` action of 8 waypoints, the
+   env's own step when it is used directly; this env takes one waypoint per action). Why: the expert's and
    the planner's waypoints are 10 cm apart, so 10 waypoints move about 1 m; if
    a step were one inference, T_max = 500 would allow ~500 m, never binding
    in an apartment, while 500 waypoints allow ~50 m, 5-10 times a typical
@@ -87,7 +88,7 @@ class ProtocolConfig:
     n_samples: int = 30                # sampled trajectories per inference (learned agents)
     aggregation: str = "mean"          # how they become one: "mean" | "sample" | "safest" | "seen"
     success_distance: float = 1.0      # d
-    max_steps: int = 500               # T_max, in executed waypoints (see the module docstring)
+    max_steps: int = 500               # T_max, in executed 10 cm waypoints (FloVerseEnv's max_steps counts actions)
     max_collisions: int = 15           # delta_max: the 16th collision fails the episode
     safety: bool = True                # the safety mechanism (off: the agent stays where it stopped)
     oracle_recovery: bool = False      # the released code's fallback along the true shortest path (labelled)

@@ -10,6 +10,8 @@ Modules, one concept each:
 - `reproduction` the job graph of `reproduce` (`full_jobs`, `quick_jobs`), built from `ReproduceConfig`, the
                  recipe and the variants (`evaluation.variants`)
 - `results`      the results page of a reproduction (results.md, sweeps.png) from its records
+- `frontpage`    the generated sections of the README and docs/ (the headline, what reproduces) from the
+                 bundled records
 
 The variants and recipes themselves, and the tables, are in `evaluation` (`variants`, `tables`).
 """

@@ -17,7 +17,7 @@ Two configurations (`PlannerConfig.lite()` the kit's default, `PlannerConfig.pap
 | U-Net | 64 / 128 / 256, 2 blocks per level | 16 / 32 / 64, 1 block per level |
 | floor plan | the whole plan, 96 x 96 (`global`) | chosen by `plan_view` (default `route`) |
 
-The bundled ThreeDiff (data_samples/threediff.pt, the README's second recipe) is lite with
+The bundled ThreeDiff (data_samples/threediff.pt, docs/threediff.md) is lite with
 `image_size=64, history=1, obs_rgb=False, path_points=8, plan_view="ego_route", route_lookahead=2.0,
 down_dims=(32, 64, 128), unet_blocks=2`: depth tokens of one frame, the walked path as its history, trained on
 the expert's samples and two DAgger rounds (`train --dagger 2`).

@@ -10,7 +10,9 @@ collisions. The action space is either discrete (forward, turn left, turn
 right, stop) or continuous 2-D waypoints; the kit uses the continuous one,
 as the paper's policy does.
 
-One step of this environment:
+One step of this environment (a step here is one action; the evaluator, `evaluation.protocol`, runs this
+env with one waypoint per action, so its step, and its T_max = 500, count 10 cm waypoints: docs/reference.md,
+"Conventions"):
 
 1. the action is `waypoints_per_action` (default 8) waypoints (x, y) in the
    **agent frame at the start of the step**: metres, x forward, y to the
@@ -36,8 +38,13 @@ most `max_collisions` collisions (delta_max = 15; §4 and supp. fail episodes
 that "exceed" / have "more than" 15, §6 says "fewer than 15"; the kit takes
 more than 15 as failure). Then `terminated` is True. `terminated` is also True
 (a failure) as soon as collisions exceed `max_collisions`; `truncated` is True
-after `max_steps` (T_max = 500) steps. There is no stop action: reaching the
-goal ends the episode.
+after `max_steps` (T_max = 500) steps, each one action of `waypoints_per_action` waypoints (the evaluator's
+`ProtocolConfig.max_steps` counts waypoints instead). There is no stop action: reaching the goal ends the
+episode.
+
+Random episodes: `reset()` without `episodes` draws a PointNav episode whose start and goal are at least
+MIN_RANDOM_DISTANCE (3 m) apart in a straight line, when possible; the episodes of `collect` and `evaluate`
+are drawn by `data.episodes.sample_episode`, at least `EpisodeConfig.min_geodesic` (5 m) geodesic.
 
 SPL (Anderson et al. 2018, "On Evaluation of Embodied Navigation Agents";
 paper §6): S * l / max(p, l), S = 1 on success else 0, p = the path the agent
@@ -82,7 +89,8 @@ from .simulator import SimConfig, Simulator
 
 SUCCESS_REWARD = 10.0      # added on the step that reaches the goal
 COLLISION_REWARD = -1.0    # added on a step that ends in a collision
-MIN_RANDOM_DISTANCE = 3.0  # m, straight-line start-goal distance of random PointNav episodes (when possible)
+MIN_RANDOM_DISTANCE = 3.0  # m, straight-line start-goal distance of random PointNav episodes (when possible);
+                           # collected and evaluation episodes: EpisodeConfig.min_geodesic, 5 m geodesic
 GOAL_CHARSET = string.ascii_letters + string.digits + string.punctuation + " "   # object labels' characters
 
 
@@ -140,7 +148,8 @@ class FloVerseEnv(gym.Env):
         The floor height the simulator uses is the navmap's, else `scene.levels[level]`,
         else the floor plan's estimate.
     waypoints_per_action: K, waypoints per action. max_step_distance: metres, bound of
-        every waypoint coordinate. max_steps: T_max. max_collisions: delta_max.
+        every waypoint coordinate. max_steps: T_max, in actions of K waypoints (the evaluator's
+        `ProtocolConfig.max_steps` counts single 10 cm waypoints). max_collisions: delta_max.
     goal_modalities: "own" gives only the episode's own goal modality (an ObjectNav
         agent is not told the point); "all" gives every modality the episode has
         (object and image episodes carry point, label and image, supp. D).
@@ -148,7 +157,8 @@ class FloVerseEnv(gym.Env):
 
     Observation (a dict; H x W the camera, Hf x Wf the floor plan):
         rgb         (H, W, 3) uint8, the camera view I_t
-        depth       (H, W, 1) float32, metric z-depth D_t, metres in [0, far]
+        depth       (H, W, 1) float32, metric z-depth D_t, metres in [0, far] (a Gymnasium Box keeps the
+                    channel axis; the evaluator hands an agent (H, W), `evaluation.agent`)
         pose        (3,) float32, world [x, y, yaw] p_t
         floor_plan  (Hf, Wf) uint8, the level's plan F: walls 0, elsewhere 255 (fixed per env)
         goal_point  (2,) float32, world [x, y] of the goal (zeros when not given)

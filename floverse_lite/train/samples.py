@@ -76,8 +76,8 @@ class PlannerSamples:
         dagger_<K>/, written by `python -m floverse_lite dagger`), read as recovery samples.
     dagger_path: the walked-path input of a DAgger state (`path_points` > 0): "walked", the agent's own path
         (the poses of its inferences up to the state, as the policy keeps them in closed loop), or "none",
-        the current position repeated as for recovery samples (how the round-1 planner of the README's
-        "The second recipe" is trained).
+        the current position repeated as for recovery samples (how the round-1 planner of docs/threediff.md
+        is trained).
     """
 
     def __init__(self, root, scenes, config: PlannerConfig, max_episodes: int | None = None, progress=False,

@@ -94,7 +94,7 @@ class TrainConfig:
     recovery: bool = False          # add the dataset's recovery samples (`data.recovery`) to the training samples
     dagger: int = 0                 # add the dataset's DAgger rounds 1..dagger (`evaluation.dagger`) likewise
     dagger_path: str = "walked"     # a DAgger state's walked-path input: "walked" (its own), "none" (the current
-                                    # position repeated, as the README's round-1 planner reads it; `train.samples`)
+                                    # position repeated, as docs/threediff.md's round-1 planner reads it; `train.samples`)
     refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
     joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
     refiner_standin: float = 0.0    # share of joint-stage rows refined from a stand-in plan (`train.joint`); 0: the paper
