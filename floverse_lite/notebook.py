@@ -56,3 +56,16 @@ def _inline_plots() -> None:
     ip = get_ipython()
     if ip is not None and getattr(ip, "kernel", None) is not None:
         ip.run_line_magic("matplotlib", "inline")
+
+
+def starts_facing_goal(navmap, goal_xy, n: int, min_distance: float, rng):
+    """(n, 3) world start poses drawn at random on navmap's free cells, each more than `min_distance` metres
+    (straight line) from goal_xy (2,) world m and facing it (yaw radians, CCW from +x); rng: numpy Generator."""
+    import numpy as np
+
+    goal, free, starts = np.asarray(goal_xy, float), np.argwhere(navmap.free), []
+    while len(starts) < n:
+        xy = navmap.frame.pixel_to_world(free[rng.integers(len(free))][None])[0]
+        if np.linalg.norm(xy - goal) > min_distance:
+            starts.append([xy[0], xy[1], float(np.arctan2(goal[1] - xy[1], goal[0] - xy[0]))])
+    return np.array(starts)

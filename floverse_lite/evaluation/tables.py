@@ -275,3 +275,128 @@ def sweep_tables(folder, titles: dict | None = None, reference: str = "astar-pla
         tables["sweeps_paired"] = paired_table(
             pairs, heading=f"Robustness, against {titles.get(reference, reference)} on the same episodes at each point")
     return tables
+
+
+# The paper's tables as notebooks 10 and 10b show them: every row says whose method or number it is.
+KIT_ROW_LABELS = {
+    "straight": "Straight line to the goal (kit baseline)",
+    "astar-plan": "A* on the floor plan (kit baseline)",
+    "astar-plan-depth": "A* on plan + depth (kit baseline)",
+    "astar-oracle": "A* oracle, kit upper bound",
+    "threediff": "ThreeDiff, mean of 30 (paper)",
+    "threediff-seen": "ThreeDiff + seen check (kit)",
+    "threediff_wo_f": "ThreeDiff w/o F, mean of 30 (paper)",
+    "threediff_wo_f-seen": "ThreeDiff w/o F + seen check (kit)",
+    "point_only": "Point-only, mean of 30 (paper)",
+    "image_only": "Image-only, mean of 30 (paper)",
+    "object_only": "Object-only, mean of 30 (paper)",
+    "threediff_joint_refiner": "ThreeDiff + refiner, joint stage §5.3 (paper)",
+    "threediff_global": "ThreeDiff, global plan view (paper's view)",
+    "threediff_egocentric": "ThreeDiff, egocentric plan view (paper's view)",
+}
+# The paper's table number: (title, the kit's rows as (agent folder, label or None for KIT_ROW_LABELS), columns,
+# the paper's reported rows as (its row name, key of PAPER, row of PAPER[key]).
+PAPER_TABLE_LAYOUT = {
+    2: ("Table 2: the floor plan", (("threediff_wo_f", None), ("threediff", None), ("threediff-seen", None)), GOALS,
+        (("ThreeDiff w/o F", "table2", "ThreeDiff w/o F"), ("ThreeDiff", "table2", "ThreeDiff"))),
+    3: ("Table 3: single-modality training against joint masking",
+        (("point_only", None), ("image_only", None), ("object_only", None), ("threediff", None)), GOALS,
+        tuple((n, "table3", n) for n in ("Point-only", "Image-only", "Object-only", "ThreeDiff"))),
+    4: ("Table 4: PointNav baselines",
+        (("straight", None), ("astar-plan", None), ("astar-plan-depth", None), ("astar-oracle", None),
+         ("threediff", None), ("threediff-seen", None)), (("point", "PointNav"),),
+        tuple((n, "table4", n) for n in ("DD-PPO", "FloDiff (pretrain)", "FloDiff (finetune)", "ThreeDiff"))),
+    7: ("Table 7: the refiner", (("threediff", "ThreeDiff, no refiner, mean of 30 (paper)"),
+                                 ("threediff_joint_refiner", None)), GOALS,
+        (("w/o refiner", "table6", "w/o refiner"), ("ThreeDiff", "table6", "ThreeDiff"))),
+}
+
+
+def reproduced_paper_table(number: int, eval_dir) -> str:
+    """The paper's Table `number` (2, 3, 4 or 7) as the kit reproduces it, as Markdown.
+
+    The kit's rows are read from eval_dir/<goal>/<agent>/summary.json ("SR [95% interval] / SPL (n)", percent;
+    "-" where the agent did not run that goal type), labelled by KIT_ROW_LABELS; the paper's reported HM3D
+    rows (PAPER) follow in italics, marked "reported". The kit's SPL takes l into the success region, the
+    paper's the geodesic to the goal, so the kit's SPL of one path is the lower of the two.
+    """
+    heading, kit_rows, goals, paper_rows = PAPER_TABLE_LAYOUT[number]
+    out = [f"**{heading} (the paper's numbering)**", "",
+           "| method | " + " | ".join(f"{g} SR [95%] / SPL" for _, g in goals) + " |", "|" + "---|" * (len(goals) + 1)]
+    measured = rows_from_folder(eval_dir)
+    for agent, name in kit_rows:
+        s = measured.get(agent)
+        by = (s or {}).get("by_goal_type", {})
+        out.append(f"| {label(name or KIT_ROW_LABELS.get(agent, agent), s)} | "
+                   + " | ".join(cell(by.get(g)) for g, _ in goals) + " |")
+    for name, key, row in paper_rows:
+        got = PAPER[key][row]
+        out.append(f"| *{name}, reported (paper, HM3D)* | " + " | ".join(
+            "*{:.1f} / {:.1f}*".format(*got[g]) if g in got else "" for g, _ in goals) + " |")
+    return "\n".join(out) + "\n"
+
+
+def paired_in_folder(eval_dir, goal: str, a: str, b: str) -> dict:
+    """`metrics.paired` of agents a and b (folders under eval_dir/<goal>/) on the episodes both ran."""
+    from .runner import folder_records
+
+    return paired(folder_records(Path(eval_dir) / goal / a), folder_records(Path(eval_dir) / goal / b))
+
+
+def paired_phrase(t: dict) -> str:
+    """One reading of a `metrics.paired` result: 'SR a against SR b on the N episodes both ran (...)'."""
+    p = "p < 0.001" if t["p"] < 0.001 else f"p = {t['p']:.3f}" if t["p"] < 0.01 else f"p = {t['p']:.2f}"
+    return (f"{100 * t['sr_a']:.1f} against {100 * t['sr_b']:.1f} on the {t['n']} episodes both ran "
+            f"({t['only_a']} solved only by the first, {t['only_b']} only by the second; McNemar {p})")
+
+
+def failure_causes_table(eval_dir, agents, goals=("point", "object", "image")) -> str:
+    """How episodes end, from the records: per agent folder and goal type, episodes, failures, failures at the
+    16th collision, failures out of steps, mean collisions per episode (Markdown)."""
+    from .runner import folder_records
+
+    out = ["| row | goal | n | failures | at the 16th collision | out of steps | collisions per episode |",
+           "|---|---|---|---|---|---|---|"]
+    for agent in agents:
+        for goal in goals:
+            recs = folder_records(Path(eval_dir) / goal / agent)
+            if not recs:
+                continue
+            fails = [r for r in recs if not r["success"]]
+            out.append(f"| {KIT_ROW_LABELS.get(agent, agent)} | {goal} | {len(recs)} | {len(fails)} | "
+                       f"{sum(r['failure'] == 'collisions' for r in fails)} | "
+                       f"{sum(r['failure'] == 'steps' for r in fails)} | "
+                       f"{sum(r['collisions'] for r in recs) / len(recs):.2f} |")
+    return "\n".join(out) + "\n"
+
+
+def spl_spread_table(eval_dir, agents, goal: str = "point") -> str:
+    """How SPL spreads over each agent's successes (median, minimum, maximum, share at 0.995 or more), Markdown."""
+    import numpy as np
+
+    from .runner import folder_records
+
+    out = [f"| row ({dict(GOALS)[goal]}) | successes | SPL median | min | max | share >= 0.995 |",
+           "|---|---|---|---|---|---|"]
+    for agent in agents:
+        v = np.array([r["spl"] for r in folder_records(Path(eval_dir) / goal / agent) if r["success"]])
+        if v.size:
+            out.append(f"| {KIT_ROW_LABELS.get(agent, agent)} | {v.size} | {np.median(v):.3f} | {v.min():.3f} | "
+                       f"{v.max():.3f} | {100 * np.mean(v >= 0.995):.0f}% |")
+    return "\n".join(out) + "\n"
+
+
+def two_folders_table(dir_a, dir_b, name_a: str, name_b: str, agents, goals=("point", "object", "image")) -> str:
+    """The same agents evaluated twice (two evaluation folders, e.g. the full run's fp32 weights and the
+    bundled fp16 file), paired on the episodes both ran: SR of each, the episodes only one solved, McNemar p."""
+    out = [f"| row | goal | n | SR, {name_a} | SR, {name_b} | only {name_a} | only {name_b} | p (McNemar) |",
+           "|---|---|---|---|---|---|---|---|"]
+    from .runner import folder_records
+
+    for agent in agents:
+        for goal in goals:
+            t = paired(folder_records(Path(dir_a) / goal / agent), folder_records(Path(dir_b) / goal / agent))
+            if t["n"]:
+                out.append(f"| {KIT_ROW_LABELS.get(agent, agent)} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | "
+                           f"{100 * t['sr_b']:.1f} | {t['only_a']} | {t['only_b']} | {t['p']:.2f} |")
+    return "\n".join(out) + "\n"
