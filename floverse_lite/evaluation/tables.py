@@ -171,8 +171,8 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
     Keys: "table2", "table3", "table4", "table6", "tried" (only when more than ThreeDiff ran), "views",
     "difficulty", "outcomes", "categories", then (with `eval_dir`) "paired_point", "paired_image",
     "paired_object" (each only where ThreeDiff and another agent ran that goal type): the comparisons
-    against ThreeDiff on the same episodes. Notebook 10 shows them one by one with a reading after each;
-    `reproduce` writes them all in order.
+    against ThreeDiff on the same episodes. `reproduce` writes them all in order; notebooks 10 and 10b show
+    the paper's tables with `reproduced_paper_table` and the kit's row labels (KIT_ROW_LABELS).
 
     rows: {agent label: {"by_goal_type": {goal: summary}, "labels": ...}}, e.g. `rows_from_folder(eval_dir)`;
         labels are classical agents (BASELINE_ROWS), variant names (`variants.VARIANTS`, `EXTRA_ROWS`) and
