@@ -56,3 +56,34 @@ def _inline_plots() -> None:
     ip = get_ipython()
     if ip is not None and getattr(ip, "kernel", None) is not None:
         ip.run_line_magic("matplotlib", "inline")
+
+
+def describe_space(space) -> str:
+    """A gymnasium space in one line, bounds rounded: per component for a Box of at most 3 values,
+    else the range of its values."""
+    import numpy as np
+
+    name = type(space).__name__
+    if name == "Box" and space.low.size <= 3:
+        lo, hi = np.round(space.low.astype(float), 2).tolist(), np.round(space.high.astype(float), 2).tolist()
+        return f"Box {space.shape} {space.dtype}, from {lo} to {hi}"
+    if name == "Box":
+        lo, hi = round(float(space.low.min()), 2), round(float(space.high.max()), 2)
+        return f"Box {space.shape} {space.dtype}, values in [{lo:g}, {hi:g}]"
+    if name == "Text":
+        return f"Text, {space.min_length}-{space.max_length} characters"
+    return f"{name} {space.shape}"
+
+
+def front_view_pose(obj, sim, gaps=(1.4, 1.1, 0.8)):
+    """A collision-free world pose (x, y, yaw) m, rad, in front of a scene object (its local +y side),
+    looking at it, from the first of `gaps` (metres between the box's front and the camera) that is free
+    in `sim` (a Simulator); None when none is."""
+    import numpy as np
+
+    fwd = np.array([-np.sin(obj.yaw), np.cos(obj.yaw)])         # the object's front, world frame
+    for gap in gaps:
+        x, y = obj.center[:2] + fwd * (obj.size[1] / 2 + gap)
+        if not sim.collides(x, y):
+            return float(x), float(y), float(np.arctan2(-fwd[1], -fwd[0]))
+    return None

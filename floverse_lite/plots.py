@@ -387,3 +387,143 @@ def plot_sweeps(curves: dict, units: dict, panel_width: float = 2.9):
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
+
+
+# ----------------------------------------------------------------------------- keyed pictures for the notebooks
+
+
+def _white_number(ax, x, y, text, fontsize=6.5, zorder=6):
+    """A label that reads on any fill: white text with a black outline."""
+    import matplotlib.patheffects as pe
+
+    ax.text(x, y, text, ha="center", va="center", fontsize=fontsize, color="white", zorder=zorder,
+            fontweight="bold", path_effects=[pe.withStroke(linewidth=1.6, foreground="black")])
+
+
+def _room_label_spot(polygon, boxes, cell: float = 0.05) -> tuple[float, float]:
+    """The point of a room (polygon (N, 2) m) farthest from its walls and from the object footprints
+    `boxes` (each (4, 2) m): where a room's name covers nothing. World (x, y) metres."""
+    from matplotlib.path import Path
+    from scipy.ndimage import distance_transform_edt
+
+    poly = np.asarray(polygon, float)
+    lo, hi = poly.min(0), poly.max(0)
+    xs, ys = np.arange(lo[0], hi[0], cell) + cell / 2, np.arange(lo[1], hi[1], cell) + cell / 2
+    gx, gy = np.meshgrid(xs, ys)                                    # (ny, nx) cell centres
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    inside = Path(poly).contains_points(pts)
+    for b in boxes:
+        inside &= ~Path(b).contains_points(pts, radius=-0.15)       # 0.15 m clear of each box
+    mask = inside.reshape(gx.shape)
+    if not mask.any():
+        return tuple(poly.mean(0))
+    k = int(np.argmax(distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]))
+    return float(pts[k, 0]), float(pts[k, 1])
+
+
+def plot_scene_keyed(scene, level: int = 0, ax=None, doors: bool = True, legend_fontsize: float = 7):
+    """Rooms coloured by type, walls black, doors red, and every object a box in its category's colour
+    carrying its category's number, with the numbers' key beside the axes.
+
+    A number fits on the smallest box, so the labels never cover one another however crowded a room is;
+    each room's name sits at the spot of the room farthest from its walls and furniture. Flat objects
+    (under 5 cm high, e.g. rugs) are drawn faint and listed unnumbered. World metres, north up. Returns ax.
+    """
+    from matplotlib.patches import Patch, Polygon
+
+    ax = _axes(ax, figsize=(10, 6))
+    objects = scene.objects_on_level(level)
+    numbers: dict[str, int] = {}
+    for o in objects:
+        if o.size[2] >= 0.05 and o.category not in numbers:
+            numbers[o.category] = len(numbers) + 1
+    rooms = {}
+    for room in (r for r in scene.rooms if r["level"] == level):
+        rooms[room["type"]] = ROOM_COLORS.get(room["type"], "#eeeeee")
+        ax.add_patch(Polygon(room["polygon"], closed=True, facecolor=rooms[room["type"]], edgecolor="none"))
+        x, y = _room_label_spot(room["polygon"], [o.footprint() for o in objects if o.room == room["id"]])
+        ax.text(x, y, room["type"], ha="center", va="center", fontsize=8, style="italic", color="#333333",
+                zorder=5, bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
+    for wall in (w for w in scene.walls if w["level"] == level):
+        ax.add_patch(Polygon(wall["polygon"], closed=True, facecolor="black", edgecolor="none"))
+    for d in (d for d in scene.doors if d["level"] == level and doors):
+        ax.plot(*d["center"], marker="|" if d["axis"] == "x" else "_", color="#c0392b", ms=9, mew=2)
+    colour = {}
+    for o in objects:
+        colour[o.category] = category_color(o.category)[:3] / 255 if _in_catalogue(o.category) else (0.5,) * 3
+        flat = o.size[2] < 0.05
+        ax.add_patch(Polygon(o.footprint(), closed=True, facecolor=colour[o.category], edgecolor="k", lw=0.4,
+                             alpha=0.4 if flat else 0.9, zorder=1 if flat else 2))
+    placed = []                                                      # (2,) world points of numbers drawn
+    for o in sorted((o for o in objects if o.size[2] >= 0.05), key=lambda o: o.size[0] * o.size[1]):
+        long = np.array([np.cos(o.yaw), np.sin(o.yaw)]) * o.size[0] if o.size[0] >= o.size[1] else \
+            np.array([-np.sin(o.yaw), np.cos(o.yaw)]) * o.size[1]     # the box's long side, world frame
+        spots = [o.center[:2] + f * long for f in (0.0, 0.3, -0.3)]  # a thing on top of it keeps the middle
+        spot = next((q for q in spots if all(np.linalg.norm(q - p) > 0.3 for p in placed)), spots[0])
+        placed.append(spot)
+        _white_number(ax, spot[0], spot[1], str(numbers[o.category]))
+    ax.autoscale_view()
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    first = ax.legend(handles=[Patch(color=c, label=t) for t, c in rooms.items()], fontsize=legend_fontsize,
+                      loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, title="rooms")
+    ax.add_artist(first)
+    keyed = [Patch(facecolor=colour[c], edgecolor="k", lw=0.4, label=f"{n:2d} {c.replace('_', ' ')}")
+             for c, n in numbers.items()]
+    keyed += [Patch(facecolor=colour[c], alpha=0.4, label=f"    {c.replace('_', ' ')} (flat)")
+              for c in dict.fromkeys(o.category for o in objects) if c not in numbers]
+    ax.legend(handles=keyed, fontsize=legend_fontsize, loc="upper left", frameon=False, title="objects",
+              bbox_to_anchor=(1.01, 1.0 - 0.06 * (len(rooms) + 2)), ncol=1 if len(keyed) <= 16 else 2,
+              columnspacing=0.8, handlelength=1.2)
+    return ax
+
+
+def plot_navmap_layers(navmap, ax=None, title: str = "", free: bool = True):
+    """A navigable map's layers: obstacles of the height band black, no floor grey, walkable white, and
+    (free=True) the navigable space after the agent-radius erosion in green. World metres. Returns ax."""
+    ax = _axes(ax)
+    raw = np.where(navmap.occupied, 0, np.where(navmap.walkable, 255, 128))
+    ax.imshow(raw, cmap="gray", vmin=0, vmax=255, extent=navmap.frame.extent)
+    if free:
+        ax.imshow(np.ma.masked_where(~navmap.free, navmap.free), cmap="Greens", vmin=0, vmax=1.5, alpha=0.6,
+                  extent=navmap.frame.extent)
+    ax.set_title(title)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    return ax
+
+
+def plot_object_goal_map(scene, navmap, goals, ax=None, label_dropped: bool = True, arrow_scale: float = 60):
+    """Object goals on a navigable map: kept objects outlined blue with their viewpoints as arrows (facing
+    the object), dropped ones outlined red and, with `label_dropped`, named with their reason in boxes
+    set off from the object, drawn above the arrows. goals: an ObjectGoalSet. Returns ax."""
+    ax = plot_navmap_layers(navmap, ax)
+    why = {i: r for r, ids in goals.dropped.items() for i in ids}
+    for g in goals.goals:
+        vp = g.viewpoints
+        ax.quiver(vp[:, 0], vp[:, 1], np.cos(vp[:, 2]), np.sin(vp[:, 2]), color="tab:blue", scale=arrow_scale,
+                  width=0.002, alpha=0.7, zorder=3)
+    x0, x1, y0, y1 = navmap.frame.extent
+    for o in scene.objects_on_level(navmap.level):
+        fp = np.vstack([o.footprint(), o.footprint()[:1]])
+        dropped = o.id in why
+        ax.plot(fp[:, 0], fp[:, 1], "-", color="tab:red" if dropped else "tab:blue", lw=1.6 if dropped else 1,
+                zorder=4)
+        if dropped and label_dropped:
+            # set the label off towards the middle of the map, so it stays inside the axes
+            dx = 30 if o.center[0] < (x0 + x1) / 2 else -30
+            dy = 30 if o.center[1] < (y0 + y1) / 2 else -30
+            ax.annotate(f"{o.category.replace('_', ' ')}\n({why[o.id]})", o.center[:2], xytext=(dx, dy),
+                        textcoords="offset points", ha="center", va="center", fontsize=7, color="tab:red",
+                        zorder=8, bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="tab:red", lw=0.8),
+                        arrowprops=dict(arrowstyle="-", color="tab:red", lw=0.8))
+    return ax
+
+
+def plot_agent_frame(ax, pose, length: float = 0.35):
+    """The agent frame at a world pose [x, y, yaw] (m, rad): x forward as a red arrow, y left as a green one."""
+    x, y, yaw = (float(v) for v in pose[:3])
+    ax.arrow(x, y, length * np.cos(yaw), length * np.sin(yaw), color="tab:red", width=0.02, zorder=6)
+    ax.arrow(x, y, -length * np.sin(yaw), length * np.cos(yaw), color="tab:green", width=0.02, zorder=6)
+    return ax

@@ -50,3 +50,31 @@ def test_sweep_figure_draws_the_preset_as_bars_and_one_legend_outside():
     legend_top = fig.legends[0].get_window_extent().y1
     assert all(legend_top <= ax.get_window_extent().y0 for ax in fig.axes)
     plt.close(fig)
+
+
+def test_keyed_top_view_numbers_every_object_once_and_keys_every_category():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from floverse_lite import samples
+    from floverse_lite.plots import _room_label_spot, plot_scene_keyed
+
+    scene = samples.load_sample_scene("apartment_0000")
+    fig, ax = plt.subplots()
+    plot_scene_keyed(scene, ax=ax)
+    standing = [o for o in scene.objects if o.size[2] >= 0.05]
+    numbers = [t for t in ax.texts if t.get_text().isdigit()]
+    assert len(numbers) == len(standing)                        # one number per standing object
+    cats = list(dict.fromkeys(o.category for o in standing))
+    key = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert [k.split(" ", 1)[1] if k.strip()[0].isdigit() else None for k in map(str.strip, key)][:len(cats)] == \
+        [c.replace("_", " ") for c in cats]                     # the key lists the categories in number order
+    assert {t.get_text() for t in ax.texts} >= {r["type"] for r in scene.rooms}   # every room is named
+    room = scene.rooms[2]                                       # the dining room: a table ringed by chairs
+    boxes = [o.footprint() for o in scene.objects if o.room == room["id"]]
+    x, y = _room_label_spot(room["polygon"], boxes)
+    from matplotlib.path import Path
+    assert Path(np.asarray(room["polygon"])).contains_point((x, y))
+    assert not any(Path(b).contains_point((x, y)) for b in boxes)   # the name covers no furniture
+    plt.close(fig)
