@@ -42,7 +42,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", help="development scene folder (default: OUT/dev_scenes, made when missing)")
     ap.add_argument("--dev-n", type=int, default=10, help="development apartments to make (default %(default)s)")
     ap.add_argument("--goal-types", default="point,object,image", help="default %(default)s")
-    ap.add_argument("--episodes-per-scene", type=int, default=3, help="per goal type (default %(default)s)")
+    ap.add_argument("--episodes-per-scene", type=int, default=9,
+                    help="episodes per scene, the goal types in turn (default %(default)s: 3 of each of three)")
     ap.add_argument("--steps", type=_steps, default=GRID_STEPS,
                     help="sampler:K pairs (default: " + ",".join(f"{s}:{k}" for s, k in GRID_STEPS) + ")")
     ap.add_argument("--sizes", default=",".join(map(str, GRID_SAMPLES)),

@@ -11,8 +11,10 @@ aggregation (the paper's mean and the kit's seen check).
 reads their records back into rows, `grid_markdown` renders them. `python -m floverse_lite.bench samplers`
 runs the grid and writes the table; tune it on development apartments (seeds 70000 and up) only.
 
-Time per step is each episode's measured wall time over its executed waypoints, in whatever load the run
-had: compare it between settings of one run, and use `bench planner` for the network's cost alone.
+The closed-loop table holds no times: an episode's recorded `seconds` include its lock-step batch mates'
+turns and whatever load the machine had. The cost of a setting is the planner's time per inference,
+which `bench planner --sampler S --denoise-steps K --samples N` measures beside the preset in one run;
+the table gives the inferences and waypoints per episode that it multiplies.
 """
 from __future__ import annotations
 
@@ -76,7 +78,7 @@ def grid_runs(agent: str, scenes: str, out, base: EvalConfig, settings=None, agg
 
 
 def grid_rows(runs) -> list[dict]:
-    """One row per run with records: SR, SPL (percent), collisions per episode, ms per executed waypoint,
+    """One row per run with records: SR, SPL (percent), collisions, waypoints and inferences per episode,
     and the paired comparison with the paper's preset under the same aggregation (None for the preset
     itself or where the preset has no records)."""
     records = {(agg, s.key): folder_records(run.out) for agg, s, run in runs}
@@ -88,11 +90,9 @@ def grid_rows(runs) -> list[dict]:
         summ = summarize(rs)
         base = records.get((agg, PRESET), [])
         cmp = paired(rs, base) if base and s.key != PRESET else None
-        steps = sum(r["steps"] for r in rs)
         rows.append({"aggregation": agg, "setting": s, "n": summ["n"], "sr": 100 * summ["sr"],
                      "spl": 100 * summ["spl"], "collisions": summ["collisions_mean"],
-                     "ms_per_step": 1000 * sum(r["seconds"] for r in rs) / max(steps, 1),
-                     "s_per_episode": sum(r["seconds"] for r in rs) / len(rs),
+                     "waypoints": summ["steps_mean"], "inferences": sum(r["inferences"] for r in rs) / len(rs),
                      "collision_failures": sum(r["failure"] == "collisions" for r in rs), "paired": cmp})
     return rows
 
@@ -105,14 +105,14 @@ def grid_markdown(rows) -> str:
     for agg in dict.fromkeys(r["aggregation"] for r in rows):
         out += [f"**{names.get(agg, agg)}**", "",
                 "| sampler, steps x samples | n | SR % | SPL % | collisions / episode | collision failures "
-                "| s / episode | ms / waypoint | SR vs preset (paired) | p |",
+                "| waypoints / episode | inferences / episode | SR vs preset (paired) | p |",
                 "|---|---|---|---|---|---|---|---|---|---|"]
         for r in (r for r in rows if r["aggregation"] == agg):
             c = r["paired"]
             vs = (f"{100 * (c['sr_a'] - c['sr_b']):+.1f} ({c['only_a']} won, {c['only_b']} lost)", f"{c['p']:.2f}") \
                 if c else ("", "")
             out.append(f"| {r['setting'].label} | {r['n']} | {r['sr']:.1f} | {r['spl']:.1f} | {r['collisions']:.2f} "
-                       f"| {r['collision_failures']} | {r['s_per_episode']:.2f} | {r['ms_per_step']:.0f} "
+                       f"| {r['collision_failures']} | {r['waypoints']:.0f} | {r['inferences']:.1f} "
                        f"| {vs[0]} | {vs[1]} |")
         out.append("")
     return "\n".join(out)
