@@ -11,6 +11,8 @@ Timings are on the machine you run them on; they are not unit tests.
 - `planner`: one inference step of the planner, one episode at a time and B in one call;
 - `refiner`: the depth-based refiner per inference step (§5.2);
 - `render`: RGB-D (+ segmentation) frames per second of the simulator;
+- `samplers`: the sampler grid in closed loop, fewer denoising steps and samples against the paper's preset;
 - `scenes`: the apartment generator, N apartments written as scene folders;
-- `stages`: one ThreeDiff inference under the §6 protocol, timed by stage.
+- `stages`: one ThreeDiff inference under the §6 protocol, timed by stage;
+- `unet`: one U-Net call with plain PyTorch, `torch.compile` and ONNX Runtime; the planner's load time.
 """

@@ -20,8 +20,8 @@ from pathlib import Path
 from ..evaluation.development import check_not_evaluation, develop_scenes
 from ..evaluation.runner import EvalConfig
 from ..experiments.commands import evaluate_argv
-from ..experiments.samplers import AGGREGATIONS, GRID_SAMPLES, GRID_STEPS, grid_markdown, grid_rows, grid_runs, \
-    grid_settings
+from ..experiments.samplers import AGGREGATIONS, GRID_SAMPLES, GRID_STEPS, bundle_records, grid_markdown, grid_rows, \
+    grid_runs, grid_settings
 from ..fileio import atomic_write
 from ..samples import THREEDIFF_CHECKPOINT
 
@@ -52,6 +52,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="processes per run (default %(default)s)")
     ap.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"), help="default %(default)s")
     ap.add_argument("--table-only", action="store_true", help="only rewrite OUT/samplers.md from the records")
+    ap.add_argument("--bundle", metavar="DIR", help="also copy the records, without walked positions, to DIR (as "
+                    "data_samples/results/samplers is made)")
     args = ap.parse_args(argv)
 
     out = Path(args.out)
@@ -73,6 +75,8 @@ def main(argv=None) -> int:
             print(f"  evaluate failed (exit {done.returncode}); its folder {run.out} keeps what it wrote",
                   file=sys.stderr)
         print(f"  {time.time() - t0:.0f} s, load {os.getloadavg()[0]:.1f}", flush=True)
+    if args.bundle:
+        print(f"bundled {len(bundle_records(runs, args.bundle))} runs' records in {args.bundle}")
     table = grid_markdown(grid_rows(runs))
     atomic_write(out / "samplers.md", table.encode())
     print(table)

@@ -10,6 +10,8 @@ Modules, one concept each:
 - `reproduction` the job graph of `reproduce` (`full_jobs`, `quick_jobs`), built from `ReproduceConfig`, the
                  recipe and the variants (`evaluation.variants`)
 - `results`      the results page of a reproduction (results.md, sweeps.png) from its records
+- `samplers`     the sampler grid: settings of denoising steps and samples as `evaluate` runs on the same
+                 episodes, paired with the paper's preset
 - `frontpage`    the generated sections of the README and docs/ (the headline, what reproduces) from the
                  bundled records
 

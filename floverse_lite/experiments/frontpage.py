@@ -18,7 +18,9 @@ Sections (NAME):
 - `fp16`: the bundled fp16 ThreeDiff against the full run's fp32 weights on the same episodes;
 - `first_recipe`: the headline table of the first recipe's evaluation (data_samples/results/eval/);
 - `recipe_table`: the table of what was tried on the development apartments (`development.recipe_table` over
-  `development.TRIED`).
+  `development.TRIED`);
+- `samplers`: the sampler grid (denoising steps x samples, mean and seen check) on the development apartments,
+  each setting paired with the paper's preset (`experiments.samplers`).
 
 Numbers are percent (SR, SPL) and episode counts; p is the exact McNemar p-value (two-sided).
 """
@@ -189,8 +191,18 @@ def fp16() -> str:
     return "\n".join(out) + "\n"
 
 
+def samplers() -> str:
+    """The sampler grid on the development apartments (data_samples/results/samplers/, `bench samplers`):
+    each setting of denoising steps and samples paired with the paper's 30 x 10 DDPM preset."""
+    from ..evaluation.runner import EvalConfig
+    from .samplers import grid_markdown, grid_rows, grid_runs
+
+    rows = grid_rows(grid_runs("", "", _results() / "samplers", EvalConfig()))
+    return grid_markdown(rows) if rows else "No sampler grid records are bundled.\n"
+
+
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
-            "recipe_table": recipe_table}
+            "recipe_table": recipe_table, "samplers": samplers}
 
 
 def sections(names=None) -> dict[str, str]:

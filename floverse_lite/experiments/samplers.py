@@ -116,3 +116,29 @@ def grid_markdown(rows) -> str:
                        f"| {vs[0]} | {vs[1]} |")
         out.append("")
     return "\n".join(out)
+
+
+def bundle_records(runs, dst) -> list[Path]:
+    """Copy each run's records to dst/AGGREGATION/SETTING as the kit bundles results: episodes.jsonl.gz
+    without the walked positions (a few kB a run), with run.json and summary.json beside. Returns the
+    folders written (runs without records are skipped)."""
+    import gzip
+    import json
+    import shutil
+
+    from ..fileio import atomic_write
+
+    written = []
+    for agg, s, run in runs:
+        rs = folder_records(run.out)
+        if not rs:
+            continue
+        folder = Path(dst) / agg / s.name
+        folder.mkdir(parents=True, exist_ok=True)
+        lines = "".join(json.dumps({k: v for k, v in r.items() if k != "positions"}) + "\n" for r in rs)
+        atomic_write(folder / "episodes.jsonl.gz", gzip.compress(lines.encode(), mtime=0))
+        for name in ("run.json", "summary.json"):
+            if (Path(run.out) / name).is_file():
+                shutil.copyfile(Path(run.out) / name, folder / name)
+        written.append(folder)
+    return written
