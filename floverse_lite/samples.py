@@ -7,10 +7,9 @@ from .errors import SceneError
 
 SAMPLES_DIR = Path(__file__).resolve().parents[1] / "data_samples"
 SAMPLE_SCENES = SAMPLES_DIR / "scenes"
-THREEDIFF_CHECKPOINT = SAMPLES_DIR / "threediff.pt"           # ThreeDiff, the second recipe: one planner for all goals
+THREEDIFF_CHECKPOINT = SAMPLES_DIR / "threediff.pt"           # the bundled ThreeDiff: one planner for all goals (no refiner)
 THREEDIFF_WO_F_CHECKPOINT = SAMPLES_DIR / "threediff_wo_f.pt"  # the same recipe without a floor plan (w/o F)
-PLANNER_CHECKPOINT = SAMPLES_DIR / "planner_lite_route.pt"     # the first recipe's planner (route view, fp16; refiner inside)
-REFINER_CHECKPOINT = SAMPLES_DIR / "checkpoints" / "refiner.pt"  # the bundled refiner (stand-in coarse plans)
+REFINER_CHECKPOINT = SAMPLES_DIR / "checkpoints" / "refiner.pt"  # the bundled refiner (trained on stand-in coarse plans)
 REAL_HOUSE = SAMPLES_DIR / "real_house"    # the AWS RoboMaker small house (MIT-0), see its README
 
 

@@ -62,10 +62,22 @@ def _cut_bundled_dataset(root, train_scene: str = "apartment_0003", eval_scene: 
 
 
 @pytest.fixture(scope="session")
+def refined_threediff(tmp_path_factory):
+    """A planner checkpoint with a refiner inside: the bundled ThreeDiff (data_samples/threediff.pt) with the
+    bundled refiner (data_samples/checkpoints/refiner.pt) stored in it (`checkpoint.with_refiner`), for the
+    tests of the refiner's path through `learned_factory`, DAgger and the lock-step evaluator."""
+    from floverse_lite.models.checkpoint import with_refiner
+    from floverse_lite.samples import REFINER_CHECKPOINT, THREEDIFF_CHECKPOINT
+
+    return with_refiner(THREEDIFF_CHECKPOINT, REFINER_CHECKPOINT, tmp_path_factory.mktemp("ckpt") / "threediff_refined.pt")
+
+
+@pytest.fixture(scope="session")
 def batch_invariant():
-    """A function n -> bool: whether this CPU's kernels give each episode's n rows of the bundled planner's
-    and refiner's U-Nets (`data_samples/planner_lite_route.pt`, one torch thread, as the evaluator runs) the
-    same bits alone as among two or three episodes' rows.
+    """A function (n, checkpoint=None) -> bool: whether this CPU's kernels give each episode's n rows of the
+    bundled planner's and refiner's U-Nets (data_samples/threediff.pt and checkpoints/refiner.pt, one torch
+    thread, as the evaluator runs) the same bits alone as among two or three episodes' rows; with `checkpoint`,
+    of that planner's U-Net (and its refiner's, when it holds one) instead.
 
     "Batch B equals one episode at a time" (records, DAgger files) holds bit for bit only on a machine where it
     does: on the one that made the kit's records it does at n = 30 and 4, while another CPU's oneDNN may pick
@@ -75,9 +87,9 @@ def batch_invariant():
     import torch
 
     from floverse_lite.models.policy import PlannerPolicy
-    from floverse_lite.samples import SAMPLES_DIR
+    from floverse_lite.samples import REFINER_CHECKPOINT, THREEDIFF_CHECKPOINT
 
-    policy, known = PlannerPolicy.load(SAMPLES_DIR / "planner_lite_route.pt"), {}
+    policies, known = {None: PlannerPolicy.load(THREEDIFF_CHECKPOINT, refiner=REFINER_CHECKPOINT)}, {}
 
     def rows_alone_equal_rows_in_a_batch(net, per_row: bool, n: int) -> bool:
         unet, steps, g = net.unet, net.diffusion.timesteps, torch.Generator().manual_seed(0)
@@ -94,16 +106,21 @@ def batch_invariant():
                         return False
         return True
 
-    def probe(n: int) -> bool:
-        if n not in known:
+    def probe(n: int, checkpoint=None) -> bool:
+        key = None if checkpoint is None else str(checkpoint)
+        if key not in policies:
+            policies[key] = PlannerPolicy.load(checkpoint)
+        policy = policies[key]
+        if (key, n) not in known:
             threads = torch.get_num_threads()
             torch.set_num_threads(1)
             try:
                 with torch.no_grad():
-                    known[n] = all(rows_alone_equal_rows_in_a_batch(net, per_row, n)
-                                   for net, per_row in ((policy.model, False), (policy.refiner, True)))
+                    known[key, n] = all(rows_alone_equal_rows_in_a_batch(net, per_row, n)
+                                        for net, per_row in ((policy.model, False), (policy.refiner, True))
+                                        if net is not None)
             finally:
                 torch.set_num_threads(threads)
-        return known[n]
+        return known[key, n]
 
     return probe

@@ -7,9 +7,7 @@ import torch
 from floverse_lite.geometry.floorplan import FloorPlan
 from floverse_lite.models.policy import PlannerPolicy, Task
 from floverse_lite.models.unet import ConditionalUnet1D
-from floverse_lite.samples import SAMPLES_DIR
-
-CKPT = SAMPLES_DIR / "planner_lite_route.pt"
+from floverse_lite.samples import REFINER_CHECKPOINT, SAMPLES_DIR, THREEDIFF_CHECKPOINT
 
 
 def _scheduler_sample(diff, model_fn, cond, n, g):
@@ -35,7 +33,8 @@ def one_thread():
 
 @pytest.fixture(scope="module")
 def policy():
-    return PlannerPolicy.load(CKPT)
+    """The bundled ThreeDiff with the bundled refiner (its samples refined when `refine` is on)."""
+    return PlannerPolicy.load(THREEDIFF_CHECKPOINT, refiner=REFINER_CHECKPOINT)
 
 
 @pytest.fixture(scope="module")

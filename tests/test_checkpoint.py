@@ -10,15 +10,17 @@ SMALL = RefinerConfig(down_dims=(16, 32), embed_dim=32)
 
 
 @pytest.mark.parametrize("name, kind, has_refiner", [
-    ("planner_lite_route.pt", ck.PLANNER, True), ("planner_lite_none.pt", ck.PLANNER, True),
-    ("checkpoints/planner_lite_route_joint.pt", ck.PLANNER, True), ("checkpoints/refiner.pt", ck.REFINER, True),
-    ("threediff.pt", ck.PLANNER, False), ("threediff_wo_f.pt", ck.PLANNER, False)])
-def test_bundled_checkpoints_peek_and_load(name, kind, has_refiner, tmp_path):
+    ("checkpoints/refiner.pt", ck.REFINER, True), ("threediff.pt", ck.PLANNER, False),
+    ("threediff_wo_f.pt", ck.PLANNER, False), ("with refiner", ck.PLANNER, True),
+    ("refiner taken out", ck.PLANNER, False)])
+def test_bundled_checkpoints_peek_and_load(name, kind, has_refiner, tmp_path, refined_threediff):
     path = SAMPLES_DIR / name
-    if name == "planner_lite_none.pt":         # the same planner without its refiner
-        state = ck.load(path)
+    if name == "with refiner":                 # threediff.pt with checkpoints/refiner.pt stored inside
+        path = refined_threediff
+    if name == "refiner taken out":            # the same planner without its refiner
+        state = ck.load(refined_threediff)
         del state["refiner"]
-        path, has_refiner = ck.save(tmp_path / name, state), False
+        path = ck.save(tmp_path / "taken_out.pt", state)
     info = ck.peek(path)
     assert (info.kind, info.has_refiner) == (kind, has_refiner)
     assert info.config == dict(ck.load(path, expect=kind)["config"])
@@ -56,3 +58,28 @@ def test_one_tag_key_and_legacy_files(tmp_path):
         ck.load(tmp_path / "bad.pt", expect=ck.REFINER)
     with pytest.raises(ValueError, match="kind must be one of"):
         ck.save(tmp_path / "x.pt", {}, "other")
+
+
+def test_with_refiner_stores_the_refiner_inside_a_copy_of_the_planner(tmp_path, refined_threediff):
+    from floverse_lite.samples import REFINER_CHECKPOINT, THREEDIFF_CHECKPOINT
+
+    planner, refiner = ck.load_planner(refined_threediff)
+    alone, _ = ck.load_refiner(REFINER_CHECKPOINT)
+    bundled, none = ck.load_planner(THREEDIFF_CHECKPOINT)
+    assert none is None and refiner is not None and refiner.config == alone.config
+    for a, b in zip(refiner.state_dict().values(), alone.state_dict().values()):
+        assert torch.equal(a, b)
+    for a, b in zip(planner.state_dict().values(), bundled.state_dict().values()):
+        assert torch.equal(a, b)
+    stored, source = ck.load(refined_threediff), ck.load(THREEDIFF_CHECKPOINT)
+    assert {k: stored[k] for k in ("config", "train", "step")} == {k: source[k] for k in ("config", "train", "step")}
+    # a planner checkpoint holding a refiner gives its refiner; one without is refused, as is another horizon
+    again = ck.with_refiner(THREEDIFF_CHECKPOINT, refined_threediff, tmp_path / "again.pt")
+    assert ck.peek(again).has_refiner
+    with pytest.raises(ck.CheckpointError, match="without a refiner"):
+        ck.with_refiner(THREEDIFF_CHECKPOINT, THREEDIFF_CHECKPOINT, tmp_path / "x.pt")
+    short = ck.save_refiner(tmp_path / "short.pt", TrajectoryRefiner(RefinerConfig(down_dims=(8, 16), embed_dim=16,
+                                                                                   horizon=8)), None, None, 0, [])
+    with pytest.raises(ck.CheckpointError, match="refines 8-waypoint plans; the planner .* plans 16"):
+        ck.with_refiner(THREEDIFF_CHECKPOINT, short, tmp_path / "x.pt")
+    assert not (tmp_path / "x.pt").exists()

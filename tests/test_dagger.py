@@ -12,39 +12,55 @@ from floverse_lite.evaluation.dagger import dagger_round
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.geometry.sceneio import load_scene
 from floverse_lite.models.planner import PlannerConfig
-from floverse_lite.samples import SAMPLES_DIR
+from floverse_lite.samples import SAMPLES_DIR, THREEDIFF_CHECKPOINT
 from floverse_lite.sim.simulator import SimConfig, Simulator
 from floverse_lite.train.samples import PlannerSamples
 
-PLANNER = SAMPLES_DIR / "planner_lite_route.pt"
+PLANNER = THREEDIFF_CHECKPOINT
 SCENE = "apartment_0003"
 FAST = dict(per_episode=4, contact_share=0.5, batch=2, protocol=ProtocolConfig(n_samples=4, max_steps=40),
             episodes_per_scene=2, progress=False)
+
+
+@pytest.fixture(scope="module")
+def untrained(tmp_path_factory):
+    """The lite all-goal planner (one depth frame and the walked path) with random weights (seed 0): it wanders
+    and meets walls within 40 steps, so the round has states after a collision to label (the bundled ThreeDiff
+    does not collide there)."""
+    import torch
+
+    from floverse_lite.models.checkpoint import save
+    from floverse_lite.models.planner import ThreeDiffPlanner
+
+    torch.manual_seed(0)
+    cfg = PlannerConfig.lite(history=1, obs_rgb=False, path_points=8)
+    return save(tmp_path_factory.mktemp("untrained") / "untrained.pt",
+                {"config": cfg.to_dict(), "ema": ThreeDiffPlanner(cfg).state_dict(), "step": 0})
 
 
 def _files(root):
     return {p.name: p.read_bytes() for p in sorted((root / "scenes" / SCENE / "dagger_1").glob("*.npz"))}
 
 
-def test_dagger_round(tmp_path, cut_bundled_dataset, batch_invariant):
+def test_dagger_round(tmp_path, cut_bundled_dataset, batch_invariant, untrained):
     """The resumed round (each episode alone) writes the uninterrupted one's files (two episodes in a batch) byte
-    for byte on one machine only, one whose U-Net kernels round an episode's 4 rows alone as among its mate's
-    (`batch_invariant`, as on the machine that made the kit); elsewhere the same file names."""
+    for byte on one machine only, one whose kernels round an episode's 4 rows of this planner's U-Net alone as
+    among its mate's (`batch_invariant`); elsewhere the same file names."""
     # the bundled dataset cut to one train scene and its eval scene, twice
     a, b = cut_bundled_dataset(tmp_path / "a", SCENE), cut_bundled_dataset(tmp_path / "b", SCENE)
     # a: the other shard of two (the one train scene is the first's: nothing to do), then stopped after one
     # episode of shard 0/2, then resumed unsharded; b: in one go, through the command line
-    assert dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, shard=(1, 2), **FAST)["episodes"] == 0
+    assert dagger_round(a, SAMPLES_DIR / "scenes", untrained, 1, shard=(1, 2), **FAST)["episodes"] == 0
     assert _files(a) == {}
-    first = dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, max_episodes=1, shard=(0, 2), **FAST)
+    first = dagger_round(a, SAMPLES_DIR / "scenes", untrained, 1, max_episodes=1, shard=(0, 2), **FAST)
     assert first["episodes"] == 1
-    dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, **FAST)
-    assert main(["dagger", "--data", str(b), "--scenes", str(SAMPLES_DIR / "scenes"), "--checkpoint", str(PLANNER),
+    dagger_round(a, SAMPLES_DIR / "scenes", untrained, 1, **FAST)
+    assert main(["dagger", "--data", str(b), "--scenes", str(SAMPLES_DIR / "scenes"), "--checkpoint", str(untrained),
                  "--round", "1", "--per-episode", "4", "--batch", "2", "--samples", "4", "--max-steps", "40",
                  "--episodes-per-scene", "2"]) == 0
     files = _files(a)
     assert len(files) == 2 and files.keys() == _files(b).keys()
-    if batch_invariant(FAST["protocol"].n_samples):
+    if batch_invariant(FAST["protocol"].n_samples, untrained):
         assert files == _files(b)                                        # resumed == uninterrupted, byte for byte
     assert not (a / "scenes" / "apartment_0012" / "dagger_1").exists()    # eval split: none
     summary = json.loads((a / "dagger_1.json").read_text())
@@ -52,11 +68,11 @@ def test_dagger_round(tmp_path, cut_bundled_dataset, batch_invariant):
 
     # a rerun runs nothing and keeps the files
     stamps = {p: p.stat().st_mtime_ns for p in (a / "scenes" / SCENE / "dagger_1").glob("*.npz")}
-    again = dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, **FAST)
+    again = dagger_round(a, SAMPLES_DIR / "scenes", untrained, 1, **FAST)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps and _files(a) == files
     assert again["kept"] == summary["kept"]
     with pytest.raises(FloverseError, match="other settings"):                # a round is one planner's
-        dagger_round(a, SAMPLES_DIR / "scenes", SAMPLES_DIR / "planner_lite_none.pt", 1, **FAST)
+        dagger_round(a, SAMPLES_DIR / "scenes", PLANNER, 1, **FAST)
 
     # states recorded where the agent was; labels are the expert's re-planned trajectory from there
     _, res, cfg, _ = train_split(a)
@@ -85,7 +101,7 @@ def test_dagger_round(tmp_path, cut_bundled_dataset, batch_invariant):
     finally:
         sim.close()
     assert kept == summary["kept"] > 0 and contacts == summary["kept_contact"]
-    assert summary["visited_contact"] > 0          # the bundled planner collides within 40 steps here
+    assert summary["visited_contact"] > 0          # the untrained planner collides within 40 steps here
     assert contacts > 0                            # and states after a collision are among the labelled
 
     # the training-sample builder reads round 1

@@ -15,10 +15,9 @@ from floverse_lite.models.checkpoint import load_checkpoint
 from floverse_lite.models.device import resolve_device, to_cpu
 from floverse_lite.models.planner import PlannerConfig
 from floverse_lite.models.policy import PlannerPolicy, Task
-from floverse_lite.samples import SAMPLES_DIR
+from floverse_lite.samples import REFINER_CHECKPOINT, SAMPLES_DIR, THREEDIFF_CHECKPOINT
 from floverse_lite.train.trainer import TrainConfig, read_log, train
 
-CKPT = SAMPLES_DIR / "planner_lite_route.pt"
 DATA = SAMPLES_DIR / "dataset"
 TINY = dict(width=4, feat_dim=16, d_model=16, attn_heads=2, attn_layers=1, cond_dim=32, down_dims=(8, 16),
             image_size=16, plan_size=16)
@@ -101,6 +100,11 @@ def plan():
     return FloorPlan.load(SAMPLES_DIR / "dataset" / "scenes" / "apartment_0000" / "floorplan_0.png")
 
 
+def _bundled(device):
+    """The bundled ThreeDiff with the bundled refiner, on `device`."""
+    return PlannerPolicy.load(THREEDIFF_CHECKPOINT, refiner=REFINER_CHECKPOINT, device=device)
+
+
 def _step(policy, plan, B=2, n=4):
     """B episodes' first step: (B, n, 16, 2) float64 from the same frames and seeds."""
     goal = plan.pixel_to_world(np.array(plan.image.shape) / 2)
@@ -113,19 +117,19 @@ def _step(policy, plan, B=2, n=4):
 
 
 def test_a_policy_step_on_an_explicit_cpu_device(plan):
-    policy = PlannerPolicy.load(CKPT, device="cpu")
+    policy = _bundled("cpu")
     assert policy.device == torch.device("cpu") and policy.refiner is not None
     out, states = _step(policy, plan)
     assert out.dtype == np.float64 and out.shape == (2, 4, 16, 2) and np.isfinite(out).all()
     assert policy.sdf(states[0]).values.device.type == "cpu"
-    same, _ = _step(PlannerPolicy.load(CKPT, device="auto" if not torch.cuda.is_available() else "cpu"), plan)
+    same, _ = _step(_bundled("auto" if not torch.cuda.is_available() else "cpu"), plan)
     np.testing.assert_array_equal(out, same)
 
 
 def test_the_denoising_passes_run_on_another_device_with_cpu_noise():
     """The U-Net passes of planner and refiner on the "meta" device (shapes only, no numbers): every tensor they
     make follows the condition's device, the noise is drawn by the CPU generators and moved."""
-    policy = PlannerPolicy.load(CKPT, device="meta")
+    policy = _bundled("meta")
     cond = torch.zeros(2, policy.config.cond_dim, device="meta")                      # (B, C)
     gens = [torch.Generator().manual_seed(b) for b in range(2)]
     out = policy.model.sample_actions_batch(cond, 4, gens)                              # (B, n, 16, 2)
@@ -147,8 +151,8 @@ def no_tf32(monkeypatch):
 
 @needs_cuda
 def test_a_policy_step_on_cuda_equals_the_cpu_within_fp32_rounding(plan, no_tf32):
-    cpu, _ = _step(PlannerPolicy.load(CKPT, device="cpu"), plan)
-    gpu_policy = PlannerPolicy.load(CKPT, device="cuda")
+    cpu, _ = _step(_bundled("cpu"), plan)
+    gpu_policy = _bundled("cuda")
     assert next(gpu_policy.model.parameters()).is_cuda and next(gpu_policy.refiner.parameters()).is_cuda
     gpu, states = _step(gpu_policy, plan)
     assert gpu.dtype == np.float64

@@ -278,7 +278,7 @@ def test_collect_takes_its_dataset_json_back(tmp_path, capsys):
 def test_dagger_takes_its_round_json_back(tmp_path, cut_bundled_dataset, capsys):
     """`dagger --config DATA/dagger_K.json` runs the round with its settings (into a fresh copy of the dataset:
     the same round file); the options given override it, and a file of another command is refused."""
-    scenes, planner = SAMPLES_DIR / "scenes", SAMPLES_DIR / "planner_lite_route.pt"
+    scenes, planner = SAMPLES_DIR / "scenes", SAMPLES_DIR / "threediff.pt"
     first, again = cut_bundled_dataset(tmp_path / "first"), cut_bundled_dataset(tmp_path / "again")
     how = ["--scenes", str(scenes), "--batch", "2", "--episodes-per-scene", "1"]
     assert main(["dagger", "--data", str(first), "--checkpoint", str(planner), "--round", "1", "--per-episode", "3",

@@ -18,8 +18,13 @@ DATA = SAMPLES_DIR / "dataset"
 
 @pytest.fixture(scope="module")
 def setup():
+    """The lite planner of `PlannerConfig.lite()` (route view, a history of two RGB-D frames 8 waypoints apart,
+    48 px), random weights: the inputs are what is compared, and every one of them reaches the condition."""
+    from floverse_lite.models.planner import PlannerConfig, ThreeDiffPlanner
+
     torch.manual_seed(0)
-    policy = PlannerPolicy.load(SAMPLES_DIR / "planner_lite_route.pt")
+    policy = PlannerPolicy(ThreeDiffPlanner(PlannerConfig.lite()))
+    assert (policy.config.plan_view, policy.config.history, policy.config.image_size) == ("route", 2, 48)
     line = (DATA / "scenes" / "apartment_0000" / "episodes.jsonl").read_text().splitlines()[0]
     ep = Episode.from_json(json.loads(line))
     samples = PlannerSamples(DATA, ["apartment_0000"], policy.config, max_episodes=1)

@@ -47,7 +47,8 @@ def test_classical_agents_give_the_records_of_the_code_before_the_generator_prot
 
 
 @pytest.mark.parametrize("how", ["mean", "seen"])
-def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_path, how, batch_invariant):
+def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_path, how, batch_invariant,
+                                                                   refined_threediff):
     """Each episode's records do not depend on its batch mates; "seen" keeps one obstacle grid per episode.
 
     Bit for bit on one machine only, one whose U-Net kernels round an episode's 30 rows alone as among its mates'
@@ -56,7 +57,7 @@ def test_learned_records_with_batch_b_equal_one_episode_at_a_time(scenes, tmp_pa
     and the run's settings are compared there."""
     from floverse_lite.evaluation.learned import learned_factory
 
-    factory = learned_factory(SAMPLES_DIR / "planner_lite_route.pt")
+    factory = learned_factory(refined_threediff)                   # the bundled ThreeDiff with the refiner inside
     cfg = EvalConfig(episodes_per_scene=3, resolution=32, protocol=ProtocolConfig(max_steps=40, aggregation=how))
     evaluate(factory, scenes, tmp_path / "b1", cfg, progress=False, batch=1)
     evaluate(factory, scenes, tmp_path / "b2", cfg, progress=False, batch=2)     # a slot is refilled
@@ -129,7 +130,8 @@ def test_a_start_against_a_wall_is_drawn_again_or_recorded_as_not_made(scenes, t
 
 
 @pytest.mark.parametrize("agent", ["straight", "learned"])
-def test_a_redrawn_episode_replays_to_the_record_evaluate_wrote(scenes, tmp_path, monkeypatch, agent):
+def test_a_redrawn_episode_replays_to_the_record_evaluate_wrote(scenes, tmp_path, monkeypatch, agent,
+                                                                refined_threediff):
     """evaluate and replay_episode set episodes up alike (`episodes.prepare_episodes`): the episode drawn again
     after the simulator refused its first draw replays to its record (all but the wall time `seconds`)."""
     from floverse_lite.evaluation.learned import learned_factory
@@ -137,7 +139,7 @@ def test_a_redrawn_episode_replays_to_the_record_evaluate_wrote(scenes, tmp_path
     wall = _wall_start(scenes)
     _first_draw_against_the_wall(monkeypatch, wall)
     if agent == "learned":
-        agent = learned_factory(SAMPLES_DIR / "planner_lite_route.pt")
+        agent = learned_factory(refined_threediff)
     cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=30))
     evaluate(agent, scenes, tmp_path / "out", cfg, progress=False)
     recs = {r["episode_id"]: r for r in read_records(tmp_path / "out" / "episodes.jsonl")}

@@ -14,9 +14,9 @@ from floverse_lite.evaluation.learned import learned_factory
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import EvalConfig, evaluate, read_records, write_summary
 from floverse_lite.provenance import RunMismatch
-from floverse_lite.samples import SAMPLES_DIR
+from floverse_lite.samples import SAMPLES_DIR, THREEDIFF_CHECKPOINT, THREEDIFF_WO_F_CHECKPOINT
 
-ROUTE, NONE = SAMPLES_DIR / "planner_lite_route.pt", SAMPLES_DIR / "planner_lite_none.pt"
+ROUTE, NONE = THREEDIFF_CHECKPOINT, THREEDIFF_WO_F_CHECKPOINT    # two planners of different sizes (plan view, none)
 CFG = EvalConfig(episodes_per_scene=1, resolution=32)                       # one episode per scene
 LEARNED = EvalConfig(episodes_per_scene=1, resolution=32, protocol=ProtocolConfig(n_samples=2, max_steps=5))
 FULL = SAMPLES_DIR / "results" / "full" / "eval"
@@ -181,7 +181,7 @@ def test_a_failed_first_run_does_not_block_the_corrected_one(tmp_path, scenes):
     # the corrected command: another file, other settings, another agent name; all run
     s = evaluate(learned_factory(ROUTE), scenes, out, EvalConfig(episodes_per_scene=1, resolution=32, seed=3,
                                                                  protocol=LEARNED.protocol), progress=False)
-    assert s["episodes"] == 1 and s["agent"] == "planner_lite_route"
+    assert s["episodes"] == 1 and s["agent"] == "threediff"
 
 
 def test_retraining_into_the_same_file_is_evaluated_with_the_new_weights(tmp_path, scenes):

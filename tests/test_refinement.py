@@ -6,7 +6,7 @@ import torch
 from floverse_lite.evaluation.refinement import (SceneEpisodes, coarse_and_refined, collision_cause,
                                                  expert_clearance, first_collision, local_map_picture, summarise)
 from floverse_lite.models.bev import BEVGrid
-from floverse_lite.samples import PLANNER_CHECKPOINT, REFINER_CHECKPOINT, SAMPLES_DIR, load_sample_scene
+from floverse_lite.samples import REFINER_CHECKPOINT, SAMPLES_DIR, THREEDIFF_CHECKPOINT, load_sample_scene
 from floverse_lite.sim.simulator import SimConfig, Simulator
 
 SCENE = "apartment_0012"
@@ -93,7 +93,7 @@ def test_coarse_and_refined_shapes_and_expert_clearance(data):
     from floverse_lite.models.policy import PlannerPolicy
     from floverse_lite.train.refiner import load_refiner
 
-    policy = PlannerPolicy.load(PLANNER_CHECKPOINT, refiner=REFINER_CHECKPOINT)
+    policy = PlannerPolicy.load(THREEDIFF_CHECKPOINT, refiner=REFINER_CHECKPOINT)
     ep = data.episodes[0]
     pose, coarse, refined, local = coarse_and_refined(policy, data, ep, 8, 3, torch.Generator().manual_seed(0))
     assert np.allclose(pose, data.poses(ep)[8])

@@ -9,16 +9,18 @@ median time of one call divided by B: the cost of one inference step per episode
 CPU time (one thread: the wall time it would take with a core to itself, what a shared 2-core machine
 cannot give) and as wall time.
 
-Default: the bundled planner data_samples/planner_lite_route.pt (refiner inside, two U-Net blocks
-per level), then the same planner with a refiner of the default `RefinerConfig()` (one block per level, what
-`train --refiner` trains; random weights, which cost what trained ones do); a point goal with the route view on a bundled floor plan. Targets: at batch 8,
+Default: the bundled ThreeDiff data_samples/threediff.pt (`samples.THREEDIFF_CHECKPOINT`) with the bundled
+refiner data_samples/checkpoints/refiner.pt attached (two U-Net blocks per level; `--refiner` names another, `none`
+times the planner alone), then the same planner with a refiner of the default `RefinerConfig()` (one block per
+level, what `train --refiner` trains; random weights, which cost what trained ones do); a point goal on a bundled
+floor plan. Targets: at batch 8,
 at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
 `--sizes lite,paper` times random-weight planners of those model sizes instead (no refiner).
 
 `--sampler ddim --denoise-steps 3` (and `--samples N`) times that setting beside the paper's preset
 (30 samples x 10 DDPM steps) in the same run, planner and refiner both sampling with it.
 
-Run: python -m floverse_lite.bench planner [--batches 1,8,16] [--samples 30] [--sampler ddpm] [--denoise-steps K]
+Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16] [--samples 30] [--sampler ddpm] [--denoise-steps K]
      [--repeats 5] [--threads 1] [--device auto]
 """
 from __future__ import annotations
@@ -62,7 +64,11 @@ def time_batch(policy, task, pose, B: int, n: int, repeats: int, refine: bool, r
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="floverse_lite.bench planner", description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", default=None, help="planner checkpoint (default the bundled route planner)")
+    ap.add_argument("--checkpoint", default=None,
+                    help="planner checkpoint (default: the bundled ThreeDiff, data_samples/threediff.pt)")
+    ap.add_argument("--refiner", default=None, metavar="FILE",
+                    help="refiner checkpoint attached to the planner, or none: the planner alone (default: the "
+                         "checkpoint's own refiner, else the bundled data_samples/checkpoints/refiner.pt)")
     ap.add_argument("--sizes", default=None,
                     help="time random-weight planners of these model sizes instead, e.g. lite,paper (default: the "
                          "bundled planner)")
@@ -89,7 +95,7 @@ def main(argv=None) -> None:
     from ..models.device import resolve_device
     from ..models.refiner import RefinerConfig, TrajectoryRefiner
     from ..sim.episode import Task
-    from ..samples import SAMPLES_DIR
+    from ..samples import REFINER_CHECKPOINT, SAMPLES_DIR, THREEDIFF_CHECKPOINT
 
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
@@ -101,8 +107,13 @@ def main(argv=None) -> None:
         policies = [(n, PlannerPolicy(ThreeDiffPlanner(PlannerConfig.named(n)), device))
                     for n in args.sizes.split(",")]
     else:
-        ckpt = args.checkpoint or SAMPLES_DIR / "planner_lite_route.pt"
-        policies = [(str(ckpt), PlannerPolicy.load(ckpt, device=device))]
+        ckpt = args.checkpoint or THREEDIFF_CHECKPOINT
+        policy = PlannerPolicy.load(ckpt, device=device)
+        if args.refiner == "none":
+            policy.refiner = None
+        elif args.refiner or policy.refiner is None:
+            policy = PlannerPolicy.load(ckpt, device=device, refiner=args.refiner or REFINER_CHECKPOINT)
+        policies = [(str(ckpt), policy)]
         if policies[0][1].refiner is not None and policies[0][1].refiner.config != RefinerConfig():
             # the same planner with the refiner `train --refiner` makes (RefinerConfig(): one block per
             # level); random weights cost what trained ones do

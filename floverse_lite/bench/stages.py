@@ -3,6 +3,9 @@ reports 0.18 s per step on an RTX 4090, about 0.09 s for each of its two stages)
 
     python -m floverse_lite.bench stages [--repeats 20] [--samples 30] [--threads 1]
 
+It times the bundled ThreeDiff (data_samples/threediff.pt) with the bundled refiner
+(data_samples/checkpoints/refiner.pt) attached, so that the refine stage is the paper's.
+
 One inference, in the order the evaluator runs it (`evaluation.learned.LearnedAgent.act`, `protocol.run_episode`):
 
 - encode: the new RGB-D frame's encoders and the condition (`PlannerPolicy.conditions`, then `observe`);
@@ -82,7 +85,8 @@ def time_stages(policy, task, env, episode, repeats: int = 20, n: int = 30, exec
 
 
 def setup(scene_name: str = "apartment_0003", size: int = 96, seed: int = 0):
-    """(policy, task, env, episode, maps): the bundled planner with its refiner and a point-goal episode of a
+    """(policy, task, env, episode, maps): the bundled ThreeDiff (data_samples/threediff.pt) with the bundled
+    refiner (data_samples/checkpoints/refiner.pt) and a point-goal episode of a
     bundled apartment under the protocol (`size` x `size` frames, no segmentation), with its task."""
     from .. import samples
     from ..data.episodes import LevelMaps
@@ -99,12 +103,14 @@ def setup(scene_name: str = "apartment_0003", size: int = 96, seed: int = 0):
     except BaseException:
         setup.close()
         raise
-    policy = PlannerPolicy.load(samples.PLANNER_CHECKPOINT, refiner=samples.REFINER_CHECKPOINT)
+    policy = PlannerPolicy.load(samples.THREEDIFF_CHECKPOINT, refiner=samples.REFINER_CHECKPOINT)
     return policy, task, env, ep, setup.level_maps[0]
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench stages", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m floverse_lite.bench stages", description=__doc__.split("\n\n")[0],
+                                 epilog="It times the bundled ThreeDiff, data_samples/threediff.pt, with the bundled "
+                                        "refiner data_samples/checkpoints/refiner.pt attached.")
     ap.add_argument("--repeats", type=int, default=20,
                     help="timed inferences; the median is reported (default %(default)s)")
     ap.add_argument("--samples", type=int, default=30,

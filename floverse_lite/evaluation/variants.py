@@ -15,7 +15,7 @@ Evaluation folders that are not trained variants (the kit's other rows) have tit
 that evaluate a variant under other evaluation settings are a `Row` in ROWS (the variant, and the
 `ProtocolConfig` fields it changes), and a label NAME-no-refiner is NAME's planner without its refiner
 (Table 6). `checkpoint_name(path)` says which
-variant a checkpoint file is (the bundled planners of data_samples/ are named in BUNDLED).
+variant a checkpoint file is (BUNDLED names the bundled planners of data_samples/ and the first recipe's files).
 """
 from __future__ import annotations
 
@@ -140,9 +140,10 @@ EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample"
               "threediff-seen": "ThreeDiff, seen-obstacle check",
               "threediff_wo_f-seen": "ThreeDiff w/o F, seen-obstacle check",
               "threediff_r1": "ThreeDiff, first recipe", "threediff_r1_wo_f": "ThreeDiff w/o F, first recipe"}
-# the bundled planners of data_samples/ (what `reproduce --quick` evaluates) and the variants they are: the second
-# recipe's ThreeDiff and w/o F, and the first recipe's (README, "The second recipe"; in data_samples/results/eval/
-# the first recipe's own tables name its planners threediff and threediff_wo_f, as they were made)
+# checkpoint file stems and the variants they are: the bundled planners of data_samples/ (what `reproduce --quick`
+# evaluates), the second recipe's ThreeDiff and w/o F, and the file names of the first recipe's planners, which are
+# not bundled (data_samples/README.md has their commands; in data_samples/results/eval/ the first recipe's own tables
+# name its planners threediff and threediff_wo_f, as they were made)
 BUNDLED = {"threediff": "threediff", "threediff_wo_f": "threediff_wo_f", "planner_lite_route": "threediff_r1",
            "planner_lite_none": "threediff_r1_wo_f"}
 

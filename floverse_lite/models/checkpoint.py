@@ -21,6 +21,7 @@ and a refiner checkpoint (`train-refiner`, or embedded under "refiner")
     peek(path)                    CheckpointInfo(kind, config, has_refiner, step), building no network
     load_planner(path)            (planner with its EMA weights, the refiner stored with it or None)
     load_refiner(path)            (refiner, its dict) from a refiner checkpoint or a planner one holding it
+    with_refiner(planner, refiner, dst)   a copy of a planner checkpoint with a refiner stored inside
 
 A refiner file may carry its kind under "kind" instead of the tag key; it loads the same.
 """
@@ -198,6 +199,28 @@ def load_refiner(path, device="cpu") -> tuple[TrajectoryRefiner, dict]:
     else:
         source = str(path)
     return refiner_from_state(state, source).to(device), state
+
+
+def with_refiner(planner, refiner, dst) -> Path:
+    """Write `dst`: the planner checkpoint `planner` with the refiner of `refiner` (a refiner checkpoint, or a
+    planner checkpoint holding one) stored inside under "refiner", so that `PlannerPolicy.load(dst)` and
+    `evaluate --agent dst` refine with no extra argument. The planner's weights, config and training record are
+    copied as they are; the two networks must plan the same horizon (CheckpointError otherwise).
+
+        with_refiner(samples.THREEDIFF_CHECKPOINT, samples.REFINER_CHECKPOINT, "threediff_refined.pt")
+    """
+    state = load(planner, expect=PLANNER)
+    ref = load(refiner, expect=None)
+    if kind_of(ref) == PLANNER:
+        if not isinstance(ref.get("refiner"), dict):
+            raise CheckpointError(f"{refiner} is a planner checkpoint without a refiner; not a refiner checkpoint")
+        ref = ref["refiner"]
+    ref = {**{k: v for k, v in ref.items() if k != _LEGACY_TAG}, TAG: REFINER}
+    refiner_from_state(ref, str(refiner))                                # readable: config and weights fit
+    ph, rh = int(state["config"].get("horizon", 16)), int(ref["config"].get("horizon", 16))
+    if ph != rh:
+        raise CheckpointError(f"{refiner} refines {rh}-waypoint plans; the planner {planner} plans {ph}")
+    return save(dst, {**state, "refiner": ref}, PLANNER)
 
 
 # second names of save, load and strip, for planner checkpoints (notebook 07 uses them)

@@ -1,6 +1,6 @@
 """`PlannerPolicy`: a trained ThreeDiff planner that the evaluator drives (paper §5.1, §6; CONTRACT).
 
-    policy = PlannerPolicy.load("data_samples/planner_lite_route.pt")
+    policy = PlannerPolicy.load("data_samples/threediff.pt")        # samples.THREEDIFF_CHECKPOINT
     states = [policy.reset(Task("point", plan, goal_xy=goal)) for goal in goals]            # B episodes
     wps = policy.sample_batch(states, [(obs["rgb"], obs["depth"], obs["pose"]) for obs in views], n=30,
                               generators=[torch.Generator().manual_seed(b) for b in range(len(states))])
