@@ -93,6 +93,15 @@ def test_expert_replay_succeeds(env, goal_type):
     assert l < ep.geodesic_distance - 0.5 and l < info["path_length"] < ep.geodesic_distance
     assert info["spl"] == pytest.approx(l / info["path_length"]) and 0.7 < info["spl"] < 0.95
     assert np.allclose(obs["pose"][:2], env.pose[:2], atol=1e-4) and len(env.path_xy) > 1
+    # the ended episode as a metrics record (env steps: one action of K waypoints each)
+    from floverse_lite.evaluation.metrics import summarize
+
+    r = env.record()
+    assert r == {"episode_id": ep.episode_id, "goal_type": goal_type, "success": True, "spl": info["spl"],
+                 "collisions": info["collisions"], "steps": info["steps"], "path_length": info["path_length"],
+                 "failure": ""}
+    assert r["steps"] <= -(-(len(poses) - 1) // K)                # at most one action per K expert waypoints
+    assert summarize([r])["sr"] == 1.0 and summarize([r])["spl"] == pytest.approx(info["spl"])
 
 
 def wall_direction(env, xy) -> float:
@@ -125,6 +134,8 @@ def test_collision_stops_the_agent_and_too_many_terminate():
         obs, reward, terminated, truncated, info = env.step(action)
         assert info["collisions"] == k
     assert terminated and not info["success"] and info["spl"] == 0.0   # 3 > max_collisions = 2: failure
+    r = env.record()
+    assert (r["success"], r["spl"], r["collisions"], r["steps"], r["failure"]) == (False, 0.0, 3, 3, "collisions")
     with pytest.raises(EpisodeError, match="is over"):
         env.step(action)
     env.close()

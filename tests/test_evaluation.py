@@ -477,6 +477,28 @@ def test_learned_adapter_samples_n_seeds_per_episode_and_aggregates():
 # ----------------------------------------------------------------------------- the runner
 
 
+def test_run_episodes_gives_the_records_evaluate_writes_for_that_scene(tmp_path):
+    """`run_episodes` runs episodes of one scene folder in memory: the records `evaluate` writes for them."""
+    import shutil
+
+    from floverse_lite.evaluation.runner import EvalConfig, evaluate, read_records, run_episodes
+    from floverse_lite.samples import sample_scene_dir
+
+    scenes = tmp_path / "scenes"
+    shutil.copytree(sample_scene_dir("apartment_0003"), scenes / "apartment_0003")
+    cfg = EvalConfig(episodes_per_scene=3, resolution=32, protocol=ProtocolConfig(max_steps=60))
+    evaluate("astar-plan", scenes, tmp_path / "out", cfg, progress=False)
+    written = read_records(tmp_path / "out" / "episodes.jsonl")
+    got = run_episodes("astar-plan", scenes / "apartment_0003", [2, 0], cfg)
+    drop = lambda r: {k: v for k, v in r.items() if k != "seconds"}  # noqa: E731
+    by_id = {r["episode_id"]: drop(r) for r in written}
+    assert [r["episode_id"] for r in got] == ["apartment_0003_0000_point", "apartment_0003_0002_point"]
+    assert [drop(r) for r in got] == [by_id[r["episode_id"]] for r in got]
+    assert not list(scenes.rglob("*.jsonl"))
+    with pytest.raises(ValueError, match="agent"):
+        run_episodes("astar-planner", scenes / "apartment_0003", [0], cfg)
+
+
 def test_evaluate_writes_resumes_refuses_other_settings_and_shards(tmp_path):
     import json
     import shutil

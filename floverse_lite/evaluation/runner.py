@@ -33,6 +33,9 @@
    differ. A folder without records is fresh (a run that failed before its first record
    never blocks the next). A line cut by a kill is dropped and its episode rerun.
 
+`run_episodes(agent, scene_dir, indices, config)` runs some episodes of one scene in this process and
+returns their records without writing a folder (for a quick look, and the library's recipes).
+
 The agent is a baseline name (`baselines.BASELINES`) or a callable
 `factory(maps, camera, config) -> Agent` (a learned checkpoint goes through
 `floverse_lite.evaluation.learned`, which provides one).
@@ -246,6 +249,25 @@ def run_job(job) -> tuple[list[dict], list[dict]]:
         for setup in setups:
             setup.close()
     return [r for _, r in sorted(records, key=lambda kr: kr[0])], failures
+
+
+def run_episodes(agent, scene_dir, indices, eval_config: EvalConfig | None = None, batch: int = 1,
+                 label: str | None = None) -> list[dict]:
+    """Episodes `indices` of one scene folder run in this process; their records, in memory (nothing written).
+
+    The episodes `evaluate` would run for that scene (episode k: level k mod levels, goal type
+    `goal_types[k mod len]`, drawn and checked as `episodes.prepare_episodes` does), with the same agent
+    argument: a baseline name or a `factory(maps, camera, config)` such as `learned.learned_factory(path)`.
+    batch: episodes a learned agent runs in lock-step (the same records as one at a time on one machine).
+    Returns the records `protocol.record` writes (fractions, metres; `steps` counts executed waypoints), for
+    `metrics.summarize` and `metrics.paired`; an episode that could not be drawn is left out.
+    """
+    if isinstance(agent, str) and agent not in BASELINES:
+        raise validate.unknown_name("agent", agent, BASELINES, "(the baselines) or give a checkpoint file")
+    cfg = eval_config or EvalConfig()
+    name = label or (agent if isinstance(agent, str) else getattr(agent, "label", "agent"))
+    records, _ = run_job(([(str(scene_dir), list(indices))], agent, name, cfg, max(1, int(batch))))
+    return records
 
 
 def make_agent_for(agent, maps, camera, cfg):

@@ -159,7 +159,8 @@ class FloVerseEnv(gym.Env):
         docstring), every coordinate in [-max_step_distance, max_step_distance].
     info: collisions (so far), collided (this step), distance_to_goal (m, Euclidean, to the
         nearest success position), success, steps, path_length (m walked), episode_id,
-        goal_type, and "spl" on the step that ends the episode.
+        goal_type, and "spl" on the step that ends the episode. `record()` gives the ended episode as a
+        record `evaluation.metrics.summarize` reads.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -421,6 +422,19 @@ class FloVerseEnv(gym.Env):
         """Success weighted by path length, S * l / max(p, l) (Anderson et al. 2018; §6), so far; l is
         `spl_reference()`, the evaluator's (0 without computing l when the agent has not succeeded)."""
         return spl(True, self.spl_reference(), self.path_length) if self._success else 0.0
+
+    def record(self) -> dict:
+        """The episode so far as a record that `evaluation.metrics.summarize` reads: episode_id, goal_type,
+        success (bool), spl (in [0, 1], 0 until success), collisions, steps (this env's steps: one action of
+        `waypoints_per_action` waypoints each; the evaluator's records count single waypoints), path_length
+        (metres walked) and failure ("" on success, "collisions" past `max_collisions`, "steps" otherwise).
+        Call it when the episode has ended (terminated or truncated)."""
+        if self.episode is None:
+            raise EpisodeError("record() was called before reset(); call reset() to start an episode")
+        failure = "" if self._success else ("collisions" if self.collisions > self.max_collisions else "steps")
+        return {"episode_id": self.episode.episode_id, "goal_type": self.episode.goal_type,
+                "success": bool(self._success), "spl": float(self.spl()), "collisions": int(self.collisions),
+                "steps": int(self.steps), "path_length": float(self.path_length), "failure": failure}
 
     def _observation(self) -> dict:
         v = self._view
