@@ -387,3 +387,50 @@ def plot_sweeps(curves: dict, units: dict, panel_width: float = 2.9):
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
+
+
+# ---------------------------------------------------------------- notebook 06: planner samples on the plan
+def plot_planner_samples_on_plan(ax, policy, floor_plan, episode, arrays, goal_xy=None, title: str = "",
+                                 n: int = 30, stops: int = 3, seed: int = 0, horizon: int = 16) -> float:
+    """Draw a planner's samples at `stops` points of a recorded episode on its floor plan; returns the mean
+    distance (m) from the samples' end points to where the expert is `horizon` waypoints later.
+
+    policy: a `models.policy.PlannerPolicy`; floor_plan: the level's `FloorPlan`; episode: its `Episode`;
+    arrays: the episode's `load_episode_npz` dict (poses (N, 3) world, rgb, depth in mm, goal_rgb if any);
+    goal_xy: (2,) world goal given to the planner, or None (object and image goals as ThreeDiff is
+    evaluated). At each stop the policy starts afresh and is first shown the frame `history_stride`
+    waypoints back (its walked path), then samples n trajectories (agent frame, drawn in world metres).
+    Draws the plan (walls black), the expert path (dashed), the route the plan view computes (blue, only
+    with a goal position), the samples (orange), the agent (red dots) and the goal (green star).
+    """
+    from .geometry.frames import to_world_frame
+    from .models.policy import Task
+    import torch
+
+    P = arrays["poses"].astype(float)
+    depth = arrays["depth"] / 1000.0
+    task = Task(episode.goal_type, floor_plan, goal_xy=goal_xy, category=episode.category or None,
+                goal_image=arrays.get("goal_rgb"))
+    (x0, y1), (H, W), r = floor_plan.frame.origin, floor_plan.image.shape, floor_plan.frame.resolution
+    ax.imshow(floor_plan.image, cmap="gray", extent=[x0, x0 + W * r, y1 - H * r, y1])
+    ax.plot(P[:, 0], P[:, 1], "k--", lw=1, label="expert path")
+    g = torch.Generator().manual_seed(seed)
+    errors, back = [], policy.config.history_stride
+    for j, i in enumerate(np.linspace(back, len(P) - horizon - 1, stops).astype(int)):
+        state = policy.reset(task)
+        if j == 0 and state.route is not None:
+            route = state.route.path(P[0, :2], lookahead=50.0)
+            ax.plot(route[:, 0], route[:, 1], "-", color="tab:blue", lw=1.2, label="route (plan only)")
+        _, feats = policy.conditions([state], [(arrays["rgb"][i - back], depth[i - back], P[i - back])])
+        policy.observe(state, feats[0], P[i - back], depth[i - back])
+        w = policy.sample(state, arrays["rgb"][i], depth[i], P[i], n, g)             # (n, T, 2) agent frame
+        for k, s in enumerate(w):
+            s_w = to_world_frame(s, P[i])                                            # (T, 2) world m
+            ax.plot(s_w[:, 0], s_w[:, 1], "-", color="tab:orange", lw=0.6, alpha=0.5,
+                    label=f"{n} samples" if j == k == 0 else None)
+        errors.append(np.linalg.norm(to_world_frame(w[:, -1], P[i]) - P[i + horizon, :2], axis=1).mean())
+        ax.plot(*P[i, :2], "o", color="tab:red", ms=5, label="agent" if j == 0 else None)
+    ax.plot(*np.asarray(episode.goal)[:2], "*", color="tab:green", ms=14, label="goal")
+    ax.set_title(f"{title}\nend points {np.mean(errors):.2f} m from the expert's", fontsize=9)
+    ax.set_aspect("equal")
+    return float(np.mean(errors))
