@@ -434,3 +434,60 @@ def plot_planner_samples_on_plan(ax, policy, floor_plan, episode, arrays, goal_x
     ax.set_title(f"{title}\nend points {np.mean(errors):.2f} m from the expert's", fontsize=9)
     ax.set_aspect("equal")
     return float(np.mean(errors))
+
+
+# ---------------------------------------------------------------- notebook 07: training curves, recipe search
+def plot_training_curves(rows, title: str = "", straight: float | None = None):
+    """A training log's curves: training and held-out epsilon-MSE (log scale, plain tick labels) and the held-out
+    cosine between a sampled and the expert trajectory. rows: `train.trainer.read_log` dicts; straight: a
+    reference cosine drawn dashed (e.g. going straight ahead at the expert's pace). Returns the figure."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import LogLocator, NullFormatter, StrMethodFormatter
+
+    step = [r["step"] for r in rows]
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.2))
+    axs[0].plot(step, [r["loss"] for r in rows], ".-", label="training (raw weights, mean since last row)")
+    axs[0].plot(step, [r["heldout_loss"] for r in rows], ".-", label="held out (EMA weights, fixed draw)")
+    axs[0].set_yscale("log")
+    axs[0].yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 1.5, 2.0, 3.0, 5.0, 7.0), numticks=30))
+    axs[0].yaxis.set_major_formatter(StrMethodFormatter("{x:g}"))
+    axs[0].yaxis.set_minor_formatter(NullFormatter())
+    axs[0].set_xlabel("step"); axs[0].set_ylabel("epsilon MSE (log scale)"); axs[0].legend(fontsize=8)
+    axs[0].grid(alpha=0.3, which="major")
+    axs[1].plot(step, [r["heldout_cosine"] for r in rows], ".-", color="tab:green", label="sampled vs expert")
+    if straight is not None:
+        axs[1].axhline(straight, color="grey", ls="--", lw=1, label="straight ahead at 0.1 m/step vs expert")
+    axs[1].set_xlabel("step"); axs[1].set_ylabel("held-out cosine"); axs[1].set_ylim(-0.2, 1.0)
+    axs[1].legend(fontsize=8, loc="lower right"); axs[1].grid(alpha=0.3)
+    fig.suptitle(title); fig.tight_layout()
+    return fig
+
+
+def plot_recipe_intervals(rows: dict, names: list, highlight: str | None = None,
+                          goals=(("point", "PointNav"), ("object", "ObjectNav"), ("image", "ImageNav"))):
+    """SR (%) with its 95 % Wilson interval of each development run, one row per run and a panel per goal type.
+
+    rows: {name: `evaluation.development.recipe_row(...)`}; names: the rows in order (top first); highlight:
+    the row drawn red. A goal type a run did not evaluate is left empty in its panel. Returns the figure."""
+    import matplotlib.pyplot as plt
+
+    from .evaluation.metrics import wilson_interval
+
+    fig, axs = plt.subplots(1, len(goals), figsize=(13, 0.32 * len(names) + 1.2), sharey=True)
+    for ax, (goal, heading) in zip(np.atleast_1d(axs), goals):
+        for j, n in enumerate(names):
+            rs = [r for r in rows[n]["records"] if r["goal_type"] == goal]
+            if not rs:
+                continue
+            k = sum(r["success"] for r in rs)
+            lo, hi = wilson_interval(k, len(rs))
+            sr = k / len(rs)
+            ax.errorbar(100 * sr, j, xerr=[[100 * (sr - lo)], [100 * (hi - sr)]], fmt="o", capsize=3,
+                        color="tab:red" if n == highlight else "tab:blue")
+        ax.set_xlim(0, 100); ax.set_xlabel("SR (%), 95% interval"); ax.set_title(f"{heading}, development apartments")
+        ax.grid(axis="x", alpha=0.3)
+    first = np.atleast_1d(axs)[0]
+    first.set_yticks(range(len(names)), names, fontsize=8)
+    first.invert_yaxis()
+    fig.tight_layout()
+    return fig
