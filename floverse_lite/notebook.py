@@ -56,3 +56,26 @@ def _inline_plots() -> None:
     ip = get_ipython()
     if ip is not None and getattr(ip, "kernel", None) is not None:
         ip.run_line_magic("matplotlib", "inline")
+
+
+def median_call_seconds(fn, n: int):
+    """(median wall seconds of n calls of fn(), the last call's return value): for the timing cells of
+    notebook 11, whose figures depend on the machine and its load (print them rounded, or as ratios)."""
+    import time
+
+    import numpy as np
+
+    times, out = [], None
+    for _ in range(n):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), out
+
+
+def rounded_ms(seconds: float) -> str:
+    """A time as '≈ N ms' with two significant figures (one below 1 ms): how notebook 11 prints timings."""
+    ms = 1e3 * float(seconds)
+    if ms < 1:
+        return f"≈ {ms:.1f} ms"
+    return f"≈ {float(f'{ms:.2g}'):g} ms"
