@@ -546,3 +546,107 @@ def plot_agent_frame(ax, pose, length: float = 0.35):
     ax.arrow(x, y, length * np.cos(yaw), length * np.sin(yaw), color="tab:red", width=0.02, zorder=6)
     ax.arrow(x, y, -length * np.sin(yaw), length * np.cos(yaw), color="tab:green", width=0.02, zorder=6)
     return ax
+
+
+# ---------------------------------------------------------------- notebook 06: planner samples on the plan
+def plot_planner_samples_on_plan(ax, policy, floor_plan, episode, arrays, goal_xy=None, title: str = "",
+                                 n: int = 30, stops: int = 3, seed: int = 0, horizon: int = 16) -> float:
+    """Draw a planner's samples at `stops` points of a recorded episode on its floor plan; returns the mean
+    distance (m) from the samples' end points to where the expert is `horizon` waypoints later.
+
+    policy: a `models.policy.PlannerPolicy`; floor_plan: the level's `FloorPlan`; episode: its `Episode`;
+    arrays: the episode's `load_episode_npz` dict (poses (N, 3) world, rgb, depth in mm, goal_rgb if any);
+    goal_xy: (2,) world goal given to the planner, or None (object and image goals as ThreeDiff is
+    evaluated). At each stop the policy starts afresh and is first shown the frame `history_stride`
+    waypoints back (its walked path), then samples n trajectories (agent frame, drawn in world metres).
+    Draws the plan (walls black), the expert path (dashed), the route the plan view computes (blue, only
+    with a goal position), the samples (orange), the agent (red dots) and the goal (green star).
+    """
+    from .geometry.frames import to_world_frame
+    from .models.policy import Task
+    import torch
+
+    P = arrays["poses"].astype(float)
+    depth = arrays["depth"] / 1000.0
+    task = Task(episode.goal_type, floor_plan, goal_xy=goal_xy, category=episode.category or None,
+                goal_image=arrays.get("goal_rgb"))
+    (x0, y1), (H, W), r = floor_plan.frame.origin, floor_plan.image.shape, floor_plan.frame.resolution
+    ax.imshow(floor_plan.image, cmap="gray", extent=[x0, x0 + W * r, y1 - H * r, y1])
+    ax.plot(P[:, 0], P[:, 1], "k--", lw=1, label="expert path")
+    g = torch.Generator().manual_seed(seed)
+    errors, back = [], policy.config.history_stride
+    for j, i in enumerate(np.linspace(back, len(P) - horizon - 1, stops).astype(int)):
+        state = policy.reset(task)
+        if j == 0 and state.route is not None:
+            route = state.route.path(P[0, :2], lookahead=50.0)
+            ax.plot(route[:, 0], route[:, 1], "-", color="tab:blue", lw=1.2, label="route (plan only)")
+        _, feats = policy.conditions([state], [(arrays["rgb"][i - back], depth[i - back], P[i - back])])
+        policy.observe(state, feats[0], P[i - back], depth[i - back])
+        w = policy.sample(state, arrays["rgb"][i], depth[i], P[i], n, g)             # (n, T, 2) agent frame
+        for k, s in enumerate(w):
+            s_w = to_world_frame(s, P[i])                                            # (T, 2) world m
+            ax.plot(s_w[:, 0], s_w[:, 1], "-", color="tab:orange", lw=0.6, alpha=0.5,
+                    label=f"{n} samples" if j == k == 0 else None)
+        errors.append(np.linalg.norm(to_world_frame(w[:, -1], P[i]) - P[i + horizon, :2], axis=1).mean())
+        ax.plot(*P[i, :2], "o", color="tab:red", ms=5, label="agent" if j == 0 else None)
+    ax.plot(*np.asarray(episode.goal)[:2], "*", color="tab:green", ms=14, label="goal")
+    ax.set_title(f"{title}\nend points {np.mean(errors):.2f} m from the expert's", fontsize=9)
+    ax.set_aspect("equal")
+    return float(np.mean(errors))
+
+
+# ---------------------------------------------------------------- notebook 07: training curves, recipe search
+def plot_training_curves(rows, title: str = "", straight: float | None = None):
+    """A training log's curves: training and held-out epsilon-MSE (log scale, plain tick labels) and the held-out
+    cosine between a sampled and the expert trajectory. rows: `train.trainer.read_log` dicts; straight: a
+    reference cosine drawn dashed (e.g. going straight ahead at the expert's pace). Returns the figure."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import LogLocator, NullFormatter, StrMethodFormatter
+
+    step = [r["step"] for r in rows]
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.2))
+    axs[0].plot(step, [r["loss"] for r in rows], ".-", label="training (raw weights, mean since last row)")
+    axs[0].plot(step, [r["heldout_loss"] for r in rows], ".-", label="held out (EMA weights, fixed draw)")
+    axs[0].set_yscale("log")
+    axs[0].yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 1.5, 2.0, 3.0, 5.0, 7.0), numticks=30))
+    axs[0].yaxis.set_major_formatter(StrMethodFormatter("{x:g}"))
+    axs[0].yaxis.set_minor_formatter(NullFormatter())
+    axs[0].set_xlabel("step"); axs[0].set_ylabel("epsilon MSE (log scale)"); axs[0].legend(fontsize=8)
+    axs[0].grid(alpha=0.3, which="major")
+    axs[1].plot(step, [r["heldout_cosine"] for r in rows], ".-", color="tab:green", label="sampled vs expert")
+    if straight is not None:
+        axs[1].axhline(straight, color="grey", ls="--", lw=1, label="straight ahead at 0.1 m/step vs expert")
+    axs[1].set_xlabel("step"); axs[1].set_ylabel("held-out cosine"); axs[1].set_ylim(-0.2, 1.0)
+    axs[1].legend(fontsize=8, loc="lower right"); axs[1].grid(alpha=0.3)
+    fig.suptitle(title); fig.tight_layout()
+    return fig
+
+
+def plot_recipe_intervals(rows: dict, names: list, highlight: str | None = None,
+                          goals=(("point", "PointNav"), ("object", "ObjectNav"), ("image", "ImageNav"))):
+    """SR (%) with its 95 % Wilson interval of each development run, one row per run and a panel per goal type.
+
+    rows: {name: `evaluation.development.recipe_row(...)`}; names: the rows in order (top first); highlight:
+    the row drawn red. A goal type a run did not evaluate is left empty in its panel. Returns the figure."""
+    import matplotlib.pyplot as plt
+
+    from .evaluation.metrics import wilson_interval
+
+    fig, axs = plt.subplots(1, len(goals), figsize=(13, 0.32 * len(names) + 1.2), sharey=True)
+    for ax, (goal, heading) in zip(np.atleast_1d(axs), goals):
+        for j, n in enumerate(names):
+            rs = [r for r in rows[n]["records"] if r["goal_type"] == goal]
+            if not rs:
+                continue
+            k = sum(r["success"] for r in rs)
+            lo, hi = wilson_interval(k, len(rs))
+            sr = k / len(rs)
+            ax.errorbar(100 * sr, j, xerr=[[100 * (sr - lo)], [100 * (hi - sr)]], fmt="o", capsize=3,
+                        color="tab:red" if n == highlight else "tab:blue")
+        ax.set_xlim(0, 100); ax.set_xlabel("SR (%), 95% interval"); ax.set_title(f"{heading}, development apartments")
+        ax.grid(axis="x", alpha=0.3)
+    first = np.atleast_1d(axs)[0]
+    first.set_yticks(range(len(names)), names, fontsize=8)
+    first.invert_yaxis()
+    fig.tight_layout()
+    return fig
