@@ -18,7 +18,8 @@ imports only from its own layer or earlier ones:
 - `train`: their training loops (§5.3);
 - `evaluation`: the §6 protocol, metrics, classical and learned agents, and
   the studies built on them;
-- `plots`, `samples`, `notebook`: pictures, the bundled samples, notebook setup;
+- `plots`, `result_plots`, `samples`, `notebook`: pictures of scenes and of results, the bundled samples,
+  notebook setup;
 - `experiments`: kit commands as typed settings, and the whole reproduction
   as a graph of jobs with its results page;
 - `cli`, `bench`: the command line and benchmarks.

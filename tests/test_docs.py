@@ -14,7 +14,6 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
 # pages another part of the kit adds (docs/library.md, the recipes for the library, run as tests of their own):
 # a link to one is checked as soon as the page exists
-ADDED_ELSEWHERE = {ROOT / "docs" / "library.md"}
 
 
 def _prose(text: str) -> str:
@@ -53,8 +52,6 @@ def test_every_relative_link_resolves(page):
             continue                                        # http(s), mailto: not checked here
         file, _, anchor = target.partition("#")
         path = (page.parent / file).resolve() if file else page
-        if path in ADDED_ELSEWHERE and not path.exists():
-            continue
         assert path.exists(), f"{page.name}: link to {target} names no file"
         if anchor:
             assert path.suffix == ".md" and anchor in _anchors(path), f"{page.name}: no heading for #{anchor} in {file}"

@@ -17,7 +17,7 @@ LAYERS = [  # in import order
     {"models"},
     {"train"},
     {"evaluation"},
-    {"plots", "samples", "notebook"},
+    {"plots", "result_plots", "samples", "notebook"},
     {"experiments"},
     {"cli", "bench", "__main__"},
 ]
