@@ -188,3 +188,11 @@ def test_the_readmes_command_lines_use_these_names():
             build_parser().parse_args(argv)                   # UsageError naming the option that is gone
             parsed += 1
     assert parsed >= 20
+
+
+def test_evaluate_names_every_classical_agent_in_its_help():
+    from floverse_lite.evaluation.baselines import BASELINES
+
+    help_ = next(a.help for a in _options(COMMANDS["evaluate"]) if _flag(a) == "--agent")
+    assert all(name in help_ for name in BASELINES), [n for n in BASELINES if n not in help_]
+    assert "privileged detector" in help_ and "explorer" in BASELINES and "astar-plan-depth-trust" in BASELINES

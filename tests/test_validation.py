@@ -163,6 +163,10 @@ def test_unknown_agent_names_suggest_the_nearest():
     assert "checkpoint file" in msg
     with pytest.raises(ValueError, match=r"unknown agent 'strait': did you mean 'straight'\?"):
         evaluate("strait", "no-scenes", "no-out")          # refused before any folder is read or made
+    with pytest.raises(ValueError, match=r"unknown agent 'explorr': did you mean 'explorer'\?"):
+        make_baseline("explorr")
+    with pytest.raises(ValueError, match=r"did you mean 'astar-plan-depth-trust'\?"):
+        make_baseline("astar-plan-depth-trusted")
     with pytest.raises(ValueError) as e:
         make_baseline("zzz")
     assert "did you mean" not in str(e.value) and "choose from 'straight'" in str(e.value)

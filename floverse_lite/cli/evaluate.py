@@ -14,7 +14,10 @@ def register(sub) -> None:
                                    "scenes; prints SR and SPL per goal type in percent (95% interval of SR in "
                                    "brackets) and writes OUT/episodes.jsonl and OUT/summary.json (fractions).")
     p.add_argument("--agent", required=True,
-                   help="a checkpoint file written by `train`, or straight, astar-plan, astar-plan-depth, astar-oracle")
+                   help="a checkpoint file written by `train`, or straight, astar-plan, astar-plan-depth, astar-oracle "
+                        "(these need --goal-position-given for object and image goals), or the search agents "
+                        "explorer, astar-plan-depth-trust (object goals with a privileged detector, the "
+                        "simulator's segmentation; image goals by ORB matching)")
     add_scenes(p, "folder of scene folders (episodes are drawn fresh in them)")
     add_output(p, "the run's records (rerun the same command to resume)")
     add_overwrite(p)

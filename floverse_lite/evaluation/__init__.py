@@ -7,8 +7,11 @@ Modules, one concept each. The evaluator:
 - `protocol`    §6.1 in the simulator: predict, execute the first 10 waypoints, the safety mechanism
 - `metrics`     SR and SPL (habitat's definition), 95% intervals, splits by difficulty and category
 - `aggregation` how N sampled trajectories become one (mean, one sample, safest by an SDF, seen)
-- `occupancy`   obstacles seen in depth, accumulated on a top-down grid (for the A* + depth baseline)
+- `occupancy`   obstacles and free floor seen in depth, on a top-down grid; the plan's walls on that grid
 - `baselines`   the classical agents: straight line, A* on the plan, A* on plan + depth, A* on the true map
+- `explorer`    the classical search agents for every goal type: rooms of the plan visited, depth trusted or not
+- `planrooms`   rooms read off a floor plan, and the order an explorer visits them in
+- `imagematch`  ORB features of the goal image matched to a view, and the goal camera's pose from depth
 - `perturb`     robustness: a floor plan shifted, rotated or scaled against the scene
 - `learned`     the learned agent: `PlannerPolicy` samples, aggregated, under the protocol
 - `lockstep`    a job's episodes one at a time, or B learned episodes stepped together in one batched inference

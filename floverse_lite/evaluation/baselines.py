@@ -19,8 +19,12 @@ of a result needs learning at all:
 - `astar-oracle`: A* on the true navigable map of the simulator, the expert's
   grid and clearance cost. Privileged: a labelled upper bound, not a baseline.
 
-All need a goal position: they run PointNav, and object and image goals only
-with the goal position given (`ProtocolConfig.goal_position_given`, labelled).
+These four need a goal position: they run PointNav, and object and image goals
+only with the goal position given (`ProtocolConfig.goal_position_given`, labelled).
+Two more search for object and image goals they are not told the position of
+(`evaluation.explorer`): `explorer` (the plan's walls certain, as here) and
+`astar-plan-depth-trust` (the plan's walls a prior that free space seen in depth
+clears; for point goals, the A* on plan + depth of a plan it may correct).
 
 Planning, shared by the A* agents: a 5 cm grid; a cell is blocked when it
 holds a wall pixel (or a depth point); a cell is free when its distance to the
@@ -44,14 +48,13 @@ from ..data.episodes import LevelMaps, clearance_cost
 from ..errors import PlanningError
 from ..geometry.astar import PLANNING_CELL, GoalField, plan_path, resample_path
 from ..geometry.frames import to_agent_frame
-from ..geometry.grid import GridFrame, any_pool
 from ..sim.simulator import SimConfig
 from .agent import Agent, Task
-from .occupancy import ObstacleGrid, clearance_map, depth_obstacles
+from .explorer import SEARCHERS, make_searcher
+from .occupancy import CLEARANCE_MARGIN, CLEARANCE_WEIGHT, ObstacleGrid, clearance_map, depth_obstacles, plan_blocked
+from .occupancy import clear_disc as _clear_disc
 
-BASELINES = ("straight", "astar-plan", "astar-plan-depth", "astar-oracle")
-CLEARANCE_MARGIN = 0.10   # m, the expert's margin (EpisodeConfig.margin)
-CLEARANCE_WEIGHT = 4.0    # the expert's margin weight
+BASELINES = ("straight", "astar-plan", "astar-plan-depth", "astar-oracle", *SEARCHERS)
 
 
 def straight_waypoints(pose, goal_xy, n: int = 16, spacing: float = 0.10) -> np.ndarray:
@@ -165,33 +168,11 @@ class AStarAgent(Agent):
         return res.path_xy if res.found else None
 
 
-def plan_blocked(floor_plan, cell: float = PLANNING_CELL) -> tuple[np.ndarray, GridFrame]:
-    """(blocked (h, w) bool, frame): `floor_plan`'s walls on a grid of about `cell` m (a whole number of pixels).
-
-    A coarse cell is blocked when any of its plan pixels is a wall.
-    """
-    res = floor_plan.frame.resolution
-    k = max(1, int(round(cell / res)))
-    blocked = any_pool(floor_plan.image == 0, k)             # beyond the plan: not a wall (the agent may stand there)
-    return blocked, GridFrame(k * res, floor_plan.frame.origin, blocked.shape)
-
-
-def _clear_disc(free: np.ndarray, frame: GridFrame, xy, radius: float) -> None:
-    """Set the cells within `radius` m of world `xy` free (in place)."""
-    rc = frame.world_to_index(np.asarray(xy, float))
-    r = int(np.ceil(radius / frame.resolution))
-    r0, r1 = max(0, rc[0] - r), min(free.shape[0], rc[0] + r + 1)
-    c0, c1 = max(0, rc[1] - r), min(free.shape[1], rc[1] + r + 1)
-    if r0 >= r1 or c0 >= c1:
-        return
-    rr, cc = np.mgrid[r0:r1, c0:c1]
-    free[rr, cc] |= (rr - rc[0]) ** 2 + (cc - rc[1]) ** 2 <= r * r
-
-
 def make_baseline(name: str, maps: LevelMaps | None = None, camera: SimConfig | None = None, eval_config=None):
     """A classical agent by name (one of BASELINES), called as an agent factory is: (maps, camera, eval_config).
 
-    maps: the level's `LevelMaps` (astar-oracle plans on its true map); camera: the agent's camera
+    maps: the level's `LevelMaps` (astar-oracle plans on its true map; the search agents read only its
+    goal objects' categories, the privileged detector's labels); camera: the agent's camera
     (`SimConfig`, for depth points and the agent radius); eval_config: the `EvalConfig` of the evaluation
     (its protocol's `predict` waypoints per answer; None: 16).
     """
@@ -199,6 +180,8 @@ def make_baseline(name: str, maps: LevelMaps | None = None, camera: SimConfig | 
         raise TypeError(f"make_baseline(name, maps, camera, eval_config): maps must be one level's LevelMaps, "
                         f"not {type(maps).__name__}")
     predict = 16 if eval_config is None else eval_config.protocol.predict
+    if name in SEARCHERS:
+        return make_searcher(name, maps, camera, eval_config)
     if name == "straight":
         return StraightAgent(predict)
     if name in BASELINES:

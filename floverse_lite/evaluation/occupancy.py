@@ -12,14 +12,25 @@ by a `GridFrame` (world metres; the cells of the planning grid), and answers how
 far a point is from the nearest marked cell (`clearance`, for the learned agent's
 "seen" aggregation). What the agent knows of its camera (field of view, image
 size, height, its body) is legitimate knowledge; nothing here reads the scene.
+
+Free space seen in depth (`depth_free`, for the agents that trust depth over the plan,
+`evaluation.explorer`): all pixels of one image column look along one azimuth, so the floor along that
+azimuth is free up to the nearest point of the column inside the body band (or, when the column
+holds none, up to its farthest surface point), less `margin`, and at most `max_range`. `FreeGrid`
+marks the cells those rays cross. The planning grid itself: `plan_blocked` (a plan's walls on cells
+of about 5 cm), `clear_disc` (the cells around a point set free).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from ..geometry.astar import PLANNING_CELL
 from ..geometry.camera import as_camera
 from ..geometry.frames import to_world_frame
-from ..geometry.grid import GridFrame
+from ..geometry.grid import GridFrame, any_pool
+
+CLEARANCE_MARGIN = 0.10   # m, the expert's margin (EpisodeConfig.margin)
+CLEARANCE_WEIGHT = 4.0    # the expert's margin weight
 
 
 def depth_obstacles(depth: np.ndarray, pose, camera, max_range: float = 5.0) -> np.ndarray:
@@ -74,3 +85,70 @@ class ObstacleGrid:
         on = self.frame.contains(rc)
         out[on] = self._distance[rc[on, 0], rc[on, 1]]
         return out
+
+
+def plan_blocked(floor_plan, cell: float = PLANNING_CELL) -> tuple[np.ndarray, GridFrame]:
+    """(blocked (h, w) bool, frame): `floor_plan`'s walls on a grid of about `cell` m (a whole number of pixels).
+
+    A coarse cell is blocked when any of its plan pixels is a wall.
+    """
+    res = floor_plan.frame.resolution
+    k = max(1, int(round(cell / res)))
+    blocked = any_pool(floor_plan.image == 0, k)             # beyond the plan: not a wall (the agent may stand there)
+    return blocked, GridFrame(k * res, floor_plan.frame.origin, blocked.shape)
+
+
+def clear_disc(free: np.ndarray, frame: GridFrame, xy, radius: float) -> None:
+    """Set the cells within `radius` m of world `xy` free (in place)."""
+    rc = frame.world_to_index(np.asarray(xy, float))
+    r = int(np.ceil(radius / frame.resolution))
+    r0, r1 = max(0, rc[0] - r), min(free.shape[0], rc[0] + r + 1)
+    c0, c1 = max(0, rc[1] - r), min(free.shape[1], rc[1] + r + 1)
+    if r0 >= r1 or c0 >= c1:
+        return
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    free[rr, cc] |= (rr - rc[0]) ** 2 + (cc - rc[1]) ** 2 <= r * r
+
+
+def depth_free(depth: np.ndarray, pose, camera, max_range: float = 4.0, margin: float = 0.10,
+               step: float = 0.025) -> np.ndarray:
+    """(M, 2) world (x, y) of floor points seen free (the module docstring): a lattice of `step` m in the
+    agent frame, each point kept when it lies within the field of view and nearer than its column's reach.
+    depth: (H, W) z-depth, m; pose: (3,) believed world [x, y, yaw]. A step of half the planning cell
+    leaves no cell of the seen fan unmarked."""
+    cam = as_camera(camera)
+    d = np.asarray(depth, float)
+    H, W = d.shape
+    rays = cam.rays(H, W)                                                  # (H, W, 3) per metre of z-depth
+    pts = d[..., None] * rays
+    horiz = np.hypot(pts[..., 0], pts[..., 1])                             # (H, W) m along the floor
+    saw = cam.saw(d)
+    body = saw & cam.in_body(cam.camera_height + pts[..., 2])
+    near = np.where(body, horiz, np.inf).min(axis=0)                        # (W,) nearest body-band point
+    far = np.where(saw, horiz, 0.0).max(axis=0)                             # (W,) farthest surface point
+    reach = np.minimum(np.where(np.isfinite(near), near, far) - margin, max_range)   # (W,) m
+    top = float(reach.max())
+    if top <= 0:
+        return np.zeros((0, 2))
+    tan = rays[0, 0, 1]                                                    # left / forward at column 0
+    g = np.arange(step / 2, top + step, step)
+    x, y = np.meshgrid(g, np.concatenate([-g[::-1], g]), indexing="ij")     # agent frame, forward > 0
+    col = np.rint((1 - (y / x) / tan) * (W / 2)).astype(int)               # the column that looks there
+    inside = (col >= 0) & (col < W)
+    keep = inside & (np.hypot(x, y) <= np.where(inside, reach[np.clip(col, 0, W - 1)], -1.0))
+    return to_world_frame(np.column_stack([x[keep], y[keep]]), pose)
+
+
+class FreeGrid:
+    """Cells depth has seen free (`depth_free`) so far in the episode, on `frame`."""
+
+    def __init__(self, frame: GridFrame):
+        self.frame = frame
+        self.seen = np.zeros(frame.shape, bool)   # (h, w) True where a free ray passed
+
+    def add(self, xy: np.ndarray) -> int:
+        """Mark world points (M, 2); returns how many fell on the grid."""
+        rc = self.frame.world_to_index(np.asarray(xy, float).reshape(-1, 2))
+        rc = rc[self.frame.contains(rc)]
+        self.seen[rc[:, 0], rc[:, 1]] = True
+        return len(rc)

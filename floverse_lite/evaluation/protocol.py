@@ -43,7 +43,12 @@ The kit's reading, step by step (`run_episode`):
    any instance's viewpoint) with at most delta_max = 15 collisions (§4 says
    "exceed", §6 "fewer than"; the env fails the 16th). Failure causes:
    "collisions" (more than delta_max), "steps" (T_max reached), "invalid_action"
-   (the agent returned NaN or a wrong shape).
+   (the agent returned NaN or a wrong shape), or the reason an agent gives when it ends its
+   episode itself: an answer of no waypoints ((0, 2)) with a non-empty `agent.stop_reason` (the
+   search agents' "search_exhausted", `evaluation.explorer`). There is no stop action for success.
+6. A privileged detector: an agent whose `segmentation_goals` names the episode's goal type is also
+   given the simulator's segmentation of its view at every inference (`obs["seg"]`, (H, W) int32
+   object ids, rendered at the true pose), and the episode's record says `privileged_detector: true`.
 
 What is not done by default, unlike the released code (REFERENCE §6): no
 episode starts from expert frames (the agent's history starts empty), and on a
@@ -165,6 +170,10 @@ class ProtocolEnv(FloVerseEnv):
         """Raise EpisodeError when `ep` cannot run here (e.g. the agent at its start touches scene geometry)."""
         self._check_episode(ep)
 
+    def segmentation(self) -> np.ndarray:
+        """(H, W) int32 object id per pixel of the current view (-1: none): the privileged detector's input."""
+        return self.sim.render(*self.pose, segmentation=True).seg
+
     def return_to(self, pose) -> dict:
         """Put the agent back at world pose (3,) [x, y, yaw] (the safety mechanism); returns the observation.
 
@@ -263,6 +272,7 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
     """
     ep = replace(episode, success_distance=protocol.success_distance)
     obs, info = env.reset(options={"episode": ep})
+    detector = task.goal_type in getattr(agent, "segmentation_goals", ())   # step 6 of the module docstring
     if hasattr(agent, "seed"):                 # a sampling agent: its randomness is the episode's
         agent.seed(int(rng.integers(2 ** 31)))
     agent.reset(task)
@@ -272,9 +282,14 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
     while not done:
         true_pose = env.pose.copy()
         believed = believed_pose(true_pose, protocol, rng)
-        traj = yield {"rgb": obs["rgb"], "depth": obs["depth"][..., 0], "pose": believed}
-        traj = np.asarray(traj, float)
+        ask = {"rgb": obs["rgb"], "depth": obs["depth"][..., 0], "pose": believed}
+        if detector:
+            ask["seg"] = env.segmentation()
+        traj = np.asarray((yield ask), float)
         inferences += 1
+        if traj.shape == (0, 2) and getattr(agent, "stop_reason", ""):
+            failure = str(agent.stop_reason)                             # the agent ended its episode
+            break
         if traj.ndim != 2 or traj.shape[-1] != 2 or len(traj) == 0 or not np.isfinite(traj).all():
             failure = "invalid_action"
             break
@@ -305,8 +320,11 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
     else:
         success = bool(info["success"])
         failure = "" if success else ("collisions" if env.collisions > env.max_collisions else "steps")
-    return record(env, ep, task, protocol, success, failure, inferences, recoveries, oracle_steps,
-                  time.perf_counter() - t0)
+    out = record(env, ep, task, protocol, success, failure, inferences, recoveries, oracle_steps,
+                 time.perf_counter() - t0)
+    if detector:
+        out["privileged_detector"] = True
+    return out
 
 
 def believed_pose(true_pose: np.ndarray, protocol: ProtocolConfig, rng: np.random.Generator) -> np.ndarray:

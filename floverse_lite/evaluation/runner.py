@@ -53,6 +53,7 @@ from ..provenance import (GENERIC_STEMS, check_manifest, clear_folder, code_fing
 from ..geometry.sceneio import load_scene
 from ..sim.episode import GOAL_TYPES
 from .baselines import BASELINES, make_baseline
+from .explorer import SEARCHERS
 from .episodes import (SceneSetup, build_level_maps, draw_episodes, make_task, parse_episode_id,  # noqa: F401
                        prepare_episodes)
 from .episodes import episode_id as _episode_id
@@ -123,10 +124,12 @@ def evaluate(agent, scenes_dir, out_dir, eval_config: EvalConfig | None = None, 
     if isinstance(agent, str) and agent not in BASELINES:
         raise validate.unknown_name("agent", agent, BASELINES, "(the baselines) or give a checkpoint file")
     name = label or (agent if isinstance(agent, str) else getattr(agent, "label", "agent"))
-    needs_goal = isinstance(agent, str) and cfg.goal_types != ("point",) and not cfg.protocol.goal_position_given
+    needs_goal = (isinstance(agent, str) and agent not in SEARCHERS and cfg.goal_types != ("point",)
+                  and not cfg.protocol.goal_position_given)
     if needs_goal:
         raise ValueError(f"the classical agent {agent} needs the goal position: run object and image goals "
-                         "with --goal-position-given (the outputs are then labelled so)")
+                         f"with --goal-position-given (the outputs are then labelled so), or run a search agent "
+                         f"({', '.join(SEARCHERS)})")
     out = Path(out_dir)
     scenes = find_scenes(scenes_dir)[i::n]
     _start_run(out, _manifest(agent, name, cfg, batch), overwrite)
@@ -297,9 +300,15 @@ def _run_jobs(jobs, workers: int):
 
 
 def _labels(agent, cfg: EvalConfig) -> dict:
+    """The run's labels: the protocol's, a privileged map, the plan's perturbation, and (only when true) a
+    privileged detector (a search agent given the simulator's segmentation on object goals)."""
     privileged = isinstance(agent, str) and agent == "astar-oracle"
-    return {**cfg.protocol.labels(), "privileged_map": privileged, "plan": cfg.plan, "plan_shift": cfg.plan_shift,
-            "plan_rotate": cfg.plan_rotate, "plan_scale": cfg.plan_scale}
+    out = {**cfg.protocol.labels(), "privileged_map": privileged, "plan": cfg.plan, "plan_shift": cfg.plan_shift,
+           "plan_rotate": cfg.plan_rotate, "plan_scale": cfg.plan_scale}
+    if (isinstance(agent, str) and agent in SEARCHERS and "object" in cfg.goal_types
+            and not cfg.protocol.goal_position_given):
+        out["privileged_detector"] = True
+    return out
 
 
 # what `overwrite` clears: an evaluation folder's results (a strip is drawn from its records)
@@ -314,10 +323,11 @@ def agent_fingerprint(agent) -> dict:
     checkpoint's sha256) by what that returns; any other factory or class by its qualified name and
     the hash of its source file."""
     if isinstance(agent, str):
-        from . import baselines, occupancy
+        from . import baselines, explorer, imagematch, occupancy, planrooms
         from ..geometry import astar, grid
 
-        return kit_fingerprint(agent, (baselines, occupancy, astar, grid))
+        searcher = (explorer, imagematch, planrooms) if agent in SEARCHERS else ()
+        return kit_fingerprint(agent, (baselines, occupancy, astar, grid, *searcher))
     own = getattr(agent, "fingerprint", None)
     if callable(own):
         return own()
