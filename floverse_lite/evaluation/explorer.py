@@ -30,7 +30,9 @@ How they reach the goal:
   object. The episode ends on the protocol's success rule; if it does not, that cell is marked tried
   and the next is taken, and after `MAX_TRIES` the object is given up;
 - image goals (no privileged input): ORB features of the goal image matched to every view
-  (`imagematch.GoalMatcher`: ratio test, then the goal camera's pose from the matched points' depth);
+  (`imagematch.GoalMatcher`: ratio test, then the goal camera's pose from the matched points' depth),
+  at the evaluation's resolution, the one every agent sees (upsampled 2x before detection, which finds
+  more corners and adds no information: no higher-resolution view is rendered);
   a pose found becomes a goal point, walked to as above; on arrival without success it is dropped;
 - until then, search: a look around first (three quarter turns, one 5 cm step each, `LOOK_STEP`),
   then the rooms of the plan (`planrooms.plan_rooms`), nearest first on the current map, each room
