@@ -99,19 +99,34 @@ def test_the_choice_is_a_protocol_setting_and_an_option():
     from floverse_lite.evaluation.runner import EvalConfig
 
     assert common.SAMPLERS == protocol.SAMPLERS == SAMPLERS
-    assert "sampler" not in ProtocolConfig().labels()                 # default records keep their labels
+    assert "sampler" not in ProtocolConfig().paper_sampling().labels()   # the paper's records carry no sampler
+    assert ProtocolConfig().labels()["sampler"] == "ddim" and ProtocolConfig().labels()["denoise_steps"] == 5
     p = ProtocolConfig(sampler="ddim", denoise_steps=3)
     assert p.labels()["sampler"] == "ddim" and p.labels()["denoise_steps"] == 3
     assert label("ThreeDiff", {"labels": p.labels()}) == "ThreeDiff (DDIM, 3 steps)"
     argv = evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=p)))
-    assert argv[argv.index("--sampler") + 1] == "ddim" and argv[argv.index("--denoise-steps") + 1] == "3"
+    assert "--sampler" not in argv and argv[argv.index("--denoise-steps") + 1] == "3"   # DDIM is the default
     import argparse
     ap = argparse.ArgumentParser()
     common.add_protocol(ap)
     args = ap.parse_args(["--sampler", "dpm", "--denoise-steps", "2"])
     got = common.protocol_from_args(args)
     assert (got.sampler, got.denoise_steps) == ("dpm", 2)
-    assert (common.protocol_from_args(ap.parse_args([])).sampler, ProtocolConfig().denoise_steps) == ("ddpm", None)
+    got = common.protocol_from_args(ap.parse_args([]))
+    assert (got.sampler, got.denoise_steps, got.n_samples) == ("ddim", 5, 30)        # the kit's default
+    got = common.protocol_from_args(ap.parse_args(["--sampler", "ddpm"]))
+    assert got == ProtocolConfig().paper_sampling()                                   # the paper's, named alone
+    got = common.protocol_from_args(ap.parse_args(["--denoise-steps", "3"]))
+    assert (got.sampler, got.denoise_steps) == ("ddim", 3)
+    for q in (ProtocolConfig(), ProtocolConfig().paper_sampling(), ProtocolConfig(sampler="ddpm", denoise_steps=4),
+              ProtocolConfig(sampler="dpm"), ProtocolConfig(denoise_steps=2)):
+        line = evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=q)))[3:]
+        ev = argparse.ArgumentParser()
+        common.add_protocol(ev, conditions=True)
+        back = common.protocol_from_args(ev.parse_known_args(line)[0])
+        assert (back.sampler, back.denoise_steps) == (q.sampler, q.denoise_steps), line
+    with pytest.raises(ValueError, match="denoise_steps=None"):
+        evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=ProtocolConfig(denoise_steps=None))))
 
 
 def test_learned_agent_passes_its_protocols_sampler():
@@ -130,7 +145,7 @@ def test_learned_agent_passes_its_protocols_sampler():
             return np.zeros((len(states), n, 16, 2))
 
     obs = {"rgb": None, "depth": None, "pose": np.zeros(3)}
-    for p, want in ((ProtocolConfig(n_samples=2), {}),
+    for p, want in ((ProtocolConfig(n_samples=2).paper_sampling(), {}),
                     (ProtocolConfig(n_samples=2, sampler="ddim", denoise_steps=3),
                      {"sampler": "ddim", "denoise_steps": 3})):
         a = LearnedAgent(Fake(), p)
@@ -145,11 +160,12 @@ def test_a_run_recorded_before_the_sampler_fields_counts_as_ddpm(tmp_path):
     from floverse_lite.evaluation.protocol import ADDED_DEFAULTS, ProtocolConfig
     from floverse_lite.provenance import RunMismatch, check_manifest
 
-    old = {"config": {"protocol": {k: v for k, v in ProtocolConfig().to_json().items() if k not in ADDED_DEFAULTS}}}
+    paper = ProtocolConfig().paper_sampling()
+    old = {"config": {"protocol": {k: v for k, v in paper.to_json().items() if k not in ADDED_DEFAULTS}}}
     path = tmp_path / "run.json"
     path.write_text(json.dumps(old))
     defaults = {f"config.protocol.{k}": v for k, v in ADDED_DEFAULTS.items()}
-    check_manifest(path, {"config": {"protocol": ProtocolConfig().to_json()}}, True, defaults=defaults)
+    check_manifest(path, {"config": {"protocol": paper.to_json()}}, True, defaults=defaults)
     with pytest.raises(RunMismatch, match=r"config.protocol.sampler: 'ddpm' -> 'ddim'"):
-        check_manifest(path, {"config": {"protocol": ProtocolConfig(sampler="ddim").to_json()}}, True,
+        check_manifest(path, {"config": {"protocol": ProtocolConfig(n_samples=30).to_json()}}, True,
                        defaults=defaults)

@@ -21,6 +21,7 @@ import argparse
 import resource
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -112,26 +113,32 @@ def learned(args) -> int:
             s = generate_apartment(70000 + i)
             save_scene(s, Path(tmp) / "scenes" / s.name)
         cfg = EvalConfig(episodes_per_scene=min(per_scene, args.episodes), resolution=args.resolution)
-        for batch in (args.batch, 1):
+        paper = replace(cfg, protocol=cfg.protocol.paper_sampling())
+        # the kit's sampling in lock-step, the same one episode at a time, the paper's one episode at a time
+        for name, c, batch in (("kit", cfg, args.batch), ("kit", cfg, 1), ("paper", paper, 1)):
             load0 = os.getloadavg()[0]
             t0, c0 = time.perf_counter(), _cpu()
-            runner.evaluate(factory, Path(tmp) / "scenes", Path(tmp) / f"b{batch}", cfg, workers=args.workers,
+            runner.evaluate(factory, Path(tmp) / "scenes", Path(tmp) / f"{name}{batch}", c, workers=args.workers,
                             progress=False, batch=batch)
             dt, cpu = time.perf_counter() - t0, _cpu() - c0
-            recs = read_records(Path(tmp) / f"b{batch}" / "episodes.jsonl")
-            out[batch] = (dt, cpu, recs)
+            recs = read_records(Path(tmp) / f"{name}{batch}" / "episodes.jsonl")
+            out[name, batch] = (dt, cpu, recs)
             inf = sum(r["inferences"] for r in recs)
-            print(f"batch {batch:2d}: {len(recs)} episodes in {dt:.0f} s = {60 * len(recs) / dt:.1f} episodes per "
+            p = c.protocol
+            print(f"{name} sampling ({p.n_samples} x {p.sampler.upper()} {p.denoise_steps or 'all'} steps), batch "
+                  f"{batch:2d}: {len(recs)} episodes in {dt:.0f} s = {60 * len(recs) / dt:.1f} episodes per "
                   f"minute ({args.workers} workers, {inf} inferences); CPU {cpu:.0f} s = {60 * len(recs) / cpu:.1f} "
                   f"episodes per CPU-minute, {cpu / max(inf, 1) * 1e3:.0f} ms per inference incl. simulation and "
-                  f"job set-up; load average {load0:.1f} -> {os.getloadavg()[0]:.1f}")
-    (tb, cb, rb), (t1, c1, r1) = out[args.batch], out[1]
+                  f"job set-up; SR {100 * np.mean([r['success'] for r in recs]):.1f}; load average {load0:.1f} -> "
+                  f"{os.getloadavg()[0]:.1f}")
+    (tb, cb, rb), (t1, c1, r1), (tp, cp, _) = out["kit", args.batch], out["kit", 1], out["paper", 1]
     key = lambda r: r["episode_id"]  # noqa: E731
     same = [{k: v for k, v in r.items() if k != "seconds"} for r in sorted(rb, key=key)] == \
            [{k: v for k, v in r.items() if k != "seconds"} for r in sorted(r1, key=key)]
-    print(f"lock-step batch {args.batch} vs one episode at a time: {t1 / tb:.2f}x the episodes per minute "
-          f"(goal >= 5x), {c1 / cb:.2f}x per CPU-second (what the wall ratio would be on an idle machine); "
-          f"records identical: {same}; SR {100 * np.mean([r['success'] for r in rb]):.1f}")
+    print(f"lock-step batch {args.batch} vs one episode at a time: {t1 / tb:.2f}x the episodes per minute, "
+          f"{c1 / cb:.2f}x per CPU-second (what the wall ratio would be on an idle machine); records identical: {same}")
+    print(f"the kit's sampling at batch {args.batch} vs the paper's one episode at a time: {tp / tb:.2f}x the "
+          f"episodes per minute, {cp / cb:.2f}x per CPU-second (goal >= 3x)")
     return 0
 
 

@@ -17,10 +17,11 @@ floor plan. Targets: at batch 8,
 at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
 `--sizes lite,paper` times random-weight planners of those model sizes instead (no refiner).
 
-`--sampler ddim --denoise-steps 3` (and `--samples N`) times that setting beside the paper's preset
+By default the kit's sampling (`ProtocolConfig()`: DDIM in 5 steps, 30 samples) is timed beside the paper's preset
+in the same run; `--sampler ddim --denoise-steps 3` (and `--samples N`) times another setting beside it
 (30 samples x 10 DDPM steps) in the same run, planner and refiner both sampling with it.
 
-Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16] [--samples 30] [--sampler ddpm] [--denoise-steps K]
+Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16] [--samples 30] [--sampler ddim] [--denoise-steps K]
      [--repeats 5] [--threads 1] [--device auto]
 """
 from __future__ import annotations
@@ -75,10 +76,11 @@ def main(argv=None) -> None:
     ap.add_argument("--batches", default="1,8,16", help="episodes per call")
     ap.add_argument("--samples", type=int, default=30,
                     help="trajectories sampled per inference (ProtocolConfig.n_samples; default %(default)s)")
-    ap.add_argument("--sampler", default="ddpm", choices=("ddpm", "ddim", "dpm"),
-                    help="the denoising sampler timed beside the paper's preset (default %(default)s)")
+    ap.add_argument("--sampler", default="ddim", choices=("ddpm", "ddim", "dpm"),
+                    help="the denoising sampler timed beside the paper's preset (default %(default)s, the kit's)")
     ap.add_argument("--denoise-steps", type=int, default=None, metavar="K",
-                    help="its reverse steps, 1 to the trained steps (default: the trained steps, 10)")
+                    help="its reverse steps, 1 to the trained steps (default: the sampler's, 5 for ddim and dpm, every "
+                         "trained step for ddpm)")
     ap.add_argument("--repeats", type=int, default=5,
                     help="timed repetitions; the median is reported (default %(default)s)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the evaluator)")
@@ -125,6 +127,10 @@ def main(argv=None) -> None:
     from ..models.diffusion import sampler_steps
 
     trained = policies[0][1].model.diffusion.num_steps
+    from ..evaluation.protocol import SAMPLER_STEPS
+
+    if args.denoise_steps is None:                   # the sampler's own steps, as `evaluate --sampler S` takes
+        args.denoise_steps = SAMPLER_STEPS[args.sampler]
     chosen = (args.sampler, args.denoise_steps, args.samples)
     steps = sampler_steps(args.sampler, args.denoise_steps, trained)
     settings = [("preset", PRESET)] + ([("chosen", chosen)] if (args.sampler, steps, args.samples) !=

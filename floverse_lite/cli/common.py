@@ -171,12 +171,13 @@ def add_protocol(p, conditions: bool = False) -> None:
     p.add_argument("--samples", type=int, default=30,
                    help="learned agents: trajectories sampled per inference (ProtocolConfig.n_samples; "
                         "default %(default)s)")
-    p.add_argument("--sampler", default="ddpm", choices=SAMPLERS,
-                   help="learned agents: the denoising sampler, ddpm the paper's (ProtocolConfig.sampler; "
-                        "default %(default)s)")
+    p.add_argument("--sampler", default=None, choices=SAMPLERS,
+                   help="learned agents: the denoising sampler (ProtocolConfig.sampler; default ddim, the kit's; "
+                        "ddpm is the paper's: `--sampler ddpm` samples as the paper does, in every trained step)")
     p.add_argument("--denoise-steps", type=int, default=None, metavar="K",
                    help="learned agents: reverse denoising steps, 1 to the trained steps (ProtocolConfig."
-                        "denoise_steps; default: the trained steps, 10 for the bundled planners)")
+                        "denoise_steps; default: the sampler's, 5 for ddim and dpm, every trained step (10 for "
+                        "the bundled planners) for ddpm)")
     p.add_argument("--max-steps", type=int, default=500,
                    help="T_max: executed 10 cm waypoints per episode, the evaluator's step (ProtocolConfig."
                         "max_steps; not FloVerseEnv's step of 8 waypoints; default %(default)s)")
@@ -197,14 +198,19 @@ def add_protocol(p, conditions: bool = False) -> None:
 def protocol_from_args(args, base=None):
     """The `ProtocolConfig` of `add_protocol`'s options (degrees of yaw noise become radians), applied over
     `base` (default `ProtocolConfig()`); an option that is None (left out, see `settings_from_config_file`)
-    keeps the base's value."""
+    keeps the base's value. A `--sampler` given without `--denoise-steps` takes that sampler's steps
+    (`protocol.SAMPLER_STEPS`: `--sampler ddpm` is the paper's DDPM in every trained step)."""
     import math
     from dataclasses import replace
 
-    from ..evaluation.protocol import ProtocolConfig
+    from ..evaluation.protocol import SAMPLER_STEPS, ProtocolConfig
 
     kw = {"n_samples": args.samples, "max_steps": args.max_steps, "sampler": getattr(args, "sampler", None),
           "denoise_steps": getattr(args, "denoise_steps", None)}
+    if kw["sampler"] is not None and kw["denoise_steps"] is None:     # a sampler named alone: its own steps
+        kw["denoise_steps"] = SAMPLER_STEPS[kw["sampler"]]
+        if kw["denoise_steps"] is None:                                # DDPM: every trained step (None)
+            base = replace(base or ProtocolConfig(), denoise_steps=None)
     if hasattr(args, "aggregation"):
         noise = args.pose_noise
         kw.update(aggregation=args.aggregation, oracle_recovery=args.oracle_recovery,

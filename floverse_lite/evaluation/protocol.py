@@ -82,6 +82,11 @@ from .metrics import difficulty, spl
 SAMPLERS = ("ddpm", "ddim", "dpm")   # `models.diffusion.SAMPLERS`, named here without importing torch
 # ProtocolConfig fields that older run manifests lack, with the value those runs used (`provenance.check_manifest`)
 ADDED_DEFAULTS = {"sampler": "ddpm", "denoise_steps": None}
+# the paper's sampling (§6.1): 30 samples, each by DDPM in every trained step (10); a named preset
+PAPER_SAMPLING = {"sampler": "ddpm", "denoise_steps": None, "n_samples": 30}
+# the denoising steps a sampler takes when none are named (None: every trained step); the kit's default is
+# DDIM in 5, which matched the paper's DDPM in 10 in closed loop (docs/measured.md, the sampler grid)
+SAMPLER_STEPS = {"ddpm": None, "ddim": 5, "dpm": 5}
 
 
 @dataclass(frozen=True)
@@ -101,8 +106,8 @@ class ProtocolConfig:
     pose_noise_xy: float = 0.0         # m, std of the noise on each coordinate of the believed pose
     pose_noise_yaw: float = 0.0        # rad, std of the noise on its yaw
     max_step_distance: float = 2.0     # m, longest single waypoint motion (longer ones are shortened)
-    sampler: str = "ddpm"              # learned agents' denoising sampler: "ddpm" (the paper) | "ddim" | "dpm"
-    denoise_steps: int | None = None   # reverse steps K' <= the trained ones (None: all of them, 10)
+    sampler: str = "ddim"              # learned agents' denoising sampler: "ddim" (the kit's) | "ddpm" (the paper's) | "dpm"
+    denoise_steps: int | None = 5      # reverse steps K' <= the trained ones (None: all of them, 10)
 
     def __post_init__(self):
         validate.positive_int("predict", self.predict)
@@ -122,10 +127,14 @@ class ProtocolConfig:
         if self.denoise_steps is not None:       # its upper bound is the checkpoint's trained steps (at sampling)
             validate.positive_int("denoise_steps", self.denoise_steps)
 
+    def paper_sampling(self) -> "ProtocolConfig":
+        """This protocol with the paper's sampling (`PAPER_SAMPLING`: 30 samples x 10 DDPM steps)."""
+        return replace(self, **PAPER_SAMPLING)
+
     def labels(self) -> dict:
         """The flags every output carries, so a result using privileged information says so; the sampler
-        and its steps only when they are not the paper's (DDPM, all trained steps), so default records are
-        labelled as before."""
+        and its steps whenever they are not the paper's (DDPM, all trained steps): records made with the
+        paper's sampling carry no sampler fields, and the kit's default is labelled DDIM, 5 steps."""
         out = {"oracle_recovery": self.oracle_recovery, "goal_position_given": self.goal_position_given,
                "aggregation": self.aggregation, "pose_noise_xy": self.pose_noise_xy,
                "pose_noise_yaw": self.pose_noise_yaw}
