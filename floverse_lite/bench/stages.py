@@ -9,7 +9,8 @@ It times the bundled ThreeDiff (data_samples/threediff.pt) with the bundled refi
 One inference, in the order the evaluator runs it (`evaluation.learned.LearnedAgent.act`, `protocol.run_episode`):
 
 - encode: the new RGB-D frame's encoders and the condition (`PlannerPolicy.conditions`, then `observe`);
-- plan: N trajectories by K = 10 denoising steps in one batch (`ThreeDiffPlanner.sample_actions`);
+- plan: N trajectories by the kit's sampling (DDIM, K = 5 steps; `--sampler ddpm` the paper's 10) in one batch
+  (`ThreeDiffPlanner.sample_actions`);
 - refine: depth -> BEV -> SDF and the refiner's denoising of the N samples (`TrajectoryRefiner.refine_frame`),
   then the mean of the N (`evaluation.aggregation.aggregate`, the paper's choice);
 - simulator: executing the first `execute` = 10 waypoints as the protocol does (a motion checked every 5 cm
@@ -31,18 +32,25 @@ STAGES = ("encode", "plan", "refine", "simulator")
 
 
 def time_stages(policy, task, env, episode, repeats: int = 20, n: int = 30, execute: int = 10, seed: int = 0,
-                warmup: int = 1) -> dict:
+                warmup: int = 1, sampler: str | None = None, denoise_steps: int | None = None) -> dict:
     """Seconds of each stage of `repeats` inferences (after `warmup` untimed ones), closed loop in `env`.
 
     policy: a `PlannerPolicy`; task: the episode's `Task` (the policy is reset with it at every start);
     env: a `ProtocolEnv`; episode: the `Episode` it restarts from. Returns {stage: (repeats,) float64 seconds, "waypoints": (repeats,) int
     waypoints executed per inference (fewer than `execute` when a collision or the episode's end stops it)}.
+    sampler, denoise_steps: the planner's and refiner's sampling (default: the kit's, `ProtocolConfig()`;
+    `ProtocolConfig().paper_sampling()` gives the paper's 10 DDPM steps).
     """
     import torch
 
     from ..evaluation.aggregation import aggregate
     from ..geometry.frames import to_agent_frame, to_world_frame
 
+    from ..evaluation.protocol import ProtocolConfig
+
+    if sampler is None:
+        sampler, denoise_steps = ProtocolConfig().sampler, ProtocolConfig().denoise_steps
+    kw = {"sampler": sampler, "denoise_steps": denoise_steps}
     g = torch.Generator().manual_seed(seed)
     obs, _ = env.reset(options={"episode": episode})
     state = policy.reset(task)
@@ -53,10 +61,10 @@ def time_stages(policy, task, env, episode, repeats: int = 20, n: int = 30, exec
         cond, feats = policy.conditions([state], [(rgb, depth, pose)])           # (1, cond_dim)
         policy.observe(state, feats[0], pose, depth)
         t1 = time.perf_counter()
-        coarse = policy.model.sample_actions(cond, n, g)                         # (n, 16, 2) agent frame, m
+        coarse = policy.model.sample_actions(cond, n, g, **kw)                   # (n, 16, 2) agent frame, m
         t2 = time.perf_counter()
         if policy.refiner is not None:
-            samples, _ = policy.refiner.refine_frame(coarse.cpu(), depth, g)
+            samples, _ = policy.refiner.refine_frame(coarse.cpu(), depth, g, **kw)
         else:
             samples = coarse.double().cpu().numpy()
         traj = aggregate(np.asarray(samples, float), "mean", execute=execute)    # (16, 2)

@@ -142,3 +142,28 @@ def bundle_records(runs, dst) -> list[Path]:
                 shutil.copyfile(Path(run.out) / name, folder / name)
         written.append(folder)
     return written
+
+
+def network_calls(setting: SamplerSetting) -> int:
+    """U-Net rows per inference of one episode: denoising steps x samples (the preset: 10 x 30 = 300)."""
+    return setting.steps * setting.n_samples
+
+
+def grid_reading(rows, max_drop: float = 2.0, min_p: float = 0.2) -> list[str]:
+    """One sentence per aggregation: which settings keep SR within noise of the preset (at most `max_drop`
+    points lower and paired p above `min_p`), cheapest first, and which fall out of it."""
+    out = []
+    for agg in dict.fromkeys(r["aggregation"] for r in rows):
+        rs = [r for r in rows if r["aggregation"] == agg and r["paired"]]
+        if not rs:
+            continue
+        ok = sorted((r for r in rs if 100 * (r["paired"]["sr_a"] - r["paired"]["sr_b"]) >= -max_drop
+                     and r["paired"]["p"] > min_p), key=lambda r: network_calls(r["setting"]))
+        low = [r for r in rs if r not in ok]
+        name = "the mean" if agg == "mean" else f"the {agg} check" if agg == "seen" else agg
+        keep = ", ".join(f"{r['setting'].sampler.upper()} {r['setting'].steps} x {r['setting'].n_samples} "
+                         f"({network_calls(r['setting']) / network_calls(SamplerSetting(*PRESET)):.2f} of the "
+                         f"preset's network rows, n {r['paired']['n']})" for r in ok) or "none"
+        out.append(f"With {name}: within {max_drop:g} points of the preset and p > {min_p:g}: {keep}; "
+                   f"{len(low)} of {len(rs)} settings below that.")
+    return out

@@ -217,16 +217,17 @@ class TrajectoryRefiner(nn.Module):
         return unnormalize_actions(x).view(G, n, *x.shape[1:])
 
     @torch.no_grad()
-    def refine_frame(self, coarse, depth, generator: torch.Generator | None = None):
+    def refine_frame(self, coarse, depth, generator: torch.Generator | None = None, sampler: str = "ddpm",
+                     denoise_steps: int | None = None):
         """One inference step of §5.2 for a policy: (refined (n, T, 2) float64 numpy, the frame's `LocalSDF`).
 
         coarse: (n, T, 2) agent-frame positions (numpy or torch), the planner's samples; depth: (H, W)
-        metres, the current frame. The same map is shared by all n samples.
+        metres, the current frame. The same map is shared by all n samples. sampler, denoise_steps: as `refine`.
         """
         from .sdf import LocalSDF
 
         sdf = self.sdf_from_depth(depth)                                              # (1, rows, cols), CPU
         dev = next(self.parameters()).device
         c = torch.as_tensor(coarse).float().to(dev)
-        refined = self.refine(c, sdf.to(dev), generator)
+        refined = self.refine(c, sdf.to(dev), generator, sampler=sampler, denoise_steps=denoise_steps)
         return refined.double().cpu().numpy(), LocalSDF(sdf[0], self.grid)
