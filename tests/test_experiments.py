@@ -80,6 +80,9 @@ def test_reproduce_graph_is_the_one_recorded_before_it_was_data(graph, tmp_path)
             proto, base = got["config"]["protocol"], ProtocolConfig().to_json()
             for k in set(proto) - set(w["settings"]["config"]["protocol"]):
                 assert proto.pop(k) == base[k], (j.name, k)
+            # the sampling is the kit's default (recorded at the paper's 30 samples, the default then)
+            assert proto["n_samples"] == base["n_samples"], j.name
+            proto["n_samples"] = w["settings"]["config"]["protocol"]["n_samples"]
         assert {k: got[k] for k in w["settings"]} == w["settings"], j.name
         assert set(got) == set(w["settings"]) or w["command"] not in ("train", "evaluate"), j.name
 

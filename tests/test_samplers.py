@@ -113,18 +113,21 @@ def test_the_choice_is_a_protocol_setting_and_an_option():
     got = common.protocol_from_args(args)
     assert (got.sampler, got.denoise_steps) == ("dpm", 2)
     got = common.protocol_from_args(ap.parse_args([]))
-    assert (got.sampler, got.denoise_steps, got.n_samples) == ("ddim", 5, 30)        # the kit's default
+    assert (got.sampler, got.denoise_steps, got.n_samples) == ("ddim", 5, 16)        # the kit's default
     got = common.protocol_from_args(ap.parse_args(["--sampler", "ddpm"]))
     assert got == ProtocolConfig().paper_sampling()                                   # the paper's, named alone
     got = common.protocol_from_args(ap.parse_args(["--denoise-steps", "3"]))
     assert (got.sampler, got.denoise_steps) == ("ddim", 3)
+    got = common.protocol_from_args(ap.parse_args(["--sampler", "ddpm", "--samples", "8"]))
+    assert (got.sampler, got.denoise_steps, got.n_samples) == ("ddpm", None, 8)
     for q in (ProtocolConfig(), ProtocolConfig().paper_sampling(), ProtocolConfig(sampler="ddpm", denoise_steps=4),
-              ProtocolConfig(sampler="dpm"), ProtocolConfig(denoise_steps=2)):
+              ProtocolConfig(sampler="dpm"), ProtocolConfig(denoise_steps=2), ProtocolConfig(n_samples=30),
+              ProtocolConfig(sampler="ddpm", n_samples=16)):
         line = evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=q)))[3:]
         ev = argparse.ArgumentParser()
         common.add_protocol(ev, conditions=True)
         back = common.protocol_from_args(ev.parse_known_args(line)[0])
-        assert (back.sampler, back.denoise_steps) == (q.sampler, q.denoise_steps), line
+        assert (back.sampler, back.denoise_steps, back.n_samples) == (q.sampler, q.denoise_steps, q.n_samples), line
     with pytest.raises(ValueError, match="denoise_steps=None"):
         evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=ProtocolConfig(denoise_steps=None))))
 

@@ -1,7 +1,7 @@
 """Benchmark: one ThreeDiff inference under the §6 protocol, timed by stage (supp. "Inference speed": the paper
 reports 0.18 s per step on an RTX 4090, about 0.09 s for each of its two stages).
 
-    python -m floverse_lite.bench stages [--repeats 20] [--samples 30] [--threads 1]
+    python -m floverse_lite.bench stages [--repeats 20] [--samples N] [--threads 1]
 
 It times the bundled ThreeDiff (data_samples/threediff.pt) with the bundled refiner
 (data_samples/checkpoints/refiner.pt) attached, so that the refine stage is the paper's.
@@ -9,7 +9,7 @@ It times the bundled ThreeDiff (data_samples/threediff.pt) with the bundled refi
 One inference, in the order the evaluator runs it (`evaluation.learned.LearnedAgent.act`, `protocol.run_episode`):
 
 - encode: the new RGB-D frame's encoders and the condition (`PlannerPolicy.conditions`, then `observe`);
-- plan: N trajectories by the kit's sampling (DDIM, K = 5 steps; `--sampler ddpm` the paper's 10) in one batch
+- plan: N trajectories by the kit's sampling (16 by DDIM in K = 5 steps; the paper's 30 by 10 DDPM) in one batch
   (`ThreeDiffPlanner.sample_actions`);
 - refine: depth -> BEV -> SDF and the refiner's denoising of the N samples (`TrajectoryRefiner.refine_frame`),
   then the mean of the N (`evaluation.aggregation.aggregate`, the paper's choice);
@@ -31,15 +31,15 @@ import numpy as np
 STAGES = ("encode", "plan", "refine", "simulator")
 
 
-def time_stages(policy, task, env, episode, repeats: int = 20, n: int = 30, execute: int = 10, seed: int = 0,
+def time_stages(policy, task, env, episode, repeats: int = 20, n: int | None = None, execute: int = 10, seed: int = 0,
                 warmup: int = 1, sampler: str | None = None, denoise_steps: int | None = None) -> dict:
     """Seconds of each stage of `repeats` inferences (after `warmup` untimed ones), closed loop in `env`.
 
     policy: a `PlannerPolicy`; task: the episode's `Task` (the policy is reset with it at every start);
     env: a `ProtocolEnv`; episode: the `Episode` it restarts from. Returns {stage: (repeats,) float64 seconds, "waypoints": (repeats,) int
     waypoints executed per inference (fewer than `execute` when a collision or the episode's end stops it)}.
-    sampler, denoise_steps: the planner's and refiner's sampling (default: the kit's, `ProtocolConfig()`;
-    `ProtocolConfig().paper_sampling()` gives the paper's 10 DDPM steps).
+    n, sampler, denoise_steps: the samples and the planner's and refiner's sampling (default: the kit's,
+    `ProtocolConfig()`; `ProtocolConfig().paper_sampling()` gives the paper's 30 x 10 DDPM steps).
     """
     import torch
 
@@ -50,6 +50,7 @@ def time_stages(policy, task, env, episode, repeats: int = 20, n: int = 30, exec
 
     if sampler is None:
         sampler, denoise_steps = ProtocolConfig().sampler, ProtocolConfig().denoise_steps
+    n = ProtocolConfig().n_samples if n is None else n
     kw = {"sampler": sampler, "denoise_steps": denoise_steps}
     g = torch.Generator().manual_seed(seed)
     obs, _ = env.reset(options={"episode": episode})
@@ -121,8 +122,8 @@ def main(argv=None) -> int:
                                         "refiner data_samples/checkpoints/refiner.pt attached.")
     ap.add_argument("--repeats", type=int, default=20,
                     help="timed inferences; the median is reported (default %(default)s)")
-    ap.add_argument("--samples", type=int, default=30,
-                    help="trajectories sampled per inference (ProtocolConfig.n_samples; default %(default)s)")
+    ap.add_argument("--samples", type=int, default=None,
+                    help="trajectories sampled per inference (default: ProtocolConfig().n_samples, the kit's 16)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the notebooks)")
     args = ap.parse_args(argv)
     import torch

@@ -168,12 +168,12 @@ def add_protocol(p, conditions: bool = False) -> None:
     """
     from ..evaluation.aggregation import AGGREGATIONS   # numpy only: the CLI starts without torch
 
-    p.add_argument("--samples", type=int, default=30,
-                   help="learned agents: trajectories sampled per inference (ProtocolConfig.n_samples; "
-                        "default %(default)s)")
+    p.add_argument("--samples", type=int, default=None,
+                   help="learned agents: trajectories sampled per inference (ProtocolConfig.n_samples; default: "
+                        "the sampler's, 16 for ddim and dpm, 30 for ddpm as the paper)")
     p.add_argument("--sampler", default=None, choices=SAMPLERS,
-                   help="learned agents: the denoising sampler (ProtocolConfig.sampler; default ddim, the kit's; "
-                        "ddpm is the paper's: `--sampler ddpm` samples as the paper does, in every trained step)")
+                   help="learned agents: the denoising sampler (ProtocolConfig.sampler; default: ddim, the kit's, 16 "
+                        "samples x 5 steps; `--sampler ddpm` alone samples as the paper does, 30 x every trained step)")
     p.add_argument("--denoise-steps", type=int, default=None, metavar="K",
                    help="learned agents: reverse denoising steps, 1 to the trained steps (ProtocolConfig."
                         "denoise_steps; default: the sampler's, 5 for ddim and dpm, every trained step (10 for "
@@ -198,19 +198,19 @@ def add_protocol(p, conditions: bool = False) -> None:
 def protocol_from_args(args, base=None):
     """The `ProtocolConfig` of `add_protocol`'s options (degrees of yaw noise become radians), applied over
     `base` (default `ProtocolConfig()`); an option that is None (left out, see `settings_from_config_file`)
-    keeps the base's value. A `--sampler` given without `--denoise-steps` takes that sampler's steps
-    (`protocol.SAMPLER_STEPS`: `--sampler ddpm` is the paper's DDPM in every trained step)."""
+    keeps the base's value. A `--sampler` given without `--denoise-steps` or `--samples` takes that sampler's
+    (`protocol.SAMPLER_PRESETS`: `--sampler ddpm` alone is the paper's 30 samples x every trained step)."""
     import math
     from dataclasses import replace
 
-    from ..evaluation.protocol import SAMPLER_STEPS, ProtocolConfig
+    from ..evaluation.protocol import SAMPLER_PRESETS, ProtocolConfig
 
     kw = {"n_samples": args.samples, "max_steps": args.max_steps, "sampler": getattr(args, "sampler", None),
           "denoise_steps": getattr(args, "denoise_steps", None)}
-    if kw["sampler"] is not None and kw["denoise_steps"] is None:     # a sampler named alone: its own steps
-        kw["denoise_steps"] = SAMPLER_STEPS[kw["sampler"]]
-        if kw["denoise_steps"] is None:                                # DDPM: every trained step (None)
-            base = replace(base or ProtocolConfig(), denoise_steps=None)
+    base = base or ProtocolConfig()
+    if kw["sampler"] is not None:            # a sampler named: what is not given comes from its preset
+        preset = SAMPLER_PRESETS[kw["sampler"]]
+        base = replace(base, **{k: v for k, v in preset.items() if kw[k] is None})
     if hasattr(args, "aggregation"):
         noise = args.pose_noise
         kw.update(aggregation=args.aggregation, oracle_recovery=args.oracle_recovery,
@@ -218,7 +218,7 @@ def protocol_from_args(args, base=None):
                   safety=None if args.no_safety is None else not args.no_safety,
                   pose_noise_xy=None if noise is None else noise[0],
                   pose_noise_yaw=None if noise is None else math.radians(noise[1]))
-    return replace(base or ProtocolConfig(), **{k: v for k, v in kw.items() if v is not None})
+    return replace(base, **{k: v for k, v in kw.items() if v is not None})
 
 
 def add_config_file(p, what: str, settings) -> None:

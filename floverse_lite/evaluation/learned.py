@@ -1,6 +1,6 @@
 """The learned agent: ThreeDiff's `PlannerPolicy` under the §6.1 protocol.
 
-At every inference the policy draws `ProtocolConfig.n_samples` (30)
+At every inference the policy draws `ProtocolConfig.n_samples` (16 by default, the paper's 30)
 trajectories of 16 agent-frame waypoints from the RGB-D frame and the
 believed pose (the planner, then the refiner when the checkpoint has one and
 `refine` is on; the w/o refiner ablation turns it off), and

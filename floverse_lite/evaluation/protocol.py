@@ -14,8 +14,8 @@ The kit's reading, step by step (`run_episode`):
 1. Inference. The agent gets RGB, depth and the pose it believes (the true
    pose plus `pose_noise_*`, drawn afresh at every inference) and returns K
    agent-frame waypoints (`predict` = 16 for the learned planner; how its
-   `n_samples` = 30 samples become one trajectory is the agent's aggregation,
-   `floverse_lite.evaluation.aggregation`). The waypoints are in the frame of
+   `n_samples` samples (the kit's 16, the paper's 30) become one trajectory is the agent's
+   aggregation, `floverse_lite.evaluation.aggregation`). The waypoints are in the frame of
    the pose the agent believes; the body executes them from where it really is.
 2. Execution. The first `execute` = 10 waypoints are executed one by one, each
    a straight, collision-checked motion in `FloVerseEnv` (one env step each).
@@ -82,11 +82,13 @@ from .metrics import difficulty, spl
 SAMPLERS = ("ddpm", "ddim", "dpm")   # `models.diffusion.SAMPLERS`, named here without importing torch
 # ProtocolConfig fields that older run manifests lack, with the value those runs used (`provenance.check_manifest`)
 ADDED_DEFAULTS = {"sampler": "ddpm", "denoise_steps": None}
-# the paper's sampling (§6.1): 30 samples, each by DDPM in every trained step (10); a named preset
-PAPER_SAMPLING = {"sampler": "ddpm", "denoise_steps": None, "n_samples": 30}
-# the denoising steps a sampler takes when none are named (None: every trained step); the kit's default is
-# DDIM in 5, which matched the paper's DDPM in 10 in closed loop (docs/measured.md, the sampler grid)
-SAMPLER_STEPS = {"ddpm": None, "ddim": 5, "dpm": 5}
+# each sampler's preset: the steps and samples a run takes when only its sampler is named (steps None: every
+# trained step). DDPM's is the paper's sampling (§6.1); DDIM's is the kit's default, which held the paper's
+# success in closed loop at about a quarter of its U-Net rows (docs/measured.md, the sampler grid)
+SAMPLER_PRESETS = {"ddpm": {"denoise_steps": None, "n_samples": 30},
+                   "ddim": {"denoise_steps": 5, "n_samples": 16},
+                   "dpm": {"denoise_steps": 5, "n_samples": 16}}
+PAPER_SAMPLING = {"sampler": "ddpm", **SAMPLER_PRESETS["ddpm"]}      # 30 samples x 10 DDPM steps, a named preset
 
 
 @dataclass(frozen=True)
@@ -95,7 +97,7 @@ class ProtocolConfig:
 
     predict: int = 16                  # waypoints the learned planner predicts per inference
     execute: int = 10                  # of which the first 10 are executed
-    n_samples: int = 30                # sampled trajectories per inference (learned agents)
+    n_samples: int = 16                # sampled trajectories per inference (learned agents; the paper's 30)
     aggregation: str = "mean"          # how they become one: "mean" | "sample" | "safest" | "seen"
     success_distance: float = 1.0      # d
     max_steps: int = 500               # T_max, in executed 10 cm waypoints (FloVerseEnv's max_steps counts actions)
@@ -134,7 +136,8 @@ class ProtocolConfig:
     def labels(self) -> dict:
         """The flags every output carries, so a result using privileged information says so; the sampler
         and its steps whenever they are not the paper's (DDPM, all trained steps): records made with the
-        paper's sampling carry no sampler fields, and the kit's default is labelled DDIM, 5 steps."""
+        paper's sampling carry no sampler fields, and the kit's default is labelled DDIM, 5 steps (its 16 samples are in
+        every run's config)."""
         out = {"oracle_recovery": self.oracle_recovery, "goal_position_given": self.goal_position_given,
                "aggregation": self.aggregation, "pose_noise_xy": self.pose_noise_xy,
                "pose_noise_yaw": self.pose_noise_yaw}
