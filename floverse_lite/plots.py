@@ -511,6 +511,28 @@ def plot_planner_samples_on_plan(ax, policy, floor_plan, episode, arrays, goal_x
 # ---------------------------------------------------------------- notebook 07: training curves, recipe search
 
 
+def plot_first_trajectories(floor_plan, starts, goal_xy, trajectories: dict, ax=None, title: str = ""):
+    """The paper's qualitative figure (§6.2) on one plan: each planner's mean first trajectory from every start.
+
+    starts: (S, 3) world poses; goal_xy: (2,) world m; trajectories: {name: (S, T, 2) world m}, the first
+    drawn solid, the others dashed (the paper's ThreeDiff solid, w/o F dashed). Returns the axes.
+    """
+    ax = plot_overview(floor_plan, ax=ax, viewpoints=False)
+    starts = np.asarray(starts, float)
+    for (name, trajs), colour, style in zip(trajectories.items(), ("tab:blue", "tab:orange", "tab:purple"),
+                                             ("-", "--", ":")):
+        for s, t in zip(starts, trajs):
+            ax.plot(*np.vstack([s[:2], t]).T, color=colour, ls=style, lw=2)
+        ax.plot([], [], color=colour, ls=style, lw=2, label=name)
+    ax.plot(*starts[:, :2].T, "k.", ms=8, label="starts")
+    ax.plot(*goal_xy, "*", color="tab:green", mec="k", ms=15, label="goal")
+    if title:
+        ax.set_title(title)
+
+
+# ----------------------------------------------------------------------------- keyed pictures for the notebooks
+
+
 # the pictures of results live in result_plots; these names stay reachable as plots.NAME
-from .result_plots import (CATEGORICAL_SWEEPS, plot_first_trajectories, plot_recipe_intervals,  # noqa: E402,F401
-                           plot_sweep, plot_sweeps, plot_training_curves)
+from .result_plots import (CATEGORICAL_SWEEPS, plot_recipe_intervals, plot_sweep, plot_sweeps,  # noqa: E402,F401
+                           plot_training_curves)

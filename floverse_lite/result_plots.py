@@ -1,4 +1,4 @@
-"""Pictures of results: robustness sweeps, training curves, recipe intervals, first trajectories (matplotlib).
+"""Pictures of results: robustness sweeps, training curves, recipe intervals (matplotlib).
 
 The figures the results pages and notebooks 07, 10 and 10b draw from records; `plots` holds the pictures of
 scenes, plans and trajectories (and re-exports these); `_axes` is both modules' way to make an axes. SR is drawn in
@@ -76,27 +76,6 @@ def plot_sweeps(curves: dict, units: dict, panel_width: float = 2.9):
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
 
-
-def plot_first_trajectories(floor_plan, starts, goal_xy, trajectories: dict, ax=None, title: str = ""):
-    """The paper's qualitative figure (§6.2) on one plan: each planner's mean first trajectory from every start.
-
-    starts: (S, 3) world poses; goal_xy: (2,) world m; trajectories: {name: (S, T, 2) world m}, the first
-    drawn solid, the others dashed (the paper's ThreeDiff solid, w/o F dashed). Returns the axes.
-    """
-    ax = plot_overview(floor_plan, ax=ax, viewpoints=False)
-    starts = np.asarray(starts, float)
-    for (name, trajs), colour, style in zip(trajectories.items(), ("tab:blue", "tab:orange", "tab:purple"),
-                                             ("-", "--", ":")):
-        for s, t in zip(starts, trajs):
-            ax.plot(*np.vstack([s[:2], t]).T, color=colour, ls=style, lw=2)
-        ax.plot([], [], color=colour, ls=style, lw=2, label=name)
-    ax.plot(*starts[:, :2].T, "k.", ms=8, label="starts")
-    ax.plot(*goal_xy, "*", color="tab:green", mec="k", ms=15, label="goal")
-    if title:
-        ax.set_title(title)
-
-
-# ----------------------------------------------------------------------------- keyed pictures for the notebooks
 
 
 def plot_training_curves(rows, title: str = "", straight: float | None = None):
