@@ -2,6 +2,7 @@
 import gzip
 import json
 
+from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import EvalConfig, folder_records
 from floverse_lite.experiments.commands import evaluate_argv
 from floverse_lite.experiments.samplers import PRESET, bundle_records, grid_markdown, grid_rows, grid_runs, \
@@ -36,7 +37,7 @@ def test_runs_differ_only_in_the_sampling_protocol(tmp_path):
         assert (p.aggregation, p.sampler, p.n_samples) == (agg, s.sampler, s.n_samples)
         assert p.denoise_steps == (None if s.key == PRESET else s.steps)
         line = evaluate_argv(run)
-        assert ("--samples" in line) == (s.n_samples != 30)
+        assert ("--samples" in line) == (s.n_samples != ProtocolConfig().n_samples)
 
 
 def test_rows_pair_each_setting_with_the_preset(tmp_path):

@@ -1,6 +1,8 @@
 """Samplers and denoising steps as options: DDPM at the trained steps is the paper's sampler bit for bit,
 DDIM and DPM-Solver at K' steps are their `diffusers` schedulers' own loops, the choice is validated and
 travels from the protocol to the policy."""
+from dataclasses import replace
+
 import pytest
 import torch
 
@@ -100,12 +102,14 @@ def test_the_choice_is_a_protocol_setting_and_an_option():
 
     assert common.SAMPLERS == protocol.SAMPLERS == SAMPLERS
     assert "sampler" not in ProtocolConfig().paper_sampling().labels()   # the paper's records carry no sampler
-    assert ProtocolConfig().labels()["sampler"] == "ddim" and ProtocolConfig().labels()["denoise_steps"] == 5
+    kit = ProtocolConfig().labels()
+    assert "sampler" not in kit and kit["n_samples"] == 16                  # the kit's default: 16 samples, DDPM
     p = ProtocolConfig(sampler="ddim", denoise_steps=3)
     assert p.labels()["sampler"] == "ddim" and p.labels()["denoise_steps"] == 3
-    assert label("ThreeDiff", {"labels": p.labels()}) == "ThreeDiff (DDIM, 3 steps)"
+    assert label("ThreeDiff", {"labels": p.labels()}) == "ThreeDiff (DDIM, 3 steps, 16 samples)"
+    assert label("ThreeDiff", {"labels": p.paper_sampling().labels()}) == "ThreeDiff"
     argv = evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=p)))
-    assert "--sampler" not in argv and argv[argv.index("--denoise-steps") + 1] == "3"   # DDIM is the default
+    assert argv[argv.index("--sampler") + 1] == "ddim" and argv[argv.index("--denoise-steps") + 1] == "3"
     import argparse
     ap = argparse.ArgumentParser()
     common.add_protocol(ap)
@@ -113,23 +117,24 @@ def test_the_choice_is_a_protocol_setting_and_an_option():
     got = common.protocol_from_args(args)
     assert (got.sampler, got.denoise_steps) == ("dpm", 2)
     got = common.protocol_from_args(ap.parse_args([]))
-    assert (got.sampler, got.denoise_steps, got.n_samples) == ("ddim", 5, 16)        # the kit's default
-    got = common.protocol_from_args(ap.parse_args(["--sampler", "ddpm"]))
-    assert got == ProtocolConfig().paper_sampling()                                   # the paper's, named alone
+    assert (got.sampler, got.denoise_steps, got.n_samples) == ("ddpm", None, 16)      # the kit's default
+    got = common.protocol_from_args(ap.parse_args(["--samples", "30"]))
+    assert got == ProtocolConfig().paper_sampling()                                   # the paper's
+    got = common.protocol_from_args(ap.parse_args(["--sampler", "ddim"]))
+    assert (got.sampler, got.denoise_steps, got.n_samples) == ("ddim", 5, 16)         # its own steps
     got = common.protocol_from_args(ap.parse_args(["--denoise-steps", "3"]))
-    assert (got.sampler, got.denoise_steps) == ("ddim", 3)
-    got = common.protocol_from_args(ap.parse_args(["--sampler", "ddpm", "--samples", "8"]))
-    assert (got.sampler, got.denoise_steps, got.n_samples) == ("ddpm", None, 8)
+    assert (got.sampler, got.denoise_steps) == ("ddpm", 3)
     for q in (ProtocolConfig(), ProtocolConfig().paper_sampling(), ProtocolConfig(sampler="ddpm", denoise_steps=4),
-              ProtocolConfig(sampler="dpm"), ProtocolConfig(denoise_steps=2), ProtocolConfig(n_samples=30),
-              ProtocolConfig(sampler="ddpm", n_samples=16)):
+              ProtocolConfig(sampler="dpm", denoise_steps=5), ProtocolConfig(denoise_steps=2), ProtocolConfig(n_samples=30),
+              ProtocolConfig(sampler="ddim", denoise_steps=10, n_samples=8)):
         line = evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=q)))[3:]
         ev = argparse.ArgumentParser()
         common.add_protocol(ev, conditions=True)
         back = common.protocol_from_args(ev.parse_known_args(line)[0])
         assert (back.sampler, back.denoise_steps, back.n_samples) == (q.sampler, q.denoise_steps, q.n_samples), line
     with pytest.raises(ValueError, match="denoise_steps=None"):
-        evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=ProtocolConfig(denoise_steps=None))))
+        evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=ProtocolConfig(sampler="ddim",
+                                                                                          denoise_steps=None))))
 
 
 def test_learned_agent_passes_its_protocols_sampler():
@@ -170,5 +175,5 @@ def test_a_run_recorded_before_the_sampler_fields_counts_as_ddpm(tmp_path):
     defaults = {f"config.protocol.{k}": v for k, v in ADDED_DEFAULTS.items()}
     check_manifest(path, {"config": {"protocol": paper.to_json()}}, True, defaults=defaults)
     with pytest.raises(RunMismatch, match=r"config.protocol.sampler: 'ddpm' -> 'ddim'"):
-        check_manifest(path, {"config": {"protocol": ProtocolConfig(n_samples=30).to_json()}}, True,
+        check_manifest(path, {"config": {"protocol": replace(paper, sampler="ddim").to_json()}}, True,
                        defaults=defaults)

@@ -17,11 +17,11 @@ floor plan. Targets: at batch 8,
 at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
 `--sizes lite,paper` times random-weight planners of those model sizes instead (no refiner).
 
-By default the kit's sampling (`ProtocolConfig()`: DDIM in 5 steps, 16 samples) is timed beside the paper's preset
+By default the kit's sampling (`ProtocolConfig()`: 16 samples by DDPM in all 10 steps) is timed beside the paper's preset
 (30 samples x 10 DDPM steps) in the same run; `--sampler ddim --denoise-steps 3` (and `--samples N`) times another
 setting beside it, planner and refiner both sampling with it.
 
-Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16] [--samples N] [--sampler ddim] [--denoise-steps K]
+Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16] [--samples N] [--sampler ddpm] [--denoise-steps K]
      [--repeats 5] [--threads 1] [--device auto]
 """
 from __future__ import annotations
@@ -75,10 +75,9 @@ def main(argv=None) -> None:
                          "bundled planner)")
     ap.add_argument("--batches", default="1,8,16", help="episodes per call")
     ap.add_argument("--samples", type=int, default=None,
-                    help="trajectories sampled per inference (ProtocolConfig.n_samples; default: the sampler's, 16 "
-                         "for ddim and dpm, 30 for ddpm)")
-    ap.add_argument("--sampler", default="ddim", choices=("ddpm", "ddim", "dpm"),
-                    help="the denoising sampler timed beside the paper's preset (default %(default)s, the kit's)")
+                    help="trajectories sampled per inference (default: ProtocolConfig().n_samples, the kit's 16)")
+    ap.add_argument("--sampler", default="ddpm", choices=("ddpm", "ddim", "dpm"),
+                    help="the denoising sampler timed beside the paper's preset (default %(default)s)")
     ap.add_argument("--denoise-steps", type=int, default=None, metavar="K",
                     help="its reverse steps, 1 to the trained steps (default: the sampler's, 5 for ddim and dpm, every "
                          "trained step for ddpm)")
@@ -128,11 +127,12 @@ def main(argv=None) -> None:
     from ..models.diffusion import sampler_steps
 
     trained = policies[0][1].model.diffusion.num_steps
-    from ..evaluation.protocol import SAMPLER_PRESETS
+    from ..evaluation.protocol import SAMPLER_STEPS, ProtocolConfig
 
-    for k, v in SAMPLER_PRESETS[args.sampler].items():   # what is not given: the sampler's preset, as `evaluate`
-        if getattr(args, "samples" if k == "n_samples" else k) is None:
-            setattr(args, "samples" if k == "n_samples" else k, v)
+    if args.denoise_steps is None:                   # the sampler's own steps, as `evaluate --sampler S` takes
+        args.denoise_steps = SAMPLER_STEPS[args.sampler]
+    if args.samples is None:
+        args.samples = ProtocolConfig().n_samples
     chosen = (args.sampler, args.denoise_steps, args.samples)
     steps = sampler_steps(args.sampler, args.denoise_steps, trained)
     settings = [("preset", PRESET)] + ([("chosen", chosen)] if (args.sampler, steps, args.samples) !=

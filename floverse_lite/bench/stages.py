@@ -9,7 +9,7 @@ It times the bundled ThreeDiff (data_samples/threediff.pt) with the bundled refi
 One inference, in the order the evaluator runs it (`evaluation.learned.LearnedAgent.act`, `protocol.run_episode`):
 
 - encode: the new RGB-D frame's encoders and the condition (`PlannerPolicy.conditions`, then `observe`);
-- plan: N trajectories by the kit's sampling (16 by DDIM in K = 5 steps; the paper's 30 by 10 DDPM) in one batch
+- plan: N trajectories by the kit's sampling (16 by DDPM in K = 10 steps; the paper's 30) in one batch
   (`ThreeDiffPlanner.sample_actions`);
 - refine: depth -> BEV -> SDF and the refiner's denoising of the N samples (`TrajectoryRefiner.refine_frame`),
   then the mean of the N (`evaluation.aggregation.aggregate`, the paper's choice);

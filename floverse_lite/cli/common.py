@@ -170,10 +170,10 @@ def add_protocol(p, conditions: bool = False) -> None:
 
     p.add_argument("--samples", type=int, default=None,
                    help="learned agents: trajectories sampled per inference (ProtocolConfig.n_samples; default: "
-                        "the sampler's, 16 for ddim and dpm, 30 for ddpm as the paper)")
+                        "16, the kit's; the paper's are 30)")
     p.add_argument("--sampler", default=None, choices=SAMPLERS,
-                   help="learned agents: the denoising sampler (ProtocolConfig.sampler; default: ddim, the kit's, 16 "
-                        "samples x 5 steps; `--sampler ddpm` alone samples as the paper does, 30 x every trained step)")
+                   help="learned agents: the denoising sampler (ProtocolConfig.sampler; default: ddpm, the paper's; "
+                        "ddim and dpm sample the same network in fewer steps)")
     p.add_argument("--denoise-steps", type=int, default=None, metavar="K",
                    help="learned agents: reverse denoising steps, 1 to the trained steps (ProtocolConfig."
                         "denoise_steps; default: the sampler's, 5 for ddim and dpm, every trained step (10 for "
@@ -198,19 +198,18 @@ def add_protocol(p, conditions: bool = False) -> None:
 def protocol_from_args(args, base=None):
     """The `ProtocolConfig` of `add_protocol`'s options (degrees of yaw noise become radians), applied over
     `base` (default `ProtocolConfig()`); an option that is None (left out, see `settings_from_config_file`)
-    keeps the base's value. A `--sampler` given without `--denoise-steps` or `--samples` takes that sampler's
-    (`protocol.SAMPLER_PRESETS`: `--sampler ddpm` alone is the paper's 30 samples x every trained step)."""
+    keeps the base's value. A `--sampler` given without `--denoise-steps` takes that sampler's steps
+    (`protocol.SAMPLER_STEPS`: every trained step for ddpm, 5 for ddim and dpm)."""
     import math
     from dataclasses import replace
 
-    from ..evaluation.protocol import SAMPLER_PRESETS, ProtocolConfig
+    from ..evaluation.protocol import SAMPLER_STEPS, ProtocolConfig
 
     kw = {"n_samples": args.samples, "max_steps": args.max_steps, "sampler": getattr(args, "sampler", None),
           "denoise_steps": getattr(args, "denoise_steps", None)}
     base = base or ProtocolConfig()
-    if kw["sampler"] is not None:            # a sampler named: what is not given comes from its preset
-        preset = SAMPLER_PRESETS[kw["sampler"]]
-        base = replace(base, **{k: v for k, v in preset.items() if kw[k] is None})
+    if kw["sampler"] is not None and kw["denoise_steps"] is None:     # a sampler named alone: its own steps
+        base = replace(base, denoise_steps=SAMPLER_STEPS[kw["sampler"]])
     if hasattr(args, "aggregation"):
         noise = args.pose_noise
         kw.update(aggregation=args.aggregation, oracle_recovery=args.oracle_recovery,

@@ -82,13 +82,11 @@ from .metrics import difficulty, spl
 SAMPLERS = ("ddpm", "ddim", "dpm")   # `models.diffusion.SAMPLERS`, named here without importing torch
 # ProtocolConfig fields that older run manifests lack, with the value those runs used (`provenance.check_manifest`)
 ADDED_DEFAULTS = {"sampler": "ddpm", "denoise_steps": None}
-# each sampler's preset: the steps and samples a run takes when only its sampler is named (steps None: every
-# trained step). DDPM's is the paper's sampling (§6.1); DDIM's is the kit's default, which held the paper's
-# success in closed loop at about a quarter of its U-Net rows (docs/measured.md, the sampler grid)
-SAMPLER_PRESETS = {"ddpm": {"denoise_steps": None, "n_samples": 30},
-                   "ddim": {"denoise_steps": 5, "n_samples": 16},
-                   "dpm": {"denoise_steps": 5, "n_samples": 16}}
-PAPER_SAMPLING = {"sampler": "ddpm", **SAMPLER_PRESETS["ddpm"]}      # 30 samples x 10 DDPM steps, a named preset
+# the denoising steps a sampler takes when none are named (None: every trained step, 10 for the bundled planners)
+SAMPLER_STEPS = {"ddpm": None, "ddim": 5, "dpm": 5}
+# the paper's sampling (§6.1): 30 samples, each by DDPM in every trained step; a named preset. The kit's default
+# draws 16, which held the paper's success in closed loop at about half the U-Net rows (docs/measured.md)
+PAPER_SAMPLING = {"sampler": "ddpm", "denoise_steps": None, "n_samples": 30}
 
 
 @dataclass(frozen=True)
@@ -108,8 +106,8 @@ class ProtocolConfig:
     pose_noise_xy: float = 0.0         # m, std of the noise on each coordinate of the believed pose
     pose_noise_yaw: float = 0.0        # rad, std of the noise on its yaw
     max_step_distance: float = 2.0     # m, longest single waypoint motion (longer ones are shortened)
-    sampler: str = "ddim"              # learned agents' denoising sampler: "ddim" (the kit's) | "ddpm" (the paper's) | "dpm"
-    denoise_steps: int | None = 5      # reverse steps K' <= the trained ones (None: all of them, 10)
+    sampler: str = "ddpm"              # learned agents' denoising sampler: "ddpm" (the paper's) | "ddim" | "dpm"
+    denoise_steps: int | None = None   # reverse steps K' <= the trained ones (None: all of them, 10)
 
     def __post_init__(self):
         validate.positive_int("predict", self.predict)
@@ -135,14 +133,16 @@ class ProtocolConfig:
 
     def labels(self) -> dict:
         """The flags every output carries, so a result using privileged information says so; the sampler
-        and its steps whenever they are not the paper's (DDPM, all trained steps): records made with the
-        paper's sampling carry no sampler fields, and the kit's default is labelled DDIM, 5 steps (its 16 samples are in
-        every run's config)."""
+        and its steps whenever they are not the paper's (DDPM, all trained steps), and the samples whenever
+        they are not the paper's 30 (the kit's default: 16): records made with the paper's sampling carry
+        none of them."""
         out = {"oracle_recovery": self.oracle_recovery, "goal_position_given": self.goal_position_given,
                "aggregation": self.aggregation, "pose_noise_xy": self.pose_noise_xy,
                "pose_noise_yaw": self.pose_noise_yaw}
         if (self.sampler, self.denoise_steps) != ("ddpm", None):
             out.update(sampler=self.sampler, denoise_steps=self.denoise_steps)
+        if self.n_samples != PAPER_SAMPLING["n_samples"]:
+            out["n_samples"] = self.n_samples
         return out
 
     def to_json(self) -> dict:

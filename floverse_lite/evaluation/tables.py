@@ -81,6 +81,8 @@ def label(name: str, summary: dict | None) -> str:
     if lab.get("sampler"):        # present only off the paper's DDPM in all trained steps
         steps = lab.get("denoise_steps")
         marks.append(f"{lab['sampler'].upper()}" + (f", {steps} steps" if steps else ""))
+    if lab.get("n_samples"):      # present only off the paper's 30 samples
+        marks.append(f"{lab['n_samples']} samples")
     return name + (f" ({', '.join(marks)})" if marks else "")
 
 

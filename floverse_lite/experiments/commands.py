@@ -169,22 +169,20 @@ def evaluate_argv(run: EvalRun) -> list[str]:
 
 def _protocol_options(p: ProtocolConfig, f: dict) -> list:
     """The options of `evaluate` that give ProtocolConfig `p` (those at their default left off)."""
-    from ..evaluation.protocol import SAMPLER_PRESETS
+    from ..evaluation.protocol import SAMPLER_STEPS
 
     base, argv = ProtocolConfig(), []
     if (p.pose_noise_xy, p.pose_noise_yaw) != (base.pose_noise_xy, base.pose_noise_yaw):
         argv += [f["pose_noise"], p.pose_noise_xy, _degrees(p.pose_noise_yaw)]
-    # --sampler S alone takes S's preset steps and samples (SAMPLER_PRESETS); the others only where they differ
-    own = SAMPLER_PRESETS[p.sampler] if p.sampler != base.sampler else \
-        {"denoise_steps": base.denoise_steps, "n_samples": base.n_samples}
+    # --sampler S alone takes S's own steps (SAMPLER_STEPS); --denoise-steps only where they differ
+    own = SAMPLER_STEPS[p.sampler] if p.sampler != base.sampler else base.denoise_steps
     argv += [f["sampler"], p.sampler] if p.sampler != base.sampler else []
-    if p.denoise_steps != own["denoise_steps"]:
+    if p.denoise_steps != own:
         if p.denoise_steps is None:
             raise ValueError(f"ProtocolConfig(sampler={p.sampler!r}, denoise_steps=None) has no `evaluate` option; "
                              "give the trained steps as denoise_steps")
         argv += [f["denoise_steps"], p.denoise_steps]
-    argv += [f["n_samples"], p.n_samples] if p.n_samples != own["n_samples"] else []
-    skip = ("pose_noise_xy", "pose_noise_yaw", "sampler", "denoise_steps", "n_samples")
+    skip = ("pose_noise_xy", "pose_noise_yaw", "sampler", "denoise_steps")
     for k, v in _changed(p, base, f, skip=skip):
         argv += [f[k]] if isinstance(v, bool) else [f[k], v]     # safety=False is --no-safety
     return argv

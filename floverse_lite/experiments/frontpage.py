@@ -19,7 +19,7 @@ Sections (NAME):
 - `first_recipe`: the headline table of the first recipe's evaluation (data_samples/results/eval/);
 - `recipe_table`: the table of what was tried on the development apartments (`development.recipe_table` over
   `development.TRIED`);
-- `default_sampler`: the kit's default sampling against the paper's on the full run's ThreeDiff episodes;
+- `sampling_eval`: other samplings against the paper's on the full run's ThreeDiff episodes;
 - `samplers`: the sampler grid (denoising steps x samples, mean and seen check) on the development apartments,
   each setting paired with the paper's preset (`experiments.samplers`).
 
@@ -202,32 +202,42 @@ def samplers() -> str:
     return grid_markdown(rows) if rows else "No sampler grid records are bundled.\n"
 
 
-def default_sampler() -> str:
-    """The kit's default sampling (DDIM, 5 steps, 30 samples) on the full run's ThreeDiff episodes in the 40
-    evaluation apartments (data_samples/results/default_sampler/AGGREGATION/GOAL/), paired with the paper's
-    30 x 10 DDPM on the same episodes (results/full/eval/GOAL/threediff[-seen]/)."""
-    root, full = _results() / "default_sampler", _results() / "full" / "eval"
-    out = ["| row | goal | n | SR, paper's sampling (30 x 10 DDPM) | SR, kit's (30 x 5 DDIM) | only paper's "
-           "| only kit's | p (McNemar) | SPL, paper's / kit's | collisions / episode, paper's / kit's |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
-    for agg, agent, name in (("mean", "threediff", "ThreeDiff, mean of 30 (paper's aggregation)"),
-                             ("seen", "threediff-seen", "ThreeDiff + seen-obstacle check (kit)")):
-        for g, goal in GOALS:
-            kit, paper = folder_records(root / agg / g), folder_records(full / g / agent)
-            t = paired(paper, kit) if kit and paper else None
-            if not (t and t["n"]):
-                continue
-            ids = {r["episode_id"] for r in kit} & {r["episode_id"] for r in paper}
-            a = summarize([r for r in paper if r["episode_id"] in ids])
-            b = summarize([r for r in kit if r["episode_id"] in ids])
-            out.append(f"| {name} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
-                       f"{t['only_a']} | {t['only_b']} | {t['p']:.2f} | {100 * a['spl']:.1f} / {100 * b['spl']:.1f} "
-                       f"| {a['collisions_mean']:.2f} / {b['collisions_mean']:.2f} |")
-    return "\n".join(out) + "\n" if len(out) > 2 else "No records of the default sampling are bundled.\n"
+def sampling_eval() -> str:
+    """Samplings other than the paper's on the full run's ThreeDiff episodes in the 40 evaluation apartments
+    (data_samples/results/sampling/SETTING/AGGREGATION/GOAL/, SETTING as `experiments.samplers` names it), each
+    paired with the paper's 30 x 10 DDPM on the same episodes by the same file, the bundled fp16 threediff.pt
+    (results/bundled_fp16/eval/GOAL/threediff[-seen]/), so that only the sampling differs."""
+    from ..evaluation.protocol import ProtocolConfig
+    from .samplers import SamplerSetting
+
+    root, full = _results() / "sampling", _results() / "bundled_fp16" / "eval"
+    kit = ProtocolConfig()
+    out = ["| sampling | row | goal | n | SR, paper's sampling | SR, this sampling | only paper's | only this | "
+           "p (McNemar) | SPL, paper's / this | collisions / episode, paper's / this |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for folder in sorted(root.iterdir()) if root.is_dir() else []:
+        sampler, steps, n = folder.name.split("_")
+        setting = SamplerSetting(sampler, int(steps), int(n.lstrip("n")))
+        name = setting.label + (" (the kit's default)" if (sampler, int(steps), setting.n_samples) ==
+                                (kit.sampler, kit.denoise_steps or 10, kit.n_samples) else "")
+        for agg, agent, row in (("mean", "threediff", "ThreeDiff, mean (paper's aggregation)"),
+                                ("seen", "threediff-seen", "ThreeDiff + seen-obstacle check (kit)")):
+            for g, goal in GOALS:
+                this, paper = folder_records(folder / agg / g), folder_records(full / g / agent)
+                t = paired(paper, this) if this and paper else None
+                if not (t and t["n"]):
+                    continue
+                ids = {r["episode_id"] for r in this} & {r["episode_id"] for r in paper}
+                a = summarize([r for r in paper if r["episode_id"] in ids])
+                b = summarize([r for r in this if r["episode_id"] in ids])
+                out.append(f"| {name} | {row} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
+                           f"{t['only_a']} | {t['only_b']} | {t['p']:.2f} | {100 * a['spl']:.1f} / "
+                           f"{100 * b['spl']:.1f} | {a['collisions_mean']:.2f} / {b['collisions_mean']:.2f} |")
+    return "\n".join(out) + "\n" if len(out) > 2 else "No records of other samplings are bundled.\n"
 
 
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
-            "recipe_table": recipe_table, "samplers": samplers, "default_sampler": default_sampler}
+            "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval}
 
 
 def sections(names=None) -> dict[str, str]:
