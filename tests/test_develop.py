@@ -27,7 +27,7 @@ def test_develop_reports_the_variant_against_the_baseline_on_the_same_episodes(t
     for goal in ("PointNav", "ObjectNav"):
         assert f"## {goal}" in report and f"**{goal}, on the same episodes**" in report
     assert "## ImageNav" not in report
-    assert "| variant | 1 |" in report and "| threediff | 1 |" in report       # outcomes of both
+    assert "| variant (2 samples) | 1 |" in report and "| threediff (2 samples) | 1 |" in report   # both, labelled
     paired = [line for line in report.splitlines() if line.startswith("| variant | threediff | 1 |")]
     assert len(paired) == 2                                                               # one per goal type
     # the same checkpoint on the same episodes: the same outcome, so no discordant episode and p = 1

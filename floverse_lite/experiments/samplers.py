@@ -157,7 +157,7 @@ def grid_reading(rows, max_drop: float = 2.0, min_p: float = 0.2) -> list[str]:
         rs = [r for r in rows if r["aggregation"] == agg and r["paired"]]
         if not rs:
             continue
-        ok = sorted((r for r in rs if 100 * (r["paired"]["sr_a"] - r["paired"]["sr_b"]) >= -max_drop
+        ok = sorted((r for r in rs if round(100 * (r["paired"]["sr_a"] - r["paired"]["sr_b"]), 6) >= -max_drop
                      and r["paired"]["p"] > min_p), key=lambda r: network_calls(r["setting"]))
         low = [r for r in rs if r not in ok]
         name = "the mean" if agg == "mean" else f"the {agg} check" if agg == "seen" else agg
