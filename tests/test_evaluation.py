@@ -176,7 +176,8 @@ def test_failure_by_steps_counts_waypoints_not_inferences():
     r = run(room(), StayAgent(), point_episode([1.0, 2.0, 0.0], [8.0, 2.0], 7.0), cfg)
     assert r["failure"] == "steps" and r["steps"] == 60 and r["inferences"] == 6 and r["path_length"] == 0.0
     assert ProtocolConfig().max_steps == 500 and ProtocolConfig().max_collisions == 15
-    assert ProtocolConfig().execute == 10 and ProtocolConfig().predict == 16 and ProtocolConfig().n_samples == 30
+    assert ProtocolConfig().execute == 10 and ProtocolConfig().predict == 16 and ProtocolConfig().n_samples == 16
+    assert ProtocolConfig().paper_sampling().n_samples == 30 and ProtocolConfig().paper_sampling().sampler == "ddpm"
 
 
 def test_reference_graph_measures_a_straight_line_within_1_3_percent_and_never_cuts_a_corner():

@@ -40,7 +40,8 @@ def test_classical_agents_give_the_records_of_the_code_before_the_generator_prot
     or a decision (a collision, a grid cell) to show."""
     ref = json.loads(REFERENCE.read_text())
     for agent in ("astar-plan-depth", "straight"):
-        cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=120))
+        # the reference was written at the paper's sampling, whose records carry no sampling labels
+        cfg = EvalConfig(episodes_per_scene=2, resolution=32, protocol=ProtocolConfig(max_steps=120).paper_sampling())
         evaluate(agent, scenes, tmp_path / agent, cfg, progress=False, batch=4)     # batch: learned agents only
         assert _records(tmp_path / agent) == ref[agent]
         assert "batch" not in json.loads((tmp_path / agent / "run.json").read_text())
