@@ -104,12 +104,13 @@ def closed_loop(scene, maps, episode, png, seed: int, expert=None) -> list[dict]
     from ..evaluation.baselines import make_baseline
     from ..evaluation.episodes import SceneSetup
     from ..evaluation.learned import learned_factory
-    from ..evaluation.protocol import run_episode
+    from ..evaluation.protocol import ProtocolConfig, run_episode
     from ..evaluation.runner import EvalConfig
     from ..plots import plot_episode
     from ..samples import THREEDIFF_CHECKPOINT
 
-    cfg = EvalConfig()                               # the evaluation's settings: 96 px, 30 samples, mean, d = 1 m
+    # the evaluation's settings (96 px, mean, d = 1 m) at the paper's sampling: 30 samples x 10 DDPM steps
+    cfg = EvalConfig(protocol=ProtocolConfig().paper_sampling())
     seen = replace(cfg, protocol=replace(cfg.protocol, aggregation="seen"))
     hits: list = []                                  # where each collision stopped the agent (the record has none)
     fig, axes = plt.subplots(1, 3, figsize=(18, 6.2))
