@@ -82,6 +82,16 @@ def _claim(eval_dir: Path, goal: str, a: str, b: str, paper: tuple | None = None
             f"({t['only_a']} against {t['only_b']}, {_p(t['p'])}{tail}): {_verdict(t, claim)}")
 
 
+def _rows_table(rows: dict, shown) -> list[str]:
+    """The lines of a table of SR [95%] / SPL (n) per goal type, one row per (agent, label) of `shown` that ran."""
+    out = ["| row | " + " | ".join(f"{g} SR [95%] / SPL (n)" for _, g in GOALS) + " |", "|---|---|---|---|"]
+    for agent, label in shown:
+        by = rows.get(agent, {}).get("by_goal_type", {})
+        if by:
+            out.append(f"| {label} | " + " | ".join(cell(by.get(g)) for g, _ in GOALS) + " |")
+    return out
+
+
 def headline(eval_dir: Path | None = None, paper: bool = True) -> str:
     """The headline table: rows of eval_dir (default the full run's) beside the paper's ThreeDiff."""
     eval_dir = eval_dir or _results() / "full" / "eval"
@@ -90,11 +100,7 @@ def headline(eval_dir: Path | None = None, paper: bool = True) -> str:
              ("threediff-seen", "ThreeDiff + seen-obstacle check (kit)"),
              ("threediff_wo_f", "ThreeDiff w/o F, no floor plan (paper's ablation)"),
              ("astar-plan-depth", "A* on plan + depth (kit's classical baseline)"))
-    out = ["| row | " + " | ".join(f"{g} SR [95%] / SPL (n)" for _, g in GOALS) + " |", "|---|---|---|---|"]
-    for agent, label in shown:
-        by = rows.get(agent, {}).get("by_goal_type", {})
-        if by:
-            out.append(f"| {label} | " + " | ".join(cell(by.get(g)) for g, _ in GOALS) + " |")
+    out = _rows_table(rows, shown)
     if paper:
         p = PAPER["table2"]["ThreeDiff"]
         out.append("| *ThreeDiff as the paper reports it (HM3D, its Table 2)* | " +
@@ -146,11 +152,7 @@ def first_recipe() -> str:
     shown = (("threediff", "first recipe's ThreeDiff (route view, stand-in refiner), mean of 30 (paper's method)"),
              ("threediff_wo_f", "first recipe's ThreeDiff w/o F (paper's ablation)"),
              ("astar-plan-depth", "A* on plan + depth (kit's classical baseline)"))
-    out = ["| row | " + " | ".join(f"{g} SR [95%] / SPL (n)" for _, g in GOALS) + " |", "|---|---|---|---|"]
-    for agent, label in shown:
-        by = rows.get(agent, {}).get("by_goal_type", {})
-        if by:
-            out.append(f"| {label} | " + " | ".join(cell(by.get(g)) for g, _ in GOALS) + " |")
+    out = _rows_table(rows, shown)
     out += ["", "- the floor plan (paper's Table 2): " + _claim(ev, "point", "threediff", "threediff_wo_f"),
             "- the stand-in refiner (paper's Table 7): " + _claim(ev, "point", "threediff", "threediff-no-refiner"),
             "- joint masking (paper's Table 3): " + _claim(ev, "object", "threediff", "object_only")]
