@@ -5,6 +5,7 @@ import json
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import EvalConfig, folder_records
 from floverse_lite.experiments.commands import evaluate_argv
+from floverse_lite.samples import THREEDIFF_CHECKPOINT
 from floverse_lite.experiments.samplers import PRESET, bundle_records, grid_markdown, grid_rows, grid_runs, \
     grid_settings
 
@@ -58,9 +59,13 @@ def test_rows_pair_each_setting_with_the_preset(tmp_path):
 def test_bundled_records_keep_all_but_positions(tmp_path):
     runs = grid_runs("ckpt.pt", "scenes", tmp_path / "runs", EvalConfig(), aggregations=("seen",))
     _write(tmp_path / "runs" / "seen" / "ddpm_10_n30", [_record(i, i % 2 == 0) for i in range(4)])
+    here = {"fingerprint": {"kind": "checkpoint", "path": str(THREEDIFF_CHECKPOINT)}, "batch": 8}
+    (tmp_path / "runs" / "seen" / "ddpm_10_n30" / "run.json").write_text(json.dumps(here))
     written = bundle_records(runs, tmp_path / "bundle")
     assert [w.name for w in written] == ["ddpm_10_n30"]
     back = folder_records(written[0])
     assert len(back) == 4 and all("positions" not in r for r in back)
     assert [r["success"] for r in back] == [True, False, True, False]
     assert gzip.decompress((written[0] / "episodes.jsonl.gz").read_bytes()).count(b"\n") == 4
+    run = json.loads((written[0] / "run.json").read_text())                 # no machine's absolute path
+    assert run["fingerprint"]["path"] == "data_samples/threediff.pt" and run["batch"] == 8

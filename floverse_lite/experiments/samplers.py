@@ -118,30 +118,39 @@ def grid_markdown(rows) -> str:
     return "\n".join(out)
 
 
-def bundle_records(runs, dst) -> list[Path]:
-    """Copy each run's records to dst/AGGREGATION/SETTING as the kit bundles results: episodes.jsonl.gz
-    without the walked positions (a few kB a run), with run.json and summary.json beside. Returns the
-    folders written (runs without records are skipped)."""
+def bundle_folder(src, dst) -> bool:
+    """Copy one evaluation folder's records to `dst` as the kit bundles results: episodes.jsonl.gz without the
+    walked positions (a few kB a run), with summary.json and run.json beside, the agent's checkpoint path in
+    run.json written relative to the repository when it lies inside it (no machine's absolute path is
+    bundled). False, writing nothing, when `src` has no records."""
     import gzip
     import json
-    import shutil
 
-    from ..fileio import atomic_write
+    from ..fileio import atomic_write, atomic_write_json
+    from ..samples import SAMPLES_DIR
 
-    written = []
-    for agg, s, run in runs:
-        rs = folder_records(run.out)
-        if not rs:
-            continue
-        folder = Path(dst) / agg / s.name
-        folder.mkdir(parents=True, exist_ok=True)
-        lines = "".join(json.dumps({k: v for k, v in r.items() if k != "positions"}) + "\n" for r in rs)
-        atomic_write(folder / "episodes.jsonl.gz", gzip.compress(lines.encode(), mtime=0))
-        for name in ("run.json", "summary.json"):
-            if (Path(run.out) / name).is_file():
-                shutil.copyfile(Path(run.out) / name, folder / name)
-        written.append(folder)
-    return written
+    rs = folder_records(src)
+    if not rs:
+        return False
+    src, dst = Path(src), Path(dst)
+    dst.mkdir(parents=True, exist_ok=True)
+    lines = "".join(json.dumps({k: v for k, v in r.items() if k != "positions"}) + "\n" for r in rs)
+    atomic_write(dst / "episodes.jsonl.gz", gzip.compress(lines.encode(), mtime=0))
+    if (src / "summary.json").is_file():
+        atomic_write(dst / "summary.json", (src / "summary.json").read_bytes())
+    if (src / "run.json").is_file():
+        run = json.loads((src / "run.json").read_text())
+        where = Path((run.get("fingerprint") or {}).get("path", ""))
+        if where.is_absolute() and where.is_relative_to(SAMPLES_DIR.parent):
+            run["fingerprint"]["path"] = where.relative_to(SAMPLES_DIR.parent).as_posix()
+        atomic_write_json(dst / "run.json", run)
+    return True
+
+
+def bundle_records(runs, dst) -> list[Path]:
+    """`bundle_folder` of each run to dst/AGGREGATION/SETTING; returns the folders written (runs without
+    records are skipped)."""
+    return [Path(dst) / agg / s.name for agg, s, run in runs if bundle_folder(run.out, Path(dst) / agg / s.name)]
 
 
 def network_calls(setting: SamplerSetting) -> int:
