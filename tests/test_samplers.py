@@ -125,7 +125,8 @@ def test_the_choice_is_a_protocol_setting_and_an_option():
     got = common.protocol_from_args(ap.parse_args(["--denoise-steps", "3"]))
     assert (got.sampler, got.denoise_steps) == ("ddpm", 3)
     for q in (ProtocolConfig(), ProtocolConfig().paper_sampling(), ProtocolConfig(sampler="ddpm", denoise_steps=4),
-              ProtocolConfig(sampler="dpm", denoise_steps=5), ProtocolConfig(denoise_steps=2), ProtocolConfig(n_samples=30),
+              ProtocolConfig(sampler="dpm", denoise_steps=5), ProtocolConfig(denoise_steps=2),
+              ProtocolConfig(n_samples=30),
               ProtocolConfig(sampler="ddim", denoise_steps=10, n_samples=8)):
         line = evaluate_argv(EvalRun("a.pt", "scenes", "out", EvalConfig(protocol=q)))[3:]
         ev = argparse.ArgumentParser()
@@ -177,3 +178,14 @@ def test_a_run_recorded_before_the_sampler_fields_counts_as_ddpm(tmp_path):
     with pytest.raises(RunMismatch, match=r"config.protocol.sampler: 'ddpm' -> 'ddim'"):
         check_manifest(path, {"config": {"protocol": replace(paper, sampler="ddim").to_json()}}, True,
                        defaults=defaults)
+
+
+def test_a_classical_run_is_not_labelled_with_a_sampling_it_never_draws():
+    from floverse_lite.evaluation.runner import EvalConfig, _labels
+    from floverse_lite.evaluation.tables import label
+
+    cfg = EvalConfig()
+    assert not {"sampler", "denoise_steps", "n_samples"} & set(_labels("astar-plan-depth", cfg))
+    assert label("A* on plan + depth", {"labels": _labels("astar-plan-depth", cfg)}) == "A* on plan + depth"
+    learned = _labels(lambda: None, cfg)                      # a learned agent's factory: its sampling is labelled
+    assert learned["n_samples"] == 16 and "sampler" not in learned

@@ -17,11 +17,12 @@ floor plan. Targets: at batch 8,
 at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread.
 `--sizes lite,paper` times random-weight planners of those model sizes instead (no refiner).
 
-By default the kit's sampling (`ProtocolConfig()`: 16 samples by DDPM in all 10 steps) is timed beside the paper's preset
-(30 samples x 10 DDPM steps) in the same run; `--sampler ddim --denoise-steps 3` (and `--samples N`) times another
+By default the kit's sampling (`ProtocolConfig()`: 16 samples by DDPM in all 10 steps) is timed beside the
+paper's preset (30 samples x 10 DDPM steps) in the same run; `--sampler ddim --denoise-steps 3` (and `--samples N`) times another
 setting beside it, planner and refiner both sampling with it.
 
-Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16] [--samples N] [--sampler ddpm] [--denoise-steps K]
+Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16]
+     [--samples N] [--sampler ddpm] [--denoise-steps K]
      [--repeats 5] [--threads 1] [--device auto]
 """
 from __future__ import annotations

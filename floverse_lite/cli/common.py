@@ -163,8 +163,8 @@ SAMPLERS = ("ddpm", "ddim", "dpm")   # `models.diffusion.SAMPLERS`, spelled here
 def add_protocol(p, conditions: bool = False) -> None:
     """The §6.1 protocol's options (`evaluation.protocol.ProtocolConfig`); read with `protocol_from_args`.
 
-    Always the sample count, the sampler and its denoising steps, and the step limit; with `conditions`, also the evaluation conditions (aggregation,
-    safety, privileged information, pose noise) that label a run.
+    Always the sample count, the sampler and its denoising steps, and the step limit; with `conditions`, also
+    the evaluation conditions (aggregation, safety, privileged information, pose noise) that label a run.
     """
     from ..evaluation.aggregation import AGGREGATIONS   # numpy only: the CLI starts without torch
 

@@ -87,6 +87,7 @@ SAMPLER_STEPS = {"ddpm": None, "ddim": 5, "dpm": 5}
 # the paper's sampling (§6.1): 30 samples, each by DDPM in every trained step; a named preset. The kit's default
 # draws 16, which held the paper's success in closed loop at about half the U-Net rows (docs/measured.md)
 PAPER_SAMPLING = {"sampler": "ddpm", "denoise_steps": None, "n_samples": 30}
+SAMPLING_LABELS = ("sampler", "denoise_steps", "n_samples")    # the labels that only a learned agent's run means
 
 
 @dataclass(frozen=True)

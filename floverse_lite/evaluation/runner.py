@@ -61,7 +61,7 @@ from .episodes import (SceneSetup, build_level_maps, draw_episodes, make_task, p
                        prepare_episodes)
 from .episodes import episode_id as _episode_id
 from .metrics import summarize_by
-from .protocol import ADDED_DEFAULTS, ProtocolConfig, run_episode
+from .protocol import ADDED_DEFAULTS, SAMPLING_LABELS, ProtocolConfig, run_episode
 
 RUN_FORMAT = "floverse-lite-evaluation/1"
 PLANS = ("kit", "paper")   # the floor plan an agent gets: the kit's Algorithm A1 settings or the paper's (supp. A)
@@ -322,10 +322,13 @@ def _run_jobs(jobs, workers: int):
 
 
 def _labels(agent, cfg: EvalConfig) -> dict:
-    """The run's labels: the protocol's, a privileged map, the plan's perturbation, and (only when true) a
-    privileged detector (a search agent given the simulator's segmentation on object goals)."""
+    """The run's labels: the protocol's (without its sampling for a classical agent, which draws no samples), a
+    privileged map, the plan's perturbation, and (only when true) a privileged detector (a search agent given
+    the simulator's segmentation on object goals)."""
     privileged = isinstance(agent, str) and agent == "astar-oracle"
-    out = {**cfg.protocol.labels(), "privileged_map": privileged, "plan": cfg.plan, "plan_shift": cfg.plan_shift,
+    classical = isinstance(agent, str)
+    protocol = {k: v for k, v in cfg.protocol.labels().items() if not (classical and k in SAMPLING_LABELS)}
+    out = {**protocol, "privileged_map": privileged, "plan": cfg.plan, "plan_shift": cfg.plan_shift,
            "plan_rotate": cfg.plan_rotate, "plan_scale": cfg.plan_scale}
     if (isinstance(agent, str) and agent in SEARCHERS and "object" in cfg.goal_types
             and not cfg.protocol.goal_position_given):

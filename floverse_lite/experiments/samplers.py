@@ -1,7 +1,7 @@
 """The sampler grid: how few denoising steps and samples a learned agent can take in closed loop.
 
 The planner is trained with 10 DDPM steps and the paper samples 30 trajectories of 10 steps per inference
-(`ProtocolConfig`: sampler "ddpm", all trained steps, n_samples 30). The same epsilon network can be
+(`ProtocolConfig().paper_sampling()`; the kit's default draws 16). The same epsilon network can be
 sampled with DDIM or DPM-Solver in fewer steps (`models.diffusion.SAMPLERS`), and with fewer samples. Each
 setting of the grid is one `evaluate` run of the same agent on the same episodes, so the settings are
 compared episode by episode against the paper's preset (`metrics.paired`, exact McNemar) under each
