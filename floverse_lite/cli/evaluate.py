@@ -22,7 +22,11 @@ def register(sub) -> None:
     add_output(p, "the run's records (rerun the same command to resume)")
     add_overwrite(p)
     add_goal_types(p, "cycled per scene", default="point")
-    add_episodes(p, "episodes per scene", default=10)
+    add_episodes(p, "episodes per scene (sequences per scene with --sequence)", default=10)
+    p.add_argument("--sequence", type=int, default=None, metavar="K",
+                   help="episodes of K goals each in one apartment, GOAT-Bench's setting (evaluation.sequences: "
+                        "the goal types of --goal-types in turn, each goal from where the last ended, the "
+                        "agent's memory kept; records per goal; default: single goals)")
     add_seed(p, "the episodes and of every random choice: the agents' sampling, the pose noise")
     add_workers(p)
     add_batch(p)
@@ -51,7 +55,8 @@ def register(sub) -> None:
 
 
 # evaluate's options that are fields of the EvalConfig (those a --config FILE holds)
-SETTINGS = ("goal_types", "episodes_per_scene", "seed", "resolution", "samples", "sampler", "denoise_steps",
+SETTINGS = ("goal_types", "episodes_per_scene", "sequence", "seed", "resolution", "samples", "sampler",
+            "denoise_steps",
             "max_steps", "aggregation",
             "no_safety", "oracle_recovery", "goal_position_given", "pose_noise", "plan", "plan_shift",
             "plan_rotate", "plan_scale")
@@ -77,7 +82,8 @@ def config_from_args(args):
         base = EvalConfig()
     goals = None if args.goal_types is None else goal_types_from_args(args)
     cfg = replace(base, protocol=protocol_from_args(args, base.protocol), **_given(
-        goal_types=goals, episodes_per_scene=args.episodes_per_scene, seed=args.seed, resolution=args.resolution,
+        goal_types=goals, episodes_per_scene=args.episodes_per_scene, sequence=getattr(args, "sequence", None),
+        seed=args.seed, resolution=args.resolution,
         plan=args.plan, plan_shift=args.plan_shift, plan_scale=args.plan_scale,
         plan_rotate=None if args.plan_rotate is None else math.radians(args.plan_rotate)))
     if getattr(args, "sweep", None):
@@ -127,12 +133,18 @@ def run(args) -> int:
     summary = evaluate(agent, args.scenes, args.out, cfg, workers=args.workers, shard=args.shard, batch=args.batch,
                        overwrite=args.overwrite)
     labels = shown_labels(summary["labels"])
-    print(f"{summary['agent']}: {summary['episodes']} episodes ({summary['not_made']} could not be drawn)"
+    what = (f"{summary['sequences']['sequences']['n']} sequences, {summary['episodes']} goals"
+            if "sequences" in summary else f"{summary['episodes']} episodes")
+    print(f"{summary['agent']}: {what} ({summary['not_made']} could not be drawn)"
           + (f"; labels {labels}" if labels else ""))
     for g, s in summary["by_goal_type"].items():
         print(f"  {g:6s} n {s['n']:4d}  SR {100 * s['sr']:5.1f} [{100 * s['sr_ci95'][0]:.1f}, "
               f"{100 * s['sr_ci95'][1]:.1f}]  SPL {100 * s['spl']:5.1f}  collisions {s['collisions_mean']:.2f}"
               f"  failures {s['failures']}")
+    if "sequences" in summary:
+        q = summary["sequences"]["sequences"]
+        print(f"  sequences n {q['n']}: every goal reached in {100 * q['all_reached']:.1f} %, "
+              f"{100 * q['goals_reached']:.1f} % of a sequence's goals on average")
     if args.strip:
         from ..evaluation.runner import replay_episode
         from ..plots import save_episode_strip

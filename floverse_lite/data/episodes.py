@@ -170,10 +170,9 @@ def sample_episode(maps: LevelMaps, goal_type: str, rng: np.random.Generator, ep
     last = "no attempt made"
     for _ in range(cfg.max_tries):
         try:
-            goal_spec = _sample_goal(maps, goal_type, rng, split)
+            goal_spec, targets_rc = draw_goal(maps, goal_type, rng, split)
         except EpisodeError as e:
             raise EpisodeError(f"{episode_id}: {e}") from e
-        targets_rc = [rc for rc in (maps.cell_of(p) for p in goal_spec["success_xy"]) if rc is not None]
         if not targets_rc:
             last = "the goal's positions are not on the planning grid"
             continue
@@ -183,34 +182,57 @@ def sample_episode(maps: LevelMaps, goal_type: str, rng: np.random.Generator, ep
             last = f"no navigable start {cfg.min_geodesic} m (geodesic) or more from the goal"
             continue
         start_rc = far[rng.integers(len(far))]
-        start_xy = maps.plan_frame.index_to_world(start_rc)
-        # the expert ends at the success position nearest the start, geodesically
-        back = geodesic_field(maps.graph, maps.plan_free.shape, [tuple(start_rc)], maps.plan_frame.resolution)
-        dists = [back[rc] for rc in targets_rc]
-        best = int(np.argmin(dists))
-        goal_xy = maps.plan_frame.index_to_world(np.array(targets_rc[best]))
         try:
-            poses, expert_len, geodesic = expert_poses(maps, start_xy, goal_xy)
+            return goal_episode(maps, goal_type, goal_spec, targets_rc, start_rc, episode_id, split)
         except PlanningError as e:
             last = str(e)
             continue
-        if goal_type == "object":   # keep the viewpoint of the instance the expert reaches
-            goal_spec["goal_view"] = goal_spec["views"][goal_spec["view_index"][best]]
-            goal_spec["object_id"] = int(goal_spec["view_object"][best])
-        else:
-            goal_spec["goal_view"] = goal_spec["views"][0] if goal_spec["views"] is not None else None
-        if goal_spec["goal_view"] is not None:
-            poses[-1, 2] = goal_spec["goal_view"][2]   # finish facing the object
-        success = goal_xy[None] if goal_type == "point" else goal_spec["success_xy"]   # (K, 2) world
-        cells = [maps.cell_of(p) for p in success]
-        success_geo = np.array([back[rc] if rc is not None else np.inf for rc in cells])  # (K,) m
-        ids = goal_spec["view_object"] if goal_type == "object" else np.full(len(success), goal_spec["object_id"])
-        ep = Episode(episode_id, maps.scene_name, maps.level, goal_type, poses[0], goal_xy, success,
-                     geodesic, expert_len, goal_spec["goal_view"], goal_spec["object_id"],
-                     goal_spec["category"], goal_spec["seen"], split, cfg.margin, len(poses),
-                     cfg.success_distance, ids, success_geo)
-        return ep, poses
     raise EpisodeError(f"{episode_id}: could not make a {goal_type} episode in {cfg.max_tries} tries: {last}")
+
+
+def goal_episode(maps: LevelMaps, goal_type: str, goal_spec: dict, targets_rc: list, start_rc, episode_id: str,
+                 split: str = "train", start_xy=None) -> tuple[Episode, np.ndarray]:
+    """The episode of a drawn goal (`draw_goal`) from planning-grid cell `start_rc` (row, col), and its expert
+    poses (N, 3) world: the expert ends at the success position nearest the start, geodesically.
+
+    targets_rc: the planning-grid cells of the goal's success positions (those on the grid); start_xy: (2,)
+    world start when it is not the cell's centre (a sequence's later goal starts where the agent stands).
+    Raises PlanningError when the goal cannot be reached from the start.
+    """
+    cfg = maps.config
+    start_xy = maps.plan_frame.index_to_world(np.asarray(start_rc)) if start_xy is None else np.asarray(start_xy, float)
+    back = geodesic_field(maps.graph, maps.plan_free.shape, [tuple(int(v) for v in start_rc)],
+                          maps.plan_frame.resolution)
+    dists = [back[rc] for rc in targets_rc]
+    best = int(np.argmin(dists))
+    if not np.isfinite(dists[best]):
+        raise PlanningError("no success position of the goal is reachable from the start")
+    goal_xy = maps.plan_frame.index_to_world(np.array(targets_rc[best]))
+    poses, expert_len, geodesic = expert_poses(maps, start_xy, goal_xy)
+    spec = dict(goal_spec)
+    if goal_type == "object":   # keep the viewpoint of the instance the expert reaches
+        spec["goal_view"] = spec["views"][spec["view_index"][best]]
+        spec["object_id"] = int(spec["view_object"][best])
+    else:
+        spec["goal_view"] = spec["views"][0] if spec["views"] is not None else None
+    if spec["goal_view"] is not None:
+        poses[-1, 2] = spec["goal_view"][2]   # finish facing the object
+    success = goal_xy[None] if goal_type == "point" else spec["success_xy"]   # (K, 2) world
+    cells = [maps.cell_of(p) for p in success]
+    success_geo = np.array([back[rc] if rc is not None else np.inf for rc in cells])  # (K,) m
+    ids = spec["view_object"] if goal_type == "object" else np.full(len(success), spec["object_id"])
+    ep = Episode(episode_id, maps.scene_name, maps.level, goal_type, poses[0], goal_xy, success,
+                 geodesic, expert_len, spec["goal_view"], spec["object_id"],
+                 spec["category"], spec["seen"], split, cfg.margin, len(poses),
+                 cfg.success_distance, ids, success_geo)
+    return ep, poses
+
+
+def draw_goal(maps: LevelMaps, goal_type: str, rng: np.random.Generator, split: str = "train") -> tuple[dict, list]:
+    """A goal of `goal_type` drawn as `sample_episode` draws one: (its spec, the planning-grid cells (row, col)
+    of its success positions, [] when none is on the grid). Raises EpisodeError when the level has none."""
+    spec = _sample_goal(maps, goal_type, rng, split)
+    return spec, [rc for rc in (maps.cell_of(p) for p in spec["success_xy"]) if rc is not None]
 
 
 def _sample_goal(maps: LevelMaps, goal_type: str, rng, split: str) -> dict:

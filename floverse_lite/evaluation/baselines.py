@@ -122,6 +122,14 @@ class AStarAgent(Agent):
             if self.frame.contains(goal_rc):
                 self.field = GoalField(free, goal_rc, self.cost_static)
 
+    def next_goal(self, task: Task) -> None:
+        """The next goal of a sequence (`evaluation.sequences`): A* on plan + depth keeps the obstacles depth
+        has shown; the others hold no memory and start afresh."""
+        kept = self.obstacles
+        self.reset(task)
+        if kept is not None:
+            self.obstacles = kept
+
     def act(self, obs: dict) -> np.ndarray:
         pose = np.asarray(obs["pose"], float)
         path = None

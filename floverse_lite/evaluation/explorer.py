@@ -90,12 +90,27 @@ class ExplorerAgent(Agent):
     # ------------------------------------------------------------------ episode start
 
     def reset(self, task: Task) -> None:
-        self.task, self.stop_reason = task, ""
         self.plan, self.frame = plan_blocked(task.floor_plan, self.cell)
         self.obstacles, self.free = ObstacleGrid(self.frame), FreeGrid(self.frame)
         self.inside = inside_cells(self.plan)
         self.rooms = plan_rooms(self.plan, self.frame)
         self.room_cells = [self.rooms.labels == k for k in range(len(self.rooms))]
+        self.objects: dict[int, np.ndarray] = {}             # object id -> (h, w) bool cells where depth placed it
+        self.trail = []
+        self._new_goal(task)
+
+    def next_goal(self, task: Task) -> None:
+        """The next goal of a sequence (`evaluation.sequences`) in the same level: the map is kept (obstacles
+        and free floor depth has seen, the trail, every object the detector placed), the search starts
+        afresh (rooms, targets, tries), and an object goal starts from the instances of its category seen
+        on earlier goals."""
+        self._new_goal(task)
+        for oid in self.goal_ids & set(self.objects):
+            self.evidence |= self.objects[oid]
+
+    def _new_goal(self, task: Task) -> None:
+        self.task, self.stop_reason = task, ""
+        self.sent = (None, None)                             # (position, (k, 2) world waypoints executed) last
         self.done_rooms: set[int] = set()
         self.goal = None if task.goal_xy is None else np.asarray(task.goal_xy, float)
         self.goal_ids = set()
@@ -109,9 +124,8 @@ class ExplorerAgent(Agent):
         self.tries = 0
         self.estimate = None                                 # (2,) world: the image goal's estimated position
         self.turns = 3                                       # quarter turns left of the current look around
-        self.target, self.spent, self.trail = None, 0, []
+        self.target, self.spent = None, 0
         self.abandoned = np.zeros(self.frame.shape, bool)    # search targets reached or given up
-        self.sent = (None, None)                             # (position, (k, 2) world waypoints executed) last
         self.rounds = ROUNDS                                 # search rounds left, this one included
         self.dropped: list = []                              # image-goal estimates reached without success
 
@@ -151,19 +165,36 @@ class ExplorerAgent(Agent):
 
     def _detect(self, obs: dict, pose: np.ndarray, depth: np.ndarray) -> None:
         """Object goals: mark the goal category's pixels (segmentation, privileged); image goals: match."""
-        if self.goal_ids and obs.get("seg") is not None:
+        if obs.get("seg") is not None:
             cam = self.camera.camera
-            hit = np.isin(obs["seg"], list(self.goal_ids)) & cam.saw(depth) & (depth < self.max_range)
-            if hit.sum() >= MIN_PIXELS:
-                pts = depth[hit][:, None] * cam.rays(*depth.shape)[hit]          # (M, 3) agent frame
-                rc = self.frame.world_to_index(to_world_frame(pts[:, :2], pose))
-                rc = rc[self.frame.contains(rc)]
-                rc = rc[~self.rejected[rc[:, 0], rc[:, 1]]]
-                self.evidence[rc[:, 0], rc[:, 1]] = True
+            valid = cam.saw(depth) & (depth < self.max_range)
+            if self.goal_ids:
+                hit = np.isin(obs["seg"], list(self.goal_ids)) & valid
+                if hit.sum() >= MIN_PIXELS:
+                    rc = self._cells(hit, depth, pose)
+                    rc = rc[~self.rejected[rc[:, 0], rc[:, 1]]]
+                    self.evidence[rc[:, 0], rc[:, 1]] = True
+            self._remember(obs["seg"], valid, depth, pose)
         if self.matcher is not None and self.estimate is None:
             est = self.matcher.locate(obs["rgb"], depth, pose)
             if est is not None and all(np.linalg.norm(est.pose[:2] - d) > 2 * ARRIVED for d in self.dropped):
                 self.estimate = est.pose[:2]
+
+    def _cells(self, hit: np.ndarray, depth: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """(M, 2) planning-grid cells (row, col) of the pixels `hit` (H, W) bool, placed in the world by depth."""
+        cam = self.camera.camera
+        pts = depth[hit][:, None] * cam.rays(*depth.shape)[hit]              # (M, 3) agent frame
+        rc = self.frame.world_to_index(to_world_frame(pts[:, :2], pose))
+        return rc[self.frame.contains(rc)]
+
+    def _remember(self, seg: np.ndarray, valid: np.ndarray, depth: np.ndarray, pose: np.ndarray) -> None:
+        """Mark where depth placed every object of the segmentation (MIN_PIXELS or more), for the later goals
+        of a sequence (`next_goal`)."""
+        ids, counts = np.unique(seg[valid], return_counts=True)
+        for oid in ids[(ids >= 0) & (counts >= MIN_PIXELS)]:
+            rc = self._cells(valid & (seg == oid), depth, pose)
+            cells = self.objects.setdefault(int(oid), np.zeros(self.frame.shape, bool))
+            cells[rc[:, 0], rc[:, 1]] = True
 
     def _bump(self, pose: np.ndarray) -> np.ndarray:
         """(0 or 1, 2) world point of an obstacle felt, not seen: when the agent stands short of the waypoints

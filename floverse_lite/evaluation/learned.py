@@ -67,6 +67,19 @@ class LearnedAgent(Agent):
         if self.protocol.aggregation == "seen":
             self.seen = ObstacleGrid(plan_blocked(task.floor_plan)[1])     # the planning grid's frame, 5 cm
 
+    def next_goal(self, task: Task) -> None:
+        """The next goal of a sequence (`evaluation.sequences`) in the same level: a new task for the policy,
+        keeping the episode's memory: the frame features and poses of its history, the walked path and
+        (aggregation "seen") every obstacle depth has shown."""
+        old, seen = self.state, self.seen
+        if old is None:                  # no goal before: a first goal
+            self.reset(task)
+            return
+        self.state = self.policy.reset(_policy_task(task))
+        for name in ("frames", "poses", "walked"):
+            getattr(self.state, name).extend(getattr(old, name))
+        self.seen = seen
+
     def act(self, obs: dict) -> np.ndarray:
         return LearnedAgent.act_batch([self], [obs])[0]
 

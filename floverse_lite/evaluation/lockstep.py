@@ -23,18 +23,25 @@ from .agent import act_batch
 from .protocol import ProtocolConfig, episode_steps, run_episode
 
 
-def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, traces: dict | None = None):
+def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, traces: dict | None = None,
+                 steps=episode_steps):
     """Yield (k, record or {"reason": str}) for each of `runs`, in the order the episodes end.
 
     runs: (k, episode, env, task, rng) tuples, env the level's `ProtocolEnv`; make_agent(episode) ->
     a fresh agent for one episode (learned agents of one policy when batch > 1).
     traces: {k: list} to fill with the per-inference trace of episode k (`protocol.run_episode`).
+    steps: the protocol generator, `protocol.episode_steps` or `sequences.sequence_steps` (whose runs are
+    sequences, each answered by a list of records).
     """
     traces = traces or {}
     if batch <= 1:
         for k, ep, env, task, rng in runs:
             try:
-                yield k, run_episode(env, make_agent(ep), ep, task, protocol, rng, traces.get(k))
+                if steps is episode_steps:
+                    yield k, run_episode(env, make_agent(ep), ep, task, protocol, rng, traces.get(k))
+                else:
+                    agent = make_agent(ep)
+                    yield k, _drive(steps(env, agent, ep, task, protocol, rng, traces.get(k)), agent)
             except EpisodeError as e:
                 yield k, {"reason": str(e)}
         return
@@ -45,9 +52,9 @@ def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, tra
         """Start the next episode that can start; returns its slot, or None when none is left."""
         for k, ep, env, task, rng in pending:
             agent = make_agent(ep)
-            steps = episode_steps(env.fork(), agent, ep, task, protocol, rng, traces.get(k))
+            gen = steps(env.fork(), agent, ep, task, protocol, rng, traces.get(k))
             try:
-                return [k, agent, steps, next(steps)]
+                return [k, agent, gen, next(gen)]
             except EpisodeError as e:
                 finished.append((k, {"reason": str(e)}))
         return None
@@ -71,3 +78,13 @@ def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, tra
                     still.append(new)
         active = still
         yield from finished
+
+
+def _drive(gen, agent):
+    """Answer a protocol generator's requests with `agent.act` until it returns; its return value."""
+    try:
+        obs = next(gen)
+        while True:
+            obs = gen.send(agent.act(obs))
+    except StopIteration as end:
+        return end.value

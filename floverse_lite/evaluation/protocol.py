@@ -274,7 +274,7 @@ def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, pr
 
 
 def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, protocol: ProtocolConfig,
-                  rng: np.random.Generator, trace: list | None = None):
+                  rng: np.random.Generator, trace: list | None = None, carry: bool = False):
     """The protocol of one episode as a generator: it yields each inference request, the observation
     {"rgb", "depth" (H, W) m, "pose" believed (3,)} the agent must answer, and is sent the agent's
     (K, 2) waypoints; it returns the episode's record (`StopIteration.value`).
@@ -283,13 +283,21 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
     of `evaluation.lockstep` (B episodes, one batched inference for all of them). The agent is seeded
     and reset here; the generator never calls `agent.act`. The time in the record is the episode's
     wall time from its reset to its end (with a lock-step driver, including its batch mates' turns).
+
+    carry: the episode is a later goal of a sequence (`evaluation.sequences`): the agent is given the new
+    goal by `agent.next_goal(task)`, which keeps what it remembers (its map, its history), and is not seeded
+    again; an agent without `next_goal` is reset. The record's `memory_kept` says which happened.
     """
     ep = replace(episode, success_distance=protocol.success_distance)
     obs, info = env.reset(options={"episode": ep})
     detector = task.goal_type in getattr(agent, "segmentation_goals", ())   # step 6 of the module docstring
-    if hasattr(agent, "seed"):                 # a sampling agent: its randomness is the episode's
-        agent.seed(int(rng.integers(2 ** 31)))
-    agent.reset(task)
+    kept = carry and callable(getattr(agent, "next_goal", None))
+    if kept:
+        agent.next_goal(task)
+    else:
+        if hasattr(agent, "seed"):             # a sampling agent: its randomness is the episode's
+            agent.seed(int(rng.integers(2 ** 31)))
+        agent.reset(task)
     t0 = time.perf_counter()
     done, failure = False, ""
     inferences = recoveries = oracle_steps = 0
@@ -338,6 +346,8 @@ def episode_steps(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, 
                  time.perf_counter() - t0)
     if detector:
         out["privileged_detector"] = True
+    if carry:
+        out["memory_kept"] = kept
     return out
 
 

@@ -57,11 +57,12 @@ from ..geometry.sceneio import load_scene
 from ..sim.episode import GOAL_TYPES
 from .baselines import BASELINES, make_baseline
 from .explorer import SEARCHERS
-from .episodes import (SceneSetup, build_level_maps, draw_episodes, make_task, parse_episode_id,  # noqa: F401
-                       prepare_episodes)
+from .episodes import (ReadyEpisode, SceneSetup, build_level_maps, draw_episodes, make_task,  # noqa: F401
+                       parse_episode_id, prepare_episodes)
 from .episodes import episode_id as _episode_id
 from .metrics import summarize_by
-from .protocol import ADDED_DEFAULTS, SAMPLING_LABELS, ProtocolConfig, run_episode
+from .protocol import ADDED_DEFAULTS, SAMPLING_LABELS, ProtocolConfig, episode_steps, run_episode
+from .sequences import prepare_sequences, sequence_id, sequence_steps, sequence_summary
 
 RUN_FORMAT = "floverse-lite-evaluation/1"
 PLANS = ("kit", "paper")   # the floor plan an agent gets: the kit's Algorithm A1 settings or the paper's (supp. A)
@@ -81,6 +82,7 @@ class EvalConfig:
     plan_rotate: float = 0.0                               # rad, plan rotated about its centre
     plan_scale: float = 1.0                                # plan scaled about its centre
     chunk: int = 10                                        # episodes per job
+    sequence: int = 0                                      # goals per sequence (`sequences`); 0: single goals
 
     def __post_init__(self):
         object.__setattr__(self, "goal_types", validate.choices("goal_types", self.goal_types, GOAL_TYPES))
@@ -94,10 +96,17 @@ class EvalConfig:
         validate.finite("plan_rotate", self.plan_rotate)
         validate.finite("plan_scale", self.plan_scale, above=0.0)
         validate.positive_int("chunk", self.chunk)
+        validate.positive_int("sequence", self.sequence, minimum=0)
+        if self.sequence == 1:
+            raise ValueError("sequence must be 0 (single goals) or at least 2 goals per sequence, not 1")
 
     def to_json(self) -> dict:
+        """The config as run.json writes it (`sequence` only for a run of sequences, so that the manifests of
+        single-goal runs are the same with or without the field)."""
         d = asdict(self)
         d["goal_types"] = list(self.goal_types)
+        if not self.sequence:
+            del d["sequence"]
         return d
 
 
@@ -138,17 +147,17 @@ def evaluate(agent, scenes_dir, out_dir, eval_config: EvalConfig | None = None, 
     _start_run(out, _manifest(agent, name, cfg, batch), overwrite)
 
     path = out / ("episodes.jsonl" if n == 1 else f"episodes.shard-{i}-of-{n}.jsonl")
-    done = {r["episode_id"] for r in read_records(path, repair=True)}
+    done = {r.get("sequence_id", r["episode_id"]) for r in read_records(path, repair=True)}
     skipped = out / "not_made.jsonl"
     done |= {r["episode_id"] for r in read_records(skipped, repair=True)}
     parts = []
     for sp in scenes:
-        todo = [k for k in range(cfg.episodes_per_scene) if _episode_id(sp.name, k, cfg) not in done]
+        todo = [k for k in range(cfg.episodes_per_scene) if unit_id(sp.name, k, cfg) not in done]
         parts += [(str(sp), todo[j:j + cfg.chunk]) for j in range(0, len(todo), cfg.chunk)]
     jobs = [(group, agent, name, cfg, batch) for group in _group_parts(parts, batch if not isinstance(agent, str)
                                                                        else 1, workers)]
     total = sum(len(ix) for _, ix in parts)
-    bar = _progress(total, progress, name)
+    bar = _progress(total, progress, name, "sequence" if cfg.sequence else "episode")
     t0 = time.perf_counter()
     with open(path, "a") as fh, open(skipped, "a") as fs:
         for records, failures in _run_jobs(jobs, workers):
@@ -158,7 +167,7 @@ def evaluate(agent, scenes_dir, out_dir, eval_config: EvalConfig | None = None, 
                 fs.write(json.dumps(r) + "\n")
             fh.flush()
             fs.flush()
-            bar.update(len(records) + len(failures))
+            bar.update(len({r.get("sequence_id", r["episode_id"]) for r in records}) + len(failures))
             if on_job is not None:
                 on_job(records)
     bar.close()
@@ -167,14 +176,22 @@ def evaluate(agent, scenes_dir, out_dir, eval_config: EvalConfig | None = None, 
     return summary
 
 
+def unit_id(scene_name: str, k: int, cfg: EvalConfig) -> str:
+    """The id of the k-th run of a scene: its episode id, or its sequence id in a run of sequences."""
+    return sequence_id(scene_name, k) if cfg.sequence else _episode_id(scene_name, k, cfg)
+
+
 def write_summary(out_dir) -> dict:
-    """Summarise every episodes*.jsonl in `out_dir` into summary.json (per goal type) and return it."""
+    """Summarise every episodes*.jsonl in `out_dir` into summary.json (per goal type; a run of sequences also
+    "sequences", `sequences.sequence_summary`) and return it."""
     out = Path(out_dir)
     records = folder_records(out)
     run = read_manifest(out / "run.json")              # any format of run.json: the agent and labels
     not_made = read_records(out / "not_made.jsonl")
     summary = {"agent": run.get("agent"), "labels": run.get("labels", {}), "episodes": len(records),
                "not_made": len(not_made), "by_goal_type": summarize_by(records)}
+    if any("sequence_id" in r for r in records):
+        summary["sequences"] = sequence_summary(records)
     atomic_write_json(out / "summary.json", summary)
     return summary
 
@@ -234,20 +251,24 @@ def run_job(job) -> tuple[list[dict], list[dict]]:
         for p, (scene_path, indices) in enumerate(parts):
             scene = load_scene(scene_path)
             setups.append(SceneSetup(scene, build_level_maps(scene, seed=cfg.seed), cfg))
-            scene_runs, scene_failures = prepare_episodes(setups[-1], indices)
+            scene_runs, scene_failures = (prepare_sequences(setups[-1], indices, cfg.sequence) if cfg.sequence
+                                          else prepare_episodes(setups[-1], indices))
+            scene_runs = [ReadyEpisode(*r) for r in scene_runs]
             failures += scene_failures
             runs += [r._replace(key=(p, r.key)) for r in scene_runs]
             maps_of[scene.name] = setups[-1].level_maps
         camera = setups[0].camera if setups else None
         make_agent = lambda ep: make_agent_for(agent, maps_of[ep.scene][ep.level], camera, cfg)  # noqa: E731
         lockstep = batch > 1 and not isinstance(agent, str)
-        for (p, k), r in run_lockstep(runs, make_agent, cfg.protocol, batch if lockstep else 1):
-            if "reason" in r:
+        steps = sequence_steps if cfg.sequence else episode_steps
+        for (p, k), r in run_lockstep(runs, make_agent, cfg.protocol, batch if lockstep else 1, steps=steps):
+            if isinstance(r, dict) and "reason" in r:
                 sc = Path(parts[p][0]).name
-                failures.append({"episode_id": _episode_id(sc, k, cfg), "scene": sc, **r})
+                failures.append({"episode_id": unit_id(sc, k, cfg), "scene": sc, **r})
                 continue
-            r["agent"] = name
-            records.append(((p, k), r))
+            for i, goal in enumerate(r if isinstance(r, list) else [r]):   # a sequence: one record per goal
+                goal["agent"] = name
+                records.append(((p, k, i), goal))
     finally:
         for setup in setups:
             setup.close()
@@ -401,10 +422,10 @@ def _check_run(path: Path, run: dict) -> None:
                    defaults={f"config.protocol.{k}": v for k, v in ADDED_DEFAULTS.items()})
 
 
-def _progress(total: int, enabled: bool, name: str):
+def _progress(total: int, enabled: bool, name: str, unit: str = "episode"):
     from tqdm import tqdm
 
-    return tqdm(total=total, disable=not enabled or total == 0, unit="episode", desc=f"evaluate {name}")
+    return tqdm(total=total, disable=not enabled or total == 0, unit=unit, desc=f"evaluate {name}")
 
 
 def replay_episode(agent, scenes_dir, episode_id: str, eval_config: EvalConfig | None = None, label: str | None = None):
@@ -417,6 +438,9 @@ def replay_episode(agent, scenes_dir, episode_id: str, eval_config: EvalConfig |
     per-inference trace of `protocol.run_episode` and the floor plan the agent had.
     """
     cfg = eval_config or EvalConfig()
+    if cfg.sequence:
+        raise ValueError("replay_episode runs single-goal episodes; a run of sequences (sequence > 0) has none "
+                         "to replay: run the sequence again with run_episodes")
     scene_name, k, _ = parse_episode_id(episode_id)
     scene_dir = Path(scenes_dir) / scene_name
     if not (scene_dir / "scene.json").is_file():

@@ -47,7 +47,8 @@ FLAGS = {
                  "plan_rotate": "--plan-rotate", "plan_scale": "--plan-scale", "n_samples": "--samples",
                  "sampler": "--sampler", "denoise_steps": "--denoise-steps", "max_steps": "--max-steps",
                  "aggregation": "--aggregation", "safety": "--no-safety", "oracle_recovery": "--oracle-recovery",
-                 "goal_position_given": "--goal-position-given", "pose_noise": "--pose-noise"},
+                 "goal_position_given": "--goal-position-given", "pose_noise": "--pose-noise",
+                 "sequence": "--sequence"},
 }
 
 
