@@ -634,8 +634,15 @@ def test_variant_registry_and_paper_tables():
             "threediff-no-refiner": {"by_goal_type": {"point": s}}}
     assert learned_names(rows) == ["point_only", "threediff"]
     tables = paper_tables(rows)
-    assert list(tables)[:4] == ["table2", "table3", "table4", "table6"] and "tried" not in tables
-    t2, t3, t4, t6 = (tables[k] for k in ("table2", "table3", "table4", "table6"))
+    assert list(tables)[:4] == ["table2", "table3", "table4", "table7"] and "tried" not in tables
+    t2, t3, t4, t6 = (tables[k] for k in ("table2", "table3", "table4", "table7"))
     assert "| Point-only | 50.0 [10-90] / 25.0 (n=4) |" in t3 and "Point-only" not in t2
     assert "| A* on the floor plan | 50.0" in t4 and "| Straight line to the goal | - |" in t4
     assert "| w/o refiner | 50.0" in t6 and "| ThreeDiff | - | - | - |" in t6
+    # Table 5: the search agents and the oracle are classical rows, in the paper's ImageNav / ObjectNav columns
+    rows.update({"explorer": {"by_goal_type": {"object": s, "image": s}}, "astar-oracle-goal": {"by_goal_type": {}}})
+    assert learned_names(rows) == ["point_only", "threediff"]
+    t5 = paper_tables(rows)["table5"]
+    assert "| method | ImageNav SR [95%] / SPL | ObjectNav SR [95%] / SPL |" in t5
+    assert "| Explorer (plan rooms, then frontiers) | 50.0 [10-90] / 25.0 (n=4) | 50.0" in t5
+    assert "| *paper: ZSON* |  | *7.2 / 1.1* |" in t5 and "| *paper: NoMaD (finetune)* | *22.8 / 17.0* |  |" in t5

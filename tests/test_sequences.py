@@ -13,6 +13,7 @@ from floverse_lite.evaluation.explorer import ExplorerAgent
 from floverse_lite.evaluation.protocol import ProtocolConfig
 from floverse_lite.evaluation.runner import EvalConfig, evaluate, run_episodes
 from floverse_lite.evaluation.sequences import draw_sequence, prepare_sequences, sequence_summary
+from floverse_lite.evaluation.tables import KIT_ROW_LABELS, sequence_paired, sequence_table
 from floverse_lite.geometry.astar import plan_path
 from floverse_lite.geometry.sceneio import load_scene
 from floverse_lite.samples import sample_scene_dir
@@ -111,6 +112,15 @@ def test_evaluate_runs_sequences_resumes_them_and_labels_the_run(scenes, tmp_pat
     assert "sequence" not in single.to_json()                           # single-goal manifests keep their fields
     with pytest.raises(ValueError, match="at least 2 goals"):
         EvalConfig(sequence=1)
+    # the paper's Table 6 layout over a folder of sequence runs: the kit's row, then GOAT-Bench's rows
+    (tmp_path / "seq").rename(tmp_path / "astar-plan-depth-trust")
+    table = sequence_table(tmp_path)
+    kit = [line for line in table.splitlines() if line.startswith(f"| {KIT_ROW_LABELS['astar-plan-depth-trust']}")]
+    by = s["by_goal_type"]
+    assert len(kit) == 1 and f"{100 * by['image']['sr']:.1f} [" in kit[0].split("|")[2]
+    assert kit[0].rstrip().endswith(f"{100 * s['sequences']['sequences']['all_reached']:.1f} % of 2 (2 goals) |")
+    assert "| *Modular GOAT, reported (GOAT-Bench val seen)* | *27.9 / 19.5* | *29.4 / 17.0* |" in table
+    assert sequence_table(tmp_path / "nothing") == "" and sequence_paired(tmp_path) == ""   # no ThreeDiff run
 
 
 def test_the_goal_of_a_later_leg_is_measured_from_where_the_agent_stands(setup):

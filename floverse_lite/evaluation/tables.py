@@ -1,5 +1,6 @@
-"""Markdown tables of evaluation results in the layout of the paper's Tables 2, 3, 4 and 7 (the refiner), beside
-its numbers.
+"""Markdown tables of evaluation results in the layout of the paper's Tables 2 to 7 beside its numbers: the
+plan (2), joint masking (3), PointNav baselines (4), ImageNav and ObjectNav baselines (5), sequences of goals
+(6, GOAT-Bench's setting, `sequence_table`) and the refiner (7).
 
 `paper_tables(rows)` assembles all of them, as `reproduce` writes them to results.md; the
 functions below it draw one table each.
@@ -17,12 +18,16 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .metrics import DIFFICULTY_BINS, paired
+from .metrics import DIFFICULTY_BINS, paired, summarize_by
 from .variants import EXTRA_ROWS, JOINT, NO_REFINER, title
 
 GOALS = (("point", "PointNav"), ("image", "ImageNav"), ("object", "ObjectNav"))
 BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
-                 ("astar-plan-depth", "A* on plan + depth"), ("astar-oracle", "A* oracle, upper bound"))
+                 ("astar-plan-depth", "A* on plan + depth"), ("astar-plan-depth-trust", "A* trusting depth over the plan"),
+                 ("astar-oracle", "A* oracle, upper bound"))
+# the other classical rows of object and image goals (Table 5, beside A* trusting depth, which searches too)
+SEARCH_ROWS = (("explorer", "Explorer (plan rooms, then frontiers)"),
+               ("astar-oracle-goal", "A* oracle told the goal's position, upper bound"))
 
 # The paper's SR / SPL in percent (HM3D; Table 4 also Gibson 4+), by table and row.
 PAPER = {
@@ -33,14 +38,24 @@ PAPER = {
                "ThreeDiff": {"point": (42.0, 36.6), "image": (28.9, 22.4), "object": (28.6, 22.3)}},
     "table4": {"DD-PPO": {"point": (13.7, 7.0)}, "FloDiff (pretrain)": {"point": (23.7, 17.8)},
                "FloDiff (finetune)": {"point": (27.7, 21.1)}, "ThreeDiff": {"point": (38.1, 32.5)}},
-    "table6": {"w/o refiner": {"point": (34.3, 29.2), "image": (27.7, 21.4), "object": (25.3, 19.4)},
+    "table5": {"ZSON": {"object": (7.2, 1.1)}, "NoMaD (pretrain)": {"image": (15.4, 10.9)},
+               "NoMaD (finetune)": {"image": (22.8, 17.0)},
+               "ThreeDiff": {"image": (28.9, 22.4), "object": (28.6, 22.3)}},
+    # GOAT-Bench val-seen, each goal of a sequence one trial
+    "table6": {"RL Monolithic": {"image": (11.7, 7.3), "object": (25.7, 13.7)},
+               "RL Skill Chain": {"image": (42.2, 18.0), "object": (25.8, 17.0)},
+               "Modular GOAT": {"image": (27.9, 19.5), "object": (29.4, 17.0)},
+               "ThreeDiff": {"image": (31.0, 25.6), "object": (34.5, 30.8)}},
+    "table7": {"w/o refiner": {"point": (34.3, 29.2), "image": (27.7, 21.4), "object": (25.3, 19.4)},
                "ThreeDiff": {"point": (42.0, 36.4), "image": (28.9, 22.4), "object": (28.6, 22.3)}},
 }
-PAPER["table6"][EXTRA_ROWS[JOINT]] = PAPER["table6"]["ThreeDiff"]
+PAPER["table7"][EXTRA_ROWS[JOINT]] = PAPER["table7"]["ThreeDiff"]
+T5_GOALS = (("image", "ImageNav"), ("object", "ObjectNav"))       # the paper's Tables 5 and 6 columns
 TITLES = {"table2": "Table 2: the floor plan (ThreeDiff vs w/o F)",
           "table3": "Table 3: single-modality training vs joint masking",
           "table4": "Table 4: baselines on PointNav (paper: HM3D)",
-          "table6": "Table 7: the refiner",
+          "table5": "Table 5: baselines on ImageNav and ObjectNav (no goal position given; w/o F stands in for NoMaD)",
+          "table7": "Table 7: the refiner",
           "goal given": "Object and image goals with the goal position given (classical agents need it)",
           "tried": "What was tried on the learned planner (PointNav)",
           "views": "The floor-plan views (the kit's ablation)"}
@@ -86,8 +101,9 @@ def label(name: str, summary: dict | None) -> str:
     return name + (f" ({', '.join(marks)})" if marks else "")
 
 
-def results_table(table: str, rows: list[tuple[str, dict | None]], goals=GOALS) -> str:
-    """A Markdown table: `rows` = [(row name, summary or None)], each followed by the paper's row if any."""
+def results_table(table: str, rows: list[tuple[str, dict | None]], goals=GOALS, reported=()) -> str:
+    """A Markdown table: `rows` = [(row name, summary or None)], each followed by the paper's row if any, then
+    the paper's rows named in `reported` (methods the kit does not run)."""
     head = "| method | " + " | ".join(f"{g} SR [95%] / SPL" for _, g in goals) + " |"
     out = [f"**{TITLES.get(table, table)}**", "", head, "|" + "---|" * (len(goals) + 1)]
     paper = PAPER.get(table, {})
@@ -95,9 +111,15 @@ def results_table(table: str, rows: list[tuple[str, dict | None]], goals=GOALS) 
         by = (s or {}).get("by_goal_type", {})
         out.append(f"| {label(name, s)} | " + " | ".join(cell(by.get(g)) for g, _ in goals) + " |")
         if name in paper:
-            out.append(f"| *paper: {name}* | " + " | ".join(
-                "*{:.1f} / {:.1f}*".format(*paper[name][g]) if g in paper[name] else "" for g, _ in goals) + " |")
+            out.append(_paper_row(name, paper[name], goals))
+    out += [_paper_row(name, paper[name], goals) for name in reported]
     return "\n".join(out) + "\n"
+
+
+def _paper_row(name: str, got: dict, goals, prefix: str = "paper: ") -> str:
+    """A row of the paper's numbers in italics: `got` {goal: (SR, SPL)}, blank where it reports none."""
+    return f"| *{prefix}{name}* | " + " | ".join("*{:.1f} / {:.1f}*".format(*got[g]) if g in got else ""
+                                                  for g, _ in goals) + " |"
 
 
 def difficulty_table(rows: list[tuple[str, dict | None]], goal: str = "point") -> str:
@@ -164,14 +186,14 @@ def paired_table(pairs: list[tuple[str, list[dict], str, list[dict]]], goal: str
 
 def learned_names(agents) -> list[str]:
     """The sorted variant names among evaluation agent labels: no classical agents, NAME-no-refiner as NAME."""
-    base = {a for a, _ in BASELINE_ROWS}
+    base = {a for a, _ in BASELINE_ROWS + SEARCH_ROWS}
     return sorted({a[:-len(NO_REFINER)] if a.endswith(NO_REFINER) else a for a in agents} - base)
 
 
 def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> dict[str, str]:
     """Every table of results.md, as {key: Markdown string} in the order results.md shows them.
 
-    Keys: "table2", "table3", "table4", "table6", "tried" (only when more than ThreeDiff ran), "views",
+    Keys: "table2", "table3", "table4", "table7", "tried" (only when more than ThreeDiff ran), "views",
     "difficulty", "outcomes", "categories", then (with `eval_dir`) "paired_point", "paired_image",
     "paired_object" (each only where ThreeDiff and another agent ran that goal type): the comparisons
     against ThreeDiff on the same episodes. `reproduce` writes them all in order; notebooks 10 and 10b show
@@ -190,27 +212,34 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
     # Table 7's "w/o refiner" is ThreeDiff's; other variants' w/o refiner rows only where they were run
     no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(n + NO_REFINER))
               for n in names if n == "threediff" or rows.get(n + NO_REFINER)]
-    table6 = no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]
+    table7 = no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]
     if rows.get(JOINT) and not rows.get("threediff" + NO_REFINER):
         # the second recipe's ThreeDiff has no refiner: Table 7 is it against itself + the joint stage (§5.3)
         no_ref = [(n, s) for n, s in no_ref if n != "w/o refiner"]
-        table6 = [("w/o refiner", learned.get("ThreeDiff")), (title(JOINT), rows[JOINT])]
+        table7 = [("w/o refiner", learned.get("ThreeDiff")), (title(JOINT), rows[JOINT])]
     parts = {"table2": results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]),
              "table3": results_table("table3", [(n, learned.get(n)) for n in
                                                 ("Point-only", "Image-only", "Object-only", "ThreeDiff")]),
              "table4": results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))],
                                      goals=(("point", "PointNav"),)),
-             "table6": results_table("table6", table6)}
+             "table7": results_table("table7", table7)}
     tried = [(n, learned.get(n)) for n in ("ThreeDiff", *EXTRA_ROWS.values()) if learned.get(n)]
     if len(tried) > 1:
         parts["tried"] = results_table("tried", tried, goals=(("point", "PointNav"),))
     parts["views"] = results_table("views", [(n, learned.get(n)) for n in
                                              ("ThreeDiff", "ThreeDiff, global plan view",
                                               "ThreeDiff, egocentric plan view", "ThreeDiff w/o F")])
-    every = [(k, v) for k, v in named + list(learned.items()) + no_ref if v]
+    searched = [(t, rows.get(a)) for a, t in SEARCH_ROWS]
+    t5 = ("ThreeDiff w/o F", "ThreeDiff", "ThreeDiff, seen-obstacle check")
+    parts["table5"] = results_table("table5", searched[:1] + [(dict(BASELINE_ROWS)["astar-plan-depth-trust"],
+                                                               rows.get("astar-plan-depth-trust"))]
+                                    + [(n, learned.get(n)) for n in t5] + searched[1:],
+                                    goals=T5_GOALS, reported=("ZSON", "NoMaD (pretrain)", "NoMaD (finetune)"))
+    every = [(k, v) for k, v in named + searched + list(learned.items()) + no_ref if v]
     parts.update(difficulty=difficulty_table(every), outcomes=failure_table(every), categories=category_table(every))
     if eval_dir is not None:
-        titles = {**dict(BASELINE_ROWS), **{n: title(n) for n in names}, "threediff" + NO_REFINER: "w/o refiner"}
+        titles = {**dict(BASELINE_ROWS + SEARCH_ROWS), **{n: title(n) for n in names},
+                  "threediff" + NO_REFINER: "w/o refiner"}
         parts.update(paired_tables(eval_dir, titles))
     return parts
 
@@ -296,6 +325,9 @@ KIT_ROW_LABELS = {
     "threediff_joint_refiner": "ThreeDiff + refiner, joint stage §5.3 (paper)",
     "threediff_global": "ThreeDiff, global plan view (paper's view)",
     "threediff_egocentric": "ThreeDiff, egocentric plan view (paper's view)",
+    "explorer": "Explorer on plan + depth: rooms, then frontiers; privileged detector, ORB for images (kit baseline)",
+    "astar-plan-depth-trust": "A* trusting depth over the plan, searching as the explorer (kit baseline)",
+    "astar-oracle-goal": "A* oracle told the goal's nearest success position, kit upper bound",
 }
 # The paper's table number: (title, the kit's rows as (agent folder, label or None for KIT_ROW_LABELS), columns,
 # the paper's reported rows as (its row name, key of PAPER, row of PAPER[key]).
@@ -306,17 +338,23 @@ PAPER_TABLE_LAYOUT = {
         (("point_only", None), ("image_only", None), ("object_only", None), ("threediff", None)), GOALS,
         tuple((n, "table3", n) for n in ("Point-only", "Image-only", "Object-only", "ThreeDiff"))),
     4: ("Table 4: PointNav baselines",
-        (("straight", None), ("astar-plan", None), ("astar-plan-depth", None), ("astar-oracle", None),
+        (("straight", None), ("astar-plan", None), ("astar-plan-depth", None), ("astar-plan-depth-trust", None),
+         ("astar-oracle", None),
          ("threediff", None), ("threediff-seen", None)), (("point", "PointNav"),),
         tuple((n, "table4", n) for n in ("DD-PPO", "FloDiff (pretrain)", "FloDiff (finetune)", "ThreeDiff"))),
+    5: ("Table 5: ImageNav and ObjectNav baselines",
+        (("explorer", None), ("astar-plan-depth-trust", None),
+         ("threediff_wo_f", "ThreeDiff w/o F, mean of 30: the kit's NoMaD stand-in (paper's ablation)"),
+         ("threediff", None), ("threediff-seen", None), ("astar-oracle-goal", None)), T5_GOALS,
+        tuple((n, "table5", n) for n in ("ZSON", "NoMaD (pretrain)", "NoMaD (finetune)", "ThreeDiff"))),
     7: ("Table 7: the refiner", (("threediff", "ThreeDiff, no refiner, mean of 30 (paper)"),
                                  ("threediff_joint_refiner", None)), GOALS,
-        (("w/o refiner", "table6", "w/o refiner"), ("ThreeDiff", "table6", "ThreeDiff"))),
+        (("w/o refiner", "table7", "w/o refiner"), ("ThreeDiff", "table7", "ThreeDiff"))),
 }
 
 
 def reproduced_paper_table(number: int, eval_dir) -> str:
-    """The paper's Table `number` (2, 3, 4 or 7) as the kit reproduces it, as Markdown.
+    """The paper's Table `number` (2, 3, 4, 5 or 7; 6 is `sequence_table`) as the kit reproduces it, as Markdown.
 
     The kit's rows are read from eval_dir/<goal>/<agent>/summary.json ("SR [95% interval] / SPL (n)", percent;
     "-" where the agent did not run that goal type), labelled by KIT_ROW_LABELS; the paper's reported HM3D
@@ -403,3 +441,51 @@ def two_folders_table(dir_a, dir_b, name_a: str, name_b: str, agents, goals=("po
                 out.append(f"| {KIT_ROW_LABELS.get(agent, agent)} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | "
                            f"{100 * t['sr_b']:.1f} | {t['only_a']} | {t['only_b']} | {t['p']:.2f} |")
     return "\n".join(out) + "\n"
+
+
+# Table 6 (GOAT-Bench's setting): the sequence runs of FOLDER/<agent>/, as KIT_ROW_LABELS names them
+SEQUENCE_ROWS = ("explorer", "astar-plan-depth-trust", "threediff_wo_f", "threediff", "threediff-seen")
+SEQUENCE_GOALS = (*T5_GOALS, ("point", "PointNav"))
+
+
+def sequence_table(folder) -> str:
+    """The paper's Table 6 as the kit reproduces it: per agent of FOLDER/<agent>/ (runs of `evaluate
+    --sequence K`), SR / SPL over the goals of each type (ImageNav and ObjectNav as the paper's columns, then
+    PointNav, the kit's), and the sequences whose every goal was reached; the paper's GOAT-Bench rows
+    follow in italics. "" when FOLDER holds no sequence run."""
+    from .runner import folder_records
+    from .sequences import sequence_summary
+
+    folder = Path(folder)
+    got = {a: folder_records(folder / a) for a in SEQUENCE_ROWS if (folder / a).is_dir()}
+    got = {a: rs for a, rs in got.items() if rs}
+    if not got:
+        return ""
+    out = ["**Table 6: sequences of goals, GOAT-Bench's setting (the paper's numbering)**", "",
+           "| method | " + " | ".join(f"{g} SR [95%] / SPL" for _, g in SEQUENCE_GOALS) + " | every goal reached |",
+           "|" + "---|" * (len(SEQUENCE_GOALS) + 2)]
+    for a, rs in got.items():
+        by = summarize_by(rs)
+        seq = sequence_summary(rs)["sequences"]
+        k = {r["goals"] for r in rs}
+        out.append(f"| {label(KIT_ROW_LABELS.get(a, a), load_summary(folder / a))} | "
+                   + " | ".join(cell(by.get(g)) for g, _ in SEQUENCE_GOALS)
+                   + f" | {100 * seq['all_reached']:.1f} % of {seq['n']} ({'/'.join(map(str, sorted(k)))} goals) |")
+    out += [_paper_row(f"{n}, reported (GOAT-Bench val seen)", PAPER["table6"][n], SEQUENCE_GOALS, "") + " |"
+            for n in PAPER["table6"]]
+    return "\n".join(out) + "\n"
+
+
+def sequence_paired(folder, goals=SEQUENCE_GOALS) -> str:
+    """Every agent of FOLDER/<agent>/ against ThreeDiff (mean of 30) on the same goals of the same sequences,
+    per goal type (`paired_table`); "" without ThreeDiff's run."""
+    from .runner import folder_records
+
+    folder = Path(folder)
+    ref = folder_records(folder / "threediff")
+    if not ref:
+        return ""
+    pairs = [(KIT_ROW_LABELS.get(a, a), folder_records(folder / a), "ThreeDiff", ref)
+             for a in SEQUENCE_ROWS if a != "threediff" and (folder / a).is_dir()]
+    return "\n".join(paired_table(pairs, goal=g, heading=f"Table 6, {name}: against ThreeDiff on the same goals")
+                     for g, name in goals)

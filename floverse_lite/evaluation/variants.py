@@ -14,7 +14,7 @@ and the command that trains it is made from those configs (`floverse_lite.experi
 Evaluation folders that are not trained variants (the kit's other rows) have titles in EXTRA_ROWS; those
 that evaluate a variant under other evaluation settings are a `Row` in ROWS (the variant, and the
 `ProtocolConfig` fields it changes), and a label NAME-no-refiner is NAME's planner without its refiner
-(Table 6). `checkpoint_name(path)` says which
+(Table 7). `checkpoint_name(path)` says which
 variant a checkpoint file is (BUNDLED names the bundled planners of data_samples/ and the first recipe's files).
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ from ..train.trainer import TrainConfig
 
 ALL_GOALS = ("point", "image", "object")
 NO_REFINER = "-no-refiner"          # label suffix of a planner evaluated without its refiner
-JOINT = "threediff_joint_refiner"   # ThreeDiff continued with the joint planner + refiner stage (§5.3, Table 6)
+JOINT = "threediff_joint_refiner"   # ThreeDiff continued with the joint planner + refiner stage (§5.3, Table 7)
 SIZES = ("lite", "paper")           # the PlannerConfig presets (`PlannerConfig.named`)
 
 

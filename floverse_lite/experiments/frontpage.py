@@ -52,9 +52,11 @@ def _p(p: float) -> str:
     return "p < 0.001" if p < 0.001 else f"p = {p:.3f}" if p < 0.01 else f"p = {p:.2f}"
 
 
-def _pair(eval_dir: Path, goal: str, a: str, b: str) -> dict | None:
-    """`metrics.paired` of agents a and b on `goal` from eval_dir/<goal>/<agent>/; None when one did not run."""
-    ra, rb = folder_records(eval_dir / goal / a), folder_records(eval_dir / goal / b)
+def _pair(eval_dir: Path, goal: str, a: str, b: str, sequences: bool = False) -> dict | None:
+    """`metrics.paired` of agents a and b on `goal` from eval_dir/<goal>/<agent>/ (sequences: the goals of that
+    type in the sequence runs eval_dir/<agent>/); None when one did not run."""
+    where = (lambda x: eval_dir / x) if sequences else (lambda x: eval_dir / goal / x)  # noqa: E731
+    ra, rb = ([r for r in folder_records(where(x)) if r["goal_type"] == goal] for x in (a, b))
     t = paired(ra, rb) if ra and rb else None
     return t if t and t["n"] else None
 
@@ -71,10 +73,12 @@ def _verdict(t: dict, claim: bool) -> str:
     return ("above" if up else "below") if real else "within noise"
 
 
-def _claim(eval_dir: Path, goal: str, a: str, b: str, paper: tuple | None = None, claim: bool = True) -> str:
+def _claim(eval_dir: Path, goal: str, a: str, b: str, paper: tuple | None = None, claim: bool = True,
+           sequences: bool = False) -> str:
     """One paired comparison as a phrase: 'PointNav 72.0 against 60.0 on the same 100 (21 against 9,
-    p = 0.04; paper 42.0 against 25.8): reproduces'. claim: a is the paper's claimed better row."""
-    t = _pair(eval_dir, goal, a, b)
+    p = 0.04; paper 42.0 against 25.8): reproduces'. claim: a is the paper's claimed better row; sequences:
+    eval_dir holds sequence runs (`_pair`)."""
+    t = _pair(eval_dir, goal, a, b, sequences)
     if t is None:
         return f"{dict(GOALS)[goal]}: not run"
     tail = f"; paper {paper[0]:.1f} against {paper[1]:.1f}" if paper else ""
@@ -113,7 +117,8 @@ def reproduces(full: Path | None = None) -> str:
     read off it ('reproduces' below p = 0.05 in the paper's direction), then the kit's seen check."""
     full = full or _results() / "full"
     ev = full / "eval"
-    t2, t3, t7 = PAPER["table2"], PAPER["table3"], PAPER["table7" if "table7" in PAPER else "table6"]
+    t2, t3, t5, t6, t7 = (PAPER[f"table{k}"] for k in (2, 3, 5, 6, 7))
+    two = (("image", "ImageNav"), ("object", "ObjectNav"))
     only = {"point": "point_only", "object": "object_only", "image": "image_only"}
     single = {"point": "Point-only", "object": "Object-only", "image": "Image-only"}
     lines = [
@@ -130,6 +135,16 @@ def reproduces(full: Path | None = None) -> str:
         "- **Learned against classical** (the kit's; the paper's Table 4 has no classical planner): ThreeDiff "
         "against A* on the floor plan, " + _claim(ev, "point", "threediff", "astar-plan", claim=False) +
         "; against A* on plan + depth, " + _claim(ev, "point", "threediff", "astar-plan-depth", claim=False) + ".",
+        "- **Object and image baselines** (paper's Table 5: ThreeDiff above NoMaD fine-tuned, here its w/o F, the "
+        "kit's stand-in for NoMaD): " + "; ".join(
+            _claim(ev, g, "threediff", "threediff_wo_f", (t5["ThreeDiff"][g][0], t5["NoMaD (finetune)"]["image"][0])
+                   if g == "image" else None) for g, _ in two) + "; against the kit's explorer (a privileged detector "
+        "for objects, ORB matching for images): " + "; ".join(
+            _claim(ev, g, "threediff", "explorer", claim=False) for g, _ in two) + ".",
+        "- **Sequences of goals** (paper's Table 6, GOAT-Bench: ThreeDiff above Modular GOAT, a map-based method; "
+        f"here the kit's explorer, which maps as it searches, on the same goals of {_sequences(full)}): " + "; ".join(
+            _claim(full / "sequences", g, "threediff", "explorer", (t6["ThreeDiff"][g][0], t6["Modular GOAT"][g][0])
+                   if g != "point" else None, sequences=True) for g, _ in (*two, ("point", "PointNav"))) + ".",
         "- **The seen-obstacle check** (the kit's, not the paper's; the same planner and samples) against the "
         "mean: " + "; ".join(_claim(ev, g, "threediff-seen", "threediff", claim=False) for g, _ in GOALS) +
         "; against A* on plan + depth, " + _claim(ev, "point", "threediff-seen", "astar-plan-depth", claim=False)
@@ -143,6 +158,13 @@ def reproduces(full: Path | None = None) -> str:
         lines.append(f"- **The run**: {int(jobs)} jobs, two at a time, in {int(minutes // 60)} h "
                      f"{round(minutes % 60):02d} min of wall time on a 2-core CPU (`reproduce --out DIR`).")
     return "\n".join(lines) + "\n"
+
+
+def _sequences(full: Path) -> str:
+    """'80 sequences of 5 goals': ThreeDiff's sequence runs in full/sequences/threediff/."""
+    rs = folder_records(full / "sequences" / "threediff")
+    sizes = "/".join(str(k) for k in sorted({r["goals"] for r in rs}))
+    return f"{len({r['sequence_id'] for r in rs})} sequences of {sizes} goals"
 
 
 def first_recipe() -> str:

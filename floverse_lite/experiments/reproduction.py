@@ -15,7 +15,12 @@
              (ThreeDiff's rows, mean and seen check, at `episodes` per goal type, the others at
              `episodes_other`, on ThreeDiff's episodes);
 6. sweeps:   the robustness sweeps (SWEEP_VALUES) of the A* agents and ThreeDiff in the first SWEEP_SCENES
-             eval apartments.
+             eval apartments;
+7. table5:   the paper's Table 5: the explorer, A* trusting depth and the A* oracle told the goal on object and
+             image goals, on ThreeDiff's episodes;
+8. table6:   the paper's Table 6: sequences of SEQUENCE_GOALS goals (`evaluation.sequences`),
+             SEQUENCES_PER_SCENE per eval apartment, for ThreeDiff (mean and seen check), its w/o F, the
+             explorer and A* trusting depth.
 
 Each job's command is made from a `commands.TrainRun` or `commands.EvalRun` (or the options of scenes,
 collect, dagger) by `commands`, and runs in its own process. `quick_jobs(DIR)` is the evaluation part on
@@ -40,6 +45,9 @@ SWEEP_VALUES = {"classical": {"pose_xy": (0.1, 0.25, 0.5), "plan_shift": (0.25, 
                               "plan_rotate": (2.0, 5.0, 10.0)},
                 "learned": {"pose_xy": (0.25, 0.5), "plan_shift": (0.5, 1.0), "plan_rotate": (5.0, 10.0)}}
 DAGGER_EPISODES = 3                    # expert episodes per train apartment each DAgger round runs
+SEQUENCES_PER_SCENE = 2                # Table 6: sequences per eval apartment, of SEQUENCE_GOALS goals each
+TABLE5_AGENTS = ("explorer", "astar-plan-depth-trust", "astar-oracle-goal")   # Table 5's classical rows
+TABLE6_AGENTS = ("threediff", "threediff" + SEEN, "threediff_wo_f", "explorer", "astar-plan-depth-trust")
 
 
 @dataclass(frozen=True)
@@ -90,6 +98,10 @@ def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
     jobs += _sweep_jobs(ck / "threediff" / "checkpoint.pt", _subset(sc / "eval", sc / "sweep", SWEEP_SCENES),
                         out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",),
                         device=rc.device)
+    per = math.ceil(rc.episodes / rc.eval_scenes)
+    jobs += _table5_jobs(sc / "eval", out, per, ("scenes/eval",))
+    jobs += _table6_jobs({n: ck / n / "checkpoint.pt" for n in ("threediff", "threediff_wo_f")}, sc / "eval", out,
+                         SEQUENCES_PER_SCENE, after=None, device=rc.device)
     # ThreeDiff's own evaluations right after its training, before the other variants': the headline rows come
     # first, and a run stopped part way has them
     head = [j for j in jobs
@@ -152,7 +164,8 @@ def _evaluations(rc: ReproduceConfig, scenes: Path, ck: Path, out: Path) -> list
 
 def quick_jobs(out, device: str = "auto") -> list[Job]:
     """The evaluation jobs on 3 bundled sample apartments with the bundled planners: one learned episode per
-    apartment (every goal type for ThreeDiff, PointNav for the others) and one sweep point on 2 apartments;
+    apartment (every goal type for ThreeDiff, PointNav for the others), one sweep point on 2 apartments, Table
+    5's classical rows (one episode per apartment) and Table 6's rows (one sequence of 2 goals in each of the 2);
     device: where the learned agents run (`ReproduceConfig.device`)."""
     from ..evaluation.variants import BUNDLED
     from ..samples import SAMPLE_SCENES, SAMPLES_DIR
@@ -162,9 +175,11 @@ def quick_jobs(out, device: str = "auto") -> list[Job]:
     ckpts = {BUNDLED.get(p.stem, p.stem): p for p in sorted(SAMPLES_DIR.glob("*.pt"))}
     learned = [(n, s, 1, 1) for n in ckpts for s in (("", SEEN) if n == "threediff" else ("",))]
     jobs = _eval_jobs(learned, ckpts, scenes, out, 2, after=(), quick=True, device=device)
-    return jobs + _sweep_jobs(ckpts["threediff"], _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2), out,
-                              1, {"classical": {"pose_xy": (0.25,)}, "learned": {"pose_xy": (0.25,)}}, (), (),
-                              device=device)
+    two = _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2)
+    jobs += _sweep_jobs(ckpts["threediff"], two, out, 1, {"classical": {"pose_xy": (0.25,)},
+                                                         "learned": {"pose_xy": (0.25,)}}, (), (), device=device)
+    return jobs + _table5_jobs(scenes, out, 1, ()) + _table6_jobs(ckpts, two, out, 1, after=(), device=device,
+                                                                  quick=True)
 
 
 def eval_run(agent, scenes: Path, folder: Path, goal: str, per_scene: int, label: str = "",
@@ -215,6 +230,7 @@ def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values
     from .commands import evaluate_argv
 
     agents = [("astar-plan", "astar-plan", "classical"), ("astar-plan-depth", "astar-plan-depth", "classical"),
+              ("astar-plan-depth-trust", "astar-plan-depth-trust", "classical"),
               ("threediff", threediff, "learned"), ("threediff" + SEEN, threediff, "learned")]
     jobs = []
     for label, agent, kind in agents:
@@ -224,6 +240,47 @@ def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values
             run = eval_run(agent, scenes, out / "sweeps" / label / sweep / f"{v:g}", "point", per_scene, label,
                            sweep=point, device=device if kind == "learned" else "auto")
             jobs.append(Job(f"sweep/{label}/{sweep}/{v:g}", evaluate_argv(run), "sweeps", after=wait))
+    return jobs
+
+
+def _table5_jobs(scenes: Path, out: Path, per_scene: int, after: tuple) -> list[Job]:
+    """Table 5's classical rows on object and image goals (TABLE5_AGENTS), `per_scene` episodes per apartment:
+    ThreeDiff's episodes. The oracle's row, astar-oracle-goal, is astar-oracle told the goal's position."""
+    from ..evaluation.protocol import ProtocolConfig
+    from ..evaluation.runner import EvalConfig
+    from .commands import EvalRun, evaluate_argv
+
+    jobs = []
+    for goal in ("object", "image"):
+        for label in TABLE5_AGENTS:
+            agent = "astar-oracle" if label == "astar-oracle-goal" else label
+            config = EvalConfig(goal_types=(goal,), episodes_per_scene=per_scene,
+                                protocol=ProtocolConfig(goal_position_given=agent == "astar-oracle"))
+            run = EvalRun(agent, str(scenes), str(out / "eval" / goal / label), config, workers=1)
+            jobs.append(Job(f"eval/{goal}/{label}", evaluate_argv(run), "table5", after=after))
+    return jobs
+
+
+def _table6_jobs(ckpts: dict, scenes: Path, out: Path, per_scene: int, after, device: str = "auto",
+                 quick: bool = False) -> list[Job]:
+    """Table 6's sequence runs (TABLE6_AGENTS) into out/sequences/<label>/: `per_scene` sequences of
+    SEQUENCE_GOALS goals (point, object, image in turn) per apartment. A learned job waits for its variant's
+    training (unless `after`), a classical one for the eval scenes."""
+    from dataclasses import replace as with_
+
+    from ..evaluation.sequences import SEQUENCE_GOALS
+    from .commands import evaluate_argv
+
+    jobs = []
+    for label in TABLE6_AGENTS:
+        name = label.removesuffix(SEEN)
+        learned = name in ckpts
+        agent = ckpts[name] if learned else label
+        run = eval_run(agent, scenes, out / "sequences" / label, "point", per_scene, label, device=device)
+        config = with_(run.config, goal_types=("point", "object", "image"), sequence=2 if quick else SEQUENCE_GOALS)
+        run = with_(run, config=config)
+        wait = (f"train/{name}",) if learned else ("scenes/eval",)
+        jobs.append(Job(f"sequences/{label}", evaluate_argv(run), "table6", after=wait if after is None else after))
     return jobs
 
 

@@ -1,6 +1,7 @@
 """The results page of a reproduction: DIR/results.md and DIR/sweeps.png from the records under DIR.
 
-`write_results(DIR, ...)` reads DIR/eval/<goal>/<agent>/ (`tables.rows_from_folder`), DIR/sweeps/ and the
+`write_results(DIR, ...)` reads DIR/eval/<goal>/<agent>/ (`tables.rows_from_folder`), DIR/sweeps/, the sequence
+runs of DIR/sequences/<agent>/ (Table 6, `tables.sequence_table`) and the
 stage times (the job times of DIR/jobs/, `jobs.stage_times`, written to DIR/stages.md; without DIR/jobs/, the
 DIR/stages.md a run left, as bundled), and writes the paper-style tables (`tables.paper_tables`), the sweep
 tables (`tables.sweep_tables`) and the stage times to the page (DIR/results.md, or `page`) and the sweep curves
@@ -28,7 +29,8 @@ def write_results(out, shown_out: str, tables_only: bool, quick: bool = False, w
 
     from ..errors import FloverseError
     from ..evaluation.sweeps import curves_from_folder
-    from ..evaluation.tables import learned_names, paper_tables, row_title, rows_from_folder, sweep_tables
+    from ..evaluation.tables import (learned_names, paper_tables, row_title, rows_from_folder, sequence_paired,
+                                     sequence_table, sweep_tables)
     from ..fileio import atomic_write
 
     out = Path(out)
@@ -62,6 +64,7 @@ def write_results(out, shown_out: str, tables_only: bool, quick: bool = False, w
         parts += ["**Stage times** (wall: while at least one of the stage's jobs ran; job minutes summed over "
                   "its jobs, one core each)", "", stages]
     parts += paper_tables(rows, learned_names(rows), out / "eval").values()
+    parts += [t for t in (sequence_table(out / "sequences"), sequence_paired(out / "sequences")) if t]
     parts += sweep_tables(out / "sweeps").values()
     curves = {s: {row_title(a): c for a, c in by.items()} for s, by in curves_from_folder(out / "sweeps").items()}
     if curves:
