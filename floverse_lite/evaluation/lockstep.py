@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from ..errors import EpisodeError
 from .agent import act_batch
-from .protocol import ProtocolConfig, episode_steps, run_episode
+from .protocol import ProtocolConfig, drive, episode_steps, run_episode
 
 
 def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, traces: dict | None = None,
@@ -41,7 +41,7 @@ def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, tra
                     yield k, run_episode(env, make_agent(ep), ep, task, protocol, rng, traces.get(k))
                 else:
                     agent = make_agent(ep)
-                    yield k, _drive(steps(env, agent, ep, task, protocol, rng, traces.get(k)), agent)
+                    yield k, drive(steps(env, agent, ep, task, protocol, rng, traces.get(k)), agent)
             except EpisodeError as e:
                 yield k, {"reason": str(e)}
         return
@@ -79,12 +79,3 @@ def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, tra
         active = still
         yield from finished
 
-
-def _drive(gen, agent):
-    """Answer a protocol generator's requests with `agent.act` until it returns; its return value."""
-    try:
-        obs = next(gen)
-        while True:
-            obs = gen.send(agent.act(obs))
-    except StopIteration as end:
-        return end.value

@@ -264,7 +264,12 @@ def run_episode(env: ProtocolEnv, agent: Agent, episode: Episode, task: Task, pr
     trajectory in world coordinates, the step and the collisions so far) for an image strip of the episode.
     The protocol itself is `episode_steps`; this drives it with `agent.act`.
     """
-    steps = episode_steps(env, agent, episode, task, protocol, rng, trace)
+    return drive(episode_steps(env, agent, episode, task, protocol, rng, trace), agent)
+
+
+def drive(steps, agent):
+    """Answer a protocol generator's inference requests (`episode_steps`, `sequences.sequence_steps`) with
+    `agent.act` until it ends; returns what it returns (an episode's record, a sequence's records)."""
     try:
         obs = next(steps)
         while True:

@@ -270,11 +270,13 @@ def row_title(agent: str) -> str:
     return dict(BASELINE_ROWS).get(agent) or title(agent)
 
 
-def sweep_tables(folder, titles: dict | None = None, reference: str = "astar-plan-depth") -> dict[str, str]:
+def sweep_tables(folder, titles: dict | None = None,
+                 reference=("astar-plan-depth", "astar-plan-depth-trust")) -> dict[str, str]:
     """The robustness sweeps of FOLDER/<agent>/<sweep>/<value>/ as two Markdown tables:
     "sweeps": PointNav SR (n) of every agent at every point (one row per perturbation, the unperturbed run
     first, then the sweeps in `sweeps.SWEEPS` order); "sweeps_paired": every learned agent (not one of
-    BASELINE_ROWS) against `reference` on the same episodes at each point (`paired_table`).
+    BASELINE_ROWS) against each classical agent of `reference` that ran (A* on plan + depth and A* trusting
+    depth, the strongest mapping agents) on the same episodes at each point (`paired_table`).
     titles: {agent folder: column name} (default `row_title`). {} when FOLDER holds no sweep."""
     from .sweeps import SWEEPS, point_records
 
@@ -299,13 +301,15 @@ def sweep_tables(folder, titles: dict | None = None, reference: str = "astar-pla
         cells = [f"{100 * sum(r['success'] for r in got[a][point]) / len(got[a][point]):.1f} "
                  f"(n={len(got[a][point])})" if point in got[a] else "-" for a in agents]
         out.append(f"| {name(point)} | " + " | ".join(cells) + " |")
-    ref = got.get(reference, {})
-    pairs = [(f"{titles.get(a, a)}, {name(p)}", got[a][p], titles.get(reference, reference), ref[p])
-             for p in points for a in agents if a not in dict(BASELINE_ROWS) and p in got[a] and p in ref]
+    refs = [r for r in ((reference,) if isinstance(reference, str) else reference) if got.get(r)]
+    pairs = [(f"{titles.get(a, a)}, {name(p)}", got[a][p], titles.get(r, r), got[r][p])
+             for p in points for r in refs for a in agents
+             if a not in dict(BASELINE_ROWS) and p in got[a] and p in got[r]]
     tables = {"sweeps": "\n".join(out) + "\n"}
     if pairs:
+        against = " and ".join(titles.get(r, r) for r in refs)
         tables["sweeps_paired"] = paired_table(
-            pairs, heading=f"Robustness, against {titles.get(reference, reference)} on the same episodes at each point")
+            pairs, heading=f"Robustness, against {against} on the same episodes at each point")
     return tables
 
 

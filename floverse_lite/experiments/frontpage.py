@@ -12,8 +12,9 @@ equals what this writes, so a page cannot keep a number its records no longer gi
 
 Sections (NAME):
 - `headline`: SR / SPL per goal type of ThreeDiff with the paper's mean of 30 samples, ThreeDiff with the kit's
-  seen check and A* on plan + depth in the full run's 40 evaluation apartments, beside the paper's ThreeDiff;
-- `reproduces`: each claim of the paper's Tables 2, 3, 4 and 7, and the kit's seen check, as the paired test on
+  seen check, w/o F, A* on plan + depth and A* trusting depth in the full run's 40 evaluation apartments, beside
+  the paper's ThreeDiff;
+- `reproduces`: each claim of the paper's Tables 2 to 7, and the kit's seen check, as the paired test on
   the episodes both rows ran (`metrics.paired`), with a verdict read off the test, and the run's time;
 - `fp16`: the bundled fp16 ThreeDiff against the full run's fp32 weights on the same episodes;
 - `first_recipe`: the headline table of the first recipe's evaluation (data_samples/results/eval/);
@@ -103,7 +104,9 @@ def headline(eval_dir: Path | None = None, paper: bool = True) -> str:
     shown = (("threediff", "ThreeDiff, mean of 30 samples (paper's method, trained by the kit)"),
              ("threediff-seen", "ThreeDiff + seen-obstacle check (kit)"),
              ("threediff_wo_f", "ThreeDiff w/o F, no floor plan (paper's ablation)"),
-             ("astar-plan-depth", "A* on plan + depth (kit's classical baseline)"))
+             ("astar-plan-depth", "A* on plan + depth (kit's classical baseline)"),
+             ("astar-plan-depth-trust", "A* trusting depth over the plan (kit's classical baseline; object goals "
+                                        "with a privileged detector)"))
     out = _rows_table(rows, shown)
     if paper:
         p = PAPER["table2"]["ThreeDiff"]
@@ -134,7 +137,8 @@ def reproduces(full: Path | None = None) -> str:
                    (t7["ThreeDiff"][g][0], t7["w/o refiner"][g][0])) for g, _ in GOALS) + ".",
         "- **Learned against classical** (the kit's; the paper's Table 4 has no classical planner): ThreeDiff "
         "against A* on the floor plan, " + _claim(ev, "point", "threediff", "astar-plan", claim=False) +
-        "; against A* on plan + depth, " + _claim(ev, "point", "threediff", "astar-plan-depth", claim=False) + ".",
+        "; against A* on plan + depth, " + _claim(ev, "point", "threediff", "astar-plan-depth", claim=False) +
+        "; against A* trusting depth, " + _claim(ev, "point", "threediff", "astar-plan-depth-trust", claim=False) + ".",
         "- **Object and image baselines** (paper's Table 5: ThreeDiff above NoMaD fine-tuned, here its w/o F, the "
         "kit's stand-in for NoMaD): " + "; ".join(
             _claim(ev, g, "threediff", "threediff_wo_f", (t5["ThreeDiff"][g][0], t5["NoMaD (finetune)"]["image"][0])
@@ -148,15 +152,21 @@ def reproduces(full: Path | None = None) -> str:
         "- **The seen-obstacle check** (the kit's, not the paper's; the same planner and samples) against the "
         "mean: " + "; ".join(_claim(ev, g, "threediff-seen", "threediff", claim=False) for g, _ in GOALS) +
         "; against A* on plan + depth, " + _claim(ev, "point", "threediff-seen", "astar-plan-depth", claim=False)
-        + ".",
+        + "; against A* trusting depth, the strongest classical agent, "
+        + _claim(ev, "point", "threediff-seen", "astar-plan-depth-trust", claim=False) + ".",
     ]
     stages = full / "stages.md"
     whole = [ln for ln in stages.read_text().splitlines() if ln.startswith("| whole run |")] if stages.is_file() else []
     if whole:
         jobs, wall = whole[0].split("|")[2:4]
         minutes = float(wall)
+        after = [[c.strip() for c in ln.split("|")[1:4]] for ln in stages.read_text().splitlines()
+                 if "(after the run)" in ln]
+        later = "; ".join(f"{n.replace(' (after the run)', '')}, {j} jobs in {float(w):.0f} min" for n, j, w in after)
         lines.append(f"- **The run**: {int(jobs)} jobs, two at a time, in {int(minutes // 60)} h "
-                     f"{round(minutes % 60):02d} min of wall time on a 2-core CPU (`reproduce --out DIR`).")
+                     f"{round(minutes % 60):02d} min of wall time on a 2-core CPU (`reproduce --out DIR`)"
+                     + (f"; the jobs of the rows added after it, on the same CPU with two or three at a time: {later}"
+                        if later else "") + ".")
     return "\n".join(lines) + "\n"
 
 
