@@ -97,7 +97,7 @@ def test_docs_results_is_what_reproduce_tables_only_writes_for_the_bundled_full_
     from floverse_lite.samples import SAMPLES_DIR
 
     full = SAMPLES_DIR / "results" / "full"
-    for part in ("eval", "sweeps"):
+    for part in ("eval", "sweeps", "sequences"):
         shutil.copytree(full / part, tmp_path / part)
     shutil.copy(full / "stages.md", tmp_path / "stages.md")
     page = write_results(tmp_path, "data_samples/results/full", tables_only=True, page=tmp_path / "page.md",
@@ -106,6 +106,7 @@ def test_docs_results_is_what_reproduce_tables_only_writes_for_the_bundled_full_
     assert page.read_text() == written, ("run `python -m floverse_lite reproduce --out data_samples/results/full "
                                          "--tables-only --page docs/results.md`")
     assert "--page docs/results.md" in written and "**Stage times**" in written and "Table 7: the refiner" in written
+    assert written.index("Table 5: baselines") < written.index("Table 6: sequences") < written.index("Table 7: the ref")
 
 
 # the hand-written prose of these pages states no result: its numbers are in the generated sections

@@ -634,7 +634,7 @@ def test_variant_registry_and_paper_tables():
             "threediff-no-refiner": {"by_goal_type": {"point": s}}}
     assert learned_names(rows) == ["point_only", "threediff"]
     tables = paper_tables(rows)
-    assert list(tables)[:4] == ["table2", "table3", "table4", "table7"] and "tried" not in tables
+    assert list(tables)[:5] == ["table2", "table3", "table4", "table5", "table7"] and "tried" not in tables
     t2, t3, t4, t6 = (tables[k] for k in ("table2", "table3", "table4", "table7"))
     assert "| Point-only | 50.0 [10-90] / 25.0 (n=4) |" in t3 and "Point-only" not in t2
     assert "| A* on the floor plan | 50.0" in t4 and "| Straight line to the goal | - |" in t4

@@ -51,6 +51,7 @@ PAPER = {
 }
 PAPER["table7"][EXTRA_ROWS[JOINT]] = PAPER["table7"]["ThreeDiff"]
 T5_GOALS = (("image", "ImageNav"), ("object", "ObjectNav"))       # the paper's Tables 5 and 6 columns
+T5_LEARNED = ("ThreeDiff w/o F", "ThreeDiff", "ThreeDiff, seen-obstacle check")   # Table 5's learned rows
 TITLES = {"table2": "Table 2: the floor plan (ThreeDiff vs w/o F)",
           "table3": "Table 3: single-modality training vs joint masking",
           "table4": "Table 4: baselines on PointNav (paper: HM3D)",
@@ -193,7 +194,7 @@ def learned_names(agents) -> list[str]:
 def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> dict[str, str]:
     """Every table of results.md, as {key: Markdown string} in the order results.md shows them.
 
-    Keys: "table2", "table3", "table4", "table7", "tried" (only when more than ThreeDiff ran), "views",
+    Keys: "table2", "table3", "table4", "table5", "table7", "tried" (only when more than ThreeDiff ran), "views",
     "difficulty", "outcomes", "categories", then (with `eval_dir`) "paired_point", "paired_image",
     "paired_object" (each only where ThreeDiff and another agent ran that goal type): the comparisons
     against ThreeDiff on the same episodes. `reproduce` writes them all in order; notebooks 10 and 10b show
@@ -213,6 +214,7 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
     no_ref = [("w/o refiner" if n == "threediff" else f"{title(n)} w/o refiner", rows.get(n + NO_REFINER))
               for n in names if n == "threediff" or rows.get(n + NO_REFINER)]
     table7 = no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]
+    searched = [(t, rows.get(a)) for a, t in SEARCH_ROWS]
     if rows.get(JOINT) and not rows.get("threediff" + NO_REFINER):
         # the second recipe's ThreeDiff has no refiner: Table 7 is it against itself + the joint stage (§5.3)
         no_ref = [(n, s) for n, s in no_ref if n != "w/o refiner"]
@@ -222,6 +224,10 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
                                                 ("Point-only", "Image-only", "Object-only", "ThreeDiff")]),
              "table4": results_table("table4", named + [("ThreeDiff", learned.get("ThreeDiff"))],
                                      goals=(("point", "PointNav"),)),
+             "table5": results_table("table5", searched[:1] + [(dict(BASELINE_ROWS)["astar-plan-depth-trust"],
+                                                                rows.get("astar-plan-depth-trust"))]
+                                     + [(n, learned.get(n)) for n in T5_LEARNED] + searched[1:],
+                                     goals=T5_GOALS, reported=("ZSON", "NoMaD (pretrain)", "NoMaD (finetune)")),
              "table7": results_table("table7", table7)}
     tried = [(n, learned.get(n)) for n in ("ThreeDiff", *EXTRA_ROWS.values()) if learned.get(n)]
     if len(tried) > 1:
@@ -229,12 +235,6 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
     parts["views"] = results_table("views", [(n, learned.get(n)) for n in
                                              ("ThreeDiff", "ThreeDiff, global plan view",
                                               "ThreeDiff, egocentric plan view", "ThreeDiff w/o F")])
-    searched = [(t, rows.get(a)) for a, t in SEARCH_ROWS]
-    t5 = ("ThreeDiff w/o F", "ThreeDiff", "ThreeDiff, seen-obstacle check")
-    parts["table5"] = results_table("table5", searched[:1] + [(dict(BASELINE_ROWS)["astar-plan-depth-trust"],
-                                                               rows.get("astar-plan-depth-trust"))]
-                                    + [(n, learned.get(n)) for n in t5] + searched[1:],
-                                    goals=T5_GOALS, reported=("ZSON", "NoMaD (pretrain)", "NoMaD (finetune)"))
     every = [(k, v) for k, v in named + searched + list(learned.items()) + no_ref if v]
     parts.update(difficulty=difficulty_table(every), outcomes=failure_table(every), categories=category_table(every))
     if eval_dir is not None:
@@ -330,7 +330,8 @@ KIT_ROW_LABELS = {
     "threediff_global": "ThreeDiff, global plan view (paper's view)",
     "threediff_egocentric": "ThreeDiff, egocentric plan view (paper's view)",
     "explorer": "Explorer on plan + depth: rooms, then frontiers; privileged detector, ORB for images (kit baseline)",
-    "astar-plan-depth-trust": "A* trusting depth over the plan, searching as the explorer (kit baseline)",
+    "astar-plan-depth-trust": "A* trusting depth over the plan; for objects and images the explorer's search (kit "
+                              "baseline)",
     "astar-oracle-goal": "A* oracle told the goal's nearest success position, kit upper bound",
 }
 # The paper's table number: (title, the kit's rows as (agent folder, label or None for KIT_ROW_LABELS), columns,
@@ -342,7 +343,8 @@ PAPER_TABLE_LAYOUT = {
         (("point_only", None), ("image_only", None), ("object_only", None), ("threediff", None)), GOALS,
         tuple((n, "table3", n) for n in ("Point-only", "Image-only", "Object-only", "ThreeDiff"))),
     4: ("Table 4: PointNav baselines",
-        (("straight", None), ("astar-plan", None), ("astar-plan-depth", None), ("astar-plan-depth-trust", None),
+        (("straight", None), ("astar-plan", None), ("astar-plan-depth", None),
+         ("astar-plan-depth-trust", "A* trusting depth over the plan (kit baseline)"),
          ("astar-oracle", None),
          ("threediff", None), ("threediff-seen", None)), (("point", "PointNav"),),
         tuple((n, "table4", n) for n in ("DD-PPO", "FloDiff (pretrain)", "FloDiff (finetune)", "ThreeDiff"))),

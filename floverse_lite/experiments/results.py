@@ -63,8 +63,10 @@ def write_results(out, shown_out: str, tables_only: bool, quick: bool = False, w
     if stages:
         parts += ["**Stage times** (wall: while at least one of the stage's jobs ran; job minutes summed over "
                   "its jobs, one core each)", "", stages]
-    parts += paper_tables(rows, learned_names(rows), out / "eval").values()
-    parts += [t for t in (sequence_table(out / "sequences"), sequence_paired(out / "sequences")) if t]
+    tables = paper_tables(rows, learned_names(rows), out / "eval")
+    six = [t for t in (sequence_table(out / "sequences"), sequence_paired(out / "sequences")) if t]
+    for key, table in tables.items():            # the paper's Table 6 (sequences of goals) after its Table 5
+        parts += [table] + (six if key == "table5" else [])
     parts += sweep_tables(out / "sweeps").values()
     curves = {s: {row_title(a): c for a, c in by.items()} for s, by in curves_from_folder(out / "sweeps").items()}
     if curves:
