@@ -219,7 +219,7 @@ def test_bundled_full_run_tables_regenerate_and_are_the_docs_results(tmp_path):
     from floverse_lite.samples import SAMPLES_DIR
 
     full = SAMPLES_DIR / "results" / "full"
-    for part in ("eval", "sweeps"):
+    for part in ("eval", "sweeps", "sequences"):
         shutil.copytree(full / part, tmp_path / part)
     page = tmp_path / "page" / "r.md"
     (tmp_path / "page").write_text("a file where the page's folder should be")

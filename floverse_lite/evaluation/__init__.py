@@ -15,12 +15,13 @@ Modules, one concept each. The evaluator:
 - `perturb`     robustness: a floor plan shifted, rotated or scaled against the scene
 - `learned`     the learned agent: `PlannerPolicy` samples, aggregated, under the protocol
 - `lockstep`    a job's episodes one at a time, or B learned episodes stepped together in one batched inference
+- `sequences`   episodes of K goals in one apartment (GOAT-Bench's setting): drawn, run with memory, scored
 - `runner`      episodes drawn fresh in a folder of scenes, run in parallel, written to disk, resumable
 - `rescore`     recorded evaluations scored again with the kit's SPL, without running an agent
 The studies built on it:
 - `sweeps`      robustness curves: one knob of the evaluation varied
 - `variants`    the planner variants and recipes of the ablations as typed configs: names, goal types, titles
-- `tables`      Markdown tables in the layout of the paper's Tables 2, 3, 4, 6, beside its numbers (`paper_tables`)
+- `tables`      Markdown tables in the layout of the paper's Tables 2 to 7, beside its numbers (`paper_tables`)
 - `qualitative` the mean initial trajectories of §6.2's figure
 - `refinement`  the refiner on the planner's own plans, frame by frame (§5.2, notebook 08)
 - `dagger`      on-policy data: the planner's own closed-loop states, labelled by the A* expert

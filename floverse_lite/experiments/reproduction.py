@@ -276,7 +276,8 @@ def _table6_jobs(ckpts: dict, scenes: Path, out: Path, per_scene: int, after, de
         name = label.removesuffix(SEEN)
         learned = name in ckpts
         agent = ckpts[name] if learned else label
-        run = eval_run(agent, scenes, out / "sequences" / label, "point", per_scene, label, device=device)
+        run = eval_run(agent, scenes, out / "sequences" / label, "point", per_scene, label,
+                       device=device if learned else "auto")
         config = with_(run.config, goal_types=("point", "object", "image"), sequence=2 if quick else SEQUENCE_GOALS)
         run = with_(run, config=config)
         wait = (f"train/{name}",) if learned else ("scenes/eval",)
