@@ -646,3 +646,8 @@ def test_variant_registry_and_paper_tables():
     assert "| method | ImageNav SR [95%] / SPL | ObjectNav SR [95%] / SPL |" in t5
     assert "| Explorer (plan rooms, then frontiers) | 50.0 [10-90] / 25.0 (n=4) | 50.0" in t5
     assert "| *paper: ZSON* |  | *7.2 / 1.1* |" in t5 and "| *paper: NoMaD (finetune)* | *22.8 / 17.0* |  |" in t5
+    # the privileged detector is named where object goals are shown, and only there
+    rows["explorer"]["labels"] = {"privileged_detector": True}
+    assert "| Explorer (plan rooms, then frontiers) (privileged detector on object goals) |" in paper_tables(rows)["table5"]
+    from floverse_lite.evaluation.tables import results_table
+    assert "detector" not in results_table("table4", [("x", rows["explorer"])], goals=(("point", "PointNav"),))

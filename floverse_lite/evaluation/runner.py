@@ -33,6 +33,9 @@
    differ. A folder without records is fresh (a run that failed before its first record
    never blocks the next). A line cut by a kill is dropped and its episode rerun.
 
+With `EvalConfig.sequence` = K (`evaluate --sequence K`) the k-th run of a scene is a sequence of K goals
+instead (`sequences`: drawn, run with the agent's memory kept, one record per goal), resumed sequence by sequence.
+
 `run_episodes(agent, scene_dir, indices, config)` runs some episodes of one scene in this process and
 returns their records without writing a folder (for a quick look, and the library's recipes).
 

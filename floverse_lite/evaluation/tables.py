@@ -23,7 +23,8 @@ from .variants import EXTRA_ROWS, JOINT, NO_REFINER, title
 
 GOALS = (("point", "PointNav"), ("image", "ImageNav"), ("object", "ObjectNav"))
 BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
-                 ("astar-plan-depth", "A* on plan + depth"), ("astar-plan-depth-trust", "A* trusting depth over the plan"),
+                 ("astar-plan-depth", "A* on plan + depth"),
+                 ("astar-plan-depth-trust", "A* trusting depth over the plan"),
                  ("astar-oracle", "A* oracle, upper bound"))
 # the other classical rows of object and image goals (Table 5, beside A* trusting depth, which searches too)
 SEARCH_ROWS = (("explorer", "Explorer (plan rooms, then frontiers)"),
@@ -77,8 +78,10 @@ def rows_from_folder(eval_dir) -> dict:
             s = load_summary(agent_dir)
             if s is None:
                 continue
-            r = rows.setdefault(agent_dir.name, {"by_goal_type": {}, "labels": s.get("labels", {})})
+            r = rows.setdefault(agent_dir.name, {"by_goal_type": {}, "labels": dict(s.get("labels", {}))})
             r["by_goal_type"].update(s.get("by_goal_type", {}))
+            # a privileged input used on any goal type marks the row (the detector: object goals only)
+            r["labels"].update({k: True for k, v in s.get("labels", {}).items() if v is True})
     return rows
 
 
@@ -89,11 +92,15 @@ def cell(s: dict | None) -> str:
     return f"{100 * s['sr']:.1f} [{100 * lo:.0f}-{100 * hi:.0f}] / {100 * s['spl']:.1f} (n={s['n']})"
 
 
-def label(name: str, summary: dict | None) -> str:
-    """The row name plus the privileged settings its results used."""
-    lab = (summary or {}).get("labels", {})
+def label(name: str, summary: dict | None, goals=None) -> str:
+    """The row name plus the privileged settings its results used (the detector's only in a table with object
+    goals: `goals`, its (goal, column) pairs; None: any table)."""
+    lab = dict((summary or {}).get("labels", {}))
+    if goals is not None and "object" not in dict(goals):
+        lab.pop("privileged_detector", None)
     marks = [t for k, t in (("privileged_map", "true map"), ("goal_position_given", "goal position given"),
-                            ("oracle_recovery", "oracle fallback")) if lab.get(k)]
+                            ("oracle_recovery", "oracle fallback"),
+                            ("privileged_detector", "privileged detector on object goals")) if lab.get(k)]
     if lab.get("sampler"):        # present only off the paper's DDPM in all trained steps
         steps = lab.get("denoise_steps")
         marks.append(f"{lab['sampler'].upper()}" + (f", {steps} steps" if steps else ""))
@@ -110,7 +117,7 @@ def results_table(table: str, rows: list[tuple[str, dict | None]], goals=GOALS, 
     paper = PAPER.get(table, {})
     for name, s in rows:
         by = (s or {}).get("by_goal_type", {})
-        out.append(f"| {label(name, s)} | " + " | ".join(cell(by.get(g)) for g, _ in goals) + " |")
+        out.append(f"| {label(name, s, goals)} | " + " | ".join(cell(by.get(g)) for g, _ in goals) + " |")
         if name in paper:
             out.append(_paper_row(name, paper[name], goals))
     out += [_paper_row(name, paper[name], goals) for name in reported]
@@ -132,7 +139,7 @@ def difficulty_table(rows: list[tuple[str, dict | None]], goal: str = "point") -
         by = ((s or {}).get("by_goal_type", {}).get(goal) or {}).get("by_difficulty", {})
         if not any(v.get("n") for v in by.values()):
             continue                                    # this agent did not run this goal type
-        out.append(f"| {label(name, s)} | " + " | ".join(
+        out.append(f"| {label(name, s, ((goal, ''),))} | " + " | ".join(
             f"{100 * by[b]['sr']:.1f} (n={by[b]['n']})" if by.get(b, {}).get("n") else "-" for b in names) + " |")
     return "\n".join(out) + "\n"
 
@@ -148,8 +155,8 @@ def failure_table(rows: list[tuple[str, dict | None]], goal: str = "point") -> s
         f = dict(t["failures"])
         c, st = f.pop("collisions", 0), f.pop("steps", 0)
         other = ", ".join(f"{k} {v}" for k, v in f.items()) or "0"
-        out.append(f"| {label(name, s)} | {t['n']} | {round(t['sr'] * t['n'])} | {c} | {st} | {other} | "
-                   f"{t['collisions_mean']:.2f} |")
+        out.append(f"| {label(name, s, ((goal, ''),))} | {t['n']} | {round(t['sr'] * t['n'])} | {c} | {st} | "
+                   f"{other} | {t['collisions_mean']:.2f} |")
     return "\n".join(out) + "\n"
 
 
@@ -329,7 +336,7 @@ KIT_ROW_LABELS = {
     "threediff_joint_refiner": "ThreeDiff + refiner, joint stage §5.3 (paper)",
     "threediff_global": "ThreeDiff, global plan view (paper's view)",
     "threediff_egocentric": "ThreeDiff, egocentric plan view (paper's view)",
-    "explorer": "Explorer on plan + depth: rooms, then frontiers; privileged detector, ORB for images (kit baseline)",
+    "explorer": "Explorer on plan + depth: rooms, then frontiers; ORB matching for images (kit baseline)",
     "astar-plan-depth-trust": "A* trusting depth over the plan; for objects and images the explorer's search (kit "
                               "baseline)",
     "astar-oracle-goal": "A* oracle told the goal's nearest success position, kit upper bound",
@@ -374,7 +381,7 @@ def reproduced_paper_table(number: int, eval_dir) -> str:
     for agent, name in kit_rows:
         s = measured.get(agent)
         by = (s or {}).get("by_goal_type", {})
-        out.append(f"| {label(name or KIT_ROW_LABELS.get(agent, agent), s)} | "
+        out.append(f"| {label(name or KIT_ROW_LABELS.get(agent, agent), s, goals)} | "
                    + " | ".join(cell(by.get(g)) for g, _ in goals) + " |")
     for name, key, row in paper_rows:
         got = PAPER[key][row]
