@@ -160,3 +160,16 @@ def test_the_learned_agent_keeps_its_history_walked_path_and_seen_obstacles_for_
     assert np.allclose(a.state.goal_xy, nxt.goal)                       # the new goal, the old memory
     a.reset(Task("point", setup.plan(seq.level), nxt.goal, None, None))
     assert len(a.state.frames) == 0 and not a.seen.seen.any()
+
+
+def test_learned_sequences_in_lockstep_are_the_sequences_one_at_a_time(scenes):
+    from floverse_lite.evaluation.learned import learned_factory
+    from floverse_lite.samples import THREEDIFF_CHECKPOINT
+
+    cfg = EvalConfig(goal_types=GOALS, resolution=32, sequence=2,
+                     protocol=ProtocolConfig(n_samples=2, max_steps=30, aggregation="seen"))
+    agent = learned_factory(THREEDIFF_CHECKPOINT)
+    one, three = (run_episodes(agent, scenes / "apartment_0000", [0, 1, 2], cfg, batch=b) for b in (1, 3))
+    strip = lambda rs: [{k: v for k, v in r.items() if k != "seconds"} for r in rs]  # noqa: E731 - wall time
+    assert len(one) == 6 and strip(one) == strip(three)
+    assert [r.get("memory_kept") for r in one] == [None, True] * 3
