@@ -91,8 +91,17 @@ def check_import(ns, tmp):
     assert ns["png"].parent == tmp and ns["png"].is_file()
 
 
+def check_sequence(ns, tmp):
+    records, summary = ns["records"], ns["summary"]
+    assert [r["goal_index"] for r in records] == [0, 1, 2] * 2
+    assert [r.get("memory_kept") for r in records] == [None, True, True] * 2          # the explorer keeps its map
+    assert [r["goal_type"] for r in records[:3]] == ["point", "object", "image"]
+    assert summary["goals"]["all"]["n"] == 6 and summary["sequences"]["n"] == 2
+    assert _fraction(summary["goals"]["all"]["sr"]) and _fraction(summary["sequences"]["all_reached"])
+
+
 CHECKS = {"1.": check_astar, "2.": check_env, "3.": check_closed_loop, "4.": check_own_agent, "5.": check_training,
-          "6.": check_import}
+          "6.": check_import, "7.": check_sequence}
 
 
 def test_every_recipe_has_a_check():
