@@ -191,16 +191,15 @@ def sample_episode(maps: LevelMaps, goal_type: str, rng: np.random.Generator, ep
 
 
 def goal_episode(maps: LevelMaps, goal_type: str, goal_spec: dict, targets_rc: list, start_rc, episode_id: str,
-                 split: str = "train", start_xy=None) -> tuple[Episode, np.ndarray]:
+                 split: str = "train") -> tuple[Episode, np.ndarray]:
     """The episode of a drawn goal (`draw_goal`) from planning-grid cell `start_rc` (row, col), and its expert
     poses (N, 3) world: the expert ends at the success position nearest the start, geodesically.
 
-    targets_rc: the planning-grid cells of the goal's success positions (those on the grid); start_xy: (2,)
-    world start when it is not the cell's centre (a sequence's later goal starts where the agent stands).
+    targets_rc: the planning-grid cells of the goal's success positions (those on the grid).
     Raises PlanningError when the goal cannot be reached from the start.
     """
     cfg = maps.config
-    start_xy = maps.plan_frame.index_to_world(np.asarray(start_rc)) if start_xy is None else np.asarray(start_xy, float)
+    start_xy = maps.plan_frame.index_to_world(np.asarray(start_rc))
     back = geodesic_field(maps.graph, maps.plan_free.shape, [tuple(int(v) for v in start_rc)],
                           maps.plan_frame.resolution)
     dists = [back[rc] for rc in targets_rc]

@@ -166,35 +166,31 @@ class ExplorerAgent(Agent):
     def _detect(self, obs: dict, pose: np.ndarray, depth: np.ndarray) -> None:
         """Object goals: mark the goal category's pixels (segmentation, privileged); image goals: match."""
         if obs.get("seg") is not None:
-            cam = self.camera.camera
-            valid = cam.saw(depth) & (depth < self.max_range)
-            if self.goal_ids:
-                hit = np.isin(obs["seg"], list(self.goal_ids)) & valid
-                if hit.sum() >= MIN_PIXELS:
-                    rc = self._cells(hit, depth, pose)
-                    rc = rc[~self.rejected[rc[:, 0], rc[:, 1]]]
-                    self.evidence[rc[:, 0], rc[:, 1]] = True
-            self._remember(obs["seg"], valid, depth, pose)
+            self._place_objects(obs["seg"], depth, pose)
         if self.matcher is not None and self.estimate is None:
             est = self.matcher.locate(obs["rgb"], depth, pose)
             if est is not None and all(np.linalg.norm(est.pose[:2] - d) > 2 * ARRIVED for d in self.dropped):
                 self.estimate = est.pose[:2]
 
-    def _cells(self, hit: np.ndarray, depth: np.ndarray, pose: np.ndarray) -> np.ndarray:
-        """(M, 2) planning-grid cells (row, col) of the pixels `hit` (H, W) bool, placed in the world by depth."""
+    def _place_objects(self, seg: np.ndarray, depth: np.ndarray, pose: np.ndarray) -> None:
+        """Every object pixel of the segmentation (H, W) that depth saw within range, placed on the planning
+        grid once: the goal category's (MIN_PIXELS or more, not given up) mark the evidence; every object's
+        (MIN_PIXELS or more) is remembered for the later goals of a sequence (`next_goal`)."""
         cam = self.camera.camera
-        pts = depth[hit][:, None] * cam.rays(*depth.shape)[hit]              # (M, 3) agent frame
-        rc = self.frame.world_to_index(to_world_frame(pts[:, :2], pose))
-        return rc[self.frame.contains(rc)]
-
-    def _remember(self, seg: np.ndarray, valid: np.ndarray, depth: np.ndarray, pose: np.ndarray) -> None:
-        """Mark where depth placed every object of the segmentation (MIN_PIXELS or more), for the later goals
-        of a sequence (`next_goal`)."""
-        ids, counts = np.unique(seg[valid], return_counts=True)
-        for oid in ids[(ids >= 0) & (counts >= MIN_PIXELS)]:
-            rc = self._cells(valid & (seg == oid), depth, pose)
-            cells = self.objects.setdefault(int(oid), np.zeros(self.frame.shape, bool))
-            cells[rc[:, 0], rc[:, 1]] = True
+        seen = cam.saw(depth) & (depth < self.max_range) & (seg >= 0)          # (H, W)
+        ids = seg[seen]                                                        # (M,) object id per pixel
+        pts = depth[seen][:, None] * cam.rays(*depth.shape)[seen]              # (M, 3) agent frame
+        rc = self.frame.world_to_index(to_world_frame(pts[:, :2], pose))       # (M, 2) planning grid
+        inside = self.frame.contains(rc)
+        goal = np.isin(ids, list(self.goal_ids))
+        if goal.sum() >= MIN_PIXELS:
+            cells = rc[goal & inside]
+            cells = cells[~self.rejected[cells[:, 0], cells[:, 1]]]
+            self.evidence[cells[:, 0], cells[:, 1]] = True
+        found, counts = np.unique(ids, return_counts=True)
+        for oid in found[counts >= MIN_PIXELS]:
+            cells = rc[(ids == oid) & inside]
+            self.objects.setdefault(int(oid), np.zeros(self.frame.shape, bool))[cells[:, 0], cells[:, 1]] = True
 
     def _bump(self, pose: np.ndarray) -> np.ndarray:
         """(0 or 1, 2) world point of an obstacle felt, not seen: when the agent stands short of the waypoints

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from ..errors import EpisodeError
 from .agent import act_batch
-from .protocol import ProtocolConfig, drive, episode_steps, run_episode
+from .protocol import ProtocolConfig, drive, episode_steps
 
 
 def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, traces: dict | None = None,
@@ -37,11 +37,8 @@ def run_lockstep(runs, make_agent, protocol: ProtocolConfig, batch: int = 1, tra
     if batch <= 1:
         for k, ep, env, task, rng in runs:
             try:
-                if steps is episode_steps:
-                    yield k, run_episode(env, make_agent(ep), ep, task, protocol, rng, traces.get(k))
-                else:
-                    agent = make_agent(ep)
-                    yield k, drive(steps(env, agent, ep, task, protocol, rng, traces.get(k)), agent)
+                agent = make_agent(ep)
+                yield k, drive(steps(env, agent, ep, task, protocol, rng, traces.get(k)), agent)
             except EpisodeError as e:
                 yield k, {"reason": str(e)}
         return

@@ -60,8 +60,8 @@ from ..geometry.sceneio import load_scene
 from ..sim.episode import GOAL_TYPES
 from .baselines import BASELINES, make_baseline
 from .explorer import SEARCHERS
-from .episodes import (ReadyEpisode, SceneSetup, build_level_maps, draw_episodes, make_task,  # noqa: F401
-                       parse_episode_id, prepare_episodes)
+from .episodes import (SceneSetup, build_level_maps, draw_episodes, make_task, parse_episode_id,  # noqa: F401
+                       prepare_episodes)
 from .episodes import episode_id as _episode_id
 from .metrics import summarize_by
 from .protocol import ADDED_DEFAULTS, SAMPLING_LABELS, ProtocolConfig, episode_steps, run_episode
@@ -256,7 +256,6 @@ def run_job(job) -> tuple[list[dict], list[dict]]:
             setups.append(SceneSetup(scene, build_level_maps(scene, seed=cfg.seed), cfg))
             scene_runs, scene_failures = (prepare_sequences(setups[-1], indices, cfg.sequence) if cfg.sequence
                                           else prepare_episodes(setups[-1], indices))
-            scene_runs = [ReadyEpisode(*r) for r in scene_runs]
             failures += scene_failures
             runs += [r._replace(key=(p, r.key)) for r in scene_runs]
             maps_of[scene.name] = setups[-1].level_maps

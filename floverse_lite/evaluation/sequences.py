@@ -148,9 +148,9 @@ def _free_cell(maps: LevelMaps, xy) -> tuple[int, int]:
 
 
 def prepare_sequences(setup: SceneSetup, indices, n_goals: int) -> tuple[list, list]:
-    """Sequences `indices` of the setup's scene drawn and made ready: ([(k, GoalSequence, env, task of goal 0,
-    rng)], not made [{"episode_id": sequence id, "scene", "reason"}]), the runs as `lockstep.run_lockstep`
-    takes them with `steps=sequence_steps`."""
+    """Sequences `indices` of the setup's scene drawn and made ready: ([`episodes.ReadyEpisode` (k, the
+    GoalSequence, env, task of goal 0, rng)], not made [{"episode_id": sequence id, "scene", "reason"}]), the
+    runs as `lockstep.run_lockstep` takes them with `steps=sequence_steps`."""
     runs, not_made = [], []
     for k in indices:
         seq, reason = draw_sequence(setup, k, n_goals)
@@ -158,8 +158,7 @@ def prepare_sequences(setup: SceneSetup, indices, n_goals: int) -> tuple[list, l
             not_made.append({"episode_id": sequence_id(setup.scene.name, k), "scene": setup.scene.name,
                              "reason": reason})
             continue
-        ready = setup.ready(k, seq.goals[0])
-        runs.append((k, seq, ready.env, ready.task, ready.rng))
+        runs.append(setup.ready(k, seq.goals[0])._replace(episode=seq))
     return runs, not_made
 
 

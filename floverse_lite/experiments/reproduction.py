@@ -266,8 +266,6 @@ def _table6_jobs(ckpts: dict, scenes: Path, out: Path, per_scene: int, after, de
     """Table 6's sequence runs (TABLE6_AGENTS) into out/sequences/<label>/: `per_scene` sequences of
     SEQUENCE_GOALS goals (point, object, image in turn) per apartment. A learned job waits for its variant's
     training (unless `after`), a classical one for the eval scenes."""
-    from dataclasses import replace as with_
-
     from ..evaluation.sequences import SEQUENCE_GOALS
     from .commands import evaluate_argv
 
@@ -278,8 +276,8 @@ def _table6_jobs(ckpts: dict, scenes: Path, out: Path, per_scene: int, after, de
         agent = ckpts[name] if learned else label
         run = eval_run(agent, scenes, out / "sequences" / label, "point", per_scene, label,
                        device=device if learned else "auto")
-        config = with_(run.config, goal_types=("point", "object", "image"), sequence=2 if quick else SEQUENCE_GOALS)
-        run = with_(run, config=config)
+        config = replace(run.config, goal_types=("point", "object", "image"), sequence=2 if quick else SEQUENCE_GOALS)
+        run = replace(run, config=config)
         wait = (f"train/{name}",) if learned else ("scenes/eval",)
         jobs.append(Job(f"sequences/{label}", evaluate_argv(run), "table6", after=wait if after is None else after))
     return jobs
