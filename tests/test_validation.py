@@ -21,6 +21,7 @@ from floverse_lite.geometry.objectgoals import ObjectGoalConfig
 from floverse_lite.geometry.scenes import ApartmentConfig
 from floverse_lite.models.bev import BEVGrid
 from floverse_lite.models.planner import PlannerConfig
+from floverse_lite.train.distill import DistillConfig
 from floverse_lite.models.refiner import RefinerConfig
 from floverse_lite.sim.episode import Task
 from floverse_lite.sim.simulator import SimConfig
@@ -69,6 +70,10 @@ BAD = [
     (PlannerConfig, dict(d_model=100, attn_heads=3), ["d_model", "attn_heads"]),
     (PlannerConfig, dict(down_dims=()), ["down_dims", "empty"]),
     (PlannerConfig, dict(path_points=-2), ["path_points", "-2"]),
+    (PlannerConfig, dict(distilled_steps=10), ["distilled_steps", "10"]),
+    (DistillConfig, dict(denoise_steps=0), ["denoise_steps", "0"]),
+    (DistillConfig, dict(held_out=0.8), ["held_out", "0.8"]),
+    (DistillConfig, dict(lr=-1.0), ["lr", "greater than 0"]),
     (RefinerConfig, dict(rows=1), ["rows", "at least 2", "1"]),
     (RefinerConfig, dict(cell=-0.1), ["cell", "greater than 0"]),
     (RefinerConfig, dict(down_dims=(16, 0)), ["down_dims[1]", "0"]),

@@ -13,7 +13,9 @@ episodes: the same PointNav episodes (development apartments 70000+, `--episodes
 apartment) evaluated twice with `--workers` processes (default 2, both cores), once one episode at
 a time (`--batch 1`, no lock-step) and once `--batch B` episodes in
 lock-step per job; prints episodes per minute of each, their ratio (goal: >= 5x) and whether the
-records are the same (they must be). The load average is printed with the figures.
+records are the same (they must be). The load average is printed with the figures. A distilled student
+(`distill`) runs in its own DDIM steps, and the paper's sampling on `--baseline` (the bundled ThreeDiff
+by default).
 """
 from __future__ import annotations
 
@@ -49,6 +51,9 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                     help="learned mode: where the workers run the planner (auto: CUDA when torch sees a GPU, else "
                          "the CPU; the workers share one GPU, the simulator stays on the CPU; default %(default)s)")
+    ap.add_argument("--baseline", default=None, metavar="FILE",
+                    help="learned mode: the checkpoint the paper's sampling runs on (default: --agent itself; for a "
+                         "distilled student, which samples only in its own steps, the bundled ThreeDiff)")
     args = ap.parse_args(argv)
     if Path(args.agent).is_file():
         return learned(args)
@@ -106,7 +111,13 @@ def learned(args) -> int:
 
     per_scene = 10
     n_scenes = -(-args.episodes // per_scene)
+    from floverse_lite.models.checkpoint import peek
+    from floverse_lite.samples import THREEDIFF_CHECKPOINT
+
     factory = learned_factory(args.agent, device=args.device)
+    student = int(peek(args.agent).config.get("distilled_steps", 0))
+    base = (learned_factory(args.baseline or THREEDIFF_CHECKPOINT, device=args.device)
+            if args.baseline or student else factory)
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(n_scenes):
@@ -114,12 +125,14 @@ def learned(args) -> int:
             save_scene(s, Path(tmp) / "scenes" / s.name)
         cfg = EvalConfig(episodes_per_scene=min(per_scene, args.episodes), resolution=args.resolution)
         paper = replace(cfg, protocol=cfg.protocol.paper_sampling())
+        if student:                                        # a student samples in its own DDIM steps only
+            cfg = replace(cfg, protocol=replace(cfg.protocol, sampler="ddim", denoise_steps=student))
         # the kit's sampling in lock-step, the same one episode at a time, the paper's one episode at a time
         for name, c, batch in (("kit", cfg, args.batch), ("kit", cfg, 1), ("paper", paper, 1)):
             load0 = os.getloadavg()[0]
             t0, c0 = time.perf_counter(), _cpu()
-            runner.evaluate(factory, Path(tmp) / "scenes", Path(tmp) / f"{name}{batch}", c, workers=args.workers,
-                            progress=False, batch=batch)
+            runner.evaluate(base if name == "paper" else factory, Path(tmp) / "scenes", Path(tmp) / f"{name}{batch}",
+                            c, workers=args.workers, progress=False, batch=batch)
             dt, cpu = time.perf_counter() - t0, _cpu() - c0
             recs = read_records(Path(tmp) / f"{name}{batch}" / "episodes.jsonl")
             out[name, batch] = (dt, cpu, recs)

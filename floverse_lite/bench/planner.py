@@ -19,10 +19,11 @@ at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread
 
 By default the kit's sampling (`ProtocolConfig()`: 16 samples by DDPM in all 10 steps) is timed beside the
 paper's preset (30 samples x 10 DDPM steps) in the same run; `--sampler ddim --denoise-steps 3` (and `--samples N`) times another
-setting beside it, planner and refiner both sampling with it.
+setting beside it, planner and refiner both sampling with it. A distilled student (`distill`), which samples only
+in its own K DDIM steps, is timed in them beside the preset on `--baseline` (by default the bundled ThreeDiff).
 
 Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16]
-     [--samples N] [--sampler ddpm] [--denoise-steps K]
+     [--samples N] [--sampler ddpm] [--denoise-steps K] [--baseline FILE]
      [--repeats 5] [--threads 1] [--device auto]
 """
 from __future__ import annotations
@@ -82,6 +83,9 @@ def main(argv=None) -> None:
     ap.add_argument("--denoise-steps", type=int, default=None, metavar="K",
                     help="its reverse steps, 1 to the trained steps (default: the sampler's, 5 for ddim and dpm, every "
                          "trained step for ddpm)")
+    ap.add_argument("--baseline", default=None, metavar="FILE",
+                    help="the checkpoint the paper's preset is timed on (default: --checkpoint itself; for a "
+                         "distilled student, which samples only in its own steps, the bundled ThreeDiff)")
     ap.add_argument("--repeats", type=int, default=5,
                     help="timed repetitions; the median is reported (default %(default)s)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the evaluator)")
@@ -130,6 +134,13 @@ def main(argv=None) -> None:
     trained = policies[0][1].model.diffusion.num_steps
     from ..evaluation.protocol import SAMPLER_STEPS, ProtocolConfig
 
+    student = policies[0][1].config.distilled_steps
+    baseline = None
+    if args.baseline or student:
+        baseline = PlannerPolicy.load(args.baseline or THREEDIFF_CHECKPOINT, device=device, refiner=None)
+        baseline.refiner = None
+    if student and (args.sampler, args.denoise_steps) == ("ddpm", None):
+        args.sampler, args.denoise_steps = "ddim", student         # a student samples in its own steps only
     if args.denoise_steps is None:                   # the sampler's own steps, as `evaluate --sampler S` takes
         args.denoise_steps = SAMPLER_STEPS[args.sampler]
     if args.samples is None:
@@ -139,7 +150,9 @@ def main(argv=None) -> None:
     settings = [("preset", PRESET)] + ([("chosen", chosen)] if (args.sampler, steps, args.samples) !=
                                         ("ddpm", trained, PRESET[2]) else [])
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"device {device}; torch threads {torch.get_num_threads()}; preset: {PRESET[2]} samples per episode x {trained} DDPM steps"
+    on = f" of {args.baseline or THREEDIFF_CHECKPOINT}" if baseline is not None else ""
+    print(f"device {device}; torch threads {torch.get_num_threads()}; preset{on}: {PRESET[2]} samples per episode x "
+          f"{trained} DDPM steps"
           + (f"; chosen: {args.samples} samples x {steps} {args.sampler.upper()} steps" if len(settings) > 1 else "")
           + f"; new 96x96 frame per episode; median of {args.repeats} calls; load average {load:.2f} at start")
     for name, pol in policies:
@@ -153,12 +166,13 @@ def main(argv=None) -> None:
         task = Task("point", plan, goal)
         for B in batches:
             for what, (sampler, k, n) in settings:
-                tp, wp = time_batch(pol, task, pose, B, n, args.repeats, False, rng, sampler, k)
+                timed = baseline if what == "preset" and baseline is not None else pol
+                tp, wp = time_batch(timed, task, pose, B, n, args.repeats, False, rng, sampler, k)
                 line = f"  batch {B:3d} {what:6s}: planner {1000 * tp:6.1f} ms"
-                if ref is not None:
+                if timed.refiner is not None:
                     tr, wr = time_batch(pol, task, pose, B, n, args.repeats, True, rng, sampler, k)
                     line += f", planner + refiner {1000 * tr:6.1f} ms"
-                print(line + f" CPU per episode-step (wall {1000 * wp:.1f}" + (f" / {1000 * wr:.1f}" if ref else "")
+                print(line + f" CPU per episode-step (wall {1000 * wp:.1f}" + (f" / {1000 * wr:.1f}" if timed.refiner else "")
                       + " ms)")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average {load:.2f} at the end (2 cores: above ~1 the figures include waiting for a core)")

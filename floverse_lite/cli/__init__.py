@@ -10,6 +10,7 @@ Commands, one module each in this package:
 - dagger      one DAgger round: the planner's closed-loop states in the train split, labelled by the expert
 - train       train the ThreeDiff planner on a collected dataset
 - train-refiner  the depth-based refiner alone, on stand-in coarse plans
+- distill     a few-step student of a planner (its U-Net reaches in K DDIM steps where the teacher's 10 do)
 - develop     train a variant and compare it with the bundled planner on the development apartments
 - evaluate    run an agent under the §6.1 protocol in a folder of scenes (SR, SPL, episodes)
 - reproduce   the whole pipeline to the paper-style tables (resumable; --quick on the samples)
@@ -36,11 +37,11 @@ import sys
 
 from ..errors import FloverseError
 from .common import PROG, Parser
-from . import (collect, dagger, demo, develop, evaluate, floorplan, importmesh, recovery, reproduce, scenes, train,
-               train_refiner)
+from . import (collect, dagger, demo, develop, distill, evaluate, floorplan, importmesh, recovery, reproduce, scenes,
+               train, train_refiner)
 
-COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, dagger, train, train_refiner, develop, evaluate,
-            reproduce)
+COMMANDS = (demo, scenes, floorplan, collect, importmesh, recovery, dagger, train, train_refiner, distill, develop,
+            evaluate, reproduce)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -25,5 +25,6 @@ The studies built on it:
 - `qualitative` the mean initial trajectories of §6.2's figure
 - `refinement`  the refiner on the planner's own plans, frame by frame (§5.2, notebook 08)
 - `dagger`      on-policy data: the planner's own closed-loop states, labelled by the A* expert
+- `conditions`  the conditions a planner's U-Net meets in closed loop, recorded to distil it (`train.distill`)
 - `development` a variant against the bundled planner on the development apartments (the `develop` command)
 """

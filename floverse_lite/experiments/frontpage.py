@@ -22,7 +22,8 @@ Sections (NAME):
   `development.TRIED`);
 - `sampling_eval`: other samplings against the paper's on the full run's ThreeDiff episodes;
 - `samplers`: the sampler grid (denoising steps x samples, mean and seen check) on the development apartments,
-  each setting paired with the paper's preset (`experiments.samplers`).
+  each setting paired with the paper's preset (`experiments.samplers`);
+- `distilled`: the bundled 2-step student of ThreeDiff against its teacher at the kit's default sampling.
 
 Numbers are percent (SR, SPL) and episode counts; p is the exact McNemar p-value (two-sided).
 """
@@ -270,8 +271,47 @@ def sampling_eval() -> str:
     return "\n".join(out) + "\n" if len(out) > 2 else "No records of other samplings are bundled.\n"
 
 
+DISTILLED = "threediff_2step"     # the bundled student: data_samples/threediff_2step.pt, its records results/distilled/
+
+
+def distilled() -> str:
+    """The bundled 2-step student of ThreeDiff (`train.distill`) against the teacher at the kit's default sampling
+    (16 samples x 10 DDPM steps) on the same episodes: the development apartments (results/distilled/dev/AGG/,
+    paired with the sampler grid's results/samplers/AGG/ddpm_10_n16/) and the full run's ThreeDiff episodes in
+    the 40 evaluation apartments (results/distilled/eval/AGG/GOAL/, paired with results/sampling/ddpm_10_n16/AGG/
+    GOAL/), under the paper's mean and the kit's seen check."""
+    root = _results() / "distilled"
+    out = ["| apartments | aggregation | goal | n | SR, teacher (16 x 10 DDPM) | SR, student (16 x 2 DDIM) | "
+           "only teacher | only student | p (McNemar) | SPL, teacher / student | collisions / episode, teacher / "
+           "student | inferences / episode, teacher / student |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = []
+    for agg, name in (("mean", "mean (paper)"), ("seen", "seen check (kit)")):
+        dev = folder_records(root / "dev" / agg)
+        base = folder_records(_results() / "samplers" / agg / "ddpm_10_n16")
+        for g, goal in GOALS:
+            rows.append(("development 70000-70009", name, goal, [r for r in base if r["goal_type"] == g],
+                         [r for r in dev if r["goal_type"] == g]))
+    for agg, name in (("mean", "mean (paper)"), ("seen", "seen check (kit)")):
+        for g, goal in GOALS:
+            rows.append(("evaluation 50000-50039", name, goal,
+                         folder_records(_results() / "sampling" / "ddpm_10_n16" / agg / g),
+                         folder_records(root / "eval" / agg / g)))
+    for where, agg, goal, a, b in rows:
+        t = paired(a, b) if a and b else None
+        if not (t and t["n"]):
+            continue
+        ids = {r["episode_id"] for r in a} & {r["episode_id"] for r in b}
+        sa, sb = (summarize([r for r in x if r["episode_id"] in ids]) for x in (a, b))
+        inf = [sum(r["inferences"] for r in x if r["episode_id"] in ids) / len(ids) for x in (a, b)]
+        out.append(f"| {where} | {agg} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
+                   f"{t['only_a']} | {t['only_b']} | {t['p']:.2f} | {100 * sa['spl']:.1f} / {100 * sb['spl']:.1f} | "
+                   f"{sa['collisions_mean']:.2f} / {sb['collisions_mean']:.2f} | {inf[0]:.1f} / {inf[1]:.1f} |")
+    return "\n".join(out) + "\n" if len(out) > 2 else "No records of the distilled student are bundled.\n"
+
+
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
-            "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval}
+            "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval,
+            "distilled": distilled}
 
 
 def sections(names=None) -> dict[str, str]:

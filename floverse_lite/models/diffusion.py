@@ -193,14 +193,26 @@ class TrajectoryDiffusion:
         x = torch.cat([torch.randn(shape, generator=g) for g in generators]).to(device)   # (G n, T, D) x_K
         if sampler == "dpm":
             return _dpm_loop(self._scheduler(sampler, len(timesteps)), eps_fn, x)
-        for i, (sqrt_beta, sqrt_alpha, c_x0, c_x, sigma) in enumerate(coefficients):
+        for i, coef in enumerate(coefficients):
             eps = eps_fn(x, i)
-            x0 = ((x - sqrt_beta * eps) / sqrt_alpha).clamp(-1.0, 1.0)          # clip_sample, range 1
-            x = c_x0 * x0 + c_x * (x if sampler == "ddpm" else eps)             # DDIM: x_prev from x0 and eps
+            x = reverse_step(x, eps, coef, sampler)
+            sigma = coef[4]
             if sigma is not None:
                 noise = torch.cat([torch.randn(shape, generator=g, dtype=eps.dtype) for g in generators])
                 x = x + sigma * noise.to(device)
         return x
+
+
+def reverse_step(x: torch.Tensor, eps: torch.Tensor, coef: tuple, sampler: str = "ddpm") -> torch.Tensor:
+    """One reverse step without its noise: x_t (B, T, D) and the predicted eps (B, T, D) -> the mean of x_prev.
+
+    coef: one entry of `TrajectoryDiffusion.plan(sampler, K')[1]`. The clean estimate is clipped to [-1, 1]
+    (`clip_sample`); DDPM mixes it with x_t, DDIM (eta 0) with eps. Differentiable (`train.distill` trains
+    through it); the arithmetic of `diffusers`' step, in its order.
+    """
+    sqrt_beta, sqrt_alpha, c_x0, c_x, _ = coef
+    x0 = ((x - sqrt_beta * eps) / sqrt_alpha).clamp(-1.0, 1.0)              # clip_sample, range 1
+    return c_x0 * x0 + c_x * (x if sampler == "ddpm" else eps)              # DDIM: x_prev from x0 and eps
 
 
 def _step_coefficients(sched, t: int) -> tuple:

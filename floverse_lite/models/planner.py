@@ -81,6 +81,7 @@ class PlannerConfig:
     obs_rgb: bool = True                # the observation tokens hold RGB features (False: depth and pose only;
                                         # object and image goals still read the current view's RGB)
     path_points: int = 0                # the walked path as this many points 10 cm apart, one feature (0: off)
+    distilled_steps: int = 0            # K' > 0: a student distilled to sample in K' DDIM steps only (`train.distill`)
 
     def __post_init__(self):
         validate.check_choice("encoder", self.encoder, ENCODERS)
@@ -96,6 +97,7 @@ class PlannerConfig:
         for name in ("ego_resolution", "route_lookahead", "step_scale"):
             validate.finite(name, getattr(self, name), above=0.0)
         validate.positive_int("path_points", self.path_points, minimum=0)
+        validate.positive_int("distilled_steps", self.distilled_steps, minimum=0, maximum=self.diffusion_steps - 1)
 
     @staticmethod
     def lite(**kw) -> "PlannerConfig":
@@ -143,7 +145,18 @@ class PlannerConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["modalities"], d["down_dims"] = list(self.modalities), list(self.down_dims)
+        if not self.distilled_steps:
+            del d["distilled_steps"]        # a planner that is not a student stores the config it always had
         return d
+
+    def check_sampling(self, sampler: str, denoise_steps: int | None) -> None:
+        """ValueError when a distilled student (`distilled_steps` K' > 0) is asked for another sampling than
+        the one it was distilled for, K' DDIM steps; a planner that is not a student takes any."""
+        k = self.distilled_steps
+        if k and (sampler, denoise_steps) != ("ddim", k):
+            raise ValueError(f"this planner is a student distilled to sample in {k} DDIM steps; sample it with "
+                             f"sampler 'ddim' and denoise_steps {k} (--sampler ddim --denoise-steps {k}), "
+                             f"not {sampler!r} with {denoise_steps}")
 
     @staticmethod
     def from_dict(d: dict) -> "PlannerConfig":
@@ -293,6 +306,7 @@ class ThreeDiffPlanner(nn.Module):
         """n trajectories for one condition (1, C) or (n, C): (n, T, 2) agent-frame positions, metres.
 
         sampler, denoise_steps: `diffusion.SAMPLERS` and K' <= the trained steps (None: all of them)."""
+        self.config.check_sampling(sampler, denoise_steps)
         out = self.diffusion.sample(self.unet, cond, n, generator, return_steps=return_steps, sampler=sampler,
                                     denoise_steps=denoise_steps)
         if return_steps:
@@ -311,6 +325,7 @@ class ThreeDiffPlanner(nn.Module):
         machine, this project's CPU, within fp32 rounding elsewhere; see `PlannerPolicy.sample_batch`). The step
         embeddings and every block's FiLM for the K' steps are computed once (`ConditionalUnet1D.film_table`).
         """
+        self.config.check_sampling(sampler, denoise_steps)
         G = cond.shape[0]
         if len(generators) != G:
             raise ValueError(f"{G} conditions need {G} generators, got {len(generators)}")

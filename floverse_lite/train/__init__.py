@@ -4,5 +4,6 @@
 - `stage`: one training stage, the loop every trainer runs (steps, clipping, EMA, checkpoints, log rows);
 - `trainer`: `TrainConfig` and `train`, the planner's loop (AdamW, cosine schedule, resume, DDP), then the joint stage;
 - `joint`: the joint stage, planner and refiner trained together on the same batch;
-- `refiner`: the depth-based refiner trained alone, and measurements of what it does.
+- `refiner`: the depth-based refiner trained alone, and measurements of what it does;
+- `distill`: a few-step student of a trained planner, its U-Net matched to the teacher's DDIM steps.
 """

@@ -1,0 +1,74 @@
+"""`distill`: a few-step student of a planner, from the teacher's closed-loop conditions in training apartments."""
+from __future__ import annotations
+
+from .common import add_batch, add_goal_types, add_output, add_scenes, add_seed, add_threads, goal_types_from_args
+
+CONDITIONS = "conditions.npz"     # the teacher's recorded conditions in --out (reused by a rerun)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("distill", help="distil a planner into a student that samples in a few DDIM steps",
+                       description="Run the teacher planner in closed loop in training apartments (the kit's "
+                                   "sampling; half the scenes with the mean, half with the seen check), record "
+                                   "every condition its U-Net is asked about, then train a copy of its U-Net to "
+                                   "reach in K DDIM steps where the teacher's 10 DDIM steps reach from the same "
+                                   "noise (floverse_lite/train/distill.py). Writes OUT/checkpoint.pt (sample it "
+                                   "with --sampler ddim --denoise-steps K), OUT/log.csv and OUT/" + CONDITIONS +
+                                   " (a rerun with the same OUT reuses the conditions and trains afresh).")
+    p.add_argument("--teacher", default=None,
+                   help="the planner checkpoint to distil (default: the bundled ThreeDiff)")
+    add_scenes(p, "folder of training apartments the teacher runs in (never the development apartments, "
+                  "seeds 70000+, which judge the student, nor the evaluation ones)")
+    add_output(p, f"the student's checkpoint.pt and log.csv, and the teacher's {CONDITIONS}")
+    p.add_argument("--denoise-steps", type=int, default=2, metavar="K",
+                   help="the student's DDIM steps, a divisor of the teacher's trained steps below them "
+                        "(DistillConfig.denoise_steps; default %(default)s)")
+    p.add_argument("--episodes-per-scene", type=int, default=6, metavar="N",
+                   help="teacher episodes per apartment (default %(default)s)")
+    add_goal_types(p, "the teacher's episodes")
+    p.add_argument("--noises", type=int, default=16,
+                   help="initial noises per recorded condition (default %(default)s)")
+    p.add_argument("--steps", type=int, default=2000, help="optimiser steps (default %(default)s)")
+    p.add_argument("--batch-size", type=int, default=128,
+                   help="(condition, noise) rows per optimiser step (default %(default)s)")
+    p.add_argument("--lr", type=float, default=3e-4,
+                   help="AdamW learning rate, cosine-annealed (default %(default)s)")
+    add_batch(p)
+    add_seed(p, "the teacher's episodes, the held-out conditions, the noises and the batches")
+    add_threads(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from .. import validate
+    from ..evaluation.conditions import closed_loop_conditions
+    from ..evaluation.protocol import ProtocolConfig
+    from ..evaluation.runner import EvalConfig
+    from ..fileio import atomic_save_npz
+    from ..samples import THREEDIFF_CHECKPOINT
+    from ..models.checkpoint import peek
+    from ..train.distill import DistillConfig, check_student_steps, distill
+
+    import numpy as np
+    import torch
+
+    torch.set_num_threads(args.threads or 1)
+    config = DistillConfig(denoise_steps=args.denoise_steps, noises=args.noises, steps=args.steps,
+                           batch_size=args.batch_size, lr=args.lr, seed=args.seed)   # refused before any episode
+    teacher = args.teacher or str(THREEDIFF_CHECKPOINT)
+    check_student_steps(config.denoise_steps, int(peek(teacher).config.get("diffusion_steps", 10)))
+    out = validate.writable_dir(args.out)
+    path = out / CONDITIONS
+    if path.is_file():
+        conds = np.load(path, allow_pickle=False)["cond"]
+        print(f"{len(conds)} conditions read from {path}")
+    else:
+        cfg = EvalConfig(goal_types=goal_types_from_args(args), episodes_per_scene=args.episodes_per_scene,
+                         seed=args.seed, protocol=ProtocolConfig())
+        conds = closed_loop_conditions(teacher, args.scenes, cfg, aggregations=("mean", "seen"), batch=args.batch)
+        atomic_save_npz(path, cond=conds)
+        print(f"{len(conds)} conditions recorded to {path}")
+    result = distill(teacher, conds, out, config)
+    print(f"wrote {result['checkpoint']} ({config.denoise_steps} DDIM steps; held-out RMS distance to the "
+          f"teacher's 10 steps {result['held_rmse']:.3f} m) in {result['seconds'] / 60:.1f} min")
+    return 0
