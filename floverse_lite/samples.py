@@ -9,6 +9,7 @@ SAMPLES_DIR = Path(__file__).resolve().parents[1] / "data_samples"
 SAMPLE_SCENES = SAMPLES_DIR / "scenes"
 THREEDIFF_CHECKPOINT = SAMPLES_DIR / "threediff.pt"           # the bundled ThreeDiff: one planner for all goals (no refiner)
 THREEDIFF_WO_F_CHECKPOINT = SAMPLES_DIR / "threediff_wo_f.pt"  # the same recipe without a floor plan (w/o F)
+THREEDIFF_2STEP_CHECKPOINT = SAMPLES_DIR / "threediff_2step.pt"  # a student of ThreeDiff sampling in 2 DDIM steps (`distill`)
 REFINER_CHECKPOINT = SAMPLES_DIR / "checkpoints" / "refiner.pt"  # the bundled refiner (trained on stand-in coarse plans)
 REAL_HOUSE = SAMPLES_DIR / "real_house"    # the AWS RoboMaker small house (MIT-0), see its README
 

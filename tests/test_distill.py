@@ -143,3 +143,38 @@ def test_the_distill_command_refuses_a_student_step_count_before_any_episode(tmp
     assert main(["distill", "--scenes", str(tmp_path), "--out", str(tmp_path / "o"), "--denoise-steps", "3"]) == 2
     assert "one of [1, 2, 5] DDIM steps" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_docs_say_what_the_bundled_students_records_give():
+    """docs/measured.md §14 states the bundled student's distance to its teacher and its closed-loop gaps in prose:
+    each is checked here against the log and the records."""
+    import csv
+
+    from floverse_lite.evaluation.metrics import paired
+    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.models.checkpoint import load as load_ckpt
+    from floverse_lite.samples import SAMPLES_DIR, THREEDIFF_2STEP_CHECKPOINT
+
+    page = (SAMPLES_DIR.parent / "docs" / "measured.md").read_text()
+    readme = (SAMPLES_DIR / "README.md").read_text()
+    state = load_ckpt(THREEDIFF_2STEP_CHECKPOINT)
+    assert state["config"]["distilled_steps"] == 2
+    n = state["train"]["conditions"]
+    assert f"{n:,} conditions" in page and f"{n:,} conditions" in readme
+    log = list(csv.DictReader(open(SAMPLES_DIR / "threediff_2step_log.csv")))
+    first, last = float(log[0]["held_rmse"]), float(log[-1]["held_rmse"])
+    assert f"lie {last:.3f} m" in page and f"lies {first:.3f} m away" in page
+    R = SAMPLES_DIR / "results"
+    gap = {}
+    for agg in ("mean", "seen"):
+        for g in ("point", "object", "image"):
+            t = paired(folder_records(R / "sampling" / "ddpm_10_n16" / agg / g),
+                       folder_records(R / "distilled" / "eval" / agg / g))
+            assert t["n"] == 200
+            gap[agg, g] = (round(100 * (t["sr_b"] - t["sr_a"]), 1), t["p"])
+    assert all(abs(d) <= 2.5 and p > 0.5 for (agg, _), (d, p) in gap.items() if agg == "mean")
+    assert "within 2.5 points either\nway, every p above 0.5" in page
+    (dp, _), (do, po), (di, pi) = gap["seen", "point"], gap["seen", "object"], gap["seen", "image"]
+    assert f"{dp:.1f} points above on PointNav and {-do:.1f} and {-di:.1f} points below" in page.replace("\n", " ")
+    assert f"(p = {po:.2f} and {pi:.2f})" in page
+    assert min(d for d, _ in gap.values()) < -2.0          # so the kit's default stays the teacher's sampling

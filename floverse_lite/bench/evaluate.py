@@ -128,7 +128,8 @@ def learned(args) -> int:
         if student:                                        # a student samples in its own DDIM steps only
             cfg = replace(cfg, protocol=replace(cfg.protocol, sampler="ddim", denoise_steps=student))
         # the kit's sampling in lock-step, the same one episode at a time, the paper's one episode at a time
-        for name, c, batch in (("kit", cfg, args.batch), ("kit", cfg, 1), ("paper", paper, 1)):
+        mine = "student" if student else "kit"
+        for name, c, batch in ((mine, cfg, args.batch), (mine, cfg, 1), ("paper", paper, 1)):
             load0 = os.getloadavg()[0]
             t0, c0 = time.perf_counter(), _cpu()
             runner.evaluate(base if name == "paper" else factory, Path(tmp) / "scenes", Path(tmp) / f"{name}{batch}",
@@ -144,13 +145,13 @@ def learned(args) -> int:
                   f"episodes per CPU-minute, {cpu / max(inf, 1) * 1e3:.0f} ms per inference incl. simulation and "
                   f"job set-up; SR {100 * np.mean([r['success'] for r in recs]):.1f}; load average {load0:.1f} -> "
                   f"{os.getloadavg()[0]:.1f}")
-    (tb, cb, rb), (t1, c1, r1), (tp, cp, _) = out["kit", args.batch], out["kit", 1], out["paper", 1]
+    (tb, cb, rb), (t1, c1, r1), (tp, cp, _) = out[mine, args.batch], out[mine, 1], out["paper", 1]
     key = lambda r: r["episode_id"]  # noqa: E731
     same = [{k: v for k, v in r.items() if k != "seconds"} for r in sorted(rb, key=key)] == \
            [{k: v for k, v in r.items() if k != "seconds"} for r in sorted(r1, key=key)]
     print(f"lock-step batch {args.batch} vs one episode at a time: {t1 / tb:.2f}x the episodes per minute, "
           f"{c1 / cb:.2f}x per CPU-second (what the wall ratio would be on an idle machine); records identical: {same}")
-    print(f"the kit's sampling at batch {args.batch} vs the paper's one episode at a time: {tp / tb:.2f}x the "
+    print(f"the {mine}'s sampling at batch {args.batch} vs the paper's one episode at a time: {tp / tb:.2f}x the "
           f"episodes per minute, {cp / cb:.2f}x per CPU-second (goal >= 3x)")
     return 0
 

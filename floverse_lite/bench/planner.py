@@ -20,7 +20,8 @@ at most 25 ms planner and 50 ms planner + refiner per episode-step on one thread
 By default the kit's sampling (`ProtocolConfig()`: 16 samples by DDPM in all 10 steps) is timed beside the
 paper's preset (30 samples x 10 DDPM steps) in the same run; `--sampler ddim --denoise-steps 3` (and `--samples N`) times another
 setting beside it, planner and refiner both sampling with it. A distilled student (`distill`), which samples only
-in its own K DDIM steps, is timed in them beside the preset on `--baseline` (by default the bundled ThreeDiff).
+in its own K DDIM steps, is timed in them beside the preset and the kit's default sampling ("kit") on `--baseline`
+(by default the bundled ThreeDiff).
 
 Run: python -m floverse_lite.bench planner [--checkpoint FILE] [--refiner FILE|none] [--batches 1,8,16]
      [--samples N] [--sampler ddpm] [--denoise-steps K] [--baseline FILE]
@@ -149,10 +150,14 @@ def main(argv=None) -> None:
     steps = sampler_steps(args.sampler, args.denoise_steps, trained)
     settings = [("preset", PRESET)] + ([("chosen", chosen)] if (args.sampler, steps, args.samples) !=
                                         ("ddpm", trained, PRESET[2]) else [])
+    if student:                                      # the teacher at the kit's default sampling too
+        kit = ProtocolConfig()
+        settings.insert(1, ("kit", (kit.sampler, kit.denoise_steps, kit.n_samples)))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     on = f" of {args.baseline or THREEDIFF_CHECKPOINT}" if baseline is not None else ""
     print(f"device {device}; torch threads {torch.get_num_threads()}; preset{on}: {PRESET[2]} samples per episode x "
           f"{trained} DDPM steps"
+          + (f"; kit: {ProtocolConfig().n_samples} samples x {trained} DDPM steps of the same" if student else "")
           + (f"; chosen: {args.samples} samples x {steps} {args.sampler.upper()} steps" if len(settings) > 1 else "")
           + f"; new 96x96 frame per episode; median of {args.repeats} calls; load average {load:.2f} at start")
     for name, pol in policies:
@@ -166,7 +171,7 @@ def main(argv=None) -> None:
         task = Task("point", plan, goal)
         for B in batches:
             for what, (sampler, k, n) in settings:
-                timed = baseline if what == "preset" and baseline is not None else pol
+                timed = baseline if what in ("preset", "kit") and baseline is not None else pol
                 tp, wp = time_batch(timed, task, pose, B, n, args.repeats, False, rng, sampler, k)
                 line = f"  batch {B:3d} {what:6s}: planner {1000 * tp:6.1f} ms"
                 if timed.refiner is not None:

@@ -9,7 +9,8 @@ CONDITIONS = "conditions.npz"     # the teacher's recorded conditions in --out (
 def register(sub) -> None:
     p = sub.add_parser("distill", help="distil a planner into a student that samples in a few DDIM steps",
                        description="Run the teacher planner in closed loop in training apartments (the kit's "
-                                   "sampling; half the scenes with the mean, half with the seen check), record "
+                                   "sampling; half the scenes with the mean, half with the seen check, swapped in "
+                                   "every second pass of --seeds), record "
                                    "every condition its U-Net is asked about, then train a copy of its U-Net to "
                                    "reach in K DDIM steps where the teacher's 10 DDIM steps reach from the same "
                                    "noise (floverse_lite/train/distill.py). Writes OUT/checkpoint.pt (sample it "
@@ -28,13 +29,16 @@ def register(sub) -> None:
     add_goal_types(p, "the teacher's episodes")
     p.add_argument("--noises", type=int, default=16,
                    help="initial noises per recorded condition (default %(default)s)")
-    p.add_argument("--steps", type=int, default=2000, help="optimiser steps (default %(default)s)")
+    p.add_argument("--steps", type=int, default=4000, help="optimiser steps (default %(default)s)")
     p.add_argument("--batch-size", type=int, default=128,
                    help="(condition, noise) rows per optimiser step (default %(default)s)")
     p.add_argument("--lr", type=float, default=3e-4,
                    help="AdamW learning rate, cosine-annealed (default %(default)s)")
+    p.add_argument("--seeds", default="0,1", metavar="S,S,...",
+                   help="one pass of teacher episodes per seed; in the j-th pass the aggregations of the scenes "
+                        "swap when j is odd, so every scene is run with both (default %(default)s)")
     add_batch(p)
-    add_seed(p, "the teacher's episodes, the held-out conditions, the noises and the batches")
+    add_seed(p, "the held-out conditions, the noises and the batches")
     add_threads(p)
     p.set_defaults(func=run)
 
@@ -52,9 +56,11 @@ def run(args) -> int:
     import numpy as np
     import torch
 
-    torch.set_num_threads(args.threads or 1)
+    if args.threads:
+        torch.set_num_threads(args.threads)
     config = DistillConfig(denoise_steps=args.denoise_steps, noises=args.noises, steps=args.steps,
                            batch_size=args.batch_size, lr=args.lr, seed=args.seed)   # refused before any episode
+    _seeds(args.seeds)
     teacher = args.teacher or str(THREEDIFF_CHECKPOINT)
     check_student_steps(config.denoise_steps, int(peek(teacher).config.get("diffusion_steps", 10)))
     out = validate.writable_dir(args.out)
@@ -63,12 +69,29 @@ def run(args) -> int:
         conds = np.load(path, allow_pickle=False)["cond"]
         print(f"{len(conds)} conditions read from {path}")
     else:
-        cfg = EvalConfig(goal_types=goal_types_from_args(args), episodes_per_scene=args.episodes_per_scene,
-                         seed=args.seed, protocol=ProtocolConfig())
-        conds = closed_loop_conditions(teacher, args.scenes, cfg, aggregations=("mean", "seen"), batch=args.batch)
+        conds = []
+        for j, seed in enumerate(_seeds(args.seeds)):
+            cfg = EvalConfig(goal_types=goal_types_from_args(args), episodes_per_scene=args.episodes_per_scene,
+                             seed=seed, protocol=ProtocolConfig())
+            conds.append(closed_loop_conditions(teacher, args.scenes, cfg, aggregations=("mean", "seen"), rotate=j,
+                                                batch=args.batch))
+        conds = np.concatenate(conds)
         atomic_save_npz(path, cond=conds)
         print(f"{len(conds)} conditions recorded to {path}")
     result = distill(teacher, conds, out, config)
     print(f"wrote {result['checkpoint']} ({config.denoise_steps} DDIM steps; held-out RMS distance to the "
           f"teacher's 10 steps {result['held_rmse']:.3f} m) in {result['seconds'] / 60:.1f} min")
     return 0
+
+
+def _seeds(text: str) -> list[int]:
+    """`--seeds` as a list of whole numbers >= 0 (ValueError naming the option otherwise)."""
+    from .. import validate
+
+    try:
+        seeds = [int(v) for v in str(text).split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--seeds must be whole numbers separated by commas, e.g. 0,1; not {text!r}") from None
+    if not seeds:
+        raise ValueError("--seeds needs at least one seed")
+    return [validate.seed("--seeds", v) for v in seeds]

@@ -40,7 +40,6 @@ def _recording_policy(checkpoint: str):
             self.recorded.append(cond.detach().to("cpu", torch.float32).clone())   # (B, cond_dim)
             return cond, new
 
-    torch.set_num_threads(1)
     policy = RecordingPolicy.load(checkpoint, device="cpu")
     policy.recorded = []
     return policy
@@ -68,13 +67,13 @@ def check_training_scenes(scenes_dir) -> None:
                                 "(`scenes --seed 1000`)")
 
 
-def closed_loop_conditions(checkpoint, scenes_dir, eval_config: EvalConfig, aggregations=None, batch: int = 8,
-                           progress: bool = True) -> np.ndarray:
+def closed_loop_conditions(checkpoint, scenes_dir, eval_config: EvalConfig, aggregations=None, rotate: int = 0,
+                           batch: int = 8, progress: bool = True) -> np.ndarray:
     """(N, cond_dim) float32: the condition of every inference of `checkpoint`'s episodes in `scenes_dir`.
 
     eval_config: the episodes (goal types, episodes per scene, seed) and the protocol they run under (its
     sampling and aggregation decide which states are visited). aggregations: the i-th scene (in name order)
-    runs with aggregations[i mod len] instead of the protocol's (so that the states of several
+    runs with aggregations[(i + rotate) mod len] instead of the protocol's (so that the states of several
     aggregations are recorded, the mean's collisions and the seen check's longer walks alike); None: the
     protocol's. An episode that cannot be drawn is skipped, as `evaluate` skips it; a folder without
     scenes, or with evaluation or development apartments, is refused.
@@ -91,7 +90,7 @@ def closed_loop_conditions(checkpoint, scenes_dir, eval_config: EvalConfig, aggr
         it = tqdm(scenes, desc="teacher episodes", unit="scene")
     aggregations = tuple(aggregations or (eval_config.protocol.aggregation,))
     for i, sp in enumerate(it):
-        cfg = replace(eval_config, protocol=replace(eval_config.protocol, aggregation=aggregations[i % len(aggregations)]))
+        cfg = replace(eval_config, protocol=replace(eval_config.protocol, aggregation=aggregations[(i + rotate) % len(aggregations)]))
         run_episodes(factory, sp, range(cfg.episodes_per_scene), cfg, batch=batch)
     if not policy.recorded:
         raise FloverseError(f"no inference ran in {scenes_dir}: no episode could be drawn")
