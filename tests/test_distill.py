@@ -178,3 +178,17 @@ def test_the_docs_say_what_the_bundled_students_records_give():
     assert f"{dp:.1f} points above on PointNav and {-do:.1f} and {-di:.1f} points below" in page.replace("\n", " ")
     assert f"(p = {po:.2f} and {pi:.2f})" in page
     assert min(d for d, _ in gap.values()) < -2.0          # so the kit's default stays the teacher's sampling
+
+
+def test_an_evaluation_of_a_student_at_another_sampling_is_refused_before_its_folder_is_touched(tmp_path):
+    from floverse_lite.evaluation.learned import learned_factory
+    from floverse_lite.evaluation.protocol import ProtocolConfig
+    from floverse_lite.evaluation.runner import EvalConfig, evaluate
+    from floverse_lite.samples import THREEDIFF_2STEP_CHECKPOINT
+
+    factory = learned_factory(THREEDIFF_2STEP_CHECKPOINT)
+    with pytest.raises(ValueError, match="--sampler ddim --denoise-steps 2"):
+        evaluate(factory, _one_scene(tmp_path), tmp_path / "out", EvalConfig(episodes_per_scene=1), progress=False)
+    assert not (tmp_path / "out").exists()
+    factory.check(EvalConfig(protocol=ProtocolConfig(sampler="ddim", denoise_steps=2)))     # its own sampling
+    learned_factory(THREEDIFF_2STEP_CHECKPOINT.with_name("threediff.pt")).check(EvalConfig())  # any for a teacher

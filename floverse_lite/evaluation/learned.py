@@ -185,6 +185,15 @@ class learned_factory:
         self.checkpoint, self.refine, self.device = str(Path(checkpoint).resolve()), refine, str(device)
         self.label = label or (run_name(checkpoint) + ("" if refine else "-no-refiner"))
 
+    def check(self, eval_config) -> None:
+        """ValueError, before any episode, when the checkpoint cannot sample as `eval_config.protocol` asks (a
+        distilled student samples only in its own DDIM steps: `PlannerConfig.check_sampling`)."""
+        from ..models.checkpoint import peek
+        from ..models.planner import PlannerConfig
+
+        p = eval_config.protocol
+        PlannerConfig.from_dict(peek(self.checkpoint).config).check_sampling(p.sampler, p.denoise_steps)
+
     def fingerprint(self) -> dict:
         """What identifies this agent in a run folder: the checkpoint's sha256 and size, and `refine`."""
         return {**checkpoint_fingerprint(self.checkpoint), "refine": bool(self.refine)}

@@ -145,6 +145,8 @@ def evaluate(agent, scenes_dir, out_dir, eval_config: EvalConfig | None = None, 
         raise ValueError(f"the classical agent {agent} needs the goal position: run object and image goals "
                          f"with --goal-position-given (the outputs are then labelled so), or run a search agent "
                          f"({', '.join(SEARCHERS)})")
+    if callable(getattr(agent, "check", None)):
+        agent.check(cfg)              # a factory refuses settings its agent cannot run, before OUT is touched
     out = Path(out_dir)
     scenes = find_scenes(scenes_dir)[i::n]
     _start_run(out, _manifest(agent, name, cfg, batch), overwrite)

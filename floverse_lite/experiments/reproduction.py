@@ -163,16 +163,18 @@ def _evaluations(rc: ReproduceConfig, scenes: Path, ck: Path, out: Path) -> list
 
 
 def quick_jobs(out, device: str = "auto") -> list[Job]:
-    """The evaluation jobs on 3 bundled sample apartments with the bundled planners: one learned episode per
+    """The evaluation jobs on 3 bundled sample apartments with the bundled planners (not the 2-step student, a kit
+    option outside the paper's tables): one learned episode per
     apartment (every goal type for ThreeDiff, PointNav for the others), one sweep point on 2 apartments, Table
     5's classical rows (one episode per apartment) and Table 6's rows (one sequence of 2 goals in each of the 2);
     device: where the learned agents run (`ReproduceConfig.device`)."""
     from ..evaluation.variants import BUNDLED
-    from ..samples import SAMPLE_SCENES, SAMPLES_DIR
+    from ..samples import SAMPLE_SCENES, SAMPLES_DIR, THREEDIFF_2STEP_CHECKPOINT
 
     out = Path(out)
     scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3)
-    ckpts = {BUNDLED.get(p.stem, p.stem): p for p in sorted(SAMPLES_DIR.glob("*.pt"))}
+    ckpts = {BUNDLED.get(p.stem, p.stem): p for p in sorted(SAMPLES_DIR.glob("*.pt"))
+             if p.name != THREEDIFF_2STEP_CHECKPOINT.name}        # the kit's student is no row of the paper's tables
     learned = [(n, s, 1, 1) for n in ckpts for s in (("", SEEN) if n == "threediff" else ("",))]
     jobs = _eval_jobs(learned, ckpts, scenes, out, 2, after=(), quick=True, device=device)
     two = _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2)
