@@ -175,9 +175,9 @@ def test_a_failed_first_run_does_not_block_the_corrected_one(tmp_path, scenes):
     bad = tmp_path / "bad" / "checkpoint.pt"                                  # a file that is no checkpoint
     bad.parent.mkdir()
     bad.write_text("not a checkpoint")
-    with pytest.raises(FloverseError, match="not a readable"):
+    with pytest.raises(FloverseError, match="not a readable"):                 # refused before OUT is touched
         evaluate(learned_factory(bad), scenes, out, LEARNED, progress=False)
-    assert (out / "run.json").is_file() and not read_records(out / "episodes.jsonl")
+    assert not (out / "run.json").exists() and not read_records(out / "episodes.jsonl")
     # the corrected command: another file, other settings, another agent name; all run
     s = evaluate(learned_factory(ROUTE), scenes, out, EvalConfig(episodes_per_scene=1, resolution=32, seed=3,
                                                                  protocol=LEARNED.protocol), progress=False)

@@ -175,9 +175,9 @@ def main(argv=None) -> None:
                 tp, wp = time_batch(timed, task, pose, B, n, args.repeats, False, rng, sampler, k)
                 line = f"  batch {B:3d} {what:6s}: planner {1000 * tp:6.1f} ms"
                 if timed.refiner is not None:
-                    tr, wr = time_batch(pol, task, pose, B, n, args.repeats, True, rng, sampler, k)
+                    tr, wr = time_batch(timed, task, pose, B, n, args.repeats, True, rng, sampler, k)
                     line += f", planner + refiner {1000 * tr:6.1f} ms"
-                print(line + f" CPU per episode-step (wall {1000 * wp:.1f}" + (f" / {1000 * wr:.1f}" if timed.refiner else "")
-                      + " ms)")
+                walls = f"{1000 * wp:.1f}" + (f" / {1000 * wr:.1f}" if timed.refiner is not None else "")
+                print(line + f" CPU per episode-step (wall {walls} ms)")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average {load:.2f} at the end (2 cores: above ~1 the figures include waiting for a core)")

@@ -90,7 +90,8 @@ def closed_loop_conditions(checkpoint, scenes_dir, eval_config: EvalConfig, aggr
         it = tqdm(scenes, desc="teacher episodes", unit="scene")
     aggregations = tuple(aggregations or (eval_config.protocol.aggregation,))
     for i, sp in enumerate(it):
-        cfg = replace(eval_config, protocol=replace(eval_config.protocol, aggregation=aggregations[(i + rotate) % len(aggregations)]))
+        aggregation = aggregations[(i + rotate) % len(aggregations)]
+        cfg = replace(eval_config, protocol=replace(eval_config.protocol, aggregation=aggregation))
         run_episodes(factory, sp, range(cfg.episodes_per_scene), cfg, batch=batch)
     if not policy.recorded:
         raise FloverseError(f"no inference ran in {scenes_dir}: no episode could be drawn")

@@ -119,7 +119,9 @@ def evaluate(agent, scenes_dir, out_dir, eval_config: EvalConfig | None = None, 
     """Run (or finish) an evaluation; returns the summary written to OUT/summary.json.
 
     agent: a baseline name or a factory (see the module docstring); label: its name in
-    the outputs (default: the baseline name, or the factory's `label` attribute).
+    the outputs (default: the baseline name, or the factory's `label` attribute). A factory with a
+    `check(eval_config)` method is asked first, before OUT is written (`learned.learned_factory` reads its
+    checkpoint there and refuses a sampling the planner cannot run).
     on_job: called with the records of each finished job (e.g. to log memory).
     batch: episodes a learned agent runs in lock-step per job (`lockstep`; the same records as one at
     a time on one machine, faster); written in run.json. Baselines always run one episode at a time.
