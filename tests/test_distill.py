@@ -138,7 +138,12 @@ def test_conditions_are_refused_in_development_and_evaluation_apartments(tmp_pat
 
 
 def test_the_distill_command_refuses_a_student_step_count_before_any_episode(tmp_path, capsys):
-    from floverse_lite.cli import main
+    from floverse_lite.cli import build_parser, main
+
+    args = build_parser().parse_args(["distill", "--scenes", "s", "--out", "o"])
+    d = DistillConfig()
+    assert (args.denoise_steps, args.noises, args.steps, args.batch_size, args.lr, args.seed) == \
+        (d.denoise_steps, d.noises, d.steps, d.batch_size, d.lr, d.seed)        # one set of defaults
 
     assert main(["distill", "--scenes", str(tmp_path), "--out", str(tmp_path / "o"), "--denoise-steps", "3"]) == 2
     assert "one of [1, 2, 5] DDIM steps" in capsys.readouterr().err

@@ -7,6 +7,7 @@ CONDITIONS = "conditions.npz"     # the teacher's recorded conditions in --out (
 
 
 def register(sub) -> None:
+    # the defaults are DistillConfig()'s (tested), spelled out so that the command line starts without torch
     p = sub.add_parser("distill", help="distil a planner into a student that samples in a few DDIM steps",
                        description="Run the teacher planner in closed loop in training apartments (the kit's "
                                    "sampling; half the scenes with the mean, half with the seen check, swapped in "
@@ -49,8 +50,8 @@ def run(args) -> int:
     from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig
     from ..fileio import atomic_save_npz
-    from ..samples import THREEDIFF_CHECKPOINT
     from ..models.checkpoint import peek
+    from ..samples import THREEDIFF_CHECKPOINT
     from ..train.distill import DistillConfig, check_student_steps, distill
 
     import numpy as np
@@ -60,7 +61,7 @@ def run(args) -> int:
         torch.set_num_threads(args.threads)
     config = DistillConfig(denoise_steps=args.denoise_steps, noises=args.noises, steps=args.steps,
                            batch_size=args.batch_size, lr=args.lr, seed=args.seed)   # refused before any episode
-    _seeds(args.seeds)
+    seeds = _seeds(args.seeds)
     teacher = args.teacher or str(THREEDIFF_CHECKPOINT)
     check_student_steps(config.denoise_steps, int(peek(teacher).config.get("diffusion_steps", 10)))
     out = validate.writable_dir(args.out)
@@ -70,7 +71,7 @@ def run(args) -> int:
         print(f"{len(conds)} conditions read from {path}")
     else:
         conds = []
-        for j, seed in enumerate(_seeds(args.seeds)):
+        for j, seed in enumerate(seeds):
             cfg = EvalConfig(goal_types=goal_types_from_args(args), episodes_per_scene=args.episodes_per_scene,
                              seed=seed, protocol=ProtocolConfig())
             conds.append(closed_loop_conditions(teacher, args.scenes, cfg, aggregations=("mean", "seen"), rotate=j,

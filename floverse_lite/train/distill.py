@@ -37,7 +37,7 @@ import torch
 
 from .. import validate
 from ..fileio import atomic_write
-from ..models.checkpoint import load, load_planner, save
+from ..models.checkpoint import load, planner_from_state, save
 from ..models.diffusion import reverse_step
 from .stage import Stage, run_stage
 
@@ -55,9 +55,9 @@ class DistillConfig:
 
     denoise_steps: int = 2
     noises: int = 16
-    steps: int = 3000
-    batch_size: int = 256
-    lr: float = 1e-4
+    steps: int = 4000
+    batch_size: int = 128
+    lr: float = 3e-4
     weight_decay: float = 0.0
     held_out: float = 0.1
     log_every: int = 100
@@ -152,8 +152,9 @@ def distill(teacher, conditions: np.ndarray, out, config: DistillConfig = Distil
     """
     c = config
     t0 = time.perf_counter()
-    model, refiner = load_planner(teacher)
-    if refiner is not None:
+    state = load(teacher)
+    model = planner_from_state(state, str(teacher))
+    if state.get("refiner") is not None:
         raise ValueError(f"{teacher} holds a refiner: distil a planner without one (the refiner samples too)")
     if model.config.distilled_steps:
         raise ValueError(f"{teacher} is already a {model.config.distilled_steps}-step student")
@@ -201,7 +202,6 @@ def distill(teacher, conditions: np.ndarray, out, config: DistillConfig = Distil
                   record={"loss": "loss", "step_loss": "step_loss", "chain_loss": "chain_loss"})
     run_stage(stage, progress)
     student.eval()
-    state = load(teacher)
     weights = {k_: v.float() if v.is_floating_point() else v for k_, v in state["ema"].items()}
     weights.update({f"unet.{name}": v.detach().clone() for name, v in student.state_dict().items()})
     config_dict = replace(model.config, distilled_steps=k).to_dict()
