@@ -78,6 +78,7 @@ class LearnedAgent(Agent):
         self.state = self.policy.reset(_policy_task(task))
         for name in ("frames", "poses", "walked"):
             getattr(self.state, name).extend(getattr(old, name))
+        self.state.memory = getattr(old, "memory", None)       # a memory refiner's obstacles stay too
         self.seen = seen
 
     def act(self, obs: dict) -> np.ndarray:

@@ -162,18 +162,24 @@ def load_planner(path) -> tuple[ThreeDiffPlanner, TrajectoryRefiner | None]:
     return planner_from_state(state, str(path)), refiner
 
 
-def refiner_state(refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list) -> dict:
-    """The refiner checkpoint dict (config dict, weights, optimiser, schedule, step, log; tagged REFINER), as
-    `save_refiner` writes it and as a planner checkpoint embeds it under "refiner"."""
-    return {TAG: REFINER, "config": refiner.config.to_dict(), "state_dict": refiner.state_dict(),
-            "optimizer": optimizer.state_dict() if optimizer is not None else None,
-            "scheduler": scheduler.state_dict() if scheduler is not None else None,
-            "step": int(step), "log": log}
+def refiner_state(refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list,
+                  train: dict | None = None) -> dict:
+    """The refiner checkpoint dict (config dict, weights, optimiser, schedule, step, log, and what it was trained
+    on under "train" when given; tagged REFINER), as `save_refiner` writes it and as a planner checkpoint embeds it
+    under "refiner"."""
+    state = {TAG: REFINER, "config": refiner.config.to_dict(), "state_dict": refiner.state_dict(),
+             "optimizer": optimizer.state_dict() if optimizer is not None else None,
+             "scheduler": scheduler.state_dict() if scheduler is not None else None,
+             "step": int(step), "log": log}
+    if train is not None:
+        state["train"] = train
+    return state
 
 
-def save_refiner(path, refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list) -> Path:
+def save_refiner(path, refiner: TrajectoryRefiner, optimizer, scheduler, step: int, log: list,
+                 train: dict | None = None) -> Path:
     """Write a refiner checkpoint atomically (`refiner_state`)."""
-    return save(path, refiner_state(refiner, optimizer, scheduler, step, log), REFINER)
+    return save(path, refiner_state(refiner, optimizer, scheduler, step, log, train), REFINER)
 
 
 def refiner_from_state(state: dict, source="a checkpoint") -> TrajectoryRefiner:

@@ -151,8 +151,8 @@ class PlannerPolicy:
         depth (H, W) or (H, W, 1) float32 metres, pose (3,) world [x, y, yaw]); generators: B CPU
         torch.Generators, one per episode (the samples are then reproducible, and equal within fp32
         rounding on another device: the noise is drawn on the CPU and moved, `models.device`). With a refiner and
-        refine=True, each episode's n samples are refined (§5.2: depth -> BEV -> SDF, one map per episode)
-        and the refined trajectories returned; refine=False returns the planner's own. sampler and
+        refine=True, each episode's n samples are refined (§5.2: depth -> BEV -> SDF, one map per episode; a
+        refiner of `coarse="mean"` refines their mean n times) and the refined trajectories returned; refine=False returns the planner's own. sampler and
         denoise_steps (`models.diffusion.SAMPLERS`, K' <= the trained steps, None: all) are used by the
         planner and the refiner alike; the defaults are the paper's DDPM in 10 steps.
 
@@ -175,11 +175,23 @@ class PlannerPolicy:
             self.observe(st, f, pose, depth)
         out = self.model.sample_actions_batch(cond, n, generators, sampler, denoise_steps)  # (B, n, T, 2)
         if self.refiner is not None and refine:
-            sdfs = torch.cat([self.refiner.sdf_from_depth(st.depth) for st in states])   # (B, rows, cols) CPU
+            sdfs = torch.cat([self._local_sdf(st, pose) for st, (_, _, pose) in zip(states, frames)])  # (B, R, C) CPU
+            if self.refiner.config.coarse == "mean":    # the samples' mean, refined n times (RefinerConfig.coarse)
+                out = out.mean(1, keepdim=True).expand_as(out).contiguous()
             out = self.refiner.refine_batch(out, sdfs.to(out.device), generators, sampler, denoise_steps)
             for b, st in enumerate(states):
                 st.sdf = LocalSDF(sdfs[b], self.refiner.grid)
         return out.double().cpu().numpy()
+
+    def _local_sdf(self, state: "EpisodeState", pose) -> torch.Tensor:
+        """(1, rows, cols) the refiner's SDF at this step: of the last depth frame (the paper), or of the episode's
+        depth memory with that frame added (`RefinerConfig.sdf_source` "memory", `models.memory`)."""
+        if self.refiner.config.sdf_source == "frame":
+            return self.refiner.sdf_from_depth(state.depth)
+        if state.memory is None:
+            state.memory = self.refiner.new_memory()
+        state.memory.add(state.depth, pose)                       # the believed pose: all the agent knows
+        return self.refiner.sdf_from_memory(state.memory, pose)
 
     def sample(self, state: "EpisodeState", rgb, depth, pose, n: int, generator: torch.Generator,
                refine: bool = True, sampler: str = "ddpm", denoise_steps: int | None = None) -> np.ndarray:
@@ -307,7 +319,7 @@ class EpisodeState:
     input (far more than its K points 10 cm apart need); the task's tensors (goal mask (1, 3), label
     (1, 384), goal-image features (1, F) or None, global plan features or None) and floor-plan views (route
     field, egocentric view); depth / sdf: the last depth frame (H, W) metres and its SDF (for
-    `PlannerPolicy.sdf`).
+    `PlannerPolicy.sdf`); memory: the episode's obstacles for a refiner that reads its depth memory.
     """
 
     task: Task
@@ -323,3 +335,4 @@ class EpisodeState:
     ego: EgocentricView | None
     depth: np.ndarray | None = None
     sdf: LocalSDF | None = None
+    memory: object | None = None      # a `models.memory.DepthMemory` for a refiner that reads one, made at first use

@@ -29,6 +29,17 @@ estimate** x0_hat = (x_t - sqrt(1 - abar_t) eps_pred) / sqrt(abar_t)
 (`TrajectoryDiffusion.x0_from_eps`, unclipped, then unnormalised to metres),
 at the same random step t as the noise loss. The collision gradient reaches
 the network through eps_pred. The denoising target is the expert trajectory.
+
+The kit's options (`RefinerConfig`; the defaults are the paper's refiner as above):
+
+- `sdf_source="memory"` (`RefinerConfig.memory()`): the map is built from the episode's depth memory
+  (`models.memory`, every frame so far) on a grid that reaches behind the agent, not from the current frame;
+- `coarse="mean"`: the refiner is given the mean of the planner's n samples (the one trajectory the paper's
+  protocol executes), n times, rather than each sample: a mean that runs between two ways round an obstacle
+  is the plan that needs bending;
+- `residual=True`: the diffusion model denoises the correction to the coarse plan (the difference of the two
+  plans' normalised displacements) rather than the refined plan, so that leaving a good plan as it is is
+  the easy answer; the loss and its collision term are the same, read at coarse + correction.
 """
 from __future__ import annotations
 
@@ -44,6 +55,9 @@ from .bev import BEVGrid, occupancy
 from .diffusion import TrajectoryDiffusion, normalize_actions, unnormalize_actions
 from .sdf import SDFEncoder, collision_loss, read_sdf, signed_distance
 from .unet import ConditionalUnet1D
+
+SDF_SOURCES = ("frame", "memory")   # what the refiner's local map is built from (RefinerConfig.sdf_source)
+COARSE_INPUTS = ("sample", "mean")  # what it refines (RefinerConfig.coarse)
 
 
 @dataclass(frozen=True)
@@ -61,6 +75,13 @@ class RefinerConfig:
     alpha: float = 0.1                # weight of the collision term (paper)
     lam: float = 1.0                  # lambda in exp(-lambda rho) (paper)
     camera: dict = field(default_factory=lambda: asdict(Camera()))  # the depth camera (`geometry.camera.Camera`)
+    sdf_source: str = "frame"         # the map's obstacles: "frame", the current depth frame (the paper), or
+                                      # "memory", every frame of the episode (`models.memory`, the kit's variant)
+    x0: float = 0.0                   # m, x (agent frame) of the map's near edge (< 0: the map reaches behind)
+    coarse: str = "sample"            # what it refines: each of the planner's samples, or "mean", their mean (the
+                                      # trajectory the paper's protocol executes), n times
+    residual: bool = False            # denoise the correction to the coarse plan (its displacements' difference),
+                                      # not the refined plan itself: no correction is the easy answer
 
     def __post_init__(self):
         for name in ("rows", "cols"):
@@ -71,13 +92,24 @@ class RefinerConfig:
         validate.sizes("down_dims", self.down_dims)
         validate.finite("alpha", self.alpha, minimum=0.0)
         validate.finite("lam", self.lam, above=0.0)
+        validate.check_choice("sdf_source", self.sdf_source, SDF_SOURCES)
+        validate.finite("x0", self.x0, maximum=0.0)
+        validate.check_choice("coarse", self.coarse, COARSE_INPUTS)
+        if not isinstance(self.residual, bool):
+            raise ValueError(f"residual must be True or False, not {self.residual!r}")
         if not isinstance(self.camera, dict):
             raise ValueError(f"camera must be a dict of geometry.camera.Camera's fields, not {type(self.camera).__name__}")
         Camera.from_dict(self.camera)          # its own checks: image size, field of view, clipping, body band
 
+    @classmethod
+    def memory(cls, **kw) -> "RefinerConfig":
+        """The kit's depth-memory refiner: its map built from every frame of the episode (`models.memory`), and
+        reaching 1 m behind the agent (30 x 50 cells of 0.1 m), where a remembered obstacle can still be hit."""
+        return cls(**{"sdf_source": "memory", "rows": 30, "x0": -1.0, **kw})
+
     @property
     def grid(self) -> BEVGrid:
-        return BEVGrid(self.rows, self.cols, self.cell)
+        return BEVGrid(self.rows, self.cols, self.cell, self.x0)
 
     @property
     def camera_model(self) -> Camera:
@@ -87,6 +119,9 @@ class RefinerConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["down_dims"] = list(self.down_dims)
+        for name in ("sdf_source", "x0", "coarse", "residual"):       # the paper's map is left out, so a stored config reads as it did
+            if d[name] == RefinerConfig.__dataclass_fields__[name].default:
+                del d[name]
         return d
 
     @classmethod
@@ -117,6 +152,16 @@ class TrajectoryRefiner(nn.Module):
     def sdf_from_depth(self, depth) -> torch.Tensor:
         """Depth (H, W) / (B, H, W) / (B, 1, H, W) metres -> SDF (B, rows, cols) metres (bev + sdf modules)."""
         return signed_distance(occupancy(depth, self.grid, self.camera), self.grid)
+
+    def sdf_from_memory(self, memory, pose) -> torch.Tensor:
+        """A `models.memory.DepthMemory` drawn on the grid at world pose (3,) -> SDF (1, rows, cols) metres."""
+        return signed_distance(memory.occupancy(pose, self.grid), self.grid)
+
+    def new_memory(self):
+        """An empty `models.memory.DepthMemory` of this refiner's camera (one per episode)."""
+        from .memory import DepthMemory
+
+        return DepthMemory(self.camera)
 
     def clearance(self, sdf: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
         """SDF read at agent-frame points xy (B, ..., 2) -> (B, ...) metres (distance to the nearest obstacle)."""
@@ -154,6 +199,20 @@ class TrajectoryRefiner(nn.Module):
         return torch.cat([f.repeat_interleave(n, 0), normalize_actions(coarse.reshape(G * n, T, 2)).flatten(1),
                           probe.flatten(1)], dim=-1)
 
+    # ------------------------------------------------------------------ what the diffusion model denoises
+
+    def _clean(self, target: torch.Tensor, coarse: torch.Tensor) -> torch.Tensor:
+        """(B, T, 2) the clean sample for a target plan (metres): its normalised displacements, or with `residual`
+        their difference from the coarse plan's (in [-2, 2]; the sampler clips its estimates to [-1, 1])."""
+        x = normalize_actions(target)
+        return x - normalize_actions(coarse) if self.config.residual else x
+
+    def _positions(self, x: torch.Tensor, coarse: torch.Tensor) -> torch.Tensor:
+        """(B, T, 2) metres from a (clean estimate of a) sample x (B, T, 2): `_clean`'s inverse."""
+        if self.config.residual:
+            x = (normalize_actions(coarse) + x).clamp(-1.0, 1.0)
+        return unnormalize_actions(x)
+
     # ------------------------------------------------------------------ training (§5.2 loss)
 
     def loss(self, target: torch.Tensor, coarse: torch.Tensor, sdf: torch.Tensor,
@@ -168,14 +227,14 @@ class TrajectoryRefiner(nn.Module):
             raise ValueError(f"target and coarse must both be (B, {cfg.horizon}, 2), got "
                              f"{tuple(target.shape)} and {tuple(coarse.shape)}")
         B = target.shape[0]
-        x0 = normalize_actions(target)                                                # (B, T, 2)
+        x0 = self._clean(target, coarse)                                              # (B, T, 2)
         noise = torch.randn(x0.shape, generator=generator).to(x0.device)
         t = self.diffusion.random_timesteps(B, generator, x0.device)
         x_t = self.diffusion.add_noise(x0, noise, t)
         cond = self.condition(coarse.detach(), sdf)
         eps = self.unet(x_t, t, cond)
         noise_loss = F.mse_loss(eps, noise)
-        x0_hat = unnormalize_actions(self.diffusion.x0_from_eps(x_t, eps, t))        # (B, T, 2) metres
+        x0_hat = self._positions(self.diffusion.x0_from_eps(x_t, eps, t), coarse.detach())   # (B, T, 2) metres
         rho = read_sdf(sdf, x0_hat, self.grid)                                        # (B, T)
         coll = collision_loss(rho, cfg.lam).mean()
         return {"loss": noise_loss + cfg.alpha * coll, "noise": noise_loss.detach(), "collision": coll.detach()}
@@ -194,7 +253,7 @@ class TrajectoryRefiner(nn.Module):
         cond = self.condition(coarse.float(), sdf.float())
         x = self.diffusion.sample(self.unet, cond, coarse.shape[0], generator, sampler=sampler,
                                   denoise_steps=denoise_steps)
-        return unnormalize_actions(x)
+        return self._positions(x, coarse.float())
 
     @torch.no_grad()
     def refine_batch(self, coarse: torch.Tensor, sdf: torch.Tensor, generators: list, sampler: str = "ddpm",
@@ -214,7 +273,7 @@ class TrajectoryRefiner(nn.Module):
         films = self.unet.film_table(timesteps.to(cond.device), cond, per_row=True, groups=G)
         x = self.diffusion.sample_groups(lambda x, i: self.unet.forward_films(x, films[i]), n, generators,
                                          cond.device, sampler, denoise_steps)
-        return unnormalize_actions(x).view(G, n, *x.shape[1:])
+        return self._positions(x, coarse.float().reshape(G * n, *coarse.shape[2:])).view(G, n, *x.shape[1:])
 
     @torch.no_grad()
     def refine_frame(self, coarse, depth, generator: torch.Generator | None = None, sampler: str = "ddpm",
