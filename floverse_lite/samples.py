@@ -11,6 +11,8 @@ THREEDIFF_CHECKPOINT = SAMPLES_DIR / "threediff.pt"           # the bundled Thre
 THREEDIFF_WO_F_CHECKPOINT = SAMPLES_DIR / "threediff_wo_f.pt"  # the same recipe without a floor plan (w/o F)
 THREEDIFF_2STEP_CHECKPOINT = SAMPLES_DIR / "threediff_2step.pt"  # a student of ThreeDiff sampling in 2 DDIM steps (`distill`)
 REFINER_CHECKPOINT = SAMPLES_DIR / "checkpoints" / "refiner.pt"  # the bundled refiner (trained on stand-in coarse plans)
+# the paper's refiner trained behind the frozen bundled ThreeDiff, on its own plans (`train-refiner --planner`)
+THREEDIFF_REFINER_CHECKPOINT = SAMPLES_DIR / "checkpoints" / "threediff_refiner.pt"
 REAL_HOUSE = SAMPLES_DIR / "real_house"    # the AWS RoboMaker small house (MIT-0), see its README
 
 

@@ -1,9 +1,11 @@
-"""`train-refiner`: the depth-based refiner alone, on coarse stand-ins (expert plans turned into obstacles)."""
+"""`train-refiner`: the depth-based refiner alone, on coarse stand-ins (expert plans turned into obstacles), or
+behind a frozen planner on that planner's own plans (`--planner`, `train.own_plans`)."""
 from __future__ import annotations
 
 from .common import add_dataset, add_output, add_seed, add_threads
 
 CHECKPOINT = "refiner.pt"      # the checkpoint train-refiner writes in --out (resumed when it exists)
+PLANS = "plans.npz"            # with --planner: the frozen planner's plans and the maps, made once and reused
 
 
 def register(sub) -> None:
@@ -22,6 +24,21 @@ def register(sub) -> None:
     p.add_argument("--export", default=None, metavar="FILE",
                    help="also write the weights alone (no optimiser state) to this .pt file, to ship "
                         "(default: none)")
+    q = p.add_argument_group("behind a frozen planner (train.own_plans)")
+    q.add_argument("--planner", default=None, metavar="CHECKPOINT",
+                   help="train on this planner's own plans at the dataset's states instead of stand-ins; writes "
+                        f"OUT/{PLANS} once, then snapshots OUT/refiner_<step>.pt (default: none, stand-ins)")
+    q.add_argument("--scenes", default=None,
+                   help="with --planner: the scene folders the dataset was collected from (a memory map renders "
+                        "the DAgger episodes' inference poses again; default: none)")
+    q.add_argument("--dagger", type=int, default=0, metavar="K",
+                   help="with --planner: add the states of DAgger rounds 1..K (default %(default)s)")
+    q.add_argument("--sdf", choices=("frame", "memory"), default="frame",
+                   help="the refiner's map: the current depth frame (the paper) or the episode's depth memory "
+                        "(the kit's variant, models.memory; default %(default)s)")
+    q.add_argument("--plans", type=int, default=4, help="with --planner: plans drawn per state (default %(default)s)")
+    q.add_argument("--snapshot-every", type=int, default=500,
+                   help="with --planner: steps between snapshots (default %(default)s)")
     p.set_defaults(func=run)
 
 
@@ -35,10 +52,37 @@ def run(args) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
+    if args.planner or args.sdf != "frame":
+        return _behind_planner(args)
     out = validate.writable_dir(args.out) / CHECKPOINT
     out = train_refiner(args.data, out, steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     print(f"wrote {out}")
     if args.export:
         export_refiner(out, Path(args.export))
         print(f"weights written to {args.export}")
+    return 0
+
+
+def _behind_planner(args) -> int:
+    from pathlib import Path
+
+    from .. import validate
+    from ..models.refiner import RefinerConfig
+    from ..train.own_plans import own_plan_arrays, train_on_plans
+
+    if not args.planner:
+        raise ValueError("--sdf memory trains behind a planner: give --planner CHECKPOINT")
+    validate.positive_int("--plans", args.plans)
+    validate.positive_int("--snapshot-every", args.snapshot_every)
+    if args.dagger < 0:
+        raise ValueError(f"--dagger must be >= 0, got {args.dagger}")
+    if args.sdf == "memory" and args.dagger and not args.scenes:
+        raise ValueError("--sdf memory with --dagger renders the DAgger episodes again: give --scenes DIR")
+    out = validate.writable_dir(args.out)
+    config = RefinerConfig.memory() if args.sdf == "memory" else RefinerConfig()
+    plans = own_plan_arrays(args.data, args.scenes, args.planner, config, out / PLANS, n=args.plans,
+                            dagger=args.dagger, seed=args.seed)
+    saved = train_on_plans(plans, out, config, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+                           seed=args.seed, snapshot_every=args.snapshot_every)
+    print(f"wrote {len(saved)} snapshots to {out}: {', '.join(Path(s).name for s in saved)}")
     return 0

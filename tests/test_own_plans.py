@@ -1,0 +1,229 @@
+"""The refiner behind a frozen planner (train.own_plans) and the episode's depth memory (models.memory)."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from floverse_lite.geometry.camera import Camera
+from floverse_lite.models.bev import BEVGrid, occupancy
+from floverse_lite.models.memory import DepthMemory
+from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner
+from floverse_lite.samples import SAMPLES_DIR, THREEDIFF_CHECKPOINT
+
+
+def _wall_frame(camera: Camera, distance: float = 1.0) -> np.ndarray:
+    """(H, W) metres: a wall `distance` m ahead filling the view (z-depth is the same on every pixel)."""
+    return np.full((camera.height, camera.width), distance, np.float32)
+
+
+def test_memory_keeps_what_the_frame_no_longer_shows():
+    cam = Camera()
+    grid = BEVGrid(30, 50, 0.1, x0=-1.0)
+    mem = DepthMemory(cam)
+    added = mem.add(_wall_frame(cam), [0.0, 0.0, 0.0])                 # a wall 1 m ahead of the origin
+    assert added > 0 and mem.add(_wall_frame(cam), [0.0, 0.0, 0.0]) == 0   # the same frame adds nothing
+    assert np.allclose(mem.points[:, 0], 1.0, atol=0.05)               # world x of the wall
+    # seen from where it was taken, the memory's map is the frame's own map, but for the binning on 5 cm cells
+    here = mem.occupancy([0.0, 0.0, 0.0], grid)[0].numpy() == 0
+    frame = occupancy(_wall_frame(cam), grid, cam)[0].numpy() == 0
+    assert (here & frame).sum() >= 0.8 * frame.sum() and (here & ~frame).sum() <= 0.2 * frame.sum()
+    # walked 1.5 m on past it (through the wall, for the geometry's sake) and turned: the wall is behind
+    moved = mem.occupancy([1.5, 0.0, 0.0], grid)[0].numpy() == 0
+    rows = np.flatnonzero(moved.any(1))
+    assert rows.size and np.allclose(grid.x0 + (rows + 0.5) * grid.cell, -0.5, atol=0.1)
+    with pytest.raises(ValueError, match="depth"):
+        mem.add(np.zeros(5, np.float32), [0, 0, 0])
+
+
+def test_refiner_config_names_its_map_and_reads_as_stored():
+    assert "sdf_source" not in RefinerConfig().to_dict()                # the paper's map: a stored config as it was
+    m = RefinerConfig.memory()
+    assert m.sdf_source == "memory" and m.grid.x0 == -1.0 and m.grid.x1 == pytest.approx(2.0)
+    assert RefinerConfig.from_dict(m.to_dict()) == m
+    with pytest.raises(ValueError, match="sdf_source"):
+        RefinerConfig(sdf_source="lidar")
+    with pytest.raises(ValueError, match="x0"):
+        RefinerConfig(x0=0.5)
+
+
+def test_policy_with_a_memory_refiner_remembers(tmp_path):
+    from floverse_lite.models.checkpoint import save_refiner, with_refiner
+    from floverse_lite.models.policy import PlannerPolicy
+    from floverse_lite.sim.episode import Task
+    from floverse_lite.geometry.floorplan import FloorPlan
+
+    torch.manual_seed(0)
+    ref = TrajectoryRefiner(RefinerConfig.memory())
+    r = save_refiner(tmp_path / "ref.pt", ref, None, None, 0, [])
+    both = with_refiner(THREEDIFF_CHECKPOINT, r, tmp_path / "both.pt")
+    policy = PlannerPolicy.load(both)
+    plan = FloorPlan.load(SAMPLES_DIR / "dataset" / "scenes" / "apartment_0003" / "floorplan_0.png")
+    state = policy.reset(Task("point", plan, goal_xy=np.array([2.0, 1.0])))
+    cam = policy.refiner.camera
+    rgb = np.zeros((cam.height, cam.width, 3), np.uint8)
+    g = torch.Generator().manual_seed(0)
+    out = policy.sample(state, rgb, _wall_frame(cam), [0.0, 0.0, 0.0], 3, g)
+    assert out.shape == (3, 16, 2) and len(state.memory) > 0
+    first = len(state.memory)
+    far = np.full((cam.height, cam.width), cam.far, np.float32)        # a frame that sees nothing
+    policy.sample(state, rgb, far, [1.5, 0.0, 0.0], 3, g)
+    assert len(state.memory) == first                                   # the wall stays remembered
+    behind = state.sdf.values.numpy()[:10]                              # rows x in [-1, 0): behind the agent
+    assert (behind < 0.1).any()                                         # the wall, 0.5 m behind, is on the map
+
+
+@pytest.fixture(scope="module")
+def dagger_dataset(tmp_path_factory, cut_bundled_dataset):
+    """The bundled dataset cut to one train scene, with a short DAgger round of an untrained planner (it collides)."""
+    from floverse_lite.evaluation.dagger import dagger_round
+    from floverse_lite.evaluation.protocol import ProtocolConfig
+    from floverse_lite.models.checkpoint import save
+    from floverse_lite.models.planner import PlannerConfig, ThreeDiffPlanner
+
+    root = cut_bundled_dataset(tmp_path_factory.mktemp("own") / "ds")
+    torch.manual_seed(0)
+    cfg = PlannerConfig.lite(history=1, obs_rgb=False, path_points=8)
+    planner = save(root.parent / "untrained.pt", {"config": cfg.to_dict(), "ema": ThreeDiffPlanner(cfg).state_dict(),
+                                                  "step": 0})
+    dagger_round(root, SAMPLES_DIR / "scenes", planner, 1, per_episode=4, contact_share=0.5, batch=2,
+                 protocol=ProtocolConfig(n_samples=4, max_steps=40), episodes_per_scene=2, progress=False)
+    return root
+
+
+def test_own_plans_frame_and_memory(dagger_dataset, tmp_path):
+    from floverse_lite.train.own_plans import KINDS, own_plan_arrays, train_on_plans
+
+    torch.set_num_threads(1)
+    grid = dict(rows=30, x0=-1.0)
+    frame = own_plan_arrays(dagger_dataset, SAMPLES_DIR / "scenes", THREEDIFF_CHECKPOINT, RefinerConfig(**grid),
+                            tmp_path / "frame.npz", n=2, dagger=1, progress=False)
+    mem = own_plan_arrays(dagger_dataset, SAMPLES_DIR / "scenes", THREEDIFF_CHECKPOINT, RefinerConfig.memory(),
+                          tmp_path / "memory.npz", n=2, dagger=1, progress=False, reuse=frame)
+    a, b = np.load(frame), np.load(mem)
+    N = len(a["target"])
+    assert a["coarse"].shape == (N, 2, 16, 2) and a["sdf"].shape == (N, 30, 50)
+    assert np.array_equal(a["coarse"], b["coarse"]) and np.array_equal(a["kind"], b["kind"])
+    assert set(np.unique(a["kind"])) >= {0, 1} and KINDS[0] == "expert"
+    # the plans are the planner's: near the expert's path at its states, not copies of it
+    err = np.linalg.norm(a["coarse"] - a["target"][:, None], axis=-1).mean()
+    assert 0.005 < err < 1.0
+    # the current frame never shows what is behind the agent; the memory does, for states past obstacles
+    assert not (a["sdf"][:, :10] <= 0).any() and (b["sdf"][:, :10] <= 0).any()
+    assert json.loads(str(b["config"]))["refiner"]["sdf_source"] == "memory"
+    with pytest.raises(ValueError, match="another"):
+        own_plan_arrays(dagger_dataset, SAMPLES_DIR / "scenes", THREEDIFF_CHECKPOINT, RefinerConfig(),
+                        tmp_path / "other.npz", n=3, dagger=1, progress=False, reuse=frame)
+    with pytest.raises(ValueError, match="another refiner config"):
+        train_on_plans(mem, tmp_path / "run", RefinerConfig(), steps=2)
+    saved = train_on_plans(mem, tmp_path / "run", RefinerConfig.memory(), steps=4, batch_size=8, snapshot_every=2,
+                           log_every=2, progress=lambda *_: None)
+    assert [p.name for p in saved] == ["refiner_2.pt", "refiner_4.pt"]
+    stamp = saved[-1].stat().st_mtime_ns
+    assert train_on_plans(mem, tmp_path / "run", RefinerConfig.memory(), steps=4, progress=lambda *_: None) == saved
+    assert saved[-1].stat().st_mtime_ns == stamp                        # a finished folder is left as it is
+
+
+def test_train_refiner_behind_a_planner_refuses_before_work(tmp_path, capsys):
+    from floverse_lite.cli import main
+
+    base = ["train-refiner", "--data", str(SAMPLES_DIR / "dataset"), "--out", str(tmp_path / "r")]
+    for extra, names in ((["--sdf", "memory"], "--planner"),
+                         (["--planner", str(THREEDIFF_CHECKPOINT), "--sdf", "memory", "--dagger", "1"], "--scenes"),
+                         (["--planner", str(THREEDIFF_CHECKPOINT), "--plans", "0"], "--plans")):
+        assert main(base + extra) != 0
+        assert names in capsys.readouterr().err
+    assert not (tmp_path / "r" / "plans.npz").exists()
+
+
+def test_a_residual_refiner_denoises_the_correction():
+    torch.manual_seed(0)
+    plain, res = TrajectoryRefiner(RefinerConfig()), TrajectoryRefiner(RefinerConfig(residual=True))
+    steps = torch.tensor([0.1, 0.02]).expand(16, 2)
+    coarse = torch.cumsum(steps, 0)[None].repeat(3, 1, 1)                        # (3, 16, 2) m, a gentle curve
+    target = coarse + torch.linspace(0, 0.2, 16)[None, :, None] * torch.tensor([0.0, 1.0])
+    assert torch.allclose(res._clean(coarse, coarse), torch.zeros(3, 16, 2))     # no correction: zeros
+    assert torch.allclose(res._positions(res._clean(target, coarse), coarse), target, atol=1e-6)
+    assert torch.allclose(plain._positions(plain._clean(target, coarse), coarse), target, atol=1e-6)
+    sdf = torch.full((3, 20, 50), 2.0)
+    for r in (plain, res):                                                        # the same loss terms either way
+        out = r.loss(target, coarse, sdf, torch.Generator().manual_seed(0))
+        assert set(out) == {"loss", "noise", "collision"} and torch.isfinite(out["loss"])
+    assert RefinerConfig.from_dict(RefinerConfig(residual=True, coarse="mean").to_dict()).residual
+    with pytest.raises(ValueError, match="coarse"):
+        RefinerConfig(coarse="median")
+
+
+def test_train_refiner_behind_a_planner_end_to_end(dagger_dataset, tmp_path, capsys):
+    from floverse_lite.cli import main
+    from floverse_lite.models.checkpoint import load_refiner
+
+    out = tmp_path / "mem"
+    args = ["train-refiner", "--data", str(dagger_dataset), "--planner", str(THREEDIFF_CHECKPOINT), "--dagger", "1",
+            "--sdf", "memory", "--scenes", str(SAMPLES_DIR / "scenes"), "--out", str(out), "--steps", "2",
+            "--snapshot-every", "1", "--plans", "1", "--batch-size", "4", "--threads", "1"]
+    assert main(args) == 0
+    assert "2 snapshots" in capsys.readouterr().out
+    refiner, ckpt = load_refiner(out / "refiner_2.pt")
+    assert refiner.config == RefinerConfig.memory() and ckpt["step"] == 2 and ckpt["log"][-1]["step"] == 2
+    assert (out / "plans.npz").is_file()
+
+
+def test_the_docs_say_what_the_refiner_records_give():
+    """docs/threediff.md reads the bundled refiner runs in words: each claim is checked here against the records
+    (results/refiner/) and the bundled refiner's training record."""
+    import csv
+
+    from floverse_lite.evaluation.metrics import paired, summarize
+    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.experiments.frontpage import refiner_runs
+    from floverse_lite.models.checkpoint import load_refiner
+    from floverse_lite.samples import THREEDIFF_REFINER_CHECKPOINT
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    goals = ("point", "object", "image")
+
+    def sr(recs, g):
+        return np.mean([r["success"] for r in recs if r["goal_type"] == g])
+
+    runs = refiner_runs()
+    base = runs[0][4]
+    snaps = {(name, step): recs for name, _, step, recs, _ in runs}
+    frame = {k: v for k, v in snaps.items() if k[0].startswith("frame")}
+    # "below the planner alone at 750 steps, above it on every goal type from 1,500 on"
+    assert "below the planner alone at 750 steps, above it on every goal type from 1,500 on" in page
+    assert sr(frame["frame", 750], "point") < sr(base, "point") and sr(frame["frame", 750], "object") < sr(base, "object")
+    assert all(sr(v, g) > sr(base, g) for (_, step), v in frame.items() if step >= 1500 for g in goals)
+
+    def collision_share(recs, g):
+        fails = [r for r in recs if r["goal_type"] == g and not r["success"]]
+        return sum(r["failure"] == "collisions" for r in fails) / len(fails)
+    # "the 16th collision ends at most half of them with the refiner, nearly all without"
+    assert "ends at most half of them with the refiner, nearly all without" in page
+    assert all(collision_share(base, g) > 0.85 for g in ("object", "image"))
+    assert all(collision_share(v, g) <= 0.5 for (_, step), v in frame.items() if step >= 1500 for g in ("object", "image"))
+    # the memory variants: "never above the planner alone on PointNav or ObjectNav"
+    assert "never above the planner alone on PointNav or ObjectNav" in page
+    assert all(sr(v, g) <= sr(base, g) for (name, _), v in snaps.items() if name.startswith("memory")
+               for g in ("point", "object"))
+    # what the bundled refiner was trained on, and how long
+    _, ckpt = load_refiner(THREEDIFF_REFINER_CHECKPOINT)
+    t = ckpt["train"]
+    assert f"{t['states']['expert']:,} expert states" in page
+    assert f"{t['states']['dagger'] + t['states']['contact']:,} states of a DAgger round" in page
+    assert f"({t['states']['contact']} of them right after a collision" in page
+    assert f"{t['steps']:,} steps of {t['batch_size']}" in page and ckpt["step"] == t["steps"]
+    log = list(csv.DictReader((SAMPLES_DIR / "results" / "refiner" / "logs" / "frame.csv").open()))
+    assert f"about {round(float(log[-1]['seconds']) / 60)} minutes" in page
+    # the evaluation apartments: the prose's figures
+    for g, name in (("point", "PointNav"), ("object", "ObjectNav"), ("image", "ImageNav")):
+        p = paired(folder_records(SAMPLES_DIR / "results" / "refiner" / "eval" / g / "frame"),
+                   folder_records(SAMPLES_DIR / "results" / "bundled_fp16" / "eval" / g / "threediff"))
+        assert p["n"] == 200 and p["p"] < 0.05 and p["sr_a"] > p["sr_b"]
+        assert f"{name} {100 * p['sr_a']:.1f} against {100 * p['sr_b']:.1f}" in page
+        with_, without = (summarize(folder_records(SAMPLES_DIR / "results" / d / "eval" / g / a))
+                          for d, a in (("refiner", "frame"), ("bundled_fp16", "threediff")))
+        assert 0.35 < 1 - with_["collisions_mean"] / without["collisions_mean"] < 0.45   # "by about 40 %"
+        seen = summarize(folder_records(SAMPLES_DIR / "results" / "full" / "eval" / g / "threediff-seen"))["sr"]
+        assert (seen - with_["sr"] > 0.05) if g != "image" else abs(seen - with_["sr"]) <= 0.01   # below; level
+    assert "Collisions per episode fall by about 40 % on every goal type" in page
