@@ -36,6 +36,12 @@ def register(sub) -> None:
     q.add_argument("--sdf", choices=("frame", "memory"), default="frame",
                    help="the refiner's map: the current depth frame (the paper) or the episode's depth memory "
                         "(the kit's variant, models.memory; default %(default)s)")
+    q.add_argument("--coarse", choices=("sample", "mean"), default="sample",
+                   help="with --planner: refine each of the planner's plans, or their mean (the trajectory the "
+                        "paper's protocol executes; RefinerConfig.coarse; default %(default)s)")
+    q.add_argument("--residual", action="store_true",
+                   help="with --planner: denoise the correction to the coarse plan, not the plan itself "
+                        "(RefinerConfig.residual; default: off, the paper's)")
     q.add_argument("--plans", type=int, default=4, help="with --planner: plans drawn per state (default %(default)s)")
     q.add_argument("--snapshot-every", type=int, default=500,
                    help="with --planner: steps between snapshots (default %(default)s)")
@@ -52,7 +58,7 @@ def run(args) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    if args.planner or args.sdf != "frame":
+    if args.planner or args.sdf != "frame" or args.coarse != "sample" or args.residual:
         return _behind_planner(args)
     out = validate.writable_dir(args.out) / CHECKPOINT
     out = train_refiner(args.data, out, steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
@@ -71,7 +77,7 @@ def _behind_planner(args) -> int:
     from ..train.own_plans import own_plan_arrays, train_on_plans
 
     if not args.planner:
-        raise ValueError("--sdf memory trains behind a planner: give --planner CHECKPOINT")
+        raise ValueError("--sdf, --coarse and --residual train behind a planner: give --planner CHECKPOINT")
     validate.positive_int("--plans", args.plans)
     validate.positive_int("--snapshot-every", args.snapshot_every)
     if args.dagger < 0:
@@ -79,7 +85,8 @@ def _behind_planner(args) -> int:
     if args.sdf == "memory" and args.dagger and not args.scenes:
         raise ValueError("--sdf memory with --dagger renders the DAgger episodes again: give --scenes DIR")
     out = validate.writable_dir(args.out)
-    config = RefinerConfig.memory() if args.sdf == "memory" else RefinerConfig()
+    kw = {"coarse": args.coarse, "residual": args.residual}
+    config = RefinerConfig.memory(**kw) if args.sdf == "memory" else RefinerConfig(**kw)
     plans = own_plan_arrays(args.data, args.scenes, args.planner, config, out / PLANS, n=args.plans,
                             dagger=args.dagger, seed=args.seed)
     saved = train_on_plans(plans, out, config, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
