@@ -23,7 +23,11 @@ Sections (NAME):
 - `sampling_eval`: other samplings against the paper's on the full run's ThreeDiff episodes;
 - `samplers`: the sampler grid (denoising steps x samples, mean and seen check) on the development apartments,
   each setting paired with the paper's preset (`experiments.samplers`);
-- `distilled`: the bundled 2-step student of ThreeDiff against its teacher at the kit's default sampling.
+- `distilled`: the bundled 2-step student of ThreeDiff against its teacher at the kit's default sampling;
+- `refiner_dev`: refiners trained behind the frozen bundled ThreeDiff, per snapshot, against no refiner on the
+  development apartments;
+- `refiner_eval`: the chosen one against no refiner in the 40 evaluation apartments (Table 7);
+- `refiner_claim`: the same as one claim of the README's list.
 
 Numbers are percent (SR, SPL) and episode counts; p is the exact McNemar p-value (two-sided).
 """
@@ -309,9 +313,119 @@ def distilled() -> str:
     return "\n".join(out) + "\n" if len(out) > 2 else "No records of the distilled student are bundled.\n"
 
 
+REFINERS = (("frame", "the paper's refiner: BEV + SDF of the current depth frame, each sample refined"),
+            ("frame_6000", "the same, trained on a schedule twice as long"),
+            ("memory", "the kit's variant: the map of the episode's depth memory, each sample refined"),
+            ("memory_residual", "the kit's variant, denoising the correction to each sample"))
+
+
+def refiner_runs(root: Path | None = None) -> list[tuple[str, str, int, list, list]]:
+    """(variant, what it is, training step, its records, the no-refiner records) per bundled refiner snapshot on the
+    development apartments (results/refiner/dev/VARIANT/STEP/, against results/refiner/dev/none/), in REFINERS
+    order and by step."""
+    root = root or _results() / "refiner" / "dev"
+    base = folder_records(root / "none")
+    out = []
+    for name, what in REFINERS:
+        steps = sorted((int(d.name) for d in (root / name).iterdir() if d.name.isdigit()) if (root / name).is_dir()
+                       else [])
+        out += [(name, what, k, folder_records(root / name / str(k)), base) for k in steps]
+    return out
+
+
+def refiner_dev() -> str:
+    """The refiners trained behind the frozen bundled ThreeDiff on its own plans (`train.own_plans`), each snapshot
+    in closed loop on the development apartments with the paper's mean of 30, paired with the same planner without
+    a refiner on the same episodes: SR per goal type, and how many failures the 16th collision ended."""
+    runs = refiner_runs()
+    if not runs:
+        return "No refiner snapshots are bundled.\n"
+    legend = [f"- `{name}`: {what}" for name, what in REFINERS if any(r[0] == name for r in runs)]
+    head = ["refiner", "training steps"] + [f"{goal} SR (only without / only with, p)" for _, goal in GOALS] + [
+        "failures ended by collisions (point, object, image)"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    base = runs[0][4]
+    cells = []
+    for g, _ in GOALS:
+        s = summarize([r for r in base if r["goal_type"] == g])
+        cells.append(f"{100 * s['sr']:.1f} (n {s['n']})")
+    out.append("| none (the bundled ThreeDiff alone) | - | " + " | ".join(cells) + " | " + _collision_ends(base) + " |")
+    for name, _, step, recs, base in runs:
+        cells = []
+        for g, _ in GOALS:
+            t = paired([r for r in base if r["goal_type"] == g], [r for r in recs if r["goal_type"] == g])
+            cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {t['p']:.2f})" if t["n"] else "-")
+        out.append(f"| `{name}` | {step} | " + " | ".join(cells) + " | " + _collision_ends(recs) + " |")
+    return "\n".join(legend) + "\n\n" + "\n".join(out) + "\n"
+
+
+REFINER_EVAL = "frame"     # the refiner whose evaluation-apartment records are bundled (results/refiner/eval/GOAL/)
+
+
+def refiner_eval() -> str:
+    """Table 7 in the 40 evaluation apartments: the bundled ThreeDiff with the refiner trained behind it (results/
+    refiner/eval/GOAL/frame/) against the same file without one (results/bundled_fp16/eval/GOAL/threediff/), the
+    paper's mean of 30, on the same episodes; the paper's Table 7 beside."""
+    t7 = PAPER["table7"]
+    out = ["| goal | paper (HM3D): w/o refiner → ThreeDiff | n | kit: no refiner | kit: + the paper's refiner trained "
+           "behind the frozen planner | only without | only with | p (McNemar) | collisions / episode, without / with "
+           "| failures ended by collisions, without / with |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for g, goal in GOALS:
+        a = folder_records(_results() / "bundled_fp16" / "eval" / g / "threediff")
+        b = folder_records(_results() / "refiner" / "eval" / g / REFINER_EVAL)
+        t = paired(a, b) if a and b else None
+        if not (t and t["n"]):
+            continue
+        ids = {r["episode_id"] for r in a} & {r["episode_id"] for r in b}
+        sa, sb = (summarize([r for r in x if r["episode_id"] in ids]) for x in (a, b))
+        fails = [[r for r in x if r["episode_id"] in ids and not r["success"]] for x in (a, b)]
+        ends = " / ".join(f"{sum(r['failure'] == 'collisions' for r in f)} of {len(f)}" for f in fails)
+        out.append(f"| {goal} | *{t7['w/o refiner'][g][0]:.1f} → {t7['ThreeDiff'][g][0]:.1f}* | {t['n']} | "
+                   f"{100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | {t['only_a']} | {t['only_b']} | {_p(t['p'])} | "
+                   f"{sa['collisions_mean']:.2f} / {sb['collisions_mean']:.2f} | {ends} |")
+    return "\n".join(out) + "\n" if len(out) > 2 else "No evaluation records of the refiner are bundled.\n"
+
+
+def refiner_claim() -> str:
+    """Table 7's claim with the paper's refiner trained behind the frozen bundled ThreeDiff (`refiner_eval`'s
+    records), one phrase per goal type as the `reproduces` section words them, and how many failures collisions
+    end with and without it."""
+    t7 = PAPER["table7"]
+    parts, ends = [], []
+    for g, goal in GOALS:
+        a = folder_records(_results() / "refiner" / "eval" / g / REFINER_EVAL)
+        b = folder_records(_results() / "bundled_fp16" / "eval" / g / "threediff")
+        t = paired(a, b) if a and b else None
+        if not (t and t["n"]):
+            continue
+        parts.append(f"{goal} {100 * t['sr_a']:.1f} against {100 * t['sr_b']:.1f} on the same {t['n']} "
+                     f"({t['only_a']} against {t['only_b']}, {_p(t['p'])}; paper {t7['ThreeDiff'][g][0]:.1f} against "
+                     f"{t7['w/o refiner'][g][0]:.1f}): {_verdict(t, True)}")
+        ids = {r["episode_id"] for r in a}
+        fa, fb = ([r for r in x if r["episode_id"] in ids and not r["success"]] for x in (a, b))
+        ends.append(f"{goal} {sum(r['failure'] == 'collisions' for r in fa)} of {len(fa)} against "
+                    f"{sum(r['failure'] == 'collisions' for r in fb)} of {len(fb)}")
+    if not parts:
+        return "No evaluation records of the refiner are bundled.\n"
+    return ("- **The paper's refiner, trained behind the frozen planner on its own plans** (Table 7's claim with "
+            "the kit's refiner run, outside the full run: the bundled ThreeDiff with "
+            "`checkpoints/threediff_refiner.pt` against the same file alone, mean of 30): " + "; ".join(parts) +
+            ". The 16th collision ends " + "; ".join(ends) + " failures.\n")
+
+
+def _collision_ends(records: list) -> str:
+    """"a of b, ..." per goal type: the failures the 16th collision ended, of all failures."""
+    parts = []
+    for g, _ in GOALS:
+        fail = [r for r in records if r["goal_type"] == g and not r["success"]]
+        parts.append(f"{sum(r['failure'] == 'collisions' for r in fail)} of {len(fail)}")
+    return ", ".join(parts)
+
+
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
             "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval,
-            "distilled": distilled}
+            "distilled": distilled, "refiner_dev": refiner_dev, "refiner_eval": refiner_eval,
+            "refiner_claim": refiner_claim}
 
 
 def sections(names=None) -> dict[str, str]:
