@@ -206,6 +206,16 @@ def test_the_docs_say_what_the_refiner_records_give():
     assert "never above the planner alone on PointNav or ObjectNav" in page
     assert all(sr(v, g) <= sr(base, g) for (name, _), v in snaps.items() if name.startswith("memory")
                for g in ("point", "object"))
+    # "with the kit's seen check the refiner costs: below the seen check alone on every goal type, on PointNav
+    # significantly, and the failures it adds run out of the 500 steps"
+    assert "below the seen check alone on every goal type, on PointNav significantly" in page
+    seen = SAMPLES_DIR / "results" / "refiner" / "dev" / "seen"
+    alone, refined = folder_records(seen / "none"), folder_records(seen / "frame")
+    for g in goals:
+        t = paired([r for r in alone if r["goal_type"] == g], [r for r in refined if r["goal_type"] == g])
+        assert t["sr_b"] < t["sr_a"] and (t["p"] < 0.05 or g != "point")
+    assert sum(r["failure"] == "steps" for r in refined) > sum(r["failure"] == "steps" for r in alone)
+    assert sum(r["failure"] == "collisions" for r in refined) <= sum(r["failure"] == "collisions" for r in alone) + 1
     # what the bundled refiner was trained on, and how long
     _, ckpt = load_refiner(THREEDIFF_REFINER_CHECKPOINT)
     t = ckpt["train"]
@@ -220,10 +230,18 @@ def test_the_docs_say_what_the_refiner_records_give():
         p = paired(folder_records(SAMPLES_DIR / "results" / "refiner" / "eval" / g / "frame"),
                    folder_records(SAMPLES_DIR / "results" / "bundled_fp16" / "eval" / g / "threediff"))
         assert p["n"] == 200 and p["p"] < 0.05 and p["sr_a"] > p["sr_b"]
-        assert f"{name} {100 * p['sr_a']:.1f} against {100 * p['sr_b']:.1f}" in page
+        assert p["sr_a"] - p["sr_b"] > {"point": 0.077, "object": 0.033, "image": 0.012}[g]    # the paper's gains
         with_, without = (summarize(folder_records(SAMPLES_DIR / "results" / d / "eval" / g / a))
                           for d, a in (("refiner", "frame"), ("bundled_fp16", "threediff")))
-        assert 0.35 < 1 - with_["collisions_mean"] / without["collisions_mean"] < 0.45   # "by about 40 %"
+        assert 0.35 < 1 - with_["collisions_mean"] / without["collisions_mean"] < 0.45   # "about two fifths"
         seen = summarize(folder_records(SAMPLES_DIR / "results" / "full" / "eval" / g / "threediff-seen"))["sr"]
         assert (seen - with_["sr"] > 0.05) if g != "image" else abs(seen - with_["sr"]) <= 0.01   # below; level
-    assert "Collisions per episode fall by about 40 % on every goal type" in page
+    assert "Collisions per episode fall by about two fifths on every goal type" in page
+    assert "by more than the paper's gains" in page
+    # "on PointNav the failures are still collision loops ... on object and image goals fewer than half end at the
+    # 16th collision and the rest run out of the 500 steps"
+    for g in goals:
+        fails = [r for r in folder_records(SAMPLES_DIR / "results" / "refiner" / "eval" / g / "frame") if not r["success"]]
+        share = sum(r["failure"] == "collisions" for r in fails) / len(fails)
+        assert share > 0.8 if g == "point" else (share < 0.5 and all(r["failure"] in ("collisions", "steps") for r in fails))
+    assert "fewer than half end at the 16th collision and the rest run out of the 500 steps" in page

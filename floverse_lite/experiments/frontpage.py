@@ -27,12 +27,13 @@ Sections (NAME):
 - `refiner_dev`: refiners trained behind the frozen bundled ThreeDiff, per snapshot, against no refiner on the
   development apartments;
 - `refiner_eval`: the chosen one against no refiner in the 40 evaluation apartments (Table 7);
-- `refiner_claim`: the same as one claim of the README's list.
+- `refiner_claim`: the same as one claim of the README's list (`reproduces` adds it after the joint stage's).
 
 Numbers are percent (SR, SPL) and episode counts; p is the exact McNemar p-value (two-sided).
 """
 from __future__ import annotations
 
+import json
 import re
 import sys
 from pathlib import Path
@@ -122,7 +123,9 @@ def headline(eval_dir: Path | None = None, paper: bool = True) -> str:
 
 def reproduces(full: Path | None = None) -> str:
     """What reproduces: each of the paper's claims as the paired test on the full run's episodes, a verdict
-    read off it ('reproduces' below p = 0.05 in the paper's direction), then the kit's seen check."""
+    read off it ('reproduces' below p = 0.05 in the paper's direction), then the kit's seen check; for the bundled
+    run, the refiner trained behind its frozen planner after the joint stage's claim (`refiner_claim`)."""
+    bundled = full is None
     full = full or _results() / "full"
     ev = full / "eval"
     t2, t3, t5, t6, t7 = (PAPER[f"table{k}"] for k in (2, 3, 5, 6, 7))
@@ -140,6 +143,7 @@ def reproduces(full: Path | None = None) -> str:
         "joint stage, §5.3, against ThreeDiff): " + "; ".join(
             _claim(ev, g, "threediff_joint_refiner", "threediff",
                    (t7["ThreeDiff"][g][0], t7["w/o refiner"][g][0])) for g, _ in GOALS) + ".",
+        *([claim] if bundled and (claim := refiner_claim().strip()).startswith("-") else []),
         "- **Learned against classical** (the kit's; the paper's Table 4 has no classical planner): ThreeDiff "
         "against A* on the floor plan, " + _claim(ev, "point", "threediff", "astar-plan", claim=False) +
         "; against A* on plan + depth, " + _claim(ev, "point", "threediff", "astar-plan-depth", claim=False) +
@@ -315,6 +319,7 @@ def distilled() -> str:
 
 REFINERS = (("frame", "the paper's refiner: BEV + SDF of the current depth frame, each sample refined"),
             ("frame_6000", "the same, trained on a schedule twice as long"),
+            ("frame_mean", "the same, given the mean of the planner's samples (16 per state in training) to refine"),
             ("memory", "the kit's variant: the map of the episode's depth memory, each sample refined"),
             ("memory_residual", "the kit's variant, denoising the correction to each sample"))
 
@@ -356,7 +361,28 @@ def refiner_dev() -> str:
             t = paired([r for r in base if r["goal_type"] == g], [r for r in recs if r["goal_type"] == g])
             cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {t['p']:.2f})" if t["n"] else "-")
         out.append(f"| `{name}` | {step} | " + " | ".join(cells) + " | " + _collision_ends(recs) + " |")
+    out += _seen_rows()
     return "\n".join(legend) + "\n\n" + "\n".join(out) + "\n"
+
+
+def _seen_rows() -> list[str]:
+    """refiner_dev's last rows: the kit's seen check alone and with the `frame` refiner (results/refiner/dev/seen/
+    none/ and frame/, the step in frame/step.json), paired with each other on the same episodes."""
+    seen = _results() / "refiner" / "dev" / "seen"
+    alone, refined = folder_records(seen / "none"), folder_records(seen / "frame")
+    if not (alone and refined):
+        return []
+    out = ["| none, the kit's seen check instead of the mean | - | " + " | ".join(
+        f"{100 * summarize([r for r in alone if r['goal_type'] == g])['sr']:.1f}" for g, _ in GOALS) + " | " +
+        _collision_ends(alone) + " |"]
+    cells = []
+    for g, _ in GOALS:
+        t = paired([r for r in alone if r["goal_type"] == g], [r for r in refined if r["goal_type"] == g])
+        cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {t['p']:.2f})")
+    step = json.loads((seen / "frame" / "step.json").read_text())["step"]
+    out.append(f"| `frame` with the seen check (paired with the seen check alone) | {step} | " + " | ".join(cells) +
+               " | " + _collision_ends(refined) + " |")
+    return out
 
 
 REFINER_EVAL = "frame"     # the refiner whose evaluation-apartment records are bundled (results/refiner/eval/GOAL/)
@@ -407,9 +433,10 @@ def refiner_claim() -> str:
                     f"{sum(r['failure'] == 'collisions' for r in fb)} of {len(fb)}")
     if not parts:
         return "No evaluation records of the refiner are bundled.\n"
-    return ("- **The paper's refiner, trained behind the frozen planner on its own plans** (Table 7's claim with "
-            "the kit's refiner run, outside the full run: the bundled ThreeDiff with "
-            "`checkpoints/threediff_refiner.pt` against the same file alone, mean of 30): " + "; ".join(parts) +
+    return ("- **The refiner helps, trained behind the frozen planner on its own plans** (paper's Table 7; here "
+            "the paper's refiner trained by `train-refiner --planner`, a run outside the full run: the bundled "
+            "ThreeDiff with `checkpoints/threediff_refiner.pt` against the same file alone, mean of 30): " +
+            "; ".join(parts) +
             ". The 16th collision ends " + "; ".join(ends) + " failures.\n")
 
 
@@ -424,8 +451,7 @@ def _collision_ends(records: list) -> str:
 
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
             "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval,
-            "distilled": distilled, "refiner_dev": refiner_dev, "refiner_eval": refiner_eval,
-            "refiner_claim": refiner_claim}
+            "distilled": distilled, "refiner_dev": refiner_dev, "refiner_eval": refiner_eval}
 
 
 def sections(names=None) -> dict[str, str]:

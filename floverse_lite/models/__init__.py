@@ -15,7 +15,8 @@ The planner (§5.1):
 The depth-based refiner (§5.2):
 - `bev`: depth image -> bird's-eye-view occupancy in front of the agent;
 - `sdf`: the BEV map's signed distance field, its read-out at waypoints, the collision loss, f_SDF;
-- `refiner`: `RefinerConfig` and `TrajectoryRefiner`, the second conditional diffusion model.
+- `refiner`: `RefinerConfig` and `TrajectoryRefiner`, the second conditional diffusion model;
+- `memory`: the episode's depth memory, every obstacle seen so far, as the kit's variant of the refiner's map.
 And:
 - `checkpoint`: every checkpoint of the kit, planner or refiner: one file format, one tag, one error type;
 - `device`: the torch device the networks run on (`resolve_device`: auto, cpu, cuda).

@@ -5,5 +5,6 @@
 - `trainer`: `TrainConfig` and `train`, the planner's loop (AdamW, cosine schedule, resume, DDP), then the joint stage;
 - `joint`: the joint stage, planner and refiner trained together on the same batch;
 - `refiner`: the depth-based refiner trained alone, and measurements of what it does;
+- `own_plans`: the refiner trained behind a frozen planner, on the plans that planner draws;
 - `distill`: a few-step student of a trained planner, its U-Net matched to the teacher's DDIM steps.
 """
