@@ -29,7 +29,6 @@ one of the n plans drawn per sample and step, and keeps a snapshot every `snapsh
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +46,7 @@ from ..sim.episode import GOAL_TYPES
 from ..models.memory import DepthMemory
 from ..models.refiner import RefinerConfig, TrajectoryRefiner
 from ..sim.simulator import SimConfig, Simulator
+from .refiner import refiner_logger
 from .samples import STRIDE, PlannerSamples, train_scenes
 from .stage import Stage, run_stage
 
@@ -268,7 +268,7 @@ def train_on_plans(arrays, out_dir, config: RefinerConfig, steps: int = 3000, ba
     refiner = TrajectoryRefiner(config)
     opt = torch.optim.AdamW(refiner.parameters(), lr=lr, weight_decay=1e-6)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps)
-    log, saved, t0 = [], [], time.perf_counter()
+    log, saved = [], []
 
     def loss():
         idx = torch.multinomial(p_state, batch_size, replacement=True, generator=gen)
@@ -276,13 +276,7 @@ def train_on_plans(arrays, out_dir, config: RefinerConfig, steps: int = 3000, ba
         plans = coarse[idx].mean(1) if config.coarse == "mean" else coarse[idx, pick]        # (B, T, 2) m
         return refiner.loss(target[idx], plans, sdf[idx], generator=gen)
 
-    def on_log(at, records, rate):
-        entry = {"step": at, "noise": sum(r["noise"] for r in records) / len(records),
-                 "collision": sum(r["collision"] for r in records) / len(records), "lr": rate,
-                 "seconds": time.perf_counter() - t0}
-        log.append(entry)
-        progress(f"step {at}/{steps}  noise {entry['noise']:.4f}  collision {entry['collision']:.4f}  "
-                 f"({entry['seconds']:.0f} s)")
+    on_log = refiner_logger(log, steps, progress)
 
     record = {**plans_record(z), "kind_weights": [float(v) for v in w], "batch_size": int(batch_size),
               "lr": float(lr), "steps": int(steps), "seed": int(seed)}

@@ -85,6 +85,22 @@ def perturb_towards_obstacles(target: torch.Tensor, sdf: torch.Tensor, refiner: 
     return out
 
 
+def refiner_logger(log: list, steps: int, progress=print):
+    """The `Stage.on_log` of a refiner's training: appends {step, noise, collision, lr, seconds} (the means over the
+    logged steps; seconds since this call) to `log` and prints a line."""
+    t0 = time.perf_counter()
+
+    def on_log(at, records, lr):
+        entry = {"step": at, "noise": sum(r["noise"] for r in records) / len(records),
+                 "collision": sum(r["collision"] for r in records) / len(records), "lr": lr,
+                 "seconds": time.perf_counter() - t0}
+        log.append(entry)
+        progress(f"step {at}/{steps}  noise {entry['noise']:.4f}  collision {entry['collision']:.4f}  "
+                 f"({entry['seconds']:.0f} s)")
+
+    return on_log
+
+
 def export_refiner(src, dst) -> Path:
     """Write the weights, config, step and log of checkpoint `src` to `dst`, without the optimiser (to ship)."""
     refiner, ckpt = load_refiner(src)
@@ -121,21 +137,13 @@ def train_refiner(root, out, steps: int = 600, batch_size: int = 64, lr: float =
         progress(f"resuming {out} at step {step}")
     data = refiner_arrays(FloVerseDataset(root, split="train", horizon=refiner.config.horizon + 1), refiner)
     N = len(data["target"])
-    t0 = time.perf_counter()
 
     def loss():
         idx = torch.randint(0, N, (batch_size,), generator=gen)
         target, sdf = data["target"][idx], data["sdf"][idx]
         return refiner.loss(target, perturb_towards_obstacles(target, sdf, refiner, gen), sdf, generator=gen)
 
-    def on_log(at, records, lr):
-        entry = {"step": at, "noise": sum(r["noise"] for r in records) / len(records),
-                 "collision": sum(r["collision"] for r in records) / len(records), "lr": lr,
-                 "seconds": time.perf_counter() - t0}
-        log.append(entry)
-        progress(f"step {at}/{steps}  noise {entry['noise']:.4f}  collision {entry['collision']:.4f}  "
-                 f"({entry['seconds']:.0f} s)")
-
+    on_log = refiner_logger(log, steps, progress)
     run_stage(Stage("refiner", refiner, loss, opt, sched, steps, step, clip=1.0,
                     record={"noise": "noise", "collision": "collision"}, log_every=log_every, on_log=on_log,
                     save_every=save_every, on_save=lambda at: save_refiner(out, refiner, opt, sched, at, log)))
