@@ -39,12 +39,7 @@ def depth_obstacles(depth: np.ndarray, pose, camera, max_range: float = 5.0) -> 
     depth: (H, W) float32 z-depth, metres. pose: (3,) world [x, y, yaw] of the camera (the believed pose).
     camera: a `geometry.camera.Camera` or a `SimConfig` (its camera): rays, far plane and body band.
     """
-    cam = as_camera(camera)
-    d = np.asarray(depth, float)
-    pts = d[..., None] * cam.rays(*d.shape)                               # (H, W, 3) agent frame, metres
-    z = cam.camera_height + pts[..., 2]                                   # height above the floor
-    keep = cam.saw(d) & (d < max_range) & cam.in_body(z)
-    return to_world_frame(pts[keep][:, :2], pose)                         # (M, 2) world
+    return to_world_frame(as_camera(camera).obstacle_points(depth, max_range), pose)    # (M, 2) world
 
 
 def clearance_map(blocked: np.ndarray, cell: float) -> np.ndarray:

@@ -16,6 +16,8 @@ viewing direction, not along the pixel's ray). Images are (H, W), row 0 at the t
 - the **body band** `in_body(z)`: a point whose height above the floor lies in [agent_bottom, agent_top]
   (0.10-1.50 m, both ends included) is one the agent's cylinder would hit; the floor, rugs and what is
   above the agent's head are not.
+- `obstacle_points(depth, max_range)`: the two rules together, the points an agent marks as obstacles (the
+  A* + depth agent's and the seen check's grid, the refiner's depth memory).
 """
 from __future__ import annotations
 
@@ -88,6 +90,14 @@ class Camera:
     def in_body(self, z):
         """Bool mask (numpy or torch): heights above the floor (m) inside the agent's body band."""
         return (z >= self.agent_bottom) & (z <= self.agent_top)
+
+    def obstacle_points(self, depth, max_range: float = 5.0) -> np.ndarray:
+        """(M, 2) agent-frame (x, y) metres of the points of a depth image (H, W) metres that would touch the agent's
+        body: seen (`saw`), closer than `max_range` and inside the body band (`in_body`)."""
+        d = np.asarray(depth, float)
+        pts = d[..., None] * self.rays(*d.shape)                          # (H, W, 3) from the camera, metres
+        keep = self.saw(d) & (d < max_range) & self.in_body(self.camera_height + pts[..., 2])
+        return pts[keep][:, :2]
 
 
 def as_camera(camera) -> Camera:

@@ -7,9 +7,9 @@ variant of the refiner (`RefinerConfig(sdf_source="memory")`) reads the same kin
 this memory instead: the obstacles of every frame of the episode, placed in the world at the pose the
 agent believed when it saw them, and drawn back into the agent frame of the current pose.
 
-`DepthMemory` keeps obstacle points (depth points in the agent's body band, `Camera.in_body`, closer
-than the far plane and `max_range`) on world cells of `cell` metres, one entry per cell, and draws
-them onto any `BEVGrid` (`occupancy`, 1 free or unseen, 0 obstacle, as `bev.occupancy`). It holds
+`DepthMemory` keeps obstacle points (`Camera.obstacle_points`: depth points in the agent's body band,
+closer than the far plane and `max_range`, the rule the seen check's grid uses) on world cells of `cell`
+metres, one entry per cell, and draws them onto any `BEVGrid` (`occupancy`, 1 free or unseen, 0 obstacle, as `bev.occupancy`). It holds
 what the agent itself knows (its camera, its believed poses), nothing of the scene.
 
 Frames: `add` takes a depth image (H, W) metres and the world pose [x, y, yaw] it was taken at;
@@ -22,7 +22,7 @@ import torch
 
 from ..geometry.camera import as_camera
 from ..geometry.frames import to_agent_frame, to_world_frame
-from .bev import BEVGrid, depth_points
+from .bev import BEVGrid
 
 MEMORY_CELL = 0.05     # m, the world cells obstacle points are kept on (the planning grid's)
 
@@ -34,7 +34,7 @@ class DepthMemory:
         if not cell > 0 or not max_range > 0:
             raise ValueError(f"cell and max_range must be positive metres, got {cell} and {max_range}")
         self.camera, self.cell, self.max_range = as_camera(camera), float(cell), float(max_range)
-        self.cells = np.zeros((0, 2), np.int64)            # (K, 2) world cell indices (floor(x / cell), floor(y / cell))
+        self.cells = np.zeros((0, 2), np.int64)            # (K, 2) world cells: floor(x / cell), floor(y / cell)
 
     def __len__(self) -> int:
         return len(self.cells)
@@ -45,11 +45,10 @@ class DepthMemory:
         d = d[..., 0] if d.ndim == 3 else d
         if d.ndim != 2:
             raise ValueError(f"depth must be (H, W) metres, got shape {d.shape}")
-        pts = depth_points(d, self.camera)[0].numpy()                      # (H, W, 3) agent frame, z above floor
-        keep = self.camera.saw(d) & (d < self.max_range) & self.camera.in_body(pts[..., 2])
-        if not keep.any():
+        local = self.camera.obstacle_points(d, self.max_range)                 # (M, 2) agent frame, metres
+        if not len(local):
             return 0
-        xy = to_world_frame(pts[keep][:, :2].astype(float), np.asarray(pose, float).reshape(3))
+        xy = to_world_frame(local, np.asarray(pose, float).reshape(3))
         new = np.unique(np.floor(xy / self.cell).astype(np.int64), axis=0)
         before = len(self.cells)
         self.cells = np.unique(np.concatenate([self.cells, new]), axis=0)

@@ -152,9 +152,10 @@ class PlannerPolicy:
         torch.Generators, one per episode (the samples are then reproducible, and equal within fp32
         rounding on another device: the noise is drawn on the CPU and moved, `models.device`). With a refiner and
         refine=True, each episode's n samples are refined (§5.2: depth -> BEV -> SDF, one map per episode; a
-        refiner of `coarse="mean"` refines their mean n times) and the refined trajectories returned; refine=False returns the planner's own. sampler and
-        denoise_steps (`models.diffusion.SAMPLERS`, K' <= the trained steps, None: all) are used by the
-        planner and the refiner alike; the defaults are the paper's DDPM in 10 steps.
+        refiner of `coarse="mean"` refines their mean n times) and the refined trajectories returned;
+        refine=False returns the planner's own. sampler and denoise_steps (`models.diffusion.SAMPLERS`, K' <= the
+        trained steps, None: all) are used by the planner and the refiner alike; the defaults are the paper's DDPM in
+        10 steps.
 
         The step is: `conditions` (a pure function of the states and frames: the B frames encoded in one
         call, the B conditions in one `model.condition` call), then `observe` (each state records its new

@@ -119,7 +119,7 @@ class RefinerConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["down_dims"] = list(self.down_dims)
-        for name in ("sdf_source", "x0", "coarse", "residual"):       # the paper's map is left out, so a stored config reads as it did
+        for name in ("sdf_source", "x0", "coarse", "residual"):   # the paper's defaults left out: stored configs stay
             if d[name] == RefinerConfig.__dataclass_fields__[name].default:
                 del d[name]
         return d

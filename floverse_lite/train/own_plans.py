@@ -82,20 +82,19 @@ class _Frames:
     """Per episode, the world obstacle cells of each depth frame, computed once (memory maps reuse them)."""
 
     def __init__(self, camera):
-        self.memory = DepthMemory(camera)
-        self.cache: dict = {}
+        self.camera, self.cache = camera, {}
 
     def cells(self, key, depth, pose) -> np.ndarray:
         if key not in self.cache:
-            m = DepthMemory(self.memory.camera, self.memory.cell, self.memory.max_range)
+            m = DepthMemory(self.camera)
             m.add(depth, pose)
             self.cache[key] = m.cells
         return self.cache[key]
 
     def map(self, refiner: TrajectoryRefiner, parts: list, pose) -> torch.Tensor:
         """(rows, cols) SDF of the union of the frames' cells `parts`, in the agent frame of `pose`."""
-        m = DepthMemory(self.memory.camera, self.memory.cell, self.memory.max_range)
-        m.cells = np.unique(np.concatenate(parts), axis=0) if parts else m.cells
+        m = DepthMemory(self.camera)
+        m.cells = np.unique(np.concatenate(parts), axis=0)
         return refiner.sdf_from_memory(m, pose)[0]
 
 
@@ -214,8 +213,9 @@ def _reused_plans(path, made: dict, target: np.ndarray) -> np.ndarray:
     other = json.loads(str(z["config"]))
     if {k: other.get(k) for k in made} != made or z["target"].shape != target.shape \
             or not np.allclose(z["target"], target, atol=1e-5):
-        raise ValueError(f"{path} holds plans of another planner, dataset or setting ({ {k: other.get(k) for k in made} }"
-                         f" against {made}); its plans cannot be reused")
+        theirs = {k: other.get(k) for k in made}
+        raise ValueError(f"{path} holds plans of another planner, dataset or setting ({theirs} against {made}); "
+                         "its plans cannot be reused")
     return z["coarse"]
 
 
@@ -242,10 +242,10 @@ def train_on_plans(arrays, out_dir, config: RefinerConfig, steps: int = 3000, ba
     (a snapshot holds no optimiser state) and overwrites the folder's snapshots.
 
     AdamW with cosine annealing over `steps` (§5.3's optimiser); each step draws `batch_size` states and one of
-    each state's n plans (a refiner of `coarse="mean"`: their mean, the trajectory the protocol would execute). States are drawn in proportion to `kind_weights` (expert, DAgger, DAgger after a
-    collision; by default a state after a collision 4 times as often: they are a few per cent of the states,
-    and the ones where the planner's plans run into what depth shows). The map source of `config` must be the
-    one the arrays were made with.
+    each state's n plans (a refiner of `coarse="mean"`: their mean, the trajectory the protocol would execute).
+    States are drawn in proportion to `kind_weights` (expert, DAgger, DAgger after a collision; by default a state
+    after a collision 4 times as often: they are a few per cent of the states, and the ones where the planner's
+    plans run into what depth shows). The map source of `config` must be the one the arrays were made with.
     """
     z = np.load(arrays, allow_pickle=False)
     made = json.loads(str(z["config"]))
