@@ -1,15 +1,17 @@
 """The joint stage of §5.3 (`train --refiner`): logs, resume in either stage, checkpoint with the refiner, gradients."""
+import json
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from floverse_lite.models.checkpoint import load_checkpoint, strip_checkpoint
+from floverse_lite.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, strip_checkpoint
 from floverse_lite.models.planner import PlannerConfig, ThreeDiffPlanner
 from floverse_lite.models.policy import PlannerPolicy
 from floverse_lite.sim.episode import Task
 from floverse_lite.models.refiner import RefinerConfig, TrajectoryRefiner
+from floverse_lite.provenance import file_sha256
 from floverse_lite.samples import SAMPLES_DIR
 from floverse_lite.train import trainer
 from floverse_lite.train.joint import JointModel
@@ -107,6 +109,47 @@ def test_planner_only_run_continues_into_the_joint_stage(joint_run, tmp_path):
     # a joint-stage run asked for more planner steps is refused, naming the way out
     with pytest.raises(ValueError, match="joint stage after 2 planner steps"):
         train(DATA, tmp_path, CFG, TrainConfig(**{**TC.__dict__, "steps": 3}), progress=False)
+
+
+def test_joint_stage_from_a_planner_file_keeps_its_checkpoints(joint_run, tmp_path):
+    """`init` + steps 0: the joint stage starts from a planner file's EMA weights (the planner held still here by
+    joint_planner_lr 0, so its weights stay the file's while the refiner learns), RUN/run.json names the file
+    by its sha256, and `keep_every` keeps a copy of the checkpoint at every such step."""
+    out, _ = joint_run
+    start = strip_checkpoint(out / "checkpoint.pt", tmp_path / "start.pt", half=False)
+    tc = TrainConfig(**{**TC.__dict__, "steps": 0, "init": str(start), "keep_every": 2, "joint_planner_lr": 0.0})
+    r = train(DATA, tmp_path / "run", CFG, tc, progress=False)
+    assert (r["planner_step"], r["joint_step"]) == (0, 4)
+    assert [row["step"] for row in read_log(tmp_path / "run" / "log.csv")] == [2, 4]
+    s, file = load_checkpoint(tmp_path / "run" / "checkpoint.pt"), load_checkpoint(start)
+    for k, v in file["ema"].items():
+        assert torch.equal(s["model"][k], v), k
+    refiner = s["joint"]["refiner"]
+    fresh = _joint_refiner_at_start(tc)
+    assert any(not torch.equal(refiner[k], fresh[k]) for k in fresh)
+    assert sorted(p.name for p in (tmp_path / "run").glob("checkpoint_*.pt")) == ["checkpoint_2.pt", "checkpoint_4.pt"]
+    assert_same_weights(tmp_path / "run" / "checkpoint_4.pt", tmp_path / "run" / "checkpoint.pt")
+    manifest = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert manifest["init"]["sha256"] == file_sha256(start)
+
+
+def _joint_refiner_at_start(tc) -> dict:
+    """The joint stage's new refiner, before any step (`trainer._joint_stage` seeds it)."""
+    return trainer._joint_stage(ThreeDiffPlanner(CFG), tc, None)["refiner"].state_dict()
+
+
+def test_planner_file_and_kept_checkpoints_are_checked(tmp_path):
+    with pytest.raises(ValueError, match="steps"):
+        TrainConfig(steps=0)                                   # no planner stage and no planner to start from
+    with pytest.raises(ValueError, match="multiple of eval_every"):
+        TrainConfig(eval_every=100, keep_every=150)
+    other = tmp_path / "other.pt"
+    torch.manual_seed(0)
+    bigger = PlannerConfig.lite(**{**TINY, "cond_dim": 48})
+    save_checkpoint(other, {"config": bigger.to_dict(), "ema": ThreeDiffPlanner(bigger).state_dict(), "step": 1})
+    with pytest.raises(CheckpointError, match="cond_dim"):
+        train(DATA, tmp_path / "run", CFG, TrainConfig(**{**TC.__dict__, "steps": 0, "init": str(other)}),
+              progress=False)
 
 
 def test_checkpoint_carries_the_refiner_into_the_policy(joint_run, tmp_path):

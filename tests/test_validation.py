@@ -63,6 +63,8 @@ BAD = [
                                              "did you mean 'walked'?"]),
     (TrainConfig, dict(refiner_standin=1.5), ["refiner_standin", "at most 1", "1.5"]),
     (TrainConfig, dict(threads=0), ["threads", "0"]),
+    (TrainConfig, dict(keep_every=-1), ["keep_every", "-1"]),
+    (TrainConfig, dict(eval_every=100, keep_every=150), ["keep_every", "150", "multiple of eval_every", "100"]),
     (PlannerConfig, dict(encoder="effnet"), ["encoder", "'small', 'efficientnet'", "did you mean 'efficientnet'?"]),
     (PlannerConfig, dict(plan_view="globl"), ["plan_view", "'globl'", "did you mean 'global'?"]),
     (PlannerConfig, dict(modalities=("audio",)), ["modalities", "'audio'"]),

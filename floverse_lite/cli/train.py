@@ -58,6 +58,15 @@ def add_arguments(p) -> None:
     p.add_argument("--refiner-standin", type=float, default=0.0,
                    help="fraction in [0, 1] of joint-stage rows whose coarse plan is the stand-in (the expert "
                         "turned towards an obstacle) instead of the planner's own; default %(default)s, the paper")
+    p.add_argument("--init", default=None, metavar="CHECKPOINT",
+                   help="start the planner from this planner file's weights, and its configuration (--size, "
+                        "--plan-view, --modalities and --set are then the file's); with --steps 0 the run goes "
+                        "straight to the joint stage, e.g. the paper's joint stage behind a bundled planner "
+                        "(default: none, a new planner)")
+    p.add_argument("--keep-every", type=int, default=0, metavar="N",
+                   help="also keep RUN/checkpoint_<step>.pt every N steps of the run (both stages counted; a "
+                        "multiple of --eval-every), so closed-loop success can be read per checkpoint "
+                        "(default %(default)s: none)")
     add_seed(p, "the weights' initialisation, the sample order and the diffusion noise")
     # an option left out takes its value from --config FILE, else from the configs' defaults
     # (PlannerConfig.named(--size), TrainConfig), which the defaults written above repeat
@@ -68,7 +77,7 @@ def add_arguments(p) -> None:
 # train's options that are settings of the run (those a --config FILE can hold)
 SETTINGS = ("size", "plan_view", "modalities", "planner_options", "steps", "batch_size", "lr", "eval_every",
             "max_episodes", "threads", "recovery", "dagger", "dagger_path", "refiner", "refiner_steps",
-            "refiner_standin", "seed")
+            "refiner_standin", "seed", "init", "keep_every")
 JOINT_STEPS = 300           # --refiner's joint-stage steps when --refiner-steps is not given
 
 
@@ -90,13 +99,23 @@ def train_run(args):
             raise ValueError(f"--size {args.size} sets every model size at once, and {args.config} holds a "
                              f"{saved.planner.name} planner; with --config FILE change single planner fields with "
                              "--set KEY=VALUE")
-    planner = saved.planner if saved else PlannerConfig.named(args.size or "lite")
-    kw = {} if args.plan_view is None else {"plan_view": args.plan_view}
-    if args.modalities is not None:
-        kw["modalities"] = tuple(m.strip() for m in args.modalities.split(",") if m.strip())
-    planner = replace(planner, **kw).with_options(args.planner_options or ())    # ValueError: `error:`
+    init = args.init or (saved.train.init if saved else None)
+    if init:
+        if args.plan_view is not None or args.planner_options:
+            raise ValueError(f"--init {init} starts from that file's planner, configuration included: leave out "
+                             "--plan-view and --set")
+        from ..models.checkpoint import peek      # torch: only a run that starts from a file reads one
+
+        planner = PlannerConfig.from_dict(peek(init).config)          # CheckpointError naming the file: `error:`
+    else:
+        planner = saved.planner if saved else PlannerConfig.named(args.size or "lite")
+        kw = {} if args.plan_view is None else {"plan_view": args.plan_view}
+        if args.modalities is not None:
+            kw["modalities"] = tuple(m.strip() for m in args.modalities.split(",") if m.strip())
+        planner = replace(planner, **kw).with_options(args.planner_options or ())    # ValueError: `error:`
     given = {k: getattr(args, k) for k in ("steps", "batch_size", "lr", "eval_every", "max_episodes", "seed",
-                                           "threads", "recovery", "dagger", "dagger_path", "refiner_standin")}
+                                           "threads", "recovery", "dagger", "dagger_path", "refiner_standin",
+                                           "init", "keep_every")}
     tc = replace(saved.train if saved else TrainConfig(), **{k: v for k, v in given.items() if v is not None})
     if args.refiner or (tc.refiner_steps and args.refiner_steps is not None):
         tc = replace(tc, refiner_steps=args.refiner_steps if args.refiner_steps is not None

@@ -59,7 +59,7 @@ def save_train_config(run: TrainRun) -> Path:
 def load_train_run(path) -> TrainRun:
     """The `TrainRun` saved in `path` (a training run's run.json); its `out` is the folder the file is in."""
     p, d = _read(path, TRAIN_FORMAT, "train --config takes a training run folder's run.json")
-    _known(p, "the file", d, {"format", "data", "model", "train", "kit"})
+    _known(p, "the file", d, {"format", "data", "model", "train", "kit", "init"})
     _known(p, "'model'", d.get("model", {}), {f.name for f in fields(PlannerConfig)})
     _known(p, "'train'", d.get("train", {}), {f.name for f in fields(TrainConfig)})
     try:

@@ -48,6 +48,13 @@ planner's loss plus the refiner's L2 on the planner's own coarse trajectories):
   optimiser and schedule, the joint step). "step" stays the planner stage's step count.
   Rerunning resumes in either stage; adding `--refiner` to a finished planner-only run continues
   into the joint stage without retraining the planner.
+
+Two settings serve the study of a stage: `init` (`--init FILE`) starts the planner (and its EMA) from a
+planner file's EMA weights, whose configuration must be the run's, and RUN/run.json names that file by
+its sha256; with `steps=0` the run goes straight to the joint stage, e.g. the paper's joint stage behind
+a bundled planner. `keep_every` (`--keep-every N`) also keeps a copy of the checkpoint,
+RUN/checkpoint_<step>.pt (the step counted over both stages), every N steps, so closed-loop success can
+be measured along the run.
 """
 from __future__ import annotations
 
@@ -98,10 +105,21 @@ class TrainConfig:
     refiner_steps: int = 0          # joint-stage steps (planner + refiner, §5.3) after `steps`; 0: planner only
     joint_planner_lr: float = 0.1   # the planner's lr in the joint stage, as a fraction of `lr` (the refiner's)
     refiner_standin: float = 0.0    # share of joint-stage rows refined from a stand-in plan (`train.joint`); 0: the paper
+    init: str | None = None         # a planner file whose EMA weights start the planner (None: a new one); with it
+                                    # `steps` may be 0: the joint stage starts from that planner at once
+    keep_every: int = 0             # also keep RUN/checkpoint_<step>.pt every this many steps of the run; 0: none
 
     def __post_init__(self):
-        for name in ("steps", "batch_size", "eval_every", "heldout_samples"):
+        validate.positive_int("steps", self.steps, minimum=0)
+        if self.steps == 0 and not self.init:
+            raise ValueError("steps must be at least 1, not 0: 0 planner steps only with init (a planner file to "
+                             "start the joint stage from)")
+        for name in ("batch_size", "eval_every", "heldout_samples"):
             validate.positive_int(name, getattr(self, name))
+        validate.positive_int("keep_every", self.keep_every, minimum=0)
+        if self.keep_every % self.eval_every:
+            raise ValueError(f"keep_every ({self.keep_every}) must be a multiple of eval_every ({self.eval_every}): "
+                             "a kept checkpoint is the one written at a log row")
         for name in ("lr", "weight_decay", "clip"):
             validate.finite(name, getattr(self, name), minimum=0.0)
         validate.finite("ema_decay", self.ema_decay, minimum=0.0)
@@ -242,10 +260,14 @@ class _Run:
         torch.manual_seed(tc.seed)
         self.model = model = ThreeDiffPlanner(config).to(self.device)   # initialised on the CPU, then moved
         self.opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-        self.sched = torch.optim.lr_scheduler.CosineAnnealingLR(self.opt, T_max=tc.steps)
+        self.sched = torch.optim.lr_scheduler.CosineAnnealingLR(self.opt, T_max=max(tc.steps, 1))
         self.ema = EMA(model, tc.ema_decay)
         self.step, self.rows, self.elapsed = 0, [], 0.0
         self.g = torch.Generator().manual_seed(tc.seed * 1000 + rank)
+        if state is None and tc.init:
+            start = _init_weights(tc.init, config)                         # CheckpointError naming the file
+            model.load_state_dict(start)
+            self.ema.model.load_state_dict(start)
         if state is not None:   # CPU tensors, copied into the device's parameters (the optimiser state moved)
             model.load_state_dict(state["model"])
             self.ema.model.load_state_dict(state["ema"])
@@ -322,6 +344,9 @@ class _Run:
         self.rows.append({"step": at, "loss": means["loss"], "heldout_loss": hl, "heldout_cosine": hc, "lr": lr,
                           "seconds": round(self.elapsed, 1), **{v: means[k] for k, v in extra.items()}})
         self.save()
+        if self.tc.keep_every and at % self.tc.keep_every == 0 and self.rank == 0:
+            keep = self.ckpt_path.with_name(f"checkpoint_{at}.pt")
+            atomic_write(keep, self.ckpt_path.read_bytes())
         self.t_last = time.time()
 
     def save(self):
@@ -373,7 +398,7 @@ RUN_FILES = ("checkpoint.pt", "log.csv", "run.json")           # what `overwrite
 # RUN/run.json fields that do not change the checkpoint, or that a resumed run may change: not compared.
 # More steps extend a run (`steps` may grow); `refiner_steps` may change on resume (the joint stage's
 # schedule is computed from the joint step alone).
-RUN_FREE = ("format", "kit", "data", "train.threads", "train.refiner_steps")
+RUN_FREE = ("format", "kit", "data", "train.threads", "train.refiner_steps", "train.keep_every")
 
 
 def _clear_run(out: Path, rank: int, world: int) -> None:
@@ -394,8 +419,20 @@ def run_manifest(data, config: PlannerConfig, tc: TrainConfig) -> dict:
     reads it back (`experiments.configs.load_train_run`) and trains the same run again."""
     from ..provenance import kit_version
 
-    return {"format": RUN_FORMAT, "model": config.to_dict(), "train": asdict(tc),
-            "data": str(Path(data).resolve()), "kit": kit_version()}
+    from ..provenance import checkpoint_fingerprint
+
+    out = {"format": RUN_FORMAT, "model": config.to_dict(), "train": asdict(tc),
+           "data": str(Path(data).resolve()), "kit": kit_version()}
+    if tc.init:
+        out["init"] = checkpoint_fingerprint(tc.init)      # the starting planner's file, by its sha256
+    return out
+
+
+def _init_weights(path, config: PlannerConfig) -> dict:
+    """The EMA weights (fp32) of the planner file `path` (`TrainConfig.init`), whose config must be `config`."""
+    state = load_checkpoint(path)
+    check_config(path, state["config"], config.to_dict())
+    return {k: v.float() if v.is_floating_point() else v for k, v in state["ema"].items()}
 
 
 def _start_run(data, out: Path, config: PlannerConfig, tc: TrainConfig, rank: int, world: int) -> None:
