@@ -177,6 +177,56 @@ def test_ego_route_reads_both_the_crop_and_the_route_and_the_policy_gives_each_w
     assert out.shape == (3, 16, 2) and np.isfinite(out).all()
 
 
+def test_visited_channel_marks_the_walked_band_whatever_the_spacing_of_the_walked_points():
+    view = EgocentricView(corridor_plan(), size=32, resolution=0.1)
+    pose = np.array([2.0, 1.0, 0.0])                            # facing +x, centre pixel (16, 16)
+    dense = np.stack([np.linspace(0.5, 2.0, 16), np.ones(16)], -1)    # walked from x = 0.5 m, 10 cm apart
+    band = view.visited(dense, pose)
+    assert band.shape == (32, 32) and set(np.unique(band)) <= {0.0, 1.0}
+    assert band[16, 16] == 1 and band[16 + 12, 16] == 1        # here, and 1.2 m behind on the walked line
+    assert band[16 - 15, 16] == 0 and band[16, 16 + 15] == 0   # 1.5 m ahead, 1.5 m to the right: not walked
+    sparse = view.visited(dense[::5], pose)                     # the policy's calls, 50 cm apart
+    assert (sparse != band).mean() < 0.01
+    turned = view.visited(dense, np.array([2.0, 1.0, np.pi / 2]))   # facing +y: the walked line is on the left
+    assert turned[16, 16 - 12] == 1 and turned[16, 16 + 12] == 0 and turned[16 + 12, 16] == 0
+
+
+def test_plan_visited_gives_the_crop_a_second_channel_in_training_and_in_closed_loop():
+    from floverse_lite.samples import SAMPLES_DIR
+    from floverse_lite.train.samples import PlannerSamples, train_scenes
+
+    with pytest.raises(ValueError, match="plan_visited"):
+        PlannerConfig.lite(plan_view="route", plan_visited=True)
+    assert "plan_visited" not in PlannerConfig.lite(plan_view="ego_route").to_dict()   # stored configs unchanged
+    torch.manual_seed(0)
+    cfg = PlannerConfig.lite(plan_view="ego_route", plan_visited=True, **TINY)
+    data = SAMPLES_DIR / "dataset"
+    samples = PlannerSamples(data, train_scenes(data)[:1], cfg, max_episodes=2)
+    assert samples.ego.shape[1:] == (2, 16, 16)
+    first, later = samples.ego[0, 1], samples.ego[5, 1]         # an episode's first state, and one further on
+    assert later.sum() > first.sum() > 0                         # the band grows as the path is walked
+    net = ThreeDiffPlanner(cfg)
+    b = {k: v[:1] for k, v in batch(cfg).items()}
+    b["plan"] = torch.rand(1, 2, 16, 16, generator=torch.Generator().manual_seed(2))
+    cond = net.condition_from_batch(b)
+    other = b["plan"].clone()
+    other[:, 1] = 1 - other[:, 1]
+    assert (net.condition_from_batch({**b, "plan": other}) - cond).abs().max().item() > 1e-4
+    pol = PlannerPolicy(net)
+    plan = corridor_plan()
+    st = pol.reset(Task("object", plan, category="sofa"))
+    seen = []
+    enc = net.encode_plan
+    net.encode_plan = lambda x: seen.append(x.clone()) or enc(x)
+    rgb, depth = np.zeros((96, 96, 3), np.uint8), np.ones((96, 96), np.float32)
+    for x in (1.0, 1.5, 2.0):
+        pol.sample(st, rgb, depth, np.array([x, 1.0, 0.0]), 2, torch.Generator().manual_seed(0))
+    assert [tuple(x.shape) for x in seen] == [(1, 2, 16, 16)] * 3
+    walked = np.array([[1.0, 1.0], [1.5, 1.0], [2.0, 1.0]])
+    want = EgocentricView(plan, 16, cfg.ego_resolution).visited(walked, np.array([2.0, 1.0, 0.0]))
+    assert np.array_equal(seen[-1][0, 1].numpy(), want)          # the policy's band is the training one
+
+
 def test_planner_options_from_the_command_line_are_typed_and_checked():
     c = PlannerConfig.lite().with_options(["image_size=64", "down_dims=32,64,128", "obs_rgb=false",
                                            "route_lookahead=2", "modalities=point"])

@@ -138,6 +138,26 @@ def _joint_refiner_at_start(tc) -> dict:
     return trainer._joint_stage(ThreeDiffPlanner(CFG), tc, None)["refiner"].state_dict()
 
 
+def test_a_planner_file_without_the_visited_channel_starts_a_planner_with_it_unchanged(tmp_path):
+    """`init` into a config that adds `plan_visited`: the new channel's first-layer weights start at zero, so the
+    planner's condition is the file's, whatever the visited channel holds."""
+    from test_planner import batch
+
+    torch.manual_seed(0)
+    ego = PlannerConfig.lite(**{**TINY, "plan_view": "ego_route"})
+    old = ThreeDiffPlanner(ego).eval()
+    save_checkpoint(tmp_path / "old.pt", {"config": ego.to_dict(), "ema": old.state_dict(), "step": 1})
+    wide = PlannerConfig.lite(**{**TINY, "plan_view": "ego_route", "plan_visited": True})
+    new = ThreeDiffPlanner(wide)
+    new.load_state_dict(trainer._init_weights(tmp_path / "old.pt", wide))
+    b = {k: v[:2] for k, v in batch(ego).items()}
+    band = torch.rand(2, 1, 16, 16, generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        want = old.condition_from_batch(b)
+        got = new.eval().condition_from_batch({**b, "plan": torch.cat([b["plan"], band], 1)})
+    torch.testing.assert_close(got, want)
+
+
 def test_planner_file_and_kept_checkpoints_are_checked(tmp_path):
     with pytest.raises(ValueError, match="steps"):
         TrainConfig(steps=0)                                   # no planner stage and no planner to start from

@@ -60,7 +60,8 @@ def add_arguments(p) -> None:
                         "turned towards an obstacle) instead of the planner's own; default %(default)s, the paper")
     p.add_argument("--init", default=None, metavar="CHECKPOINT",
                    help="start the planner from this planner file's weights, and its configuration (--size, "
-                        "--plan-view, --modalities and --set are then the file's); with --steps 0 the run goes "
+                        "--plan-view, --modalities and --set are then the file's, but --set plan_visited=true adds "
+                        "the visited channel at zero weights); with --steps 0 the run goes "
                         "straight to the joint stage, e.g. the paper's joint stage behind a bundled planner "
                         "(default: none, a new planner)")
     p.add_argument("--keep-every", type=int, default=0, metavar="N",
@@ -101,12 +102,14 @@ def train_run(args):
                              "--set KEY=VALUE")
     init = args.init or (saved.train.init if saved else None)
     if init:
-        if args.plan_view is not None or args.planner_options:
+        others = [o for o in args.planner_options or () if o.split("=")[0].strip() != "plan_visited"]
+        if args.plan_view is not None or others:
             raise ValueError(f"--init {init} starts from that file's planner, configuration included: leave out "
-                             "--plan-view and --set")
+                             "--plan-view and --set (but --set plan_visited=true, which adds the visited channel)")
         from ..models.checkpoint import peek      # torch: only a run that starts from a file reads one
 
         planner = PlannerConfig.from_dict(peek(init).config)          # CheckpointError naming the file: `error:`
+        planner = planner.with_options(args.planner_options or ())
     else:
         planner = saved.planner if saved else PlannerConfig.named(args.size or "lite")
         kw = {} if args.plan_view is None else {"plan_view": args.plan_view}

@@ -29,7 +29,7 @@ steps, which lie about one env step (8 waypoints) apart, so the lite spacing mat
 Batch layout (B samples, L = history, S = image_size, P = plan_size):
     rgb (B, L, 3, S, S) in [0, 1]; depth (B, L, 1, S, S) metres; hist_pose (B, L, 3) agent frame [x, y, yaw];
     hist_mask (B, L) bool; goal_point (B, 2) agent frame; goal_image (B, 3, S, S); goal_label (B, 384);
-    goal_mask (B, 3) float one-hot; plan (B, 1, P, P) for global/egocentric/ego_route; route (B, 3) [x, y, flag]
+    goal_mask (B, 3) float one-hot; plan (B, C, P, P) for global/egocentric/ego_route (C = `plan_channels`); route (B, 3) [x, y, flag]
     for route/ego_route;
     path (B, K, 2) agent frame, the walked path 10 cm apart (only with `path_points` = K > 0);
     target (B, T, 2) agent-frame positions p_{t+1} .. p_{t+T} (metres).
@@ -81,6 +81,8 @@ class PlannerConfig:
     obs_rgb: bool = True                # the observation tokens hold RGB features (False: depth and pose only;
                                         # object and image goals still read the current view's RGB)
     path_points: int = 0                # the walked path as this many points 10 cm apart, one feature (0: off)
+    plan_visited: bool = False          # the egocentric crop gains a channel: the plan within 1 m of the path
+                                        # walked so far (`planviews.EgocentricView.visited`; egocentric views only)
     distilled_steps: int = 0            # K' > 0: a student distilled to sample in K' DDIM steps only (`train.distill`)
 
     def __post_init__(self):
@@ -97,6 +99,9 @@ class PlannerConfig:
         for name in ("ego_resolution", "route_lookahead", "step_scale"):
             validate.finite(name, getattr(self, name), above=0.0)
         validate.positive_int("path_points", self.path_points, minimum=0)
+        if self.plan_visited and plan_image_view(self.plan_view) != "egocentric":
+            raise ValueError(f"plan_visited marks the walked path on the egocentric crop: plan_view must be "
+                             f"'egocentric' or 'ego_route', not {self.plan_view!r}")
         validate.positive_int("distilled_steps", self.distilled_steps, minimum=0, maximum=self.diffusion_steps - 1)
 
     @staticmethod
@@ -145,8 +150,9 @@ class PlannerConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["modalities"], d["down_dims"] = list(self.modalities), list(self.down_dims)
-        if not self.distilled_steps:
-            del d["distilled_steps"]        # a planner that is not a student stores the config it always had
+        for name in ("distilled_steps", "plan_visited"):
+            if not d[name]:
+                del d[name]                 # a planner without them stores the config it always had
         return d
 
     def check_sampling(self, sampler: str, denoise_steps: int | None) -> None:
@@ -192,7 +198,7 @@ class ThreeDiffPlanner(nn.Module):
         self.goal = GoalCondition(F, c.label_dim, F)
         plan_dim = 0
         if plan_image_view(c.plan_view):
-            self.plan_encoder = make_encoder(c.encoder, 1, F, c.width)
+            self.plan_encoder = make_encoder(c.encoder, plan_channels(c), F, c.width)
             plan_dim += F
         if uses_route(c.plan_view):
             self.route = nn.Sequential(nn.Linear(4, 64), nn.SiLU(), nn.Linear(64, F))
@@ -228,7 +234,8 @@ class ThreeDiffPlanner(nn.Module):
         return self.goal_image_encoder(goal_image)
 
     def encode_plan(self, plan: torch.Tensor) -> torch.Tensor:
-        """(B, 1, P, P) global or egocentric plan image -> (B, F)."""
+        """(B, C, P, P) global or egocentric plan image (C = `plan_channels(config)`: the free plan, then with
+        `plan_visited` the visited channel) -> (B, F)."""
         return self.plan_encoder(plan)
 
     def condition(self, frames: dict, hist_pose, hist_mask, goal_point, goal_image_feat, goal_label, goal_mask,
@@ -334,6 +341,11 @@ class ThreeDiffPlanner(nn.Module):
         x = self.diffusion.sample_groups(lambda x, i: self.unet.forward_films(x, films[i]), n, generators,
                                          cond.device, sampler, denoise_steps)
         return unnormalize_actions(x, self.config.step_scale).view(G, n, *x.shape[1:])
+
+
+def plan_channels(config: PlannerConfig) -> int:
+    """Channels of the plan image the planner reads: 1 (free plan), 2 with `plan_visited` (+ the visited band)."""
+    return 1 + int(config.plan_visited)
 
 
 def count_parameters(module: nn.Module) -> int:

@@ -21,6 +21,11 @@
   the plan), and the route where a goal point is given.
 - ``none``: no floor plan (the paper's "w/o F" ablation).
 
+With `PlannerConfig.plan_visited` the egocentric crop (``egocentric``, ``ego_route``) gains a second
+channel (`EgocentricView.visited`): 1 where the crop lies within `VISITED_RADIUS` of the path walked so
+far, 0 elsewhere. It is what a plan can tell of a goal that has no position: which part of the plan the
+agent has already been through, so that the rooms not yet visited stand out.
+
 The route field (`RouteField`): the plan is pooled to `cell` metres (a cell is
 a wall if any plan pixel in it is a wall), every free cell costs
 1 + 3 * max(0, 1 - clearance / 0.4 m) per metre travelled (so the route keeps
@@ -43,6 +48,7 @@ PLAN_VIEWS = ("global", "egocentric", "route", "ego_route", "none")
 ROUTE_CELL = 0.10          # m, cell of the route field
 ROUTE_CLEARANCE = 0.40     # m, clearance below which a cell costs more
 ROUTE_LOOKAHEAD = 1.5      # m, how far down the field the sub-goal lies
+VISITED_RADIUS = 1.0       # m, how far either side of the walked path the visited channel marks the plan
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
@@ -110,6 +116,28 @@ class EgocentricView:
                       [c * r / self.sy, s * r / self.sy, (oy - yc) / self.sy - 0.5]], np.float64)
         return cv2.warpAffine(self.small, M, (n, n), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+    def visited(self, walked, pose, radius: float = VISITED_RADIUS) -> np.ndarray:
+        """(size, size) float32 in {0, 1}, pixels as `crop(pose)`: 1 within `radius` metres of the walked path.
+
+        walked: (k, 2) world positions walked, oldest first (k >= 1; the current one last, as `path_input`
+        takes them): expert waypoints 10 cm apart in training, the poses the policy was called at (about
+        1 m apart) in closed loop; the path is the polyline through them, so both give the same band.
+        """
+        import cv2
+
+        pts = to_agent_frame(np.asarray(walked, float).reshape(-1, 2), np.asarray(pose, float).reshape(3))
+        n, r = self.size, self.res
+        # agent (forward fx, left ly) -> crop pixel (col u, row v): v = n/2 - fx/r - 0.5, u = n/2 - ly/r - 0.5
+        u, v = n / 2 - pts[:, 1] / r - 0.5, n / 2 - pts[:, 0] / r - 0.5
+        SHIFT = 4                                    # cv2's sub-pixel bits: coordinates in 1/16 pixel
+        xy = np.clip(np.round(np.stack([u, v], -1) * (1 << SHIFT)), -(1 << 24), 1 << 24).astype(np.int32)
+        out = np.zeros((n, n), np.uint8)
+        width = max(1, int(round(2 * radius / r)))
+        cv2.polylines(out, [xy.reshape(-1, 1, 2)], False, 1, thickness=width, lineType=cv2.LINE_8, shift=SHIFT)
+        cv2.circle(out, tuple(int(c) for c in xy[-1]), int(round(radius / r * (1 << SHIFT))), 1, -1,
+                   cv2.LINE_8, SHIFT)
+        return out.astype(np.float32)
 
 
 class RouteField:

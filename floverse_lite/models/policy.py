@@ -248,10 +248,14 @@ class PlannerPolicy:
         return out
 
     def _plan_inputs(self, states, poses) -> torch.Tensor | None:
-        """(B, F) plan features: the task's global ones, or the egocentric crops at `poses` in one call."""
+        """(B, F) plan features: the task's global ones, or the egocentric crops at `poses` in one call (with
+        `plan_visited`, each with the band of the path walked up to the new pose as a second channel)."""
         if states[0].ego is not None:
-            crops = np.stack([st.ego.crop(p) for st, p in zip(states, poses)])          # (B, P, P)
-            return self.model.encode_plan(torch.from_numpy(crops).to(self.device)[:, None])
+            visited = self.config.plan_visited
+            crops = np.stack([np.stack([st.ego.crop(p)] + ([st.ego.visited(np.stack(_then(st.walked, p[:2], WALKED)), p)]
+                                                           if visited else []))
+                              for st, p in zip(states, poses)])                                # (B, C, P, P)
+            return self.model.encode_plan(torch.from_numpy(crops).to(self.device))
         if states[0].plan_feat is not None:
             return torch.cat([st.plan_feat for st in states])
         return None

@@ -151,7 +151,7 @@ class PlannerSamples:
                 fut = np.clip(np.arange(t + 1, t + 1 + c.horizon), 0, n - 1)
                 cols["target"].append(to_agent_frame(poses[fut, :2], here))
                 cols["path"].append(path_input(poses[:t + 1, :2], here, c.path_points))
-                _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
+                _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c, pi, e, poses[:t + 1, :2])
             for folder in folders:
                 rec = load_recovery(root, ep, folder)
                 m = 0 if rec is None else len(rec["poses"])
@@ -200,7 +200,7 @@ class PlannerSamples:
             own = "visited" in rec and self.dagger_path == "walked"
             walked = rec["visited"][:int(rec["source"][j]) + 1, :2] if own else here[None, :2]
             cols["path"].append(path_input(walked, here, c.path_points))
-            _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c.route_lookahead, pi, e)
+            _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c, pi, e, walked)
 
     def __len__(self) -> int:
         return len(self.target)
@@ -235,17 +235,20 @@ class PlannerSamples:
         if view == "global":
             b["plan"] = torch.from_numpy(self.global_plans[self.plan_idx[idx]]).float()[:, None] / 255.0
         elif view == "egocentric":
-            b["plan"] = torch.from_numpy(self.ego[idx]).float()[:, None] / 255.0
+            b["plan"] = torch.from_numpy(self.ego[idx]).float() / 255.0                   # (B, C, P, P)
         return {k: v.to(device) for k, v in b.items()}
 
 
-def _add_goal_and_plan(cols: dict, here, goal_xy, route, ego, lookahead: float, plan_index: int, episode: int):
+def _add_goal_and_plan(cols: dict, here, goal_xy, route, ego, config: PlannerConfig, plan_index: int, episode: int,
+                       walked):
     """Append the goal and floor-plan columns of one sample at world pose `here` (3,): the point goal in
-    its agent frame, the route sub-goal (or zeros), the egocentric crop (when that view is used), the
+    its agent frame, the route sub-goal (or zeros), the egocentric crop (when that view is used; (C, P, P)
+    u8, with `plan_visited` the band of `walked`, (k, 2) world positions, as its second channel), the
     plan's index and the episode's."""
     cols["goal_point"].append(goal_point_input(goal_xy, here))
-    cols["route"].append(route_input(route, here, lookahead))
+    cols["route"].append(route_input(route, here, config.route_lookahead))
     if ego is not None:
-        cols["ego"].append((ego.crop(here) * 255).astype(np.uint8))
+        chans = [ego.crop(here)] + ([ego.visited(walked, here)] if config.plan_visited else [])
+        cols["ego"].append((np.stack(chans) * 255).astype(np.uint8))
     cols["plan"].append(plan_index)
     cols["episode"].append(episode)

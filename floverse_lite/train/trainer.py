@@ -52,7 +52,8 @@ planner's loss plus the refiner's L2 on the planner's own coarse trajectories):
 Two settings serve the study of a stage: `init` (`--init FILE`) starts the planner (and its EMA) from a
 planner file's EMA weights, whose configuration must be the run's, and RUN/run.json names that file by
 its sha256; with `steps=0` the run goes straight to the joint stage, e.g. the paper's joint stage behind
-a bundled planner. `keep_every` (`--keep-every N`) also keeps a copy of the checkpoint,
+a bundled planner. A file without `plan_visited` may start a run with it (the plan encoder's first layer
+gains that channel at zero weights: the run starts from the file's planner). `keep_every` (`--keep-every N`) also keeps a copy of the checkpoint,
 RUN/checkpoint_<step>.pt (the step counted over both stages), every N steps, so closed-loop success can
 be measured along the run.
 """
@@ -429,10 +430,18 @@ def run_manifest(data, config: PlannerConfig, tc: TrainConfig) -> dict:
 
 
 def _init_weights(path, config: PlannerConfig) -> dict:
-    """The EMA weights (fp32) of the planner file `path` (`TrainConfig.init`), whose config must be `config`."""
+    """The EMA weights (fp32) of the planner file `path` (`TrainConfig.init`), whose config must be `config`, or
+    `config` without `plan_visited`: then the plan encoder's first layer gains the visited channel's input
+    weights at zero, so that the new planner starts as the file's (the channel is read as it learns)."""
     state = load_checkpoint(path)
-    check_config(path, state["config"], config.to_dict())
-    return {k: v.float() if v.is_floating_point() else v for k, v in state["ema"].items()}
+    stored = dict(state["config"])
+    widen = config.plan_visited and not stored.get("plan_visited", False)
+    check_config(path, {**stored, "plan_visited": True} if widen else stored, config.to_dict())
+    weights = {k: v.float() if v.is_floating_point() else v for k, v in state["ema"].items()}
+    if widen:
+        w = weights["plan_encoder.net.0.weight"]                      # (width, 1, k, k): the free plan's channel
+        weights["plan_encoder.net.0.weight"] = torch.cat([w, torch.zeros_like(w)], 1)   # (width, 2, k, k)
+    return weights
 
 
 def _start_run(data, out: Path, config: PlannerConfig, tc: TrainConfig, rank: int, world: int) -> None:
