@@ -83,6 +83,10 @@ def test_reproduce_graph_is_the_one_recorded_before_it_was_data(graph, tmp_path)
             # the sampling is the kit's default (recorded at the paper's 30 samples, the default then)
             assert proto["n_samples"] == base["n_samples"], j.name
             proto["n_samples"] = w["settings"]["config"]["protocol"]["n_samples"]
+        if w["command"] == "train":            # training fields added after the recording: at their defaults
+            fresh = asdict(TrainConfig())
+            for k in set(got["train"]) - set(w["settings"]["train"]):
+                assert got["train"].pop(k) == fresh[k], (j.name, k)
         assert {k: got[k] for k in w["settings"]} == w["settings"], j.name
         assert set(got) == set(w["settings"]) or w["command"] not in ("train", "evaluate"), j.name
 
