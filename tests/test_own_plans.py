@@ -189,7 +189,7 @@ def test_the_docs_say_what_the_refiner_records_give():
     runs = refiner_runs()
     base = runs[0][4]
     snaps = {(name, step): recs for name, _, step, recs, _ in runs}
-    frame = {k: v for k, v in snaps.items() if k[0].startswith("frame")}
+    frame = {k: v for k, v in snaps.items() if k[0] in ("frame", "frame_6000", "frame_mean")}
     # "below the planner alone at 750 steps, above it on every goal type from 1,500 on"
     assert "below the planner alone at 750 steps, above it on every goal type from 1,500 on" in page
     assert sr(frame["frame", 750], "point") < sr(base, "point") and sr(frame["frame", 750], "object") < sr(base, "object")
@@ -216,32 +216,70 @@ def test_the_docs_say_what_the_refiner_records_give():
         assert t["sr_b"] < t["sr_a"] and (t["p"] < 0.05 or g != "point")
     assert sum(r["failure"] == "steps" for r in refined) > sum(r["failure"] == "steps" for r in alone)
     assert sum(r["failure"] == "collisions" for r in refined) <= sum(r["failure"] == "collisions" for r in alone) + 1
+    # the joint stage from the bundled planner: below the planner alone on PointNav at every checkpoint, far below at
+    # first; its planner alone within noise of the bundled one; its refiner behind the frozen planner no clear gain
+    assert ("it is below the planner alone on PointNav at every checkpoint but the last, far below at first, and "
+            "rises at every checkpoint until it comes level at the last; it is never clearly above the planner alone "
+            "on any goal type") in page
+    joint = sorted((step, v) for (name, step), v in snaps.items() if name == "joint")
+    curve = [sr(v, "point") for _, v in joint]
+    assert len(joint) >= 4 and all(x < sr(base, "point") for x in curve[:-1]) and curve[-1] >= sr(base, "point")
+    assert all(b > a for a, b in zip(curve, curve[1:]))
+    first = paired([r for r in base if r["goal_type"] == "point"], [r for r in joint[0][1] if r["goal_type"] == "point"])
+    last = paired([r for r in base if r["goal_type"] == "point"], [r for r in joint[-1][1] if r["goal_type"] == "point"])
+    assert first["p"] < 0.01 and last["p"] > 0.5
+    for g in goals:
+        for _, v in joint:
+            t = paired([r for r in base if r["goal_type"] == g], [r for r in v if r["goal_type"] == g])
+            assert not (t["sr_b"] > t["sr_a"] and t["p"] < 0.05)
+    assert "within noise of the bundled planner on every goal type" in page
+    (planner_alone,) = [v for (name, _), v in snaps.items() if name == "joint_planner"]
+    (refiner_alone,) = [v for (name, _), v in snaps.items() if name == "joint_refiner"]
+    for g in goals:
+        assert paired([r for r in base if r["goal_type"] == g], [r for r in planner_alone if r["goal_type"] == g])["p"] > 0.5
+    assert "gains nothing clear on PointNav either" in page and sr(refiner_alone, "point") <= sr(base, "point")
+    # "a second DAgger round ... never above `frame` on PointNav at the same step"
+    assert "never above `frame` on PointNav at the same step" in page
+    twice = {step: v for (name, step), v in snaps.items() if name == "frame_dagger2"}
+    shared = [step for (name, step) in snaps if name == "frame" and step in twice]
+    assert shared and all(sr(twice[k], "point") <= sr(snaps["frame", k], "point") for k in shared)
     # what the bundled refiner was trained on, and how long
     _, ckpt = load_refiner(THREEDIFF_REFINER_CHECKPOINT)
     t = ckpt["train"]
     assert f"{t['states']['expert']:,} expert states" in page
     assert f"{t['states']['dagger'] + t['states']['contact']:,} states of a DAgger round" in page
     assert f"({t['states']['contact']} of them right after a collision" in page
-    assert f"{t['steps']:,} steps of {t['batch_size']}" in page and ckpt["step"] == t["steps"]
     log = list(csv.DictReader((SAMPLES_DIR / "results" / "refiner" / "logs" / "frame.csv").open()))
+    assert f"{int(log[-1]['step']):,} steps of {t['batch_size']}" in page
     assert f"about {round(float(log[-1]['seconds']) / 60)} minutes" in page
-    # the evaluation apartments: the prose's figures
-    for g, name in (("point", "PointNav"), ("object", "ObjectNav"), ("image", "ImageNav")):
-        p = paired(folder_records(SAMPLES_DIR / "results" / "refiner" / "eval" / g / "frame"),
-                   folder_records(SAMPLES_DIR / "results" / "bundled_fp16" / "eval" / g / "threediff"))
-        assert p["n"] == 200 and p["p"] < 0.05 and p["sr_a"] > p["sr_b"]
-        assert p["sr_a"] - p["sr_b"] > {"point": 0.077, "object": 0.033, "image": 0.012}[g]    # the paper's gains
-        with_, without = (summarize(folder_records(SAMPLES_DIR / "results" / d / "eval" / g / a))
-                          for d, a in (("refiner", "frame"), ("bundled_fp16", "threediff")))
-        assert 0.35 < 1 - with_["collisions_mean"] / without["collisions_mean"] < 0.45   # "about two fifths"
-        seen = summarize(folder_records(SAMPLES_DIR / "results" / "full" / "eval" / g / "threediff-seen"))["sr"]
-        assert (seen - with_["sr"] > 0.05) if g != "image" else abs(seen - with_["sr"]) <= 0.01   # below; level
-    assert "Collisions per episode fall by about two fifths on every goal type" in page
-    assert "by more than the paper's gains" in page
-    # "on PointNav the failures are still collision loops ... on object and image goals fewer than half end at the
-    # 16th collision and the rest run out of the 500 steps"
+    # the bundled snapshot: the highest mean dev SR of the paper's refiner's snapshots, as the page names it
+    assert f"`frame_6000` at {ckpt['step']:,} steps, bundled as" in page and t["steps"] == 6000
+    paper_refiner = {k: v for k, v in snaps.items() if k[0] in ("frame", "frame_6000", "frame_mean", "frame_dagger2")}
+    best = max(paper_refiner, key=lambda k: np.mean([sr(paper_refiner[k], g) for g in goals]))
+    assert best == ("frame_6000", ckpt["step"])
+    # the evaluation apartments: the prose's figures, for both snapshots
+    def eval_records(g, name):
+        return folder_records(SAMPLES_DIR / "results" / "refiner" / "eval" / g / name)
     for g in goals:
-        fails = [r for r in folder_records(SAMPLES_DIR / "results" / "refiner" / "eval" / g / "frame") if not r["success"]]
-        share = sum(r["failure"] == "collisions" for r in fails) / len(fails)
-        assert share > 0.8 if g == "point" else (share < 0.5 and all(r["failure"] in ("collisions", "steps") for r in fails))
-    assert "fewer than half end at the 16th collision and the rest run out of the 500 steps" in page
+        without = folder_records(SAMPLES_DIR / "results" / "bundled_fp16" / "eval" / g / "threediff")
+        for name in ("frame", "frame_6000"):
+            p = paired(eval_records(g, name), without)
+            assert p["n"] == 200 and p["p"] < 0.05 and p["sr_a"] > p["sr_b"]
+            assert p["sr_a"] - p["sr_b"] > {"point": 0.077, "object": 0.033, "image": 0.012}[g]    # the paper's gains
+            with_ = summarize(eval_records(g, name))
+            assert 1 - with_["collisions_mean"] / summarize(without)["collisions_mean"] > 0.39   # "two fifths or more"
+            fails = [r for r in eval_records(g, name) if not r["success"]]
+            share = sum(r["failure"] == "collisions" for r in fails) / len(fails)
+            assert share > 0.8 if g == "point" else (share < 0.5 and all(r["failure"] in ("collisions", "steps")
+                                                                         for r in fails))
+        both = paired(eval_records(g, "frame_6000"), eval_records(g, "frame"))
+        assert (both["p"] < 0.05 and both["sr_a"] > both["sr_b"]) if g == "object" else both["p"] > 0.5
+        seen = summarize(folder_records(SAMPLES_DIR / "results" / "full" / "eval" / g / "threediff-seen"))["sr"]
+        bundled = summarize(eval_records(g, "frame_6000"))["sr"]
+        assert {"point": seen - bundled > 0.05, "object": abs(seen - bundled) <= 0.01, "image": bundled > seen}[g]
+    for phrase in ("Collisions per episode fall by two fifths or more on every goal type", "by more than the paper's gains",
+                   "above `frame` at the end of its schedule on ObjectNav (significantly, paired on the same episodes) "
+                   "and level with it on the other two", "fewer than half end at the 16th collision and the rest run out "
+                   "of the 500 steps", "stays below the kit's seen check on the same planner on PointNav, comes level "
+                   "with it on ObjectNav and above it on ImageNav"):
+        assert phrase in page, phrase

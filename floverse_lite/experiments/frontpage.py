@@ -321,7 +321,15 @@ REFINERS = (("frame", "the paper's refiner: BEV + SDF of the current depth frame
             ("frame_6000", "the same, trained on a schedule twice as long"),
             ("frame_mean", "the same, given the mean of the planner's samples (16 per state in training) to refine"),
             ("memory", "the kit's variant: the map of the episode's depth memory, each sample refined"),
-            ("memory_residual", "the kit's variant, denoising the correction to each sample"))
+            ("memory_residual", "the kit's variant, denoising the correction to each sample"),
+            ("frame_dagger2", "`frame` trained with a second DAgger round, driven by the planner with `frame` at 3,000 "
+                              "steps"),
+            ("joint", "the paper's joint stage (§5.3) from the bundled planner: a new refiner and the planner moving "
+                      "(at a tenth of the refiner's learning rate), one of the planner's current plans per batch row"),
+            ("joint_planner", "the joint stage's planner at that step with its refiner left out: what the planner's "
+                              "moving alone does"),
+            ("joint_refiner", "the joint stage's refiner at that step behind the bundled planner, frozen: what the "
+                              "joint stage's refiner alone does"))
 
 
 def refiner_runs(root: Path | None = None) -> list[tuple[str, str, int, list, list]]:
@@ -385,30 +393,37 @@ def _seen_rows() -> list[str]:
     return out
 
 
-REFINER_EVAL = "frame"     # the refiner whose evaluation-apartment records are bundled (results/refiner/eval/GOAL/)
+# the refiners whose evaluation-apartment records are bundled (results/refiner/eval/GOAL/NAME/): (name, step, what);
+# the last is the bundled one (samples.THREEDIFF_REFINER_CHECKPOINT), the one the README's claim reads
+REFINERS_EVAL = (("frame", 3000, "at the end of its schedule"),
+                 ("frame_6000", 4500, "the bundled refiner: the snapshot of the highest mean SR on the development "
+                                      "apartments"))
+REFINER_EVAL = REFINERS_EVAL[-1][0]
 
 
 def refiner_eval() -> str:
-    """Table 7 in the 40 evaluation apartments: the bundled ThreeDiff with the refiner trained behind it (results/
-    refiner/eval/GOAL/frame/) against the same file without one (results/bundled_fp16/eval/GOAL/threediff/), the
-    paper's mean of 30, on the same episodes; the paper's Table 7 beside."""
+    """Table 7 in the 40 evaluation apartments: the bundled ThreeDiff with each refiner of REFINERS_EVAL trained
+    behind it (results/refiner/eval/GOAL/NAME/) against the same file without one (results/bundled_fp16/eval/GOAL/
+    threediff/), the paper's mean of 30, on the same episodes; the paper's Table 7 beside."""
     t7 = PAPER["table7"]
-    out = ["| goal | paper (HM3D): w/o refiner → ThreeDiff | n | kit: no refiner | kit: + the paper's refiner trained "
-           "behind the frozen planner | only without | only with | p (McNemar) | collisions / episode, without / with "
-           "| failures ended by collisions, without / with |", "|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| goal | paper (HM3D): w/o refiner → ThreeDiff | kit: the paper's refiner trained behind the frozen "
+           "planner | n | SR without / with | only without | only with | p (McNemar) | collisions / episode, without "
+           "/ with | failures ended by collisions, without / with |", "|---|---|---|---|---|---|---|---|---|---|"]
     for g, goal in GOALS:
         a = folder_records(_results() / "bundled_fp16" / "eval" / g / "threediff")
-        b = folder_records(_results() / "refiner" / "eval" / g / REFINER_EVAL)
-        t = paired(a, b) if a and b else None
-        if not (t and t["n"]):
-            continue
-        ids = {r["episode_id"] for r in a} & {r["episode_id"] for r in b}
-        sa, sb = (summarize([r for r in x if r["episode_id"] in ids]) for x in (a, b))
-        fails = [[r for r in x if r["episode_id"] in ids and not r["success"]] for x in (a, b)]
-        ends = " / ".join(f"{sum(r['failure'] == 'collisions' for r in f)} of {len(f)}" for f in fails)
-        out.append(f"| {goal} | *{t7['w/o refiner'][g][0]:.1f} → {t7['ThreeDiff'][g][0]:.1f}* | {t['n']} | "
-                   f"{100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | {t['only_a']} | {t['only_b']} | {_p(t['p'])} | "
-                   f"{sa['collisions_mean']:.2f} / {sb['collisions_mean']:.2f} | {ends} |")
+        for name, step, what in REFINERS_EVAL:
+            b = folder_records(_results() / "refiner" / "eval" / g / name)
+            t = paired(a, b) if a and b else None
+            if not (t and t["n"]):
+                continue
+            ids = {r["episode_id"] for r in a} & {r["episode_id"] for r in b}
+            sa, sb = (summarize([r for r in x if r["episode_id"] in ids]) for x in (a, b))
+            fails = [[r for r in x if r["episode_id"] in ids and not r["success"]] for x in (a, b)]
+            ends = " / ".join(f"{sum(r['failure'] == 'collisions' for r in f)} of {len(f)}" for f in fails)
+            out.append(f"| {goal} | *{t7['w/o refiner'][g][0]:.1f} → {t7['ThreeDiff'][g][0]:.1f}* | `{name}` at "
+                       f"{step:,} steps, {what} | {t['n']} | {100 * t['sr_a']:.1f} / {100 * t['sr_b']:.1f} | "
+                       f"{t['only_a']} | {t['only_b']} | {_p(t['p'])} | {sa['collisions_mean']:.2f} / "
+                       f"{sb['collisions_mean']:.2f} | {ends} |")
     return "\n".join(out) + "\n" if len(out) > 2 else "No evaluation records of the refiner are bundled.\n"
 
 
@@ -435,7 +450,8 @@ def refiner_claim() -> str:
         return "No evaluation records of the refiner are bundled.\n"
     return ("- **The refiner helps, trained behind the frozen planner on its own plans** (paper's Table 7; here "
             "the paper's refiner trained by `train-refiner --planner`, a run outside the full run: the bundled "
-            "ThreeDiff with `checkpoints/threediff_refiner.pt` against the same file alone, mean of 30): " +
+            "ThreeDiff with `checkpoints/threediff_refiner.pt`, chosen on the development apartments, against the "
+            "same file alone, mean of 30): " +
             "; ".join(parts) +
             ". The 16th collision ends " + "; ".join(ends) + " failures.\n")
 
