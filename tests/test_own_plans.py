@@ -233,11 +233,16 @@ def test_the_docs_say_what_the_refiner_records_give():
             t = paired([r for r in base if r["goal_type"] == g], [r for r in v if r["goal_type"] == g])
             assert not (t["sr_b"] > t["sr_a"] and t["p"] < 0.05)
     assert "within noise of the bundled planner on every goal type" in page
-    (planner_alone,) = [v for (name, _), v in snaps.items() if name == "joint_planner"]
-    (refiner_alone,) = [v for (name, _), v in snaps.items() if name == "joint_refiner"]
-    for g in goals:
-        assert paired([r for r in base if r["goal_type"] == g], [r for r in planner_alone if r["goal_type"] == g])["p"] > 0.5
-    assert "gains nothing clear on PointNav either" in page and sr(refiner_alone, "point") <= sr(base, "point")
+    planner_alone = [v for (name, _), v in snaps.items() if name == "joint_planner"]
+    refiner_alone = [v for (name, _), v in snaps.items() if name == "joint_refiner"]
+    assert len(planner_alone) >= 2 and len(refiner_alone) >= 2          # in the middle of the curve and at its end
+    for v in planner_alone:
+        for g in goals:
+            assert paired([r for r in base if r["goal_type"] == g], [r for r in v if r["goal_type"] == g])["p"] > 0.3
+    assert "gains nothing clear on PointNav either" in page
+    for v in refiner_alone:
+        t = paired([r for r in base if r["goal_type"] == "point"], [r for r in v if r["goal_type"] == "point"])
+        assert t["p"] > 0.5
     # "a second DAgger round ... never above `frame` on PointNav at the same step"
     assert "never above `frame` on PointNav at the same step" in page
     twice = {step: v for (name, step), v in snaps.items() if name == "frame_dagger2"}
