@@ -259,6 +259,8 @@ def test_the_docs_say_what_the_refiner_records_give():
     assert f"about {round(float(log[-1]['seconds']) / 60)} minutes" in page
     # the bundled snapshot: the highest mean dev SR of the paper's refiner's snapshots, as the page names it
     assert f"`frame_6000` at {ckpt['step']:,} steps, bundled as" in page and t["steps"] == 6000
+    from floverse_lite.experiments.frontpage import REFINERS_EVAL
+    assert REFINERS_EVAL[-1][:2] == ("frame_6000", ckpt["step"])        # the generated table names the bundled step
     paper_refiner = {k: v for k, v in snaps.items() if k[0] in ("frame", "frame_6000", "frame_mean", "frame_dagger2")}
     best = max(paper_refiner, key=lambda k: np.mean([sr(paper_refiner[k], g) for g in goals]))
     assert best == ("frame_6000", ckpt["step"])

@@ -138,20 +138,22 @@ def _joint_refiner_at_start(tc) -> dict:
     return trainer._joint_stage(ThreeDiffPlanner(CFG), tc, None)["refiner"].state_dict()
 
 
-def test_a_planner_file_without_the_visited_channel_starts_a_planner_with_it_unchanged(tmp_path):
+@pytest.mark.parametrize("encoder", ["small", "efficientnet"])
+def test_a_planner_file_without_the_visited_channel_starts_a_planner_with_it_unchanged(tmp_path, encoder):
     """`init` into a config that adds `plan_visited`: the new channel's first-layer weights start at zero, so the
-    planner's condition is the file's, whatever the visited channel holds."""
+    planner's condition is the file's, whatever the visited channel holds (either plan encoder)."""
     from test_planner import batch
 
     torch.manual_seed(0)
-    ego = PlannerConfig.lite(**{**TINY, "plan_view": "ego_route"})
+    size = {"image_size": 32, "plan_size": 32}                   # EfficientNet needs more than 16 px
+    ego = PlannerConfig.lite(**{**TINY, **size, "plan_view": "ego_route", "encoder": encoder})
     old = ThreeDiffPlanner(ego).eval()
     save_checkpoint(tmp_path / "old.pt", {"config": ego.to_dict(), "ema": old.state_dict(), "step": 1})
-    wide = PlannerConfig.lite(**{**TINY, "plan_view": "ego_route", "plan_visited": True})
+    wide = PlannerConfig.lite(**{**TINY, **size, "plan_view": "ego_route", "plan_visited": True, "encoder": encoder})
     new = ThreeDiffPlanner(wide)
     new.load_state_dict(trainer._init_weights(tmp_path / "old.pt", wide))
     b = {k: v[:2] for k, v in batch(ego).items()}
-    band = torch.rand(2, 1, 16, 16, generator=torch.Generator().manual_seed(3))
+    band = torch.rand(2, 1, 32, 32, generator=torch.Generator().manual_seed(3))
     with torch.no_grad():
         want = old.condition_from_batch(b)
         got = new.eval().condition_from_batch({**b, "plan": torch.cat([b["plan"], band], 1)})

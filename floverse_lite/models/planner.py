@@ -29,8 +29,8 @@ steps, which lie about one env step (8 waypoints) apart, so the lite spacing mat
 Batch layout (B samples, L = history, S = image_size, P = plan_size):
     rgb (B, L, 3, S, S) in [0, 1]; depth (B, L, 1, S, S) metres; hist_pose (B, L, 3) agent frame [x, y, yaw];
     hist_mask (B, L) bool; goal_point (B, 2) agent frame; goal_image (B, 3, S, S); goal_label (B, 384);
-    goal_mask (B, 3) float one-hot; plan (B, C, P, P) for global/egocentric/ego_route (C = `plan_channels`); route (B, 3) [x, y, flag]
-    for route/ego_route;
+    goal_mask (B, 3) float one-hot; plan (B, C, P, P) for global/egocentric/ego_route (C = `plan_channels`);
+    route (B, 3) [x, y, flag] for route/ego_route;
     path (B, K, 2) agent frame, the walked path 10 cm apart (only with `path_points` = K > 0);
     target (B, T, 2) agent-frame positions p_{t+1} .. p_{t+T} (metres).
 """

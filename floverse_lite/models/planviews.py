@@ -117,6 +117,12 @@ class EgocentricView:
         return cv2.warpAffine(self.small, M, (n, n), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
 
+    def channels(self, pose, walked=None) -> np.ndarray:
+        """(C, size, size) float32: `crop(pose)`, then `visited(walked, pose)` when `walked` is given (C = 2;
+        `PlannerConfig.plan_visited`), else C = 1: the plan image the planner reads at `pose`."""
+        chans = [self.crop(pose)] + ([self.visited(walked, pose)] if walked is not None else [])
+        return np.stack(chans).astype(np.float32)
+
     def visited(self, walked, pose, radius: float = VISITED_RADIUS) -> np.ndarray:
         """(size, size) float32 in {0, 1}, pixels as `crop(pose)`: 1 within `radius` metres of the walked path.
 

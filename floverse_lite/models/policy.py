@@ -252,9 +252,8 @@ class PlannerPolicy:
         `plan_visited`, each with the band of the path walked up to the new pose as a second channel)."""
         if states[0].ego is not None:
             visited = self.config.plan_visited
-            crops = np.stack([np.stack([st.ego.crop(p)] + ([st.ego.visited(np.stack(_then(st.walked, p[:2], WALKED)), p)]
-                                                           if visited else []))
-                              for st, p in zip(states, poses)])                                # (B, C, P, P)
+            crops = np.stack([st.ego.channels(p, np.stack(_then(st.walked, p[:2], WALKED)) if visited else None)
+                              for st, p in zip(states, poses)])                        # (B, C, P, P)
             return self.model.encode_plan(torch.from_numpy(crops).to(self.device))
         if states[0].plan_feat is not None:
             return torch.cat([st.plan_feat for st in states])

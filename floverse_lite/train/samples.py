@@ -248,7 +248,6 @@ def _add_goal_and_plan(cols: dict, here, goal_xy, route, ego, config: PlannerCon
     cols["goal_point"].append(goal_point_input(goal_xy, here))
     cols["route"].append(route_input(route, here, config.route_lookahead))
     if ego is not None:
-        chans = [ego.crop(here)] + ([ego.visited(walked, here)] if config.plan_visited else [])
-        cols["ego"].append((np.stack(chans) * 255).astype(np.uint8))
+        cols["ego"].append((ego.channels(here, walked if config.plan_visited else None) * 255).astype(np.uint8))
     cols["plan"].append(plan_index)
     cols["episode"].append(episode)

@@ -53,9 +53,9 @@ Two settings serve the study of a stage: `init` (`--init FILE`) starts the plann
 planner file's EMA weights, whose configuration must be the run's, and RUN/run.json names that file by
 its sha256; with `steps=0` the run goes straight to the joint stage, e.g. the paper's joint stage behind
 a bundled planner. A file without `plan_visited` may start a run with it (the plan encoder's first layer
-gains that channel at zero weights: the run starts from the file's planner). `keep_every` (`--keep-every N`) also keeps a copy of the checkpoint,
-RUN/checkpoint_<step>.pt (the step counted over both stages), every N steps, so closed-loop success can
-be measured along the run.
+gains that channel at zero weights: the run starts from the file's planner). `keep_every`
+(`--keep-every N`) also keeps a copy of the checkpoint, RUN/checkpoint_<step>.pt (the step counted over
+both stages), every N steps, so closed-loop success can be measured along the run.
 """
 from __future__ import annotations
 
@@ -418,9 +418,7 @@ def run_manifest(data, config: PlannerConfig, tc: TrainConfig) -> dict:
     """What RUN/run.json holds: {"format", "model": `PlannerConfig.to_dict()`, "train": the `TrainConfig`
     fields, "data": the dataset folder (absolute), "kit": the kit's version}. `train --config RUN/run.json`
     reads it back (`experiments.configs.load_train_run`) and trains the same run again."""
-    from ..provenance import kit_version
-
-    from ..provenance import checkpoint_fingerprint
+    from ..provenance import checkpoint_fingerprint, kit_version
 
     out = {"format": RUN_FORMAT, "model": config.to_dict(), "train": asdict(tc),
            "data": str(Path(data).resolve()), "kit": kit_version()}
@@ -431,16 +429,19 @@ def run_manifest(data, config: PlannerConfig, tc: TrainConfig) -> dict:
 
 def _init_weights(path, config: PlannerConfig) -> dict:
     """The EMA weights (fp32) of the planner file `path` (`TrainConfig.init`), whose config must be `config`, or
-    `config` without `plan_visited`: then the plan encoder's first layer gains the visited channel's input
-    weights at zero, so that the new planner starts as the file's (the channel is read as it learns)."""
+    `config` without `plan_visited`: then the plan encoder's first layer (whichever encoder) gains the visited
+    channel's input weights at zero, so that the new planner starts as the file's (the channel is read as it
+    learns)."""
     state = load_checkpoint(path)
     stored = dict(state["config"])
     widen = config.plan_visited and not stored.get("plan_visited", False)
     check_config(path, {**stored, "plan_visited": True} if widen else stored, config.to_dict())
     weights = {k: v.float() if v.is_floating_point() else v for k, v in state["ema"].items()}
     if widen:
-        w = weights["plan_encoder.net.0.weight"]                      # (width, 1, k, k): the free plan's channel
-        weights["plan_encoder.net.0.weight"] = torch.cat([w, torch.zeros_like(w)], 1)   # (width, 2, k, k)
+        shapes = {k: v.shape for k, v in ThreeDiffPlanner(config).state_dict().items()}
+        for k, w in weights.items():                                   # the input layer: (out, 1, ...) -> (out, 2, ...)
+            if k.startswith("plan_encoder.") and w.dim() > 1 and shapes[k][1] == w.shape[1] + 1:
+                weights[k] = torch.cat([w, torch.zeros_like(w[:, :1])], 1)
     return weights
 
 
