@@ -128,3 +128,40 @@ def test_two_runs_checkpoints_as_baselines_get_caches_of_their_own(tmp_path):
     out = run_development(tmp_path / "a" / "checkpoint.pt", tmp_path / "b" / "checkpoint.pt", scenes,
                           tmp_path / "a" / "dev_eval", tmp_path / "cache", cfg, variant_name="a", progress=False)
     assert out["baseline"][0] == "b" and [p.name.split("_")[0] for p in (tmp_path / "cache").iterdir()] == ["b"]
+
+
+def test_the_docs_say_what_the_visited_channel_gives():
+    """docs/threediff.md reads the visited-channel rows of the recipe table in words: each claim checked against
+    the bundled records (results/development/threediff_6*, threediff_visited*)."""
+    from floverse_lite.evaluation.development import recipe_row
+    from floverse_lite.evaluation.metrics import paired
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    dev = SAMPLES_DIR / "results" / "development"
+    rows = {n: recipe_row(dev / n)["records"] for n in
+            ("threediff", "threediff_6", "threediff_visited", "threediff_6_seen", "threediff_visited_seen")}
+
+    def pair(a, b, g):
+        return paired([r for r in rows[a] if r["goal_type"] == g], [r for r in rows[b] if r["goal_type"] == g])
+
+    def ends(name, g, why):
+        return sum(r["failure"] == why for r in rows[name] if r["goal_type"] == g and not r["success"])
+
+    assert ("it is level on object and image goals and below on PointNav, within noise on every goal type"
+            in page)
+    for g in ("point", "object", "image"):
+        t = pair("threediff_6", "threediff_visited", g)
+        assert t["n"] == 120 and t["p"] > 0.05
+        assert (t["sr_b"] < t["sr_a"]) if g == "point" else abs(t["sr_b"] - t["sr_a"]) <= 0.05
+    assert "end less often at the 16th collision and more often at the 500th step" in page
+    for g in ("object", "image"):
+        assert ends("threediff_visited", g, "collisions") < ends("threediff_6", g, "collisions")
+        assert ends("threediff_visited", g, "steps") > ends("threediff_6", g, "steps")
+    assert "(`threediff_visited_seen` against `threediff_6_seen`), it is again no better on any goal type" in page
+    assert all(pair("threediff_6_seen", "threediff_visited_seen", g)["sr_b"] <= pair(
+        "threediff_6_seen", "threediff_visited_seen", g)["sr_a"] for g in ("point", "object", "image"))
+    # the fp16 file and the fp32 run of the same planner on the episodes they share
+    assert "the two differ on only a few" in page
+    for g in ("point", "object", "image"):
+        t = pair("threediff", "threediff_6", g)
+        assert t["n"] == 40 and t["only_a"] + t["only_b"] <= 6

@@ -62,6 +62,14 @@ TRIED = [
     ("threediff_seen", "the bundled ThreeDiff, aggregation `seen` instead of the mean (the kit's, not the paper's)",
      "threediff"),
     ("threediff_round3", "+ DAgger round 3 (the bundled ThreeDiff's states), mean of 30", "threediff"),
+    ("threediff_6", "the bundled ThreeDiff as `threediff.pt` holds it (fp16 weights), 6 episodes per apartment and "
+     "goal type instead of 2", "threediff"),
+    ("threediff_visited", "the same recipe from scratch, the plan crop with a second channel: the plan within 1 m "
+     "of the path walked so far (`--set plan_visited=true`, the round-1 and last planners; trained with 2 threads), "
+     "6 episodes per apartment", "threediff_6"),
+    ("threediff_6_seen", "threediff_6 with aggregation `seen` instead of the mean (the kit's, not the paper's)",
+     "threediff_6"),
+    ("threediff_visited_seen", "threediff_visited with aggregation `seen` (the kit's)", "threediff_6_seen"),
     ("depth_path_dagger_walked_look1", "route sub-goal 1 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_look3", "route sub-goal 3 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_wide", "U-Net 64/128/256 instead of 32/64/128", "depth_path_dagger_walked"),
