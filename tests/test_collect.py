@@ -32,7 +32,7 @@ def test_layout_and_contents(small_dataset):
     for name in ("apartment_0003", "apartment_0012"):
         d = out / "scenes" / name
         for f in ("floorplan_0.png", "floorplan_0.json", "navmap_0.png", "navmap_0.json", "objects_0.json",
-                  "episodes.jsonl", "report.json"):
+                  "rooms_0.json", "episodes.jsonl", "report.json"):
             assert (d / f).is_file(), f
         eps = [Episode.from_json(json.loads(line)) for line in (d / "episodes.jsonl").read_text().splitlines()]
         assert len(eps) == 3 and all(e.split == meta["splits"][name] for e in eps)
@@ -115,7 +115,7 @@ def test_floorplan_command_writes_the_maps_collect_and_evaluate_use(tmp_path, sm
     assert main(["floorplan", str(scenes / "apartment_0003"), "--out", str(tmp_path)]) == 0
     stored = root / "scenes" / "apartment_0003"
     names = ["floorplan_0.png", "floorplan_0.json", "navmap_0.png", "navmap_0.json", "navmap_0_raw.png",
-             "navmap_0_raw.json", "objects_0.json"]
+             "navmap_0_raw.json", "objects_0.json", "rooms_0.json"]
     for n in names:
         assert (tmp_path / n).read_bytes() == (stored / n).read_bytes(), n
     m = LevelMaps.build(load_scene(scenes / "apartment_0003"), 0)             # as evaluation.runner builds them

@@ -4,5 +4,6 @@
 - `collect`: the dataset on disk (per-scene maps, `episodes.jsonl`, RGB-D per
   episode), parallel, sharded and resumable;
 - `recovery`: recovery samples, the expert's answer from poses off its path (DAgger-like data);
-- `dataset`: `FloVerseDataset`, the torch dataset of supp. D training samples.
+- `dataset`: `FloVerseDataset`, the torch dataset of supp. D training samples;
+- `rooms`: a dataset's typed rooms (`rooms_<L>.json`) and the room prior of its training apartments.
 """

@@ -7,6 +7,7 @@ writes, for every scene folder in DIR (a kit scene: `mesh.glb` + `scene.json`):
     OUT/scenes/<scene>/floorplan_<L>.png/.json   floor plan of level L (supp. A)
     OUT/scenes/<scene>/navmap_<L>.png/.json      navigable map of level L (supp. B), + _raw
     OUT/scenes/<scene>/objects_<L>.json          object goals with viewpoints (supp. C)
+    OUT/scenes/<scene>/rooms_<L>.json            the level's typed rooms, where the scene has them
     OUT/scenes/<scene>/episodes/<id>.npz         rgb (N, H, W, 3) uint8, depth (N, H, W) uint16 mm,
                                                  poses (N, 3) float32 world [x, y, yaw]; goal_rgb (H, W, 3)
                                                  uint8 for object and image episodes
@@ -58,6 +59,7 @@ from ..provenance import check_manifest, clear_folder, kit_fingerprint, kit_vers
 from ..geometry.catalogue import UNSEEN_CATEGORIES
 from ..geometry.level import LevelGeometry, save_level
 from ..geometry.sceneio import load_scene
+from ..geometry.typedrooms import TypedRooms
 from ..sim.episode import GOAL_TYPES, Episode
 from ..sim.simulator import SimConfig, Simulator
 from .episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
@@ -279,7 +281,8 @@ def collect_scene(scene_path, out_dir, split: str, cfg: CollectConfig) -> dict:
     maps = {}
     for level in range(n_levels):
         m = LevelMaps.build(scene, level, cfg.episode, seed=cfg.seed)
-        save_level(out, LevelGeometry(level, m.floor_plan, m.navmap, m.goals))   # as the `floorplan` command
+        save_level(out, LevelGeometry(level, m.floor_plan, m.navmap, m.goals,   # as the `floorplan` command
+                                      TypedRooms.from_scene(scene, level)))
         maps[level] = m
     sim_cfg = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
     sims = {}

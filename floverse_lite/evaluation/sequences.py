@@ -177,7 +177,7 @@ def sequence_steps(env, agent, seq: GoalSequence, task, protocol: ProtocolConfig
                             for j, g in enumerate(seq.goals[i:], start=i)]
                 break
             image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
-            task = make_task(ep, seq.maps, seq.plan, image, seq.eval_config)
+            task = make_task(ep, seq.maps, seq.plan, image, seq.eval_config, task.rooms)   # the same level's rooms
         r = yield from episode_steps(env, agent, ep, task, protocol, rng, trace, carry=i > 0)
         records.append({**r, **_extra(seq, i, moved)})
     return records

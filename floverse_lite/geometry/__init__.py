@@ -17,5 +17,6 @@ Nothing here knows of the simulator or of torch. In reading order:
 - `navmap`: navigable maps (supp. B); `objectgoals`: object goals and their
   viewpoints (§3.2, supp. C); `astar`: A* on occupancy grids (§3.3);
 - `level`: one level's floor plan, navigable map and object goals, built one way for every caller;
+- `typedrooms`: room types written on a plan, and where a category is usually found (the kit's plan variant);
 - `pathlength`: geodesic distance fields and the l of SPL on the planning grid (§6).
 """

@@ -9,7 +9,8 @@ episodes are drawn on and the agents are judged on:
 - the floor plan (Algorithm A1, `floorplan.floor_plan`), which finds its own cut height from the mesh;
 - the object goals on that navigable map (`objectgoals.object_goals`, viewpoints drawn with `seed`).
 
-`save_level(folder, maps)` writes floorplan_L.png, navmap_L.png (each with its JSON) and objects_L.json.
+`save_level(folder, maps)` writes floorplan_L.png, navmap_L.png (each with its JSON) and objects_L.json,
+and rooms_L.json where the scene types its rooms (`typedrooms.TypedRooms`: a generated apartment does).
 """
 from __future__ import annotations
 
@@ -21,16 +22,19 @@ from .floorplan import FloorPlan, FloorPlanConfig, estimate_levels
 from .floorplan import floor_plan as build_floor_plan
 from .navmap import NavMap, NavMapConfig, navigable_map
 from .objectgoals import ObjectGoalSet, object_goals
+from .typedrooms import TypedRooms
 
 
 @dataclass
 class LevelGeometry:
-    """The maps of one level: floor_plan (None when not asked for), navigable map, object goals."""
+    """The maps of one level: floor_plan (None when not asked for), navigable map, object goals, and the
+    scene's typed rooms on the level (None for a mesh without room types)."""
 
     level: int
     floor_plan: FloorPlan | None
     navmap: NavMap
     goals: ObjectGoalSet
+    rooms: TypedRooms | None = None
 
 
 def level_indices(scene, plan_config: FloorPlanConfig | None = None) -> list[int]:
@@ -52,11 +56,12 @@ def build_level(scene, level: int = 0, plan_config: FloorPlanConfig | None = Non
     goals = object_goals(scene, nav, seed=seed)
     if floor_plan is None and with_plan:
         floor_plan = build_floor_plan(scene, level, plan_config)
-    return LevelGeometry(level, floor_plan, nav, goals)
+    return LevelGeometry(level, floor_plan, nav, goals, TypedRooms.from_scene(scene, level))
 
 
 def save_level(folder, maps: LevelGeometry) -> Path:
-    """Write floorplan_L.png, navmap_L.png (each with its JSON frame file) and objects_L.json into `folder`."""
+    """Write floorplan_L.png, navmap_L.png (each with its JSON frame file), objects_L.json and, where the level
+    has typed rooms, rooms_L.json into `folder`."""
     folder, L = Path(folder), maps.level
     folder.mkdir(parents=True, exist_ok=True)
     if maps.floor_plan is not None:
@@ -64,4 +69,6 @@ def save_level(folder, maps: LevelGeometry) -> Path:
     maps.navmap.save(folder / f"navmap_{L}.png")
     atomic_write_json(folder / f"objects_{L}.json", {"level": L, "kept": maps.goals.to_json(),
                                                      "counts": maps.goals.counts()})
+    if maps.rooms is not None:
+        maps.rooms.save(folder / f"rooms_{L}.json")
     return folder

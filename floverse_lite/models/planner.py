@@ -83,6 +83,11 @@ class PlannerConfig:
     path_points: int = 0                # the walked path as this many points 10 cm apart, one feature (0: off)
     plan_visited: bool = False          # the egocentric crop gains a channel: the plan within 1 m of the path
                                         # walked so far (`planviews.EgocentricView.visited`; egocentric views only)
+    plan_rooms: bool = False            # the kit's variant: the crop gains a channel shading each typed room by how
+                                        # often the goal's category is found in a room of its type (object goals;
+                                        # zeros otherwise; `planviews.EgocentricView`, `geometry.typedrooms`)
+    room_prior: dict = field(default_factory=dict)   # P(room type | category) of the training apartments
+                                        # (`data.rooms.dataset_room_prior`; training fills it with plan_rooms)
     distilled_steps: int = 0            # K' > 0: a student distilled to sample in K' DDIM steps only (`train.distill`)
 
     def __post_init__(self):
@@ -102,6 +107,12 @@ class PlannerConfig:
         if self.plan_visited and plan_image_view(self.plan_view) != "egocentric":
             raise ValueError(f"plan_visited marks the walked path on the egocentric crop: plan_view must be "
                              f"'egocentric' or 'ego_route', not {self.plan_view!r}")
+        if self.plan_rooms and plan_image_view(self.plan_view) != "egocentric":
+            raise ValueError(f"plan_rooms shades the rooms on the egocentric crop: plan_view must be "
+                             f"'egocentric' or 'ego_route', not {self.plan_view!r}")
+        if not isinstance(self.room_prior, dict):
+            raise ValueError(f"room_prior must be a dict {{category: {{room type: probability}}}}, not "
+                             f"{type(self.room_prior).__name__}")
         validate.positive_int("distilled_steps", self.distilled_steps, minimum=0, maximum=self.diffusion_steps - 1)
 
     @staticmethod
@@ -150,7 +161,8 @@ class PlannerConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["modalities"], d["down_dims"] = list(self.modalities), list(self.down_dims)
-        for name in ("distilled_steps", "plan_visited"):
+        d["room_prior"] = {k: dict(v) for k, v in self.room_prior.items()}
+        for name in ("distilled_steps", "plan_visited", "plan_rooms", "room_prior"):
             if not d[name]:
                 del d[name]                 # a planner without them stores the config it always had
         return d
@@ -344,8 +356,9 @@ class ThreeDiffPlanner(nn.Module):
 
 
 def plan_channels(config: PlannerConfig) -> int:
-    """Channels of the plan image the planner reads: 1 (free plan), 2 with `plan_visited` (+ the visited band)."""
-    return 1 + int(config.plan_visited)
+    """Channels of the plan image the planner reads: the free plan, then the visited band with `plan_visited`,
+    then the goal's rooms with `plan_rooms` (1 to 3)."""
+    return 1 + int(config.plan_visited) + int(config.plan_rooms)
 
 
 def count_parameters(module: nn.Module) -> int:

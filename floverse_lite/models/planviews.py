@@ -26,6 +26,11 @@ channel (`EgocentricView.visited`): 1 where the crop lies within `VISITED_RADIUS
 far, 0 elsewhere. It is what a plan can tell of a goal that has no position: which part of the plan the
 agent has already been through, so that the rooms not yet visited stand out.
 
+With `PlannerConfig.plan_rooms` (the kit's variant) the crop gains one more channel (`EgocentricView.rooms`):
+each typed room of the plan (`geometry.typedrooms.TypedRooms`) shaded by how often the goal's category is
+found in a room of its type in the training apartments (`PlannerConfig.room_prior`), 1 for its likeliest
+type; zeros for point and image goals, for a category the prior has not seen and for a plan without types.
+
 The route field (`RouteField`): the plan is pooled to `cell` metres (a cell is
 a wall if any plan pixel in it is a wall), every free cell costs
 1 + 3 * max(0, 1 - clearance / 0.4 m) per metre travelled (so the route keeps
@@ -85,9 +90,14 @@ class EgocentricView:
     The plan is first pooled (INTER_AREA) to `resolution` metres per pixel, then warped per pose.
     Output pixel (r, c) shows the agent-frame point x = (size/2 - r - 0.5) * res (forward),
     y = (size/2 - c - 0.5) * res (left).
+
+    rooms: the level's `geometry.typedrooms.TypedRooms` (world frame, as the plan); room_weights:
+    (len(ROOM_TYPES),) one weight per room type (`typedrooms.goal_weights`). With both, `rooms(pose)` crops
+    the rooms shaded by their weight; without, it gives zeros.
     """
 
-    def __init__(self, floor_plan: FloorPlan, size: int = 64, resolution: float = 0.10):
+    def __init__(self, floor_plan: FloorPlan, size: int = 64, resolution: float = 0.10, rooms=None,
+                 room_weights=None):
         import cv2
 
         self.size, self.res = int(size), float(resolution)
@@ -97,8 +107,25 @@ class EgocentricView:
         self.small = cv2.resize(plan_free(floor_plan), (w, h), interpolation=cv2.INTER_AREA)
         self.sx, self.sy = f.shape[1] * f.resolution / w, f.shape[0] * f.resolution / h   # m per small pixel
         self.origin = f.origin
+        self.room_small = None   # (h, w) float32: each typed room's weight, on the pooled grid
+        if rooms is not None and room_weights is not None:
+            lut = np.concatenate([[0.0], np.asarray(room_weights, np.float32).reshape(-1)]).astype(np.float32)
+            types = cv2.resize(rooms.raster(f), (w, h), interpolation=cv2.INTER_NEAREST)   # NO_ROOM = -1 -> 0
+            self.room_small = lut[types.astype(np.int64) + 1]
 
     def crop(self, pose) -> np.ndarray:
+        """(size, size) float32: the plan (1 free, 0 wall) around world `pose` (3,), heading up."""
+        return self._warp(self.small, pose)
+
+    def rooms(self, pose) -> np.ndarray:
+        """(size, size) float32, pixels as `crop(pose)`: the goal's weight of the room type under each pixel
+        (`geometry.typedrooms.goal_weights`: 1 for the type the goal's category is most often found in), zeros
+        where no typed room is or when the view was made without rooms or weights."""
+        if self.room_small is None:
+            return np.zeros((self.size, self.size), np.float32)
+        return self._warp(self.room_small, pose)
+
+    def _warp(self, small: np.ndarray, pose) -> np.ndarray:
         import cv2
 
         x0, y0, yaw = (float(v) for v in pose)
@@ -114,13 +141,15 @@ class EgocentricView:
         xc, yc = x0 + (c - s) * a0, y0 + (s + c) * a0
         M = np.array([[s * r / self.sx, -c * r / self.sx, (xc - ox) / self.sx - 0.5],
                       [c * r / self.sy, s * r / self.sy, (oy - yc) / self.sy - 0.5]], np.float64)
-        return cv2.warpAffine(self.small, M, (n, n), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        return cv2.warpAffine(small, M, (n, n), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
 
-    def channels(self, pose, walked=None) -> np.ndarray:
-        """(C, size, size) float32: `crop(pose)`, then `visited(walked, pose)` when `walked` is given (C = 2;
-        `PlannerConfig.plan_visited`), else C = 1: the plan image the planner reads at `pose`."""
+    def channels(self, pose, walked=None, rooms: bool = False) -> np.ndarray:
+        """(C, size, size) float32: `crop(pose)`, then `visited(walked, pose)` when `walked` is given
+        (`PlannerConfig.plan_visited`), then `rooms(pose)` when `rooms` (`PlannerConfig.plan_rooms`): the
+        plan image the planner reads at `pose`, C = 1 to 3."""
         chans = [self.crop(pose)] + ([self.visited(walked, pose)] if walked is not None else [])
+        chans += [self.rooms(pose)] if rooms else []
         return np.stack(chans).astype(np.float32)
 
     def visited(self, walked, pose, radius: float = VISITED_RADIUS) -> np.ndarray:

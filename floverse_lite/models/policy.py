@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..geometry.typedrooms import goal_weights
 from ..sim.episode import GOAL_TYPES, Task
 from .checkpoint import load_planner, load_refiner
 from .device import resolve_device
@@ -131,7 +132,8 @@ class PlannerPolicy:
                                    dtype=torch.float32, device=dev),
             goal_xy=goal_xy, label=label, goal_image_feat=goal_image_feat, plan_feat=plan_feat,
             route=(RouteField(task.floor_plan, goal_xy) if uses_route(c.plan_view) and goal_xy is not None else None),
-            ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution)
+            ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution, getattr(task, "rooms", None),
+                                goal_weights(c.room_prior, task.category if task.goal_type == "object" else None))
                  if plan_image_view(c.plan_view) == "egocentric"
                  else None))
 
@@ -249,11 +251,12 @@ class PlannerPolicy:
 
     def _plan_inputs(self, states, poses) -> torch.Tensor | None:
         """(B, F) plan features: the task's global ones, or the egocentric crops at `poses` in one call (with
-        `plan_visited`, each with the band of the path walked up to the new pose as a second channel)."""
+        `plan_visited`, each with the band of the path walked up to the new pose as a second channel; with
+        `plan_rooms`, the goal's rooms of the task's typed rooms as the last)."""
         if states[0].ego is not None:
-            visited = self.config.plan_visited
-            crops = np.stack([st.ego.channels(p, np.stack(_then(st.walked, p[:2], WALKED)) if visited else None)
-                              for st, p in zip(states, poses)])                        # (B, C, P, P)
+            visited, rooms = self.config.plan_visited, self.config.plan_rooms
+            crops = np.stack([st.ego.channels(p, np.stack(_then(st.walked, p[:2], WALKED)) if visited else None,
+                                              rooms) for st, p in zip(states, poses)])  # (B, C, P, P)
             return self.model.encode_plan(torch.from_numpy(crops).to(self.device))
         if states[0].plan_feat is not None:
             return torch.cat([st.plan_feat for st in states])

@@ -29,6 +29,7 @@ from ..geometry.pathlength import spl_reference
 
 if TYPE_CHECKING:
     from ..geometry.floorplan import FloorPlan
+    from ..geometry.typedrooms import TypedRooms
 
 GOAL_TYPES = ("point", "object", "image")
 
@@ -43,6 +44,8 @@ class Task:
     goal_xy: np.ndarray | None = None   # (2,) world m; always for point goals; object/image only if "goal position given"
     category: str | None = None         # object goals
     goal_image: np.ndarray | None = None  # (H, W, 3) uint8, image goals
+    rooms: "TypedRooms | None" = None   # the plan's typed rooms (world frame), where the scene has them and the
+                                        # plan is the level's own (`geometry.typedrooms`); None otherwise
 
     def __post_init__(self):
         validate.check_choice("goal_type", self.goal_type, GOAL_TYPES)

@@ -32,9 +32,11 @@ import torch
 
 from .. import validate
 from ..data.collect import load_episode_npz
+from ..data.rooms import load_rooms
 from ..errors import EpisodeError
 from ..geometry.floorplan import FloorPlan
 from ..geometry.frames import to_agent_frame
+from ..geometry.typedrooms import goal_weights
 from ..models.inputs import depth_input, goal_point_input, history_input, image_input, path_input, route_input
 from ..models.labels import EMBED_DIM, LabelEmbeddings
 from ..models.planner import PlannerConfig
@@ -132,8 +134,8 @@ class PlannerSamples:
                              else None)
             pi, plan = plan_index[key]
             route = RouteField(plan, ep.goal[:2]) if uses_route(c.plan_view) else None
-            ego = (EgocentricView(plan, c.plan_size, c.ego_resolution) if plan_image_view(c.plan_view) == "egocentric"
-                   else None)
+            ego = (EgocentricView(plan, c.plan_size, c.ego_resolution, *_room_inputs(root, ep, c))
+                   if plan_image_view(c.plan_view) == "egocentric" else None)
             has_img = "goal_rgb" in a
             if has_img:
                 goal_images.append(image_input(a["goal_rgb"], S))
@@ -236,6 +238,8 @@ class PlannerSamples:
             b["plan"] = torch.from_numpy(self.global_plans[self.plan_idx[idx]]).float()[:, None] / 255.0
         elif view == "egocentric":
             b["plan"] = torch.from_numpy(self.ego[idx]).float() / 255.0                   # (B, C, P, P)
+            if c.plan_rooms:     # the goal's rooms say its category: gone where the category is masked
+                b["plan"][:, -1] *= gm[:, 1, None, None]
         return {k: v.to(device) for k, v in b.items()}
 
 
@@ -248,6 +252,20 @@ def _add_goal_and_plan(cols: dict, here, goal_xy, route, ego, config: PlannerCon
     cols["goal_point"].append(goal_point_input(goal_xy, here))
     cols["route"].append(route_input(route, here, config.route_lookahead))
     if ego is not None:
-        cols["ego"].append((ego.channels(here, walked if config.plan_visited else None) * 255).astype(np.uint8))
+        cols["ego"].append((ego.channels(here, walked if config.plan_visited else None, config.plan_rooms)
+                            * 255).astype(np.uint8))
     cols["plan"].append(plan_index)
     cols["episode"].append(episode)
+
+
+def _room_inputs(root, ep, config: PlannerConfig) -> tuple:
+    """(typed rooms, weights per room type) of episode `ep`'s level for its egocentric view: the rooms and
+    the weights of its category, where it has one (`geometry.typedrooms.goal_weights`), with `plan_rooms`,
+    else (None, None). EpisodeError when a plan_rooms planner meets a level without typed rooms."""
+    if not config.plan_rooms:
+        return None, None
+    rooms = load_rooms(root, ep.scene, ep.level)
+    if rooms is None:
+        raise EpisodeError(f"{ep.scene} level {ep.level} of {root} has no rooms_{ep.level}.json, which plan_rooms "
+                           f"needs: collect it again, or run floverse_lite.data.rooms.add_typed_rooms(dataset, scenes)")
+    return rooms, goal_weights(config.room_prior, ep.category or None)   # `batch` masks it with the category

@@ -63,13 +63,14 @@ import csv
 import math
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from .. import validate
+from ..data.rooms import dataset_room_prior
 from ..fileio import atomic_write
 from ..models.checkpoint import CheckpointError, check_config, load_checkpoint, refiner_state, save_checkpoint
 from ..models.device import to_cpu, to_device
@@ -235,6 +236,8 @@ class _Run:
             raise ValueError(f"batch size {tc.batch_size} must be divisible by the {world} processes")
         if tc.refiner_steps < 0:
             raise ValueError(f"refiner_steps must be >= 0, got {tc.refiner_steps}")
+        if config.plan_rooms and not config.room_prior:   # the prior of the training apartments' goal objects
+            config = replace(config, room_prior=dataset_room_prior(data, train_scenes(data)))
         self.config, self.tc, self.show = config, tc, progress and rank == 0
         out = Path(out)
         self.ckpt_path, self.log_path = out / "checkpoint.pt", out / "log.csv"
