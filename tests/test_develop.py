@@ -165,3 +165,42 @@ def test_the_docs_say_what_the_visited_channel_gives():
     for g in ("point", "object", "image"):
         t = pair("threediff", "threediff_6", g)
         assert t["n"] == 40 and t["only_a"] + t["only_b"] <= 6
+
+
+def test_the_docs_say_what_the_rooms_channel_gives():
+    """docs/threediff.md reads the rooms-channel rows of the recipe table in words: each claim checked against
+    the bundled records (results/development/threediff_rooms*, rooms_control*)."""
+    from floverse_lite.evaluation.development import recipe_row
+    from floverse_lite.evaluation.metrics import paired
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    dev = SAMPLES_DIR / "results" / "development"
+    names = ("threediff_6", "rooms_control", "threediff_rooms", "rooms_control_s1", "threediff_rooms_s1",
+             "rooms_control_seen", "threediff_rooms_seen")
+    rows = {n: recipe_row(dev / n)["records"] for n in names}
+
+    def pair(a, b, g):
+        t = paired([r for r in rows[a] if r["goal_type"] == g], [r for r in rows[b] if r["goal_type"] == g])
+        assert t["n"] == 120
+        return t
+
+    assert "With either seed it is above its control on object goals, significantly with seed 0 only" in page
+    seed0, seed1 = pair("rooms_control", "threediff_rooms", "object"), pair("rooms_control_s1", "threediff_rooms_s1",
+                                                                             "object")
+    assert seed0["sr_b"] > seed0["sr_a"] and seed0["p"] < 0.05
+    assert seed1["sr_b"] > seed1["sr_a"] and seed1["p"] > 0.05
+    assert "and above on image goals too, whose channel reads zeros" in page
+    for a, b in (("rooms_control", "threediff_rooms"), ("rooms_control_s1", "threediff_rooms_s1")):
+        t = pair(a, b, "image")
+        assert t["sr_b"] > t["sr_a"]
+    assert "The two controls differ from each other significantly on every goal type" in page
+    assert all(pair("rooms_control", "rooms_control_s1", g)["p"] < 0.05 for g in ("point", "object", "image"))
+    assert "seed 0's is below the bundled planner on point and object goals, significantly" in page
+    for g in ("point", "object"):
+        t = pair("threediff_6", "rooms_control", g)
+        assert t["sr_b"] < t["sr_a"] and t["p"] < 0.05
+    assert ("it is above its control on object goals and below on image and point goals, each within noise"
+            in page)
+    for g, above in (("object", True), ("image", False), ("point", False)):
+        t = pair("rooms_control_seen", "threediff_rooms_seen", g)
+        assert (t["sr_b"] > t["sr_a"]) == above and t["p"] > 0.05

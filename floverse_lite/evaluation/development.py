@@ -70,6 +70,17 @@ TRIED = [
     ("threediff_6_seen", "threediff_6 with aggregation `seen` instead of the mean (the kit's, not the paper's)",
      "threediff_6"),
     ("threediff_visited_seen", "threediff_visited with aggregation `seen` (the kit's)", "threediff_6_seen"),
+    ("rooms_control", "the recipe's last planner from scratch on threediff_visited's data (the expert's and its two "
+     "DAgger rounds; no visited channel; trained with 1 thread beside threediff_rooms), 6 episodes per apartment",
+     "threediff_6"),
+    ("threediff_rooms", "rooms_control with the kit's rooms channel: each typed room of the plan crop shaded by how "
+     "often the goal's category is found in a room of its type in the training apartments (`--set plan_rooms=true`; "
+     "object goals only)", "rooms_control"),
+    ("rooms_control_seen", "rooms_control with aggregation `seen` (the kit's)", "threediff_6_seen"),
+    ("threediff_rooms_seen", "threediff_rooms with aggregation `seen` (the kit's)", "rooms_control_seen"),
+    ("rooms_control_s1", "rooms_control with training seed 1 instead of 0 (the weights, the sample order, the "
+     "noise)", "rooms_control"),
+    ("threediff_rooms_s1", "threediff_rooms with training seed 1", "rooms_control_s1"),
     ("depth_path_dagger_walked_look1", "route sub-goal 1 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_look3", "route sub-goal 3 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_wide", "U-Net 64/128/256 instead of 32/64/128", "depth_path_dagger_walked"),
