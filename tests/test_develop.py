@@ -199,6 +199,13 @@ def test_the_docs_say_what_the_rooms_channel_gives():
     for g in ("point", "object"):
         t = pair("threediff_6", "rooms_control", g)
         assert t["sr_b"] < t["sr_a"] and t["p"] < 0.05
+    assert "emptying its prior at evaluation, so that the channel reads zeros (`_zeroed`), costs it object goals" in page
+    assert "with both seeds, significantly with seed 0" in page
+    for n, zeroed, sig in (("threediff_rooms", "threediff_rooms_zeroed", True),
+                           ("threediff_rooms_s1", "threediff_rooms_s1_zeroed", False)):
+        rows[zeroed] = recipe_row(dev / zeroed)["records"]
+        t = pair(n, zeroed, "object")
+        assert t["sr_b"] < t["sr_a"] and (t["p"] < 0.05) == sig
     assert ("it is above its control on object goals and below on image and point goals, each within noise"
             in page)
     for g, above in (("object", True), ("image", False), ("point", False)):

@@ -81,6 +81,9 @@ TRIED = [
     ("rooms_control_s1", "rooms_control with training seed 1 instead of 0 (the weights, the sample order, the "
      "noise)", "rooms_control"),
     ("threediff_rooms_s1", "threediff_rooms with training seed 1", "rooms_control_s1"),
+    ("threediff_rooms_zeroed", "threediff_rooms with its room prior emptied, so that its rooms channel reads zeros "
+     "(object goals)", "threediff_rooms"),
+    ("threediff_rooms_s1_zeroed", "threediff_rooms_s1 with its room prior emptied (object goals)", "threediff_rooms_s1"),
     ("depth_path_dagger_walked_look1", "route sub-goal 1 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_look3", "route sub-goal 3 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_wide", "U-Net 64/128/256 instead of 32/64/128", "depth_path_dagger_walked"),
