@@ -2,7 +2,7 @@
 
 `collect` writes `OUT/scenes/<scene>/rooms_<L>.json` for every level whose scene types its rooms (a
 generated apartment). For a dataset collected without them, `add_typed_rooms(dataset, scenes_dir)` writes
-them from the scene folders the dataset was collected from (`scene.json`'s rooms); nothing else changes.
+them from the scene folders the dataset comes from (`scene.json`'s rooms); nothing else changes.
 
 `dataset_room_prior(dataset, scenes)`: P(room type | category) over the goal objects (`objects_<L>.json`) of
 the given scenes, the prior a planner with `PlannerConfig.plan_rooms` reads (`geometry.typedrooms`). The
@@ -40,7 +40,7 @@ def add_typed_rooms(root, scenes_dir) -> int:
     written = 0
     for name in names:
         if not (src / name / "scene.json").is_file():
-            raise EpisodeError(f"{src / name} has no scene.json: give the scenes folder {root} was collected from")
+            raise EpisodeError(f"{src / name} has no scene.json: give the scenes folder {root} comes from")
         scene = load_scene(src / name)
         for level in range(max(1, len(scene.levels))):
             rooms = TypedRooms.from_scene(scene, level)

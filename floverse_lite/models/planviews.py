@@ -120,7 +120,7 @@ class EgocentricView:
     def rooms(self, pose) -> np.ndarray:
         """(size, size) float32, pixels as `crop(pose)`: the goal's weight of the room type under each pixel
         (`geometry.typedrooms.goal_weights`: 1 for the type the goal's category is most often found in), zeros
-        where no typed room is or when the view was made without rooms or weights."""
+        where no typed room is or when the view has no rooms or no weights."""
         if self.room_small is None:
             return np.zeros((self.size, self.size), np.float32)
         return self._warp(self.room_small, pose)
