@@ -140,3 +140,15 @@ def test_plan_rooms_is_a_channel_in_training_masked_with_the_category_and_read_i
     assert seen[0][0, 1, 8, 8] == 1.0                              # in a bedroom, looking for a bed
     assert not seen[1][0, 1].any() and not seen[2][0, 1].any()     # no rooms given; a point goal
     assert torch.equal(seen[0][0, 0], seen[1][0, 0])
+
+
+def test_the_agent_gets_the_rooms_only_with_the_level_s_own_plan():
+    from types import SimpleNamespace
+
+    from floverse_lite.evaluation.perturb import agent_rooms
+    from floverse_lite.evaluation.runner import EvalConfig
+
+    maps = SimpleNamespace(rooms=TypedRooms.from_scene(load_scene(SCENE), 0))
+    assert agent_rooms(maps, EvalConfig()) is maps.rooms
+    for moved in (dict(plan_shift=0.5), dict(plan_rotate=0.1), dict(plan_scale=1.1)):
+        assert agent_rooms(maps, EvalConfig(**moved)) is None      # the rooms would leave the plan's walls

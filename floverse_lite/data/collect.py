@@ -59,7 +59,6 @@ from ..provenance import check_manifest, clear_folder, kit_fingerprint, kit_vers
 from ..geometry.catalogue import UNSEEN_CATEGORIES
 from ..geometry.level import LevelGeometry, save_level
 from ..geometry.sceneio import load_scene
-from ..geometry.typedrooms import TypedRooms
 from ..sim.episode import GOAL_TYPES, Episode
 from ..sim.simulator import SimConfig, Simulator
 from .episodes import EpisodeConfig, LevelMaps, episode_rng, sample_episode
@@ -281,8 +280,7 @@ def collect_scene(scene_path, out_dir, split: str, cfg: CollectConfig) -> dict:
     maps = {}
     for level in range(n_levels):
         m = LevelMaps.build(scene, level, cfg.episode, seed=cfg.seed)
-        save_level(out, LevelGeometry(level, m.floor_plan, m.navmap, m.goals,   # as the `floorplan` command
-                                      TypedRooms.from_scene(scene, level)))
+        save_level(out, LevelGeometry(level, m.floor_plan, m.navmap, m.goals, m.rooms))   # as `floorplan` does
         maps[level] = m
     sim_cfg = SimConfig(width=cfg.resolution, height=cfg.resolution, segmentation=False)
     sims = {}

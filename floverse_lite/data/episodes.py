@@ -47,6 +47,7 @@ from ..geometry.level import build_level
 from ..geometry.navmap import NavMap, NavMapConfig
 from ..geometry.objectgoals import ObjectGoalSet
 from ..geometry.pathlength import geodesic_field, grid_graph  # noqa: F401 - re-exported: the episodes' geodesic
+from ..geometry.typedrooms import TypedRooms
 from ..sim.episode import GOAL_TYPES, Episode
 
 
@@ -93,6 +94,7 @@ class LevelMaps:
     plan_free: (h, w) bool planning grid at `config.plan_cell`, on `plan_frame`.
     clearance_cost: (h, w) float extra A* cost per cell for the expert margin.
     goals: object goals with viewpoints (supp. C). floor_plan: the level's floor plan (supp. A).
+    rooms: the level's typed rooms (`geometry.typedrooms.TypedRooms`), None for a mesh without room types.
     """
 
     scene_name: str
@@ -104,6 +106,7 @@ class LevelMaps:
     goals: ObjectGoalSet
     floor_plan: FloorPlan
     config: EpisodeConfig
+    rooms: TypedRooms | None = None
 
     @staticmethod
     def build(scene, level: int = 0, config: EpisodeConfig | None = None, seed: int = 0,
@@ -124,7 +127,7 @@ class LevelMaps:
         clr[:nav.frame.shape[0], :nav.frame.shape[1]] = nav.clearance
         clr = clr.reshape(free.shape[0], k, free.shape[1], k).min(axis=(1, 3))
         cost = clearance_cost(clr, nav.agent_radius, cfg.margin, cfg.margin_weight)
-        return LevelMaps(scene.name, level, nav, free, frame, cost, lv.goals, lv.floor_plan, cfg)
+        return LevelMaps(scene.name, level, nav, free, frame, cost, lv.goals, lv.floor_plan, cfg, lv.rooms)
 
     @cached_property
     def graph(self) -> csr_matrix:

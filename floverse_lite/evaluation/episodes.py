@@ -31,7 +31,6 @@ import numpy as np
 
 from ..data.episodes import Episode, EpisodeConfig, LevelMaps, episode_rng, sample_episode
 from ..errors import EpisodeError
-from ..geometry.typedrooms import TypedRooms
 from ..sim.simulator import SimConfig
 from .agent import Task
 from .protocol import ProtocolEnv
@@ -95,13 +94,11 @@ def draw_episodes(level_maps: dict[int, LevelMaps], scene_name: str, indices, ev
 
 def make_task(ep, maps: LevelMaps, floor_plan, goal_image, eval_config, rooms=None) -> Task:
     """What the agent is given for episode `ep` (see `agent`): own modality only, unless goal position given.
-    rooms: the level's typed rooms (`geometry.typedrooms.TypedRooms`), given with the plan where it is the
-    level's own (`plan_rooms`); the agent gets none when the plan is moved, turned or scaled."""
+    rooms: the typed rooms given with the plan (`perturb.agent_rooms`; for `plan_rooms`)."""
     given = ep.goal_type == "point" or eval_config.protocol.goal_position_given
-    moved = (eval_config.plan_shift, eval_config.plan_rotate, eval_config.plan_scale) != (0.0, 0.0, 1.0)
     return Task(ep.goal_type, floor_plan, ep.goal.copy() if given else None,
                 ep.category if ep.goal_type == "object" else None,
-                goal_image if ep.goal_type == "image" else None, None if moved else rooms)
+                goal_image if ep.goal_type == "image" else None, rooms)
 
 
 class SceneSetup:
@@ -167,10 +164,12 @@ class SceneSetup:
         rng: its generator; None: the evaluator's, `episode_rng(seed + 1, scene, level, k)` with k = `k`
         (default: `key`).
         """
+        from .perturb import agent_rooms
+
         env = self.env(ep.level)
         goal_image = env.sim.render(*ep.goal_view, segmentation=False).rgb if ep.goal_type == "image" else None
         task = make_task(ep, self.level_maps[ep.level], self.plan(ep.level), goal_image, self.cfg,
-                         TypedRooms.from_scene(self.scene, ep.level))
+                         agent_rooms(self.level_maps[ep.level], self.cfg))
         if rng is None:
             rng = episode_rng(self.cfg.seed + 1, self.scene.name, ep.level, key if k is None else k)
         return ReadyEpisode(key, ep, env, task, rng)

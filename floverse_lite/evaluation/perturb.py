@@ -27,6 +27,11 @@ if TYPE_CHECKING:
     from ..data.episodes import LevelMaps
 
 
+def plan_moved(shift: float, rotate: float, scale: float) -> bool:
+    """Whether these settings move the plan against the scene (anything but 0 m, 0 rad, scale 1)."""
+    return not (shift == 0 and rotate == 0 and scale == 1)
+
+
 def transform_plan(floor_plan: FloorPlan, shift: float = 0.0, rotate: float = 0.0, scale: float = 1.0) -> FloorPlan:
     """A copy of `floor_plan` whose walls are moved by x -> c + scale * R(rotate) (x - c) + (shift, 0), world metres.
 
@@ -34,7 +39,7 @@ def transform_plan(floor_plan: FloorPlan, shift: float = 0.0, rotate: float = 0.
     """
     if scale <= 0:
         raise ValueError(f"plan scale must be > 0, got {scale}")
-    if shift == 0 and rotate == 0 and scale == 1:
+    if not plan_moved(shift, rotate, scale):
         return replace(floor_plan, image=floor_plan.image.copy())
     H, W = floor_plan.image.shape
     rc = np.stack(np.mgrid[0:H, 0:W], axis=-1).reshape(-1, 2) + 0.5             # (H*W, 2) pixel centres
@@ -56,3 +61,11 @@ def agent_plan(scene, maps: LevelMaps, eval_config) -> FloorPlan:
     if eval_config.plan == "paper":
         plan = build_floor_plan(scene, maps.level, FloorPlanConfig.paper(maps.floor_plan.resolution))
     return transform_plan(plan, eval_config.plan_shift, eval_config.plan_rotate, eval_config.plan_scale)
+
+
+def agent_rooms(maps: LevelMaps, eval_config):
+    """The typed rooms the agent gets with its plan (`geometry.typedrooms.TypedRooms`, for `plan_rooms`): the
+    level's, or None when the level has none or `eval_config` moves, turns or scales the plan (its rooms would
+    no longer lie on its walls)."""
+    moved = plan_moved(eval_config.plan_shift, eval_config.plan_rotate, eval_config.plan_scale)
+    return None if moved else maps.rooms

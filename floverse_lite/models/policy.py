@@ -132,7 +132,7 @@ class PlannerPolicy:
                                    dtype=torch.float32, device=dev),
             goal_xy=goal_xy, label=label, goal_image_feat=goal_image_feat, plan_feat=plan_feat,
             route=(RouteField(task.floor_plan, goal_xy) if uses_route(c.plan_view) and goal_xy is not None else None),
-            ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution, getattr(task, "rooms", None),
+            ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution, task.rooms,
                                 goal_weights(c.room_prior, task.category if task.goal_type == "object" else None))
                  if plan_image_view(c.plan_view) == "egocentric"
                  else None))
