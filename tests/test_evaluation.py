@@ -286,6 +286,30 @@ def test_paired_comparison_on_shared_episodes():
     assert "| A | B | 10 | 80.0 | 20.0 | 6 | 0 | 0.03 |" in md
 
 
+def test_across_runs_tests_the_seeds_gains_and_pools_the_episodes():
+    """across_runs: each seed's gain on its own shared episodes, a t-test over the seeds (k - 1 degrees of
+    freedom), and the discordant episodes summed for the pooled McNemar test."""
+    from floverse_lite.evaluation.metrics import across_runs
+
+    def recs(wins, n=10):
+        return [{"episode_id": f"e{i}", "success": i in wins} for i in range(n)]
+
+    pairs = [(recs({0}), recs({0, 1, 2, 3})), (recs({0, 1}), recs({0, 1, 2, 3, 4})),
+             (recs({5}), recs({5, 6}))]          # gains 0.3, 0.3, 0.1: a t of 0.233 / (0.1155 / sqrt 3)
+    r = across_runs(pairs)
+    assert r["k"] == 3 and r["gains"] == pytest.approx([0.3, 0.3, 0.1])
+    assert r["mean"] == pytest.approx(0.7 / 3) and r["sd"] == pytest.approx(0.11547, abs=1e-5)
+    assert r["p"] == pytest.approx(0.0722, abs=1e-3)          # t = 3.5, 2 degrees of freedom
+    assert (r["only_a"], r["only_b"]) == (0, 7) and r["p_pooled"] == pytest.approx(2 / 2 ** 7)
+    flipped = across_runs([(b, a) for a, b in pairs])
+    assert flipped["mean"] == pytest.approx(-r["mean"]) and flipped["p"] == pytest.approx(r["p"])
+    mixed = across_runs([pairs[0], (recs({0, 1, 2, 3}), recs({0}))])   # +0.3 and -0.3: no gain
+    assert mixed["mean"] == pytest.approx(0.0) and mixed["p"] == pytest.approx(1.0)
+    assert across_runs(pairs[:1])["p"] == 1.0 and across_runs(pairs[:2])["p"] == 0.0   # k 1; equal gains
+    with pytest.raises(ValueError, match="at least one pair"):
+        across_runs([])
+
+
 def test_sweep_tables_read_each_point_and_pair_on_its_episodes(tmp_path):
     """sweep_tables: one row per point (unperturbed first, sweeps in SWEEPS order), gzipped bundled records
     read like plain ones, and the learned agent paired with the reference on each point's own episodes."""

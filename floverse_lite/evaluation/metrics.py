@@ -51,6 +51,12 @@ Two agents are compared on the episodes both ran (`paired`): SR on those, the
 episodes only one of them solved, and the exact McNemar test on those
 discordant episodes (a two-sided binomial test with p = 1/2): with 60-200
 episodes an SR gap of 5-10 points is often noise, and this says how often.
+
+That test knows only the episodes' noise: it asks whether *this* trained
+planner beats *that* one. Two training runs of one recipe that differ only in
+their seed can differ as much as two recipes do, so a recipe is compared with
+another over several seeds (`across_runs`): the gain of each pair of runs, and
+a one-sample t-test of their mean against 0 with the seeds as the unit.
 """
 from __future__ import annotations
 
@@ -167,3 +173,34 @@ def paired(a: list[dict], b: list[dict]) -> dict:
     p = min(1.0, 2 * sum(math.comb(d, i) for i in range(k + 1)) / 2 ** d) if d else 1.0
     return {"n": n, "sr_a": sum(sa[e] for e in common) / n if n else 0.0,
             "sr_b": sum(sb[e] for e in common) / n if n else 0.0, "only_a": only_a, "only_b": only_b, "p": p}
+
+
+def across_runs(pairs) -> dict:
+    """Recipe b against recipe a over k training seeds: `pairs` is [(records_a, records_b), ...], one pair of
+    runs per seed, each pair compared on the episodes both ran (`paired`).
+
+    Returns {k, gains (sr_b - sr_a of each pair, fractions, in the order given), mean, sd (the sample SD of
+    the gains; 0.0 for k = 1), p (two-sided one-sample t-test of the gains' mean against 0 with k - 1 degrees
+    of freedom: the runs' noise as well as the episodes'; 1.0 for k < 2, and 0.0 or 1.0 where every gain is
+    the same), only_a, only_b (the discordant episodes summed over the pairs), p_pooled (the exact McNemar
+    test on those sums: the episodes' noise only)}.
+    """
+    from scipy.stats import t as student_t
+
+    tests = [paired(a, b) for a, b in pairs]
+    if not tests:
+        raise ValueError("across_runs needs at least one pair of runs")
+    gains = [t["sr_b"] - t["sr_a"] for t in tests]
+    k, mean = len(gains), float(np.mean(gains))
+    sd = float(np.std(gains, ddof=1)) if k > 1 else 0.0
+    if k < 2:
+        p = 1.0
+    elif sd < 1e-12:
+        p = 0.0 if abs(mean) > 1e-12 else 1.0
+    else:
+        p = float(2 * student_t.sf(abs(mean) / (sd / math.sqrt(k)), k - 1))
+    only_a, only_b = sum(t["only_a"] for t in tests), sum(t["only_b"] for t in tests)
+    d, m = only_a + only_b, min(only_a, only_b)
+    pooled = min(1.0, 2 * sum(math.comb(d, i) for i in range(m + 1)) / 2 ** d) if d else 1.0
+    return {"k": k, "gains": gains, "mean": mean, "sd": sd, "p": p, "only_a": only_a, "only_b": only_b,
+            "p_pooled": pooled}
