@@ -71,6 +71,8 @@ def test_reproduce_graph_is_the_one_recorded_before_it_was_data(graph, tmp_path)
         return str(s).replace(str(out), "OUT").replace(str(REPO), "ROOT")
 
     want = recorded[graph]
+    # the refiner stage joined the full run after the recording (test_the_refiner_stage_trains_behind_threediff)
+    jobs = [j for j in jobs if j.stage != "refiner"]
     assert [j.name for j in jobs] == [w["name"] for w in want]
     for j, w in zip(jobs, want):
         assert (j.stage, list(j.after), j.cores, j.before is not None, j.argv[3]) == \
@@ -80,8 +82,10 @@ def test_reproduce_graph_is_the_one_recorded_before_it_was_data(graph, tmp_path)
             proto, base = got["config"]["protocol"], ProtocolConfig().to_json()
             for k in set(proto) - set(w["settings"]["config"]["protocol"]):
                 assert proto.pop(k) == base[k], (j.name, k)
-            # the sampling is the kit's default (recorded at the paper's 30 samples, the default then)
-            assert proto["n_samples"] == base["n_samples"], j.name
+            # the full run's learned rows sample the paper's 30 (ReproduceConfig.samples); the quick run and the
+            # classical agents, which sample nothing, the kit's default (recorded at the default of the time)
+            learned = graph == "full" and got["agent"].endswith(".pt")
+            assert proto["n_samples"] == (ReproduceConfig().samples if learned else base["n_samples"]), j.name
             proto["n_samples"] = w["settings"]["config"]["protocol"]["n_samples"]
         if w["command"] == "train":            # training fields added after the recording: at their defaults
             fresh = asdict(TrainConfig())
@@ -89,6 +93,53 @@ def test_reproduce_graph_is_the_one_recorded_before_it_was_data(graph, tmp_path)
                 assert got["train"].pop(k) == fresh[k], (j.name, k)
         assert {k: got[k] for k in w["settings"]} == w["settings"], j.name
         assert set(got) == set(w["settings"]) or w["command"] not in ("train", "evaluate"), j.name
+
+
+def test_the_refiner_stage_trains_behind_threediff_and_evaluates_it_refined(tmp_path):
+    """The refiner stage: a DAgger round of ThreeDiff's own states at the paper's 30 samples, train-refiner behind
+    the frozen ThreeDiff on rounds 1-3, then ThreeDiff with the kept snapshot inside on ThreeDiff's episodes; the
+    planner file its evaluations read is written by the job's `before`, from the two checkpoints."""
+    import shutil
+
+    from floverse_lite.evaluation.variants import FRAME
+    from floverse_lite.experiments import reproduction as rp
+    from floverse_lite.models.checkpoint import load
+    from floverse_lite.samples import THREEDIFF_CHECKPOINT, THREEDIFF_REFINER_CHECKPOINT
+
+    out = tmp_path / "OUT"
+    jobs = full_jobs(ReproduceConfig(samples=30), out)
+    names = [j.name for j in jobs]
+    stage = [j for j in jobs if j.stage == "refiner"]
+    assert [j.name for j in stage] == ["dagger/3/0", "dagger/3/1", f"train/{FRAME}",
+                                       *(f"eval/{g}/{FRAME}" for g in ("point", "image", "object"))]
+    assert names.index("dagger/3/0") == names.index("eval/object/threediff-seen") + 1   # next after ThreeDiff's rows
+    by = {j.name: j for j in stage}
+    d = _parse(by["dagger/3/1"].argv)
+    assert (d.command, d.round, d.per_episode, d.samples, d.shard) == ("dagger", 3, 12, 30, (1, 2))
+    assert Path(d.checkpoint) == out / "checkpoints" / "threediff" / "checkpoint.pt"
+    t = _parse(by[f"train/{FRAME}"].argv)
+    assert (t.command, t.planner, t.dagger, t.steps, t.snapshot_every, t.sdf, t.coarse) == \
+        ("train-refiner", d.checkpoint, 3, 6000, 1500, "frame", "sample")
+    assert by[f"train/{FRAME}"].after == ("dagger/3/0", "dagger/3/1")
+    ev = by[f"eval/image/{FRAME}"]
+    e = _parse(ev.argv)
+    assert Path(e.agent) == out / "checkpoints" / FRAME / "planner.pt" and not e.no_refiner
+    assert config_from_args(e).protocol.n_samples == 30 and config_from_args(e).episodes_per_scene == 5
+    assert _parse(by["dagger/3/0"].argv).samples == _parse([j for j in jobs if j.name == "dagger/1/0"][0].argv).samples
+    # the kept snapshot, put beside ThreeDiff's checkpoint where the jobs leave them: the file holds both
+    ck = out / "checkpoints"
+    (ck / "threediff").mkdir(parents=True)
+    (ck / FRAME).mkdir()
+    shutil.copy(THREEDIFF_CHECKPOINT, ck / "threediff" / "checkpoint.pt")
+    with pytest.raises(Exception, match="refiner_4500"):
+        ev.before()                                       # the snapshot is not there yet: nothing written
+    assert not (ck / FRAME / "planner.pt").exists()
+    shutil.copy(THREEDIFF_REFINER_CHECKPOINT, ck / FRAME / f"refiner_{rp.REFINER_SNAPSHOT}.pt")
+    ev.before()
+    state = load(ck / FRAME / "planner.pt")
+    assert isinstance(state.get("refiner"), dict) and state["config"] == load(THREEDIFF_CHECKPOINT)["config"]
+    with pytest.raises(ValueError, match="samples"):
+        ReproduceConfig(samples=0)
 
 
 def _train_round_trip(run: TrainRun) -> TrainRun:
@@ -150,7 +201,7 @@ def test_every_variant_builds_its_jobs_and_a_bad_variant_is_refused(tmp_path):
     for row in ROWS.values():         # a row under other evaluation settings: its jobs run its variant with them
         assert row.name in EXTRA_ROWS and row.variant in VARIANTS
     seen = _parse(jobs["eval/object/threediff_wo_f-seen"].argv)
-    assert config_from_args(seen).protocol == ProtocolConfig(aggregation="seen")
+    assert config_from_args(seen).protocol == ProtocolConfig(aggregation="seen", n_samples=30)   # the paper's
     assert seen.agent == str(tmp_path / "checkpoints" / "threediff_wo_f" / "checkpoint.pt")
     with pytest.raises(ValueError, match=r"\['aggregate'\] are not ProtocolConfig fields"):
         Row("x-seen", "threediff", {"aggregate": "seen"})

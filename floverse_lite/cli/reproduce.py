@@ -44,6 +44,9 @@ def register(sub) -> None:
                    help="planner steps per training run (full run; default %(default)s)")
     p.add_argument("--refiner-steps", type=int, default=SIZE.refiner_steps,
                    help="joint planner + refiner steps (§5.3, the paper's Table 7; default %(default)s)")
+    p.add_argument("--samples", type=int, default=SIZE.samples,
+                   help="trajectories sampled per inference by the learned rows and the DAgger rounds "
+                        "(ProtocolConfig.n_samples of each job; full run; default %(default)s, the paper's)")
     add_workers(p, "jobs at a time, one core each", default=SIZE.workers)
     add_device(p)
     p.add_argument("--tables-only", action="store_true",

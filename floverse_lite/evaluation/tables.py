@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 
 from .metrics import DIFFICULTY_BINS, paired, summarize_by
-from .variants import EXTRA_ROWS, JOINT, NO_REFINER, title
+from .variants import EXTRA_ROWS, FRAME, JOINT, NO_REFINER, title
 
 GOALS = (("point", "PointNav"), ("image", "ImageNav"), ("object", "ObjectNav"))
 BASELINE_ROWS = (("straight", "Straight line to the goal"), ("astar-plan", "A* on the floor plan"),
@@ -51,6 +51,7 @@ PAPER = {
                "ThreeDiff": {"point": (42.0, 36.4), "image": (28.9, 22.4), "object": (28.6, 22.3)}},
 }
 PAPER["table7"][EXTRA_ROWS[JOINT]] = PAPER["table7"]["ThreeDiff"]
+PAPER["table7"][EXTRA_ROWS[FRAME]] = PAPER["table7"]["ThreeDiff"]
 T5_GOALS = (("image", "ImageNav"), ("object", "ObjectNav"))       # the paper's Tables 5 and 6 columns
 T5_LEARNED = ("ThreeDiff w/o F", "ThreeDiff", "ThreeDiff, seen-obstacle check")   # Table 5's learned rows
 TITLES = {"table2": "Table 2: the floor plan (ThreeDiff vs w/o F)",
@@ -226,6 +227,8 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
         # the second recipe's ThreeDiff has no refiner: Table 7 is it against itself + the joint stage (§5.3)
         no_ref = [(n, s) for n, s in no_ref if n != "w/o refiner"]
         table7 = [("w/o refiner", learned.get("ThreeDiff")), (title(JOINT), rows[JOINT])]
+    if rows.get(FRAME):      # the paper's refiner trained behind the frozen ThreeDiff (reproduce's refiner stage)
+        table7 = [*table7, (title(FRAME), rows[FRAME])]
     parts = {"table2": results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]),
              "table3": results_table("table3", [(n, learned.get(n)) for n in
                                                 ("Point-only", "Image-only", "Object-only", "ThreeDiff")]),

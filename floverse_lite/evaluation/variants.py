@@ -28,6 +28,8 @@ from ..train.trainer import TrainConfig
 ALL_GOALS = ("point", "image", "object")
 NO_REFINER = "-no-refiner"          # label suffix of a planner evaluated without its refiner
 JOINT = "threediff_joint_refiner"   # ThreeDiff continued with the joint planner + refiner stage (§5.3, Table 7)
+FRAME = "threediff_frame_refiner"   # ThreeDiff with the paper's refiner (§5.2) trained behind it, frozen, on its
+                                   # own plans (`train.own_plans`; Table 7)
 SIZES = ("lite", "paper")           # the PlannerConfig presets (`PlannerConfig.named`)
 
 
@@ -135,6 +137,7 @@ ROWS = {r.name: r for r in (
 # row names of evaluation folders that are not trained variants (README, "Evaluation")
 EXTRA_ROWS = {"threediff-safest": "ThreeDiff, safest sample", "threediff-sample": "ThreeDiff, one sample",
               "threediff_joint_refiner": "ThreeDiff, joint refiner (§5.3)",
+              "threediff_frame_refiner": "ThreeDiff, refiner trained behind the frozen planner (§5.2)",
               "threediff_recovery": "ThreeDiff, recovery samples",
               "threediff_round1": "ThreeDiff, one DAgger round",
               "threediff-seen": "ThreeDiff, seen-obstacle check",

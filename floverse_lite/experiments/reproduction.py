@@ -11,9 +11,13 @@
 4. variants: every planner variant (`variants.VARIANTS`) trained with the recipe on the expert's samples and
              both DAgger rounds, and ThreeDiff continued with `refiner_steps` joint planner + refiner steps
              (§5.3, the paper's Table 7);
+   refiner:  the paper's refiner (§5.2) trained behind the frozen ThreeDiff on its own plans (a DAgger round
+             of its states, then `train-refiner --planner`: the REFINER_* recipe of the bundled refiner), and
+             ThreeDiff with it inside on ThreeDiff's episodes (`variants.FRAME`, the paper's Table 7);
 5. evaluate: the classical agents on PointNav and every variant on its goal types in the eval scenes
              (ThreeDiff's rows, mean and seen check, at `episodes` per goal type, the others at
-             `episodes_other`, on ThreeDiff's episodes);
+             `episodes_other`, on ThreeDiff's episodes; every learned row samples `samples` trajectories
+             per inference, the paper's 30);
 6. sweeps:   the robustness sweeps (SWEEP_VALUES) of the A* agents and ThreeDiff in the first SWEEP_SCENES
              eval apartments;
 7. table5:   the paper's Table 5: the explorer, A* trusting depth and the A* oracle told the goal on object and
@@ -48,6 +52,13 @@ DAGGER_EPISODES = 3                    # expert episodes per train apartment eac
 SEQUENCES_PER_SCENE = 2                # Table 6: sequences per eval apartment, of SEQUENCE_GOALS goals each
 TABLE5_AGENTS = ("explorer", "astar-plan-depth-trust", "astar-oracle-goal")   # Table 5's classical rows
 TABLE6_AGENTS = ("threediff", "threediff" + SEEN, "threediff_wo_f", "explorer", "astar-plan-depth-trust")
+# the paper's refiner (§5.2) behind the frozen ThreeDiff, the recipe of data_samples/checkpoints/threediff_refiner.pt
+# (`train.own_plans`): a DAgger round of ThreeDiff's own states (REFINER_PER_EPISODE labelled per episode, half of
+# them right after a collision), then a REFINER_SCHEDULE-step schedule on the plans ThreeDiff draws at the expert's
+# states and those of DAgger rounds 1 to REFINER_ROUND, whose REFINER_SNAPSHOT-step snapshot is the refiner (the step
+# of the highest mean SR on the development apartments, measured once for the bundled refiner)
+REFINER_ROUND, REFINER_PER_EPISODE = 3, 12
+REFINER_SCHEDULE, REFINER_SNAPSHOT, REFINER_SNAPSHOT_EVERY = 6000, 4500, 1500
 
 
 @dataclass(frozen=True)
@@ -61,6 +72,8 @@ class ReproduceConfig:
     episodes_other: int = 100          # episodes per goal type of every other row
     train_steps: int = 2500            # planner steps per training run
     refiner_steps: int = 300           # joint planner + refiner steps (§5.3, the paper's Table 7)
+    samples: int = 30                  # trajectories sampled per inference by the learned rows and the DAgger
+                                       # rounds: the paper's 30 (the kit's default elsewhere is 16)
     workers: int = 2                   # jobs at a time, one core each
     device: str = "auto"               # where the training, DAgger and learned evaluation jobs run their networks
                                        # (`models.device`: auto, cpu, cuda); the records do not depend on it
@@ -97,18 +110,54 @@ def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
     jobs += _evaluations(rc, sc / "eval", ck, out)
     jobs += _sweep_jobs(ck / "threediff" / "checkpoint.pt", _subset(sc / "eval", sc / "sweep", SWEEP_SCENES),
                         out, 5, SWEEP_VALUES, after=("scenes/eval",), learned_after=("train/threediff",),
-                        device=rc.device)
+                        device=rc.device, samples=rc.samples)
     per = math.ceil(rc.episodes / rc.eval_scenes)
     jobs += _table5_jobs(sc / "eval", out, per, ("scenes/eval",))
     jobs += _table6_jobs({n: ck / n / "checkpoint.pt" for n in ("threediff", "threediff_wo_f")}, sc / "eval", out,
-                         SEQUENCES_PER_SCENE, after=None, device=rc.device)
+                         SEQUENCES_PER_SCENE, after=None, device=rc.device, samples=rc.samples)
     # ThreeDiff's own evaluations right after its training, before the other variants': the headline rows come
-    # first, and a run stopped part way has them
+    # first, and a run stopped part way has them; the refiner's chain (the longest after it) is preferred next
     head = [j for j in jobs
             if j.name.startswith("eval/") and j.name.split("/")[-1] in ("threediff", "threediff" + SEEN)]
     rest = [j for j in jobs if j not in head]
     k = [j.name for j in rest].index("train/threediff") + 1
-    return rest[:k] + head + rest[k:]
+    return rest[:k] + head + _refiner_jobs(rc, sc, ds, ck, out) + rest[k:]
+
+
+def _refiner_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path, out: Path) -> list[Job]:
+    """The paper's refiner trained behind the frozen ThreeDiff (the REFINER_* recipe) and ThreeDiff evaluated with
+    it inside (`variants.FRAME`, Table 7) on ThreeDiff's episodes. The planner file it is evaluated as,
+    ck/FRAME/planner.pt (`models.checkpoint.with_refiner`), is written right before its evaluations."""
+    from ..evaluation.variants import FRAME, goal_types
+    from .commands import command_argv, evaluate_argv
+
+    shards, planner, folder = max(1, rc.workers), ck / "threediff" / "checkpoint.pt", ck / FRAME
+    on = {} if rc.device == "auto" else {"device": rc.device}
+    rounds = [Job(f"dagger/{REFINER_ROUND}/{i}", command_argv(
+        "dagger", data=ds, scenes=sc / "train", checkpoint=planner, round=REFINER_ROUND,
+        episodes_per_scene=DAGGER_EPISODES, per_episode=REFINER_PER_EPISODE, n_samples=rc.samples,
+        shard=f"{i}/{shards}", **on), "refiner", after=("train/threediff",)) for i in range(shards)]
+    train = Job(f"train/{FRAME}", command_argv("train-refiner", data=ds, out=folder, planner=planner,
+                                               dagger=REFINER_ROUND, steps=REFINER_SCHEDULE,
+                                               snapshot_every=REFINER_SNAPSHOT_EVERY, threads=1),
+                "refiner", after=tuple(j.name for j in rounds))
+    per = math.ceil(rc.episodes / rc.eval_scenes)
+    evals = [Job(f"eval/{g}/{FRAME}", evaluate_argv(eval_run(
+        folder / "planner.pt", sc / "eval", out / "eval" / g / FRAME, g, per, FRAME, device=rc.device,
+        samples=rc.samples)), "refiner", after=(train.name,), before=lambda: refined_planner(planner, folder))
+        for g in goal_types(FRAME)]
+    return [*rounds, train, *evals]
+
+
+def refined_planner(planner, folder) -> Path:
+    """folder/planner.pt, written once: the planner checkpoint `planner` with folder's REFINER_SNAPSHOT-step
+    refiner snapshot inside (what reproduce evaluates as `variants.FRAME`)."""
+    from ..models.checkpoint import with_refiner
+
+    folder = Path(folder)
+    if not (folder / "planner.pt").is_file():
+        with_refiner(planner, folder / f"refiner_{REFINER_SNAPSHOT}.pt", folder / "planner.pt")
+    return folder / "planner.pt"
 
 
 def _train_job(variant, rc: ReproduceConfig, ds: Path, ck: Path, after: tuple, stage: str = "variants",
@@ -137,7 +186,8 @@ def _chain_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path) -> list[Job]:
         # one round in `shards` processes over disjoint train scenes: the files one process makes (`dagger --shard`)
         return [Job(f"dagger/{k}/{i}", command_argv("dagger", data=ds, scenes=sc / "train",
                                                     checkpoint=ck / planner / "checkpoint.pt", round=k,
-                                                    episodes_per_scene=DAGGER_EPISODES, shard=f"{i}/{shards}", **on),
+                                                    episodes_per_scene=DAGGER_EPISODES, n_samples=rc.samples,
+                                                    shard=f"{i}/{shards}", **on),
                     "chain", after=(f"train/{planner}",)) for i in range(shards)]
 
     rounds1 = tuple(f"dagger/1/{i}" for i in range(shards))
@@ -159,7 +209,7 @@ def _evaluations(rc: ReproduceConfig, scenes: Path, ck: Path, out: Path) -> list
     learned += [(n, s, per, every) for n in [*VARIANTS, JOINT] if n != "threediff"
                 for s in ((SEEN,) if n == "threediff_wo_f" else ()) + ("",)]
     return _eval_jobs(learned, {n: ck / n / "checkpoint.pt" for n in [*VARIANTS, JOINT]}, scenes, out, per,
-                      device=rc.device)
+                      device=rc.device, samples=rc.samples)
 
 
 def quick_jobs(out, device: str = "auto") -> list[Job]:
@@ -185,23 +235,25 @@ def quick_jobs(out, device: str = "auto") -> list[Job]:
 
 
 def eval_run(agent, scenes: Path, folder: Path, goal: str, per_scene: int, label: str = "",
-             shard: tuple = (0, 1), sweep: tuple | None = None, device: str = "auto"):
+             shard: tuple = (0, 1), sweep: tuple | None = None, device: str = "auto", samples: int | None = None):
     """The `EvalRun` of one of reproduce's evaluations: `agent` on goal type `goal`, `per_scene` episodes per
     apartment, one process, LEARNED_BATCH episodes in lock-step, with the evaluation settings of row `label`
-    (`variants.ROWS`; the defaults for any other); device: where a learned agent runs (`ReproduceConfig.device`)."""
+    (`variants.ROWS`; the defaults for any other); device: where a learned agent runs (`ReproduceConfig.device`);
+    samples: trajectories per inference (`ReproduceConfig.samples`; None: ProtocolConfig's default)."""
     from ..evaluation.protocol import ProtocolConfig
     from ..evaluation.runner import EvalConfig
     from ..evaluation.variants import ROWS
     from .commands import EvalRun
 
+    more = {} if samples is None else {"n_samples": samples}
     config = EvalConfig(goal_types=(goal,), episodes_per_scene=per_scene,
-                        protocol=ProtocolConfig(**ROWS[label].protocol) if label in ROWS else ProtocolConfig())
+                        protocol=ProtocolConfig(**{**(ROWS[label].protocol if label in ROWS else {}), **more}))
     return EvalRun(str(agent), str(scenes), str(folder), config, sweep=sweep, workers=1, batch=LEARNED_BATCH,
                    shard=shard, device=device)
 
 
 def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scene: int, after=None,
-               quick: bool = False, device: str = "auto") -> list[Job]:
+               quick: bool = False, device: str = "auto", samples: int | None = None) -> list[Job]:
     """Evaluation jobs: (variant, label suffix, episodes per apartment, every N-th apartment) for each learned row
     on its goal types, then the classical agents on PointNav. A learned job waits for its variant's training
     (unless `after`)."""
@@ -214,7 +266,7 @@ def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scen
         label = name + suffix
         for goal in goal_types(label, quick=quick):
             run = eval_run(ckpts[name], scenes, out / "eval" / goal / label, goal, per_scene, label,
-                           shard=(0, every), device=device)
+                           shard=(0, every), device=device, samples=samples)
             jobs.append(Job(f"eval/{goal}/{label}", evaluate_argv(run), "evaluate",
                             after=(f"train/{name}",) if after is None else after))
     for agent, _ in BASELINE_ROWS:
@@ -225,7 +277,7 @@ def _eval_jobs(learned, ckpts: dict, scenes: Path, out: Path, classical_per_scen
 
 
 def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values: dict, after: tuple,
-                learned_after: tuple, device: str = "auto") -> list[Job]:
+                learned_after: tuple, device: str = "auto", samples: int | None = None) -> list[Job]:
     """Sweep jobs: the unperturbed run (zero/0) and each value of values["classical"] for the A* agents and of
     values["learned"] for ThreeDiff (mean and seen); the A* jobs wait for `after`, ThreeDiff's also for
     `learned_after`."""
@@ -240,7 +292,8 @@ def _sweep_jobs(threediff: Path, scenes: Path, out: Path, per_scene: int, values
         points = [("zero", 0, None)] + [(s, v, (s, v)) for s, vs in values[kind].items() for v in vs]
         for sweep, v, point in points:
             run = eval_run(agent, scenes, out / "sweeps" / label / sweep / f"{v:g}", "point", per_scene, label,
-                           sweep=point, device=device if kind == "learned" else "auto")
+                           sweep=point, device=device if kind == "learned" else "auto",
+                           samples=samples if kind == "learned" else None)
             jobs.append(Job(f"sweep/{label}/{sweep}/{v:g}", evaluate_argv(run), "sweeps", after=wait))
     return jobs
 
@@ -264,7 +317,7 @@ def _table5_jobs(scenes: Path, out: Path, per_scene: int, after: tuple) -> list[
 
 
 def _table6_jobs(ckpts: dict, scenes: Path, out: Path, per_scene: int, after, device: str = "auto",
-                 quick: bool = False) -> list[Job]:
+                 quick: bool = False, samples: int | None = None) -> list[Job]:
     """Table 6's sequence runs (TABLE6_AGENTS) into out/sequences/<label>/: `per_scene` sequences of
     SEQUENCE_GOALS goals (point, object, image in turn) per apartment. A learned job waits for its variant's
     training (unless `after`), a classical one for the eval scenes."""
@@ -277,7 +330,7 @@ def _table6_jobs(ckpts: dict, scenes: Path, out: Path, per_scene: int, after, de
         learned = name in ckpts
         agent = ckpts[name] if learned else label
         run = eval_run(agent, scenes, out / "sequences" / label, "point", per_scene, label,
-                       device=device if learned else "auto")
+                       device=device if learned else "auto", samples=samples if learned else None)
         config = replace(run.config, goal_types=("point", "object", "image"), sequence=2 if quick else SEQUENCE_GOALS)
         run = replace(run, config=config)
         wait = (f"train/{name}",) if learned else ("scenes/eval",)
