@@ -140,6 +140,34 @@ def test_the_refiner_stage_trains_behind_threediff_and_evaluates_it_refined(tmp_
     assert isinstance(state.get("refiner"), dict) and state["config"] == load(THREEDIFF_CHECKPOINT)["config"]
     with pytest.raises(ValueError, match="samples"):
         ReproduceConfig(samples=0)
+    # the quick run evaluates the bundled ThreeDiff with the bundled refiner inside as the same row
+    quick = [j for j in quick_jobs(tmp_path / "Q") if j.stage == "refiner"]
+    assert [j.name for j in quick] == [f"eval/point/{FRAME}"]
+    quick[0].before()
+    assert isinstance(load(tmp_path / "Q" / "checkpoints" / FRAME / "planner.pt").get("refiner"), dict)
+
+
+def test_table7_shows_the_refiner_trained_behind_the_frozen_planner(tmp_path):
+    """paper_tables: with a `threediff_frame_refiner` folder beside ThreeDiff's, Table 7 gains its row (here the
+    bundled refiner's run on the evaluation apartments)."""
+    from floverse_lite.evaluation.metrics import summarize
+    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.evaluation.tables import paper_tables, rows_from_folder
+    from floverse_lite.evaluation.variants import FRAME, title
+
+    res = SAMPLES_DIR / "results"
+    for g in ("point", "object", "image"):
+        (tmp_path / g).mkdir()
+        (tmp_path / g / "threediff").symlink_to(res / "bundled_fp16" / "eval" / g / "threediff")
+        (tmp_path / g / FRAME).symlink_to(res / "refiner" / "eval" / g / "frame_6000")
+    table7 = paper_tables(rows_from_folder(tmp_path))["table7"]
+    line = next(x for x in table7.splitlines() if x.startswith(f"| {title(FRAME)} |"))
+    sr = summarize(folder_records(res / "refiner" / "eval" / "point" / "frame_6000"))["sr"]
+    assert line.split("|")[2].strip().startswith(f"{100 * sr:.1f} [")
+    plain = summarize(folder_records(res / "bundled_fp16" / "eval" / "point" / "threediff"))["sr"]
+    alone = next(x for x in table7.splitlines() if x.startswith("| w/o refiner |"))   # ThreeDiff, trained without one
+    assert alone.split("|")[2].strip().startswith(f"{100 * plain:.1f} [")
+    assert not any(x.startswith("| ThreeDiff |") for x in table7.splitlines())
 
 
 def _train_round_trip(run: TrainRun) -> TrainRun:

@@ -223,12 +223,12 @@ def paper_tables(rows: dict, names: list[str] | None = None, eval_dir=None) -> d
               for n in names if n == "threediff" or rows.get(n + NO_REFINER)]
     table7 = no_ref + [("ThreeDiff", learned.get("ThreeDiff"))]
     searched = [(t, rows.get(a)) for a, t in SEARCH_ROWS]
-    if rows.get(JOINT) and not rows.get("threediff" + NO_REFINER):
+    refined = [(title(n), rows[n]) for n in (JOINT, FRAME) if rows.get(n)]
+    if refined and not rows.get("threediff" + NO_REFINER):
         # the second recipe's ThreeDiff has no refiner: Table 7 is it against itself + the joint stage (§5.3)
+        # and + the paper's refiner trained behind it, frozen (reproduce's refiner stage)
         no_ref = [(n, s) for n, s in no_ref if n != "w/o refiner"]
-        table7 = [("w/o refiner", learned.get("ThreeDiff")), (title(JOINT), rows[JOINT])]
-    if rows.get(FRAME):      # the paper's refiner trained behind the frozen ThreeDiff (reproduce's refiner stage)
-        table7 = [*table7, (title(FRAME), rows[FRAME])]
+        table7 = [("w/o refiner", learned.get("ThreeDiff")), *refined]
     parts = {"table2": results_table("table2", [(n, learned.get(n)) for n in ("ThreeDiff w/o F", "ThreeDiff")]),
              "table3": results_table("table3", [(n, learned.get(n)) for n in
                                                 ("Point-only", "Image-only", "Object-only", "ThreeDiff")]),

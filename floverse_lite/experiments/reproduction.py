@@ -149,6 +149,16 @@ def _refiner_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path, out: Path) 
     return [*rounds, train, *evals]
 
 
+def _bundled_refined(folder: Path) -> None:
+    """folder/planner.pt: the bundled ThreeDiff with the bundled refiner inside (the quick run's refiner row)."""
+    from ..models.checkpoint import with_refiner
+    from ..samples import THREEDIFF_CHECKPOINT, THREEDIFF_REFINER_CHECKPOINT
+
+    if not (folder / "planner.pt").is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        with_refiner(THREEDIFF_CHECKPOINT, THREEDIFF_REFINER_CHECKPOINT, folder / "planner.pt")
+
+
 def refined_planner(planner, folder) -> Path:
     """folder/planner.pt, written once: the planner checkpoint `planner` with folder's REFINER_SNAPSHOT-step
     refiner snapshot inside (what reproduce evaluates as `variants.FRAME`)."""
@@ -214,11 +224,11 @@ def _evaluations(rc: ReproduceConfig, scenes: Path, ck: Path, out: Path) -> list
 
 def quick_jobs(out, device: str = "auto") -> list[Job]:
     """The evaluation jobs on 3 bundled sample apartments with the bundled planners (not the 2-step student, a kit
-    option outside the paper's tables): one learned episode per
+    option outside the paper's tables; ThreeDiff also with the bundled refiner inside): one learned episode per
     apartment (every goal type for ThreeDiff, PointNav for the others), one sweep point on 2 apartments, Table
     5's classical rows (one episode per apartment) and Table 6's rows (one sequence of 2 goals in each of the 2);
     device: where the learned agents run (`ReproduceConfig.device`)."""
-    from ..evaluation.variants import BUNDLED
+    from ..evaluation.variants import BUNDLED, FRAME
     from ..samples import SAMPLE_SCENES, SAMPLES_DIR, THREEDIFF_2STEP_CHECKPOINT
 
     out = Path(out)
@@ -227,6 +237,12 @@ def quick_jobs(out, device: str = "auto") -> list[Job]:
              if p.name != THREEDIFF_2STEP_CHECKPOINT.name}        # the kit's student is no row of the paper's tables
     learned = [(n, s, 1, 1) for n in ckpts for s in (("", SEEN) if n == "threediff" else ("",))]
     jobs = _eval_jobs(learned, ckpts, scenes, out, 2, after=(), quick=True, device=device)
+    # the refiner stage's row: the bundled ThreeDiff with the bundled refiner inside, the file written right before
+    folder = out / "checkpoints" / FRAME
+    frame = _eval_jobs([(FRAME, "", 1, 1)], {FRAME: folder / "planner.pt"}, scenes, out, 2, after=(), quick=True,
+                       device=device)
+    jobs += [replace(j, stage="refiner", before=lambda: _bundled_refined(folder))
+             for j in frame if j.name.endswith(FRAME)]
     two = _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2)
     jobs += _sweep_jobs(ckpts["threediff"], two, out, 1, {"classical": {"pose_xy": (0.25,)},
                                                          "learned": {"pose_xy": (0.25,)}}, (), (), device=device)
