@@ -48,8 +48,8 @@ def write_results(out, shown_out: str, tables_only: bool, quick: bool = False, w
                  f"Tables written by `{line}` from the evaluations in {shown_out}/eval/<goal>/<agent>/ (each "
                  "folder's run.json holds the settings that made it). SR and SPL are in percent, with the 95% "
                  "interval of SR and the episode count n. A row named after the paper's method or one of its "
-                 "ablations (ThreeDiff, w/o F, the single-modality planners, the joint refiner) is that method as "
-                 "the kit trains it; a row in italics, *paper: ...*, is the paper's number (HM3D); the seen-obstacle "
+                 "ablations (ThreeDiff, w/o F, the single-modality planners, the joint refiner, the refiner "
+                 "trained behind the frozen planner) is that method as the kit trains it; a row in italics, *paper: ...*, is the paper's number (HM3D); the seen-obstacle "
                  "check, the floor-plan views' ablation, the A* agents and the robustness sweeps are the kit's "
                  "own.", ""]
     else:
