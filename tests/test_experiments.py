@@ -147,6 +147,25 @@ def test_the_refiner_stage_trains_behind_threediff_and_evaluates_it_refined(tmp_
     assert isinstance(load(tmp_path / "Q" / "checkpoints" / FRAME / "planner.pt").get("refiner"), dict)
 
 
+def test_plan_rooms_gives_every_egocentric_planner_the_rooms_channel(tmp_path):
+    """ReproduceConfig(plan_rooms=True): the planners that read the egocentric crop (the chain's round 1, ThreeDiff,
+    its single-modality, egocentric and joint runs) train with the rooms channel; w/o F, the global view and the
+    route-view round 0 cannot and do not; off, no planner has it."""
+    on = {j.name: j for j in full_jobs(ReproduceConfig(plan_rooms=True), tmp_path) if j.argv[3] == "train"}
+    off = [j for j in full_jobs(ReproduceConfig(), tmp_path) if j.argv[3] == "train"]
+    rooms = {n for n, j in on.items() if train_run(_parse(j.argv)).planner.plan_rooms}
+    assert rooms == {"train/round1", "train/threediff", "train/point_only", "train/image_only", "train/object_only",
+                     "train/threediff_egocentric", f"train/{JOINT}"}
+    assert set(on) - rooms == {"train/round0", "train/threediff_wo_f", "train/threediff_global"}
+    assert not any(train_run(_parse(j.argv)).planner.plan_rooms for j in off)
+    for name in rooms:          # only the channel differs from the run without it
+        run = train_run(_parse(on[name].argv))
+        ref = train_run(_parse(next(j for j in off if j.name == name).argv))
+        assert replace(run.planner, plan_rooms=False) == ref.planner and run.train == ref.train
+    with pytest.raises(ValueError, match="plan_rooms must be True or False"):
+        ReproduceConfig(plan_rooms=1)
+
+
 def test_table7_shows_the_refiner_trained_behind_the_frozen_planner(tmp_path):
     """paper_tables: with a `threediff_frame_refiner` folder beside ThreeDiff's, Table 7 gains its row (here the
     bundled refiner's run on the evaluation apartments)."""

@@ -47,6 +47,9 @@ def register(sub) -> None:
     p.add_argument("--samples", type=int, default=SIZE.samples,
                    help="trajectories sampled per inference by the learned rows and the DAgger rounds "
                         "(ProtocolConfig.n_samples of each job; full run; default %(default)s, the paper's)")
+    p.add_argument("--plan-rooms", action="store_true",
+                   help="the kit's rooms channel (PlannerConfig.plan_rooms) on every planner that reads the "
+                        "egocentric plan crop (full run; default: off)")
     add_workers(p, "jobs at a time, one core each", default=SIZE.workers)
     add_device(p)
     p.add_argument("--tables-only", action="store_true",

@@ -77,9 +77,13 @@ class ReproduceConfig:
     workers: int = 2                   # jobs at a time, one core each
     device: str = "auto"               # where the training, DAgger and learned evaluation jobs run their networks
                                        # (`models.device`: auto, cpu, cuda); the records do not depend on it
+    plan_rooms: bool = False           # the kit's rooms channel (`PlannerConfig.plan_rooms`) on every planner
+                                       # that reads the egocentric plan crop, the DAgger chain's round 1 included
 
     def __post_init__(self):
-        bad = [f"{f.name}={getattr(self, f.name)!r}" for f in fields(self) if f.name != "device"
+        if not isinstance(self.plan_rooms, bool):
+            raise ValueError(f"ReproduceConfig.plan_rooms must be True or False, got {self.plan_rooms!r}")
+        bad = [f"{f.name}={getattr(self, f.name)!r}" for f in fields(self) if f.name not in ("device", "plan_rooms")
                and (not isinstance(getattr(self, f.name), int) or getattr(self, f.name) < 1)]
         if bad:
             raise ValueError(f"ReproduceConfig needs whole numbers >= 1; got {', '.join(bad)}")
@@ -175,9 +179,13 @@ def _train_job(variant, rc: ReproduceConfig, ds: Path, ck: Path, after: tuple, s
     """The job training `variant` with the second recipe for rc.train_steps into ck/<name>; `more`: further
     TrainConfig fields (the DAgger rounds it reads, joint steps)."""
     from ..evaluation.variants import RECIPE
+    from ..models.planviews import plan_image_view
     from .commands import TrainRun, train_argv
 
-    run = TrainRun(str(ds), str(ck / variant.name), variant.planner_config(RECIPE),
+    planner = variant.planner_config(RECIPE)
+    if rc.plan_rooms and plan_image_view(planner.plan_view) == "egocentric":
+        planner = replace(planner, plan_rooms=True)
+    run = TrainRun(str(ds), str(ck / variant.name), planner,
                    variant.train_config(RECIPE, steps=rc.train_steps, **more), device=rc.device)
     return Job(f"train/{variant.name}", train_argv(run), stage, after=after)
 
