@@ -184,23 +184,44 @@ def test_the_docs_say_what_the_rooms_channel_gives():
         assert t["n"] == 120
         return t
 
-    assert "With either seed it is above its control on object goals, significantly with seed 0 only" in page
-    seed0, seed1 = pair("rooms_control", "threediff_rooms", "object"), pair("rooms_control_s1", "threediff_rooms_s1",
-                                                                             "object")
-    assert seed0["sr_b"] > seed0["sr_a"] and seed0["p"] < 0.05
-    assert seed1["sr_b"] > seed1["sr_a"] and seed1["p"] > 0.05
-    assert "and above on image goals too, whose channel reads zeros" in page
-    for a, b in (("rooms_control", "threediff_rooms"), ("rooms_control_s1", "threediff_rooms_s1")):
-        t = pair(a, b, "image")
-        assert t["sr_b"] > t["sr_a"]
-    assert "The two controls differ from each other significantly on every goal type" in page
+    from floverse_lite.evaluation.metrics import across_runs
+
+    for n in ("rooms_control_s2", "threediff_rooms_s2", *(f"{a}_s{k}_seen" for a in ("rooms_control", "threediff_rooms")
+                                                           for k in (1, 2))):
+        rows[n] = recipe_row(dev / n)["records"]
+    seeds = ("", "_s1", "_s2")
+
+    def over(g, sfx=""):
+        return across_runs([([r for r in rows[f"rooms_control{s}{sfx}"] if r["goal_type"] == g],
+                             [r for r in rows[f"threediff_rooms{s}{sfx}"] if r["goal_type"] == g]) for s in seeds])
+
+    assert "the `_s1` and `_s2` rows repeat both with training seeds 1 and 2" in page
+    assert "The two controls differ" not in page and "the controls of seeds 0 and 1 differ from each other" in page
     assert all(pair("rooms_control", "rooms_control_s1", g)["p"] < 0.05 for g in ("point", "object", "image"))
     assert "seed 0's is below the bundled planner on point and object goals, significantly" in page
     for g in ("point", "object"):
         t = pair("threediff_6", "rooms_control", g)
         assert t["sr_b"] < t["sr_a"] and t["p"] < 0.05
+    assert "With every seed it is above its control on object goals, significantly with seeds 0 and 2" in page
+    for s, sig in zip(seeds, (True, False, True)):
+        t = pair(f"rooms_control{s}", f"threediff_rooms{s}", "object")
+        assert t["sr_b"] > t["sr_a"] and (t["p"] < 0.05) == sig
+    assert ("the gain is significant on the pooled episodes, not with the seeds as the unit"
+            in page)
+    r = over("object")
+    assert r["k"] == 3 and r["p_pooled"] < 0.05 < r["p"]
+    assert ("With the seen check it is above its control on object goals with every seed, and there the gain is "
+            "significant with the seeds as the unit too") in page
+    r = over("object", "_seen")
+    assert all(x > 0 for x in r["gains"]) and r["p"] < 0.05
+    assert "Image goals, whose channel reads zeros, gain with every seed as well, within noise with the seeds" in page
+    r = over("image")
+    assert all(x > 0 for x in r["gains"]) and r["p"] > 0.05
+    assert "point goals neither gain nor lose" in page
+    r = over("point")
+    assert r["p"] > 0.05 and r["p_pooled"] > 0.05
     assert "emptying its prior at evaluation, so that the channel reads zeros (`_zeroed`), costs it object goals" in page
-    assert "with both seeds, significantly with seed 0" in page
+    assert "with both seeds tried, significantly with seed 0" in page
     for n, zeroed, sig in (("threediff_rooms", "threediff_rooms_zeroed", True),
                            ("threediff_rooms_s1", "threediff_rooms_s1_zeroed", False)):
         rows[zeroed] = recipe_row(dev / zeroed)["records"]

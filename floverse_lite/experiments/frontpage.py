@@ -218,6 +218,36 @@ def recipe_table() -> str:
     return table([(n, change, rows[n], ref) for n, change, ref in tried])
 
 
+# the rooms pairs of results/development/: (aggregation, goal types, [(control, rooms)] one per training seed)
+ROOMS_SEEDS = (("mean of 30 (the paper's)", ("point", "object", "image"),
+                [(f"rooms_control{s}", f"threediff_rooms{s}") for s in ("", "_s1", "_s2")]),
+               ("seen check (the kit's)", ("object",),
+                [(f"rooms_control{s}_seen", f"threediff_rooms{s}_seen") for s in ("", "_s1", "_s2")]))
+
+
+def rooms_seeds() -> str:
+    """The kit's rooms channel against the same run without it, over its training seeds (`ROOMS_SEEDS`): each
+    seed's gain on the same 120 episodes, then `metrics.across_runs` (the t-test with the seeds as the unit and
+    the pooled McNemar test)."""
+    from ..evaluation.development import recipe_row
+    from ..evaluation.metrics import across_runs
+
+    folder = _results() / "development"
+    out = ["| aggregation | goal | seeds | gain per seed (points: rooms - control) | mean gain | SD over the seeds | "
+           "p (t-test over the seeds) | only control / only rooms (summed) | p (pooled McNemar) |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for label, goals, pairs in ROOMS_SEEDS:
+        pairs = [(a, b) for a, b in pairs if (folder / a).is_dir() and (folder / b).is_dir()]
+        recs = {n: recipe_row(folder / n)["records"] for pair in pairs for n in pair}
+        for g in goals:
+            r = across_runs([([x for x in recs[a] if x["goal_type"] == g], [x for x in recs[b] if x["goal_type"] == g])
+                             for a, b in pairs])
+            out.append(f"| {label} | {dict(GOALS)[g]} | {r['k']} | " + " / ".join(f"{100 * x:+.1f}" for x in r["gains"])
+                       + f" | {100 * r['mean']:+.1f} | {100 * r['sd']:.1f} | {_p(r['p'])} | {r['only_a']} / "
+                       f"{r['only_b']} | {_p(r['p_pooled'])} |")
+    return "\n".join(out) + "\n"
+
+
 def fp16() -> str:
     """The bundled fp16 file against the full run's fp32 weights on the same episodes
     (data_samples/results/bundled_fp16/eval/ against results/full/eval/): how much a rounding of the weights moves."""
@@ -467,7 +497,8 @@ def _collision_ends(records: list) -> str:
 
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
             "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval,
-            "distilled": distilled, "refiner_dev": refiner_dev, "refiner_eval": refiner_eval}
+            "distilled": distilled, "refiner_dev": refiner_dev, "refiner_eval": refiner_eval,
+            "rooms_seeds": rooms_seeds}
 
 
 def sections(names=None) -> dict[str, str]:
