@@ -441,3 +441,38 @@ def test_develop_takes_its_develop_train_json_back(tmp_path, capsys):
                     "is a file of `collect` (a dataset folder's dataset.json); develop --config takes a development "
                     "run folder's develop_train.json or a training run folder's run.json", capsys)
     assert not (tmp_path / "o").exists()
+
+
+def test_bundle_run_copies_the_records_without_positions_and_never_a_checkpoint(tmp_path):
+    """bundle_run: every evaluation folder of eval/, sweeps/ and sequences/ (walked positions dropped, gzipped),
+    stages.md and the training logs, no checkpoint; a folder without records is refused by name."""
+    import gzip
+
+    from floverse_lite.errors import FloverseError
+    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.experiments.results import bundle_run
+
+    src, dst = tmp_path / "run", tmp_path / "bundle"
+    rec = {"episode_id": "e0", "goal_type": "point", "success": True, "positions": [[0.0, 0.0], [0.1, 0.0]]}
+    for where in ("eval/point/threediff", "sweeps/threediff/pose_xy/0.25", "sequences/threediff"):
+        (src / where).mkdir(parents=True)
+        (src / where / "episodes.jsonl").write_text(json.dumps(rec) + "\n")
+        (src / where / "summary.json").write_text("{}")
+    (src / "eval" / "point" / "threediff" / "not_made.jsonl").write_text('{"episode_id": "e9"}\n')
+    (src / "eval" / "point" / "empty").mkdir()                    # an evaluation that never ran
+    (src / "checkpoints" / "threediff").mkdir(parents=True)
+    (src / "checkpoints" / "threediff" / "log.csv").write_text("step,loss\n1,0.5\n")
+    (src / "checkpoints" / "threediff" / "checkpoint.pt").write_bytes(b"weights")
+    (src / "stages.md").write_text("| stage |\n")
+    made = bundle_run(src, dst)
+    assert [p.relative_to(dst).as_posix() for p in made] == ["eval/point/threediff", "sweeps/threediff/pose_xy/0.25",
+                                                              "sequences/threediff"]
+    for p in made:
+        assert folder_records(p) == [{k: v for k, v in rec.items() if k != "positions"}]
+        assert not (p / "episodes.jsonl").exists() and gzip.decompress((p / "episodes.jsonl.gz").read_bytes())
+    assert (dst / "checkpoints" / "threediff" / "log.csv").read_text() == "step,loss\n1,0.5\n"
+    assert not (dst / "checkpoints" / "threediff" / "checkpoint.pt").exists() and (dst / "stages.md").is_file()
+    assert not (dst / "eval" / "point" / "empty").exists()
+    assert (dst / "eval" / "point" / "threediff" / "not_made.jsonl").read_text() == '{"episode_id": "e9"}\n'
+    with pytest.raises(FloverseError, match="holds no evaluation records"):
+        bundle_run(tmp_path / "nothing", tmp_path / "b2")

@@ -96,3 +96,33 @@ def _save_sweeps_png(path: Path, curves: dict) -> None:
     from ..fileio import atomic_write
 
     atomic_write(path, buf.getvalue())
+
+
+def bundle_run(src, dst) -> list[Path]:
+    """Copy the records of a `reproduce` folder `src` to `dst` as data_samples/results/full holds them: every
+    evaluation folder under eval/, sweeps/ and sequences/ (`samplers.bundle_folder`: the episodes without their
+    walked positions, summary.json, run.json; not_made.jsonl, the episodes that could not be drawn), stages.md, sweeps.png, and each planner's training log
+    checkpoints/NAME/log.csv (never a checkpoint). Returns the evaluation folders written, in sorted order.
+    FloverseError when `src` holds no evaluation records."""
+    from ..errors import FloverseError
+    from ..fileio import atomic_write
+    from .samplers import bundle_folder
+
+    src, dst = Path(src), Path(dst)
+    made = []
+    for part in ("eval", "sweeps", "sequences"):
+        folders = sorted({p.parent for p in (src / part).rglob("episodes*.jsonl*")}) if (src / part).is_dir() else []
+        made += [dst / f.relative_to(src) for f in folders if bundle_folder(f, dst / f.relative_to(src))]
+        for f in folders:                           # the episodes that could not be drawn, and why
+            if (f / "not_made.jsonl").is_file() and (dst / f.relative_to(src)).is_dir():
+                atomic_write(dst / f.relative_to(src) / "not_made.jsonl", (f / "not_made.jsonl").read_bytes())
+    if not made:
+        raise FloverseError(f"{src} holds no evaluation records under eval/, sweeps/ or sequences/: not a "
+                            "`reproduce` folder, or none of its evaluations ran")
+    for name in ("stages.md", "sweeps.png"):
+        if (src / name).is_file():
+            atomic_write(dst / name, (src / name).read_bytes())
+    for log in sorted((src / "checkpoints").glob("*/log.csv")):
+        (dst / log.relative_to(src)).parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(dst / log.relative_to(src), log.read_bytes())
+    return made
