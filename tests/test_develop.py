@@ -214,6 +214,15 @@ def test_the_docs_say_what_the_rooms_channel_gives():
             "significant with the seeds as the unit too") in page
     r = over("object", "_seen")
     assert all(x > 0 for x in r["gains"]) and r["p"] < 0.05
+    assert ("The object-goal gain lies in the categories the prior counts; on the few episodes of unseen "
+            "categories, whose channel reads zeros, it gains nothing") in page
+    for sfx in ("", "_seen"):
+        by = {w: across_runs([([r for r in rows[f"rooms_control{s}{sfx}"] if r["goal_type"] == "object"
+                                and r["category_seen"] is w],
+                               [r for r in rows[f"threediff_rooms{s}{sfx}"] if r["goal_type"] == "object"
+                                and r["category_seen"] is w]) for s in seeds]) for w in (True, False)}
+        assert all(x > 0 for x in by[True]["gains"]) and by[True]["p_pooled"] < 0.05
+        assert by[False]["mean"] <= 0 and by[False]["only_b"] <= by[False]["only_a"]
     assert "Image goals, whose channel reads zeros, gain with every seed as well, within noise with the seeds" in page
     r = over("image")
     assert all(x > 0 for x in r["gains"]) and r["p"] > 0.05

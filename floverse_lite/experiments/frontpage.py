@@ -233,16 +233,21 @@ def rooms_seeds() -> str:
     from ..evaluation.metrics import across_runs
 
     folder = _results() / "development"
-    out = ["| aggregation | goal | seeds | gain per seed (points: rooms - control) | mean gain | SD over the seeds | "
+    out = ["| aggregation | goal | seeds x episodes | gain per seed (points: rooms - control) | mean gain | SD over the seeds | "
            "p (t-test over the seeds) | only control / only rooms (summed) | p (pooled McNemar) |",
            "|---|---|---|---|---|---|---|---|---|"]
     for label, goals, pairs in ROOMS_SEEDS:
         pairs = [(a, b) for a, b in pairs if (folder / a).is_dir() and (folder / b).is_dir()]
         recs = {n: recipe_row(folder / n)["records"] for pair in pairs for n in pair}
-        for g in goals:
-            r = across_runs([([x for x in recs[a] if x["goal_type"] == g], [x for x in recs[b] if x["goal_type"] == g])
-                             for a, b in pairs])
-            out.append(f"| {label} | {dict(GOALS)[g]} | {r['k']} | " + " / ".join(f"{100 * x:+.1f}" for x in r["gains"])
+        # object goals also split by category: the prior counts the seen ones; an unseen one's channel reads zeros
+        splits = [(g, dict(GOALS)[g], None) for g in goals] + [
+            ("object", f"ObjectNav, {w} categories", w == "seen") for w in ("seen", "unseen") if "object" in goals]
+        for g, name, seen in splits:
+            def keep(x):
+                return x["goal_type"] == g and (seen is None or x.get("category_seen") is seen)
+            r = across_runs([([x for x in recs[a] if keep(x)], [x for x in recs[b] if keep(x)]) for a, b in pairs])
+            n = sum(keep(x) for x in recs[pairs[0][0]])
+            out.append(f"| {label} | {name} | {r['k']} x {n} | " + " / ".join(f"{100 * x:+.1f}" for x in r["gains"])
                        + f" | {100 * r['mean']:+.1f} | {100 * r['sd']:.1f} | {_p(r['p'])} | {r['only_a']} / "
                        f"{r['only_b']} | {_p(r['p_pooled'])} |")
     return "\n".join(out) + "\n"
