@@ -157,6 +157,12 @@ def summarize_by(records: list[dict]) -> dict:
     return out
 
 
+def mcnemar_p(only_a: int, only_b: int) -> float:
+    """Exact two-sided McNemar p-value of `only_a` against `only_b` discordant episodes (1.0 when none)."""
+    d, k = only_a + only_b, min(only_a, only_b)
+    return min(1.0, 2 * sum(math.comb(d, i) for i in range(k + 1)) / 2 ** d) if d else 1.0
+
+
 def paired(a: list[dict], b: list[dict]) -> dict:
     """Agents a and b on the episodes both ran (matched by episode_id).
 
@@ -169,8 +175,7 @@ def paired(a: list[dict], b: list[dict]) -> dict:
     n = len(common)
     only_a = sum(sa[e] and not sb[e] for e in common)
     only_b = sum(sb[e] and not sa[e] for e in common)
-    d, k = only_a + only_b, min(only_a, only_b)
-    p = min(1.0, 2 * sum(math.comb(d, i) for i in range(k + 1)) / 2 ** d) if d else 1.0
+    p = mcnemar_p(only_a, only_b)
     return {"n": n, "sr_a": sum(sa[e] for e in common) / n if n else 0.0,
             "sr_b": sum(sb[e] for e in common) / n if n else 0.0, "only_a": only_a, "only_b": only_b, "p": p}
 
@@ -200,7 +205,5 @@ def across_runs(pairs) -> dict:
     else:
         p = float(2 * student_t.sf(abs(mean) / (sd / math.sqrt(k)), k - 1))
     only_a, only_b = sum(t["only_a"] for t in tests), sum(t["only_b"] for t in tests)
-    d, m = only_a + only_b, min(only_a, only_b)
-    pooled = min(1.0, 2 * sum(math.comb(d, i) for i in range(m + 1)) / 2 ** d) if d else 1.0
     return {"k": k, "gains": gains, "mean": mean, "sd": sd, "p": p, "only_a": only_a, "only_b": only_b,
-            "p_pooled": pooled}
+            "p_pooled": mcnemar_p(only_a, only_b)}

@@ -233,8 +233,8 @@ def rooms_seeds() -> str:
     from ..evaluation.metrics import across_runs
 
     folder = _results() / "development"
-    out = ["| aggregation | goal | seeds x episodes | gain per seed (points: rooms - control) | mean gain | SD over the seeds | "
-           "p (t-test over the seeds) | only control / only rooms (summed) | p (pooled McNemar) |",
+    out = ["| aggregation | goal | seeds x episodes | gain per seed (points: rooms - control) | mean gain | "
+           "SD over the seeds | p (t-test over the seeds) | only control / only rooms (summed) | p (pooled McNemar) |",
            "|---|---|---|---|---|---|---|---|---|"]
     for label, goals, pairs in ROOMS_SEEDS:
         pairs = [(a, b) for a, b in pairs if (folder / a).is_dir() and (folder / b).is_dir()]

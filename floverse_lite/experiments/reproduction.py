@@ -148,30 +148,22 @@ def _refiner_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path, out: Path) 
     per = math.ceil(rc.episodes / rc.eval_scenes)
     evals = [Job(f"eval/{g}/{FRAME}", evaluate_argv(eval_run(
         folder / "planner.pt", sc / "eval", out / "eval" / g / FRAME, g, per, FRAME, device=rc.device,
-        samples=rc.samples)), "refiner", after=(train.name,), before=lambda: refined_planner(planner, folder))
+        samples=rc.samples)), "refiner", after=(train.name,),
+        before=lambda: refined_planner(planner, folder / f"refiner_{REFINER_SNAPSHOT}.pt", folder / "planner.pt"))
         for g in goal_types(FRAME)]
     return [*rounds, train, *evals]
 
 
-def _bundled_refined(folder: Path) -> None:
-    """folder/planner.pt: the bundled ThreeDiff with the bundled refiner inside (the quick run's refiner row)."""
-    from ..models.checkpoint import with_refiner
-    from ..samples import THREEDIFF_CHECKPOINT, THREEDIFF_REFINER_CHECKPOINT
-
-    if not (folder / "planner.pt").is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        with_refiner(THREEDIFF_CHECKPOINT, THREEDIFF_REFINER_CHECKPOINT, folder / "planner.pt")
-
-
-def refined_planner(planner, folder) -> Path:
-    """folder/planner.pt, written once: the planner checkpoint `planner` with folder's REFINER_SNAPSHOT-step
-    refiner snapshot inside (what reproduce evaluates as `variants.FRAME`)."""
+def refined_planner(planner, refiner, dst) -> Path:
+    """`dst`, written once: the planner checkpoint `planner` with the refiner checkpoint `refiner` inside
+    (`models.checkpoint.with_refiner`; what reproduce evaluates as `variants.FRAME`)."""
     from ..models.checkpoint import with_refiner
 
-    folder = Path(folder)
-    if not (folder / "planner.pt").is_file():
-        with_refiner(planner, folder / f"refiner_{REFINER_SNAPSHOT}.pt", folder / "planner.pt")
-    return folder / "planner.pt"
+    dst = Path(dst)
+    if not dst.is_file():
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        with_refiner(planner, refiner, dst)
+    return dst
 
 
 def _train_job(variant, rc: ReproduceConfig, ds: Path, ck: Path, after: tuple, stage: str = "variants",
@@ -237,7 +229,8 @@ def quick_jobs(out, device: str = "auto") -> list[Job]:
     5's classical rows (one episode per apartment) and Table 6's rows (one sequence of 2 goals in each of the 2);
     device: where the learned agents run (`ReproduceConfig.device`)."""
     from ..evaluation.variants import BUNDLED, FRAME
-    from ..samples import SAMPLE_SCENES, SAMPLES_DIR, THREEDIFF_2STEP_CHECKPOINT
+    from ..samples import (SAMPLE_SCENES, SAMPLES_DIR, THREEDIFF_2STEP_CHECKPOINT, THREEDIFF_CHECKPOINT,
+                           THREEDIFF_REFINER_CHECKPOINT)
 
     out = Path(out)
     scenes = _subset(SAMPLE_SCENES, out / "scenes" / "quick", 3)
@@ -249,7 +242,9 @@ def quick_jobs(out, device: str = "auto") -> list[Job]:
     folder = out / "checkpoints" / FRAME
     frame = _eval_jobs([(FRAME, "", 1, 1)], {FRAME: folder / "planner.pt"}, scenes, out, 2, after=(), quick=True,
                        device=device)
-    jobs += [replace(j, stage="refiner", before=lambda: _bundled_refined(folder))
+    jobs += [replace(j, stage="refiner", before=lambda: refined_planner(THREEDIFF_CHECKPOINT,
+                                                                        THREEDIFF_REFINER_CHECKPOINT,
+                                                                        folder / "planner.pt"))
              for j in frame if j.name.endswith(FRAME)]
     two = _subset(SAMPLE_SCENES, out / "scenes" / "quick_sweep", 2)
     jobs += _sweep_jobs(ckpts["threediff"], two, out, 1, {"classical": {"pose_xy": (0.25,)},

@@ -49,8 +49,8 @@ def write_results(out, shown_out: str, tables_only: bool, quick: bool = False, w
                  "folder's run.json holds the settings that made it). SR and SPL are in percent, with the 95% "
                  "interval of SR and the episode count n. A row named after the paper's method or one of its "
                  "ablations (ThreeDiff, w/o F, the single-modality planners, the joint refiner, the refiner "
-                 "trained behind the frozen planner) is that method as the kit trains it; a row in italics, *paper: ...*, is the paper's number (HM3D); the seen-obstacle "
-                 "check, the floor-plan views' ablation, the A* agents and the robustness sweeps are the kit's "
+                 "trained behind the frozen planner) is that method as the kit trains it; a row in italics, "
+                 "*paper: ...*, is the paper's number (HM3D); the seen-obstacle check, the floor-plan views' ablation, the A* agents and the robustness sweeps are the kit's "
                  "own.", ""]
     else:
         parts = [f"# floverse-lite reproduction ({'quick smoke run' if quick else 'full run'})", "",
@@ -101,8 +101,8 @@ def _save_sweeps_png(path: Path, curves: dict) -> None:
 def bundle_run(src, dst) -> list[Path]:
     """Copy the records of a `reproduce` folder `src` to `dst` as data_samples/results/full holds them: every
     evaluation folder under eval/, sweeps/ and sequences/ (`samplers.bundle_folder`: the episodes without their
-    walked positions, summary.json, run.json; not_made.jsonl, the episodes that could not be drawn), stages.md, sweeps.png, and each planner's training log
-    checkpoints/NAME/log.csv (never a checkpoint). Returns the evaluation folders written, in sorted order.
+    walked positions, summary.json, run.json; not_made.jsonl, the episodes that could not be drawn), stages.md,
+    sweeps.png, and each planner's training log checkpoints/NAME/log.csv (never a checkpoint). Returns the evaluation folders written, in sorted order.
     FloverseError when `src` holds no evaluation records."""
     from ..errors import FloverseError
     from ..fileio import atomic_write
