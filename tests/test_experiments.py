@@ -467,6 +467,10 @@ def test_bundle_run_copies_the_records_without_positions_and_never_a_checkpoint(
         (src / where / "episodes.jsonl").write_text(json.dumps(rec) + "\n")
         (src / where / "summary.json").write_text("{}")
     (src / "eval" / "point" / "threediff" / "not_made.jsonl").write_text('{"episode_id": "e9"}\n')
+    # the agents' checkpoint paths: one of the run's own, one elsewhere on this machine
+    ck = src / "checkpoints" / "threediff" / "checkpoint.pt"
+    for where, path in (("eval/point/threediff", ck), ("sequences/threediff", tmp_path / "elsewhere" / "mine.pt")):
+        (src / where / "run.json").write_text(json.dumps({"agent": "threediff", "fingerprint": {"path": str(path)}}))
     (src / "eval" / "point" / "empty").mkdir()                    # an evaluation that never ran
     (src / "checkpoints" / "threediff").mkdir(parents=True)
     (src / "checkpoints" / "threediff" / "log.csv").write_text("step,loss\n1,0.5\n")
@@ -482,5 +486,9 @@ def test_bundle_run_copies_the_records_without_positions_and_never_a_checkpoint(
     assert not (dst / "checkpoints" / "threediff" / "checkpoint.pt").exists() and (dst / "stages.md").is_file()
     assert not (dst / "eval" / "point" / "empty").exists()
     assert (dst / "eval" / "point" / "threediff" / "not_made.jsonl").read_text() == '{"episode_id": "e9"}\n'
+    # no machine's absolute path is bundled: the run's own checkpoint relative to the run, another by its name
+    paths = [json.loads((dst / w / "run.json").read_text())["fingerprint"]["path"]
+             for w in ("eval/point/threediff", "sequences/threediff")]
+    assert paths == ["checkpoints/threediff/checkpoint.pt", "mine.pt"]
     with pytest.raises(FloverseError, match="holds no evaluation records"):
         bundle_run(tmp_path / "nothing", tmp_path / "b2")

@@ -101,8 +101,9 @@ def _save_sweeps_png(path: Path, curves: dict) -> None:
 def bundle_run(src, dst) -> list[Path]:
     """Copy the records of a `reproduce` folder `src` to `dst` as data_samples/results/full holds them: every
     evaluation folder under eval/, sweeps/ and sequences/ (`samplers.bundle_folder`: the episodes without their
-    walked positions, summary.json, run.json; not_made.jsonl, the episodes that could not be drawn), stages.md,
-    sweeps.png, and each planner's training log checkpoints/NAME/log.csv (never a checkpoint). Returns the evaluation folders written, in sorted order.
+    walked positions, summary.json, run.json with the agent's checkpoint path relative to `src`; not_made.jsonl,
+    the episodes that could not be drawn), stages.md, sweeps.png, and each planner's training log
+    checkpoints/NAME/log.csv (never a checkpoint). Returns the evaluation folders written, in sorted order.
     FloverseError when `src` holds no evaluation records."""
     from ..errors import FloverseError
     from ..fileio import atomic_write
@@ -112,7 +113,7 @@ def bundle_run(src, dst) -> list[Path]:
     made = []
     for part in ("eval", "sweeps", "sequences"):
         folders = sorted({p.parent for p in (src / part).rglob("episodes*.jsonl*")}) if (src / part).is_dir() else []
-        made += [dst / f.relative_to(src) for f in folders if bundle_folder(f, dst / f.relative_to(src))]
+        made += [dst / f.relative_to(src) for f in folders if bundle_folder(f, dst / f.relative_to(src), root=src)]
         for f in folders:                           # the episodes that could not be drawn, and why
             if (f / "not_made.jsonl").is_file() and (dst / f.relative_to(src)).is_dir():
                 atomic_write(dst / f.relative_to(src) / "not_made.jsonl", (f / "not_made.jsonl").read_bytes())

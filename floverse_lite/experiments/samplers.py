@@ -118,11 +118,12 @@ def grid_markdown(rows) -> str:
     return "\n".join(out)
 
 
-def bundle_folder(src, dst) -> bool:
+def bundle_folder(src, dst, root=None) -> bool:
     """Copy one evaluation folder's records to `dst` as the kit bundles results: episodes.jsonl.gz without the
     walked positions (a few kB a run), with summary.json and run.json beside, the agent's checkpoint path in
-    run.json written relative to the repository when it lies inside it (no machine's absolute path is
-    bundled). False, writing nothing, when `src` has no records."""
+    run.json written relative to the repository when it lies inside it, else relative to `root` (a run folder
+    whose checkpoints/ the agent came from) when it lies inside that, else as its file name alone: no machine's
+    absolute path is bundled. False, writing nothing, when `src` has no records."""
     import gzip
     import json
 
@@ -141,8 +142,9 @@ def bundle_folder(src, dst) -> bool:
     if (src / "run.json").is_file():
         run = json.loads((src / "run.json").read_text())
         where = Path((run.get("fingerprint") or {}).get("path", ""))
-        if where.is_absolute() and where.is_relative_to(SAMPLES_DIR.parent):
-            run["fingerprint"]["path"] = where.relative_to(SAMPLES_DIR.parent).as_posix()
+        if where.is_absolute():
+            base = next((b for b in (SAMPLES_DIR.parent, root) if b is not None and where.is_relative_to(b)), None)
+            run["fingerprint"]["path"] = where.relative_to(base).as_posix() if base is not None else where.name
         atomic_write_json(dst / "run.json", run)
     return True
 
