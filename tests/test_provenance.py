@@ -336,3 +336,30 @@ def test_the_command_line_names_the_change_and_overwrite_starts_afresh(tmp_path,
     assert main([*argv, "--seed", "4", "--overwrite"]) == 0
     assert "overwrite: cleared" in capsys.readouterr().err
     assert json.loads((tmp_path / "out" / "run.json").read_text())["config"]["seed"] == 4
+
+
+# folders whose records were made by a planner file the kit no longer ships at that path (the development history
+# behind the full run without the rooms channel, whose `data_samples/threediff.pt` the records name by SHA-256)
+HISTORY = ("results/development/", "results/refiner/")
+
+
+def test_every_bundled_record_that_names_a_bundled_file_was_made_by_it():
+    """A record's fingerprint names the checkpoint that made it (path and SHA-256): where that path is a file of
+    data_samples/, the file must be the one that made it, so that no bundled table reads a planner other than the
+    one shipped (outside the HISTORY folders, which say in their pages which planner they ran)."""
+    from floverse_lite.samples import SAMPLES_DIR
+
+    root = SAMPLES_DIR.parent
+    sha = {}
+    stale = []
+    for run in sorted(SAMPLES_DIR.glob("results/**/run.json")):
+        fp = json.loads(run.read_text()).get("fingerprint") or {}
+        where = root / fp.get("path", "")
+        rel = run.relative_to(SAMPLES_DIR).as_posix()
+        if fp.get("kind") != "checkpoint" or not where.is_file() or not where.is_relative_to(SAMPLES_DIR):
+            continue
+        if where not in sha:
+            sha[where] = provenance.file_sha256(where)
+        if sha[where] != fp["sha256"] and not rel.startswith(HISTORY):
+            stale.append(f"{rel} names {fp['path']}")
+    assert not stale, "records made by another file than the one bundled at their path:\n" + "\n".join(stale)
