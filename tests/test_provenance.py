@@ -338,8 +338,8 @@ def test_the_command_line_names_the_change_and_overwrite_starts_afresh(tmp_path,
     assert json.loads((tmp_path / "out" / "run.json").read_text())["config"]["seed"] == 4
 
 
-# folders whose records were made by a planner file the kit no longer ships at that path (the development history
-# behind the full run without the rooms channel, whose `data_samples/threediff.pt` the records name by SHA-256)
+# the development history: its records may name a planner by the path it had when they were made (its SHA-256
+# says which), and its pages say which planner that is
 HISTORY = ("results/development/", "results/refiner/")
 
 
