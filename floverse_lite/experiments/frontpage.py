@@ -194,11 +194,7 @@ def frame_claim(ev: Path) -> str:
         if _pair(ev, g, FRAME, "threediff") is None:
             continue
         parts.append(_claim(ev, g, FRAME, "threediff", (t7["ThreeDiff"][g][0], t7["w/o refiner"][g][0])))
-        a, b = (folder_records(ev / g / x) for x in (FRAME, "threediff"))
-        ids = {r["episode_id"] for r in a} & {r["episode_id"] for r in b}
-        fa, fb = ([r for r in x if r["episode_id"] in ids and not r["success"]] for x in (a, b))
-        ends.append(f"{goal} {sum(r['failure'] == 'collisions' for r in fa)} of {len(fa)} against "
-                    f"{sum(r['failure'] == 'collisions' for r in fb)} of {len(fb)}")
+        ends.append(f"{goal} " + _ends_against(*(folder_records(ev / g / x) for x in (FRAME, "threediff"))))
     if not parts:
         return ""
     return ("- **The refiner helps, trained behind the frozen planner on its own plans** (paper's Table 7; here "
@@ -505,10 +501,7 @@ def refiner_claim() -> str:
         parts.append(f"{goal} {100 * t['sr_a']:.1f} against {100 * t['sr_b']:.1f} on the same {t['n']} "
                      f"({t['only_a']} against {t['only_b']}, {_p(t['p'])}; paper {t7['ThreeDiff'][g][0]:.1f} against "
                      f"{t7['w/o refiner'][g][0]:.1f}): {_verdict(t, True)}")
-        ids = {r["episode_id"] for r in a}
-        fa, fb = ([r for r in x if r["episode_id"] in ids and not r["success"]] for x in (a, b))
-        ends.append(f"{goal} {sum(r['failure'] == 'collisions' for r in fa)} of {len(fa)} against "
-                    f"{sum(r['failure'] == 'collisions' for r in fb)} of {len(fb)}")
+        ends.append(f"{goal} " + _ends_against(a, b))
     if not parts:
         return "No evaluation records of the refiner are bundled.\n"
     return ("- **The refiner helps, trained behind the frozen planner on its own plans** (paper's Table 7; here "
@@ -517,6 +510,15 @@ def refiner_claim() -> str:
             "same file alone, mean of 30): " +
             "; ".join(parts) +
             ". The 16th collision ends " + "; ".join(ends) + " failures.\n")
+
+
+def _ends_against(a: list, b: list) -> str:
+    """'x of n against y of m': the failures the 16th collision ended, of all failures, of records a and b on the
+    episodes both ran."""
+    ids = {r["episode_id"] for r in a} & {r["episode_id"] for r in b}
+    fa, fb = ([r for r in x if r["episode_id"] in ids and not r["success"]] for x in (a, b))
+    return (f"{sum(r['failure'] == 'collisions' for r in fa)} of {len(fa)} against "
+            f"{sum(r['failure'] == 'collisions' for r in fb)} of {len(fb)}")
 
 
 def _collision_ends(records: list) -> str:
