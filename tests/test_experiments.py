@@ -22,7 +22,7 @@ from floverse_lite.cli.develop import options_from_config_file, train_options
 from floverse_lite.experiments.commands import EvalRun, TrainRun, command_argv, evaluate_argv, train_argv
 from floverse_lite.experiments.configs import (load_collect_config, load_dagger_run, load_eval_config, load_train_run,
                                                save_train_config)
-from floverse_lite.experiments.reproduction import ReproduceConfig, full_jobs, quick_jobs
+from floverse_lite.experiments.reproduction import SHIPPED, ReproduceConfig, full_jobs, quick_jobs
 from floverse_lite.models.planner import PlannerConfig
 from floverse_lite.samples import SAMPLES_DIR, sample_scene_dir
 from floverse_lite.train.trainer import TrainConfig, read_log
@@ -73,11 +73,16 @@ def test_reproduce_graph_is_the_one_recorded_before_it_was_data(graph, tmp_path)
     want = recorded[graph]
     # the refiner stage joined the full run after the recording (test_the_refiner_stage_trains_behind_threediff)
     jobs = [j for j in jobs if j.stage != "refiner"]
+    # and the jobs after ThreeDiff's and w/o F's training read their shipped file (recorded: the training
+    # checkpoint), written by the job's `before` (test_every_job_after_a_shipped_planner_reads_the_shipped_file)
+    ship = {str(out / "checkpoints" / n / f"{n}.pt"): str(out / "checkpoints" / n / "checkpoint.pt")
+            for n in SHIPPED} if graph == "full" else {}
     assert [j.name for j in jobs] == [w["name"] for w in want]
     for j, w in zip(jobs, want):
+        reads = any(str(a) in ship for a in j.argv)
         assert (j.stage, list(j.after), j.cores, j.before is not None, j.argv[3]) == \
-            (w["stage"], w["after"], w["cores"], w["before"], w["command"]), j.name
-        got = _settings(j.argv, rel)
+            (w["stage"], w["after"], w["cores"], w["before"] or reads, w["command"]), j.name
+        got = _settings([ship.get(str(a), a) for a in j.argv], rel)
         if w["command"] == "evaluate":         # protocol fields added after the recording: at their defaults
             proto, base = got["config"]["protocol"], ProtocolConfig().to_json()
             for k in set(proto) - set(w["settings"]["config"]["protocol"]):
@@ -116,7 +121,7 @@ def test_the_refiner_stage_trains_behind_threediff_and_evaluates_it_refined(tmp_
     by = {j.name: j for j in stage}
     d = _parse(by["dagger/3/1"].argv)
     assert (d.command, d.round, d.per_episode, d.samples, d.shard) == ("dagger", 3, 12, 30, (1, 2))
-    assert Path(d.checkpoint) == out / "checkpoints" / "threediff" / "checkpoint.pt"
+    assert Path(d.checkpoint) == out / "checkpoints" / "threediff" / "threediff.pt"       # the shipped file
     t = _parse(by[f"train/{FRAME}"].argv)
     assert (t.command, t.planner, t.dagger, t.steps, t.snapshot_every, t.sdf, t.coarse) == \
         ("train-refiner", d.checkpoint, 3, 6000, 1500, "frame", "sample")
@@ -145,6 +150,50 @@ def test_the_refiner_stage_trains_behind_threediff_and_evaluates_it_refined(tmp_
     assert [j.name for j in quick] == [f"eval/point/{FRAME}"]
     quick[0].before()
     assert isinstance(load(tmp_path / "Q" / "checkpoints" / FRAME / "planner.pt").get("refiner"), dict)
+
+
+def test_every_job_after_a_shipped_planner_reads_the_shipped_file(tmp_path):
+    """After ThreeDiff's and w/o F's training, no job but a training one reads their training checkpoints: every
+    evaluation, sweep, sequence and refiner-stage job reads <name>.pt, the fp16 file data_samples/ ships, which
+    the job's `before` writes once from the run's checkpoint (the EMA weights, halved)."""
+    import shutil
+
+    import torch
+
+    from floverse_lite.experiments import reproduction as rp
+    from floverse_lite.models.checkpoint import load
+    from floverse_lite.samples import THREEDIFF_CHECKPOINT
+
+    out = tmp_path / "OUT"
+    ck = out / "checkpoints"
+    jobs = full_jobs(ReproduceConfig(), out)
+    for n in SHIPPED:
+        fp32, ship = str(ck / n / "checkpoint.pt"), str(ck / n / f"{n}.pt")
+        assert all(j.argv[3] == "train" for j in jobs if fp32 in map(str, j.argv)), n
+        readers = [j for j in jobs if ship in map(str, j.argv)]
+        assert all(j.before is not None for j in readers), n
+        kinds = {j.name.split("/")[0] for j in readers}
+        assert kinds == ({"eval", "sweep", "sequences", "dagger", "train"} if n == "threediff" else
+                         {"eval", "sequences"}), (n, kinds)
+        assert {f"eval/{g}/{n}" for g in ("point", "object", "image")} <= {j.name for j in readers}
+    # the joint stage continues ThreeDiff's own (fp32) run
+    joint = next(j for j in jobs if j.name == f"train/{JOINT}")
+    assert not any(str(a).endswith(".pt") for a in joint.argv)
+    # a reader's `before` writes the shipped file once, from the training checkpoint
+    (ck / "threediff").mkdir(parents=True)
+    state = load(THREEDIFF_CHECKPOINT)
+    torch.save({**state, "ema": {k: v.float() for k, v in state["ema"].items()}}, ck / "threediff" / "checkpoint.pt")
+    first = next(j for j in jobs if j.name == "eval/point/threediff")
+    first.before()
+    got = load(ck / "threediff" / "threediff.pt")
+    assert got["config"] == state["config"] and all(v.dtype == torch.float16 for v in got["ema"].values()
+                                                    if v.is_floating_point())
+    assert all(torch.equal(got["ema"][k], v) for k, v in state["ema"].items())
+    (ck / "threediff" / "checkpoint.pt").unlink()         # written once: a later reader does not need the run's
+    next(j for j in jobs if j.name == "sequences/threediff").before()
+    shutil.rmtree(ck / "threediff")
+    with pytest.raises(Exception, match="checkpoint.pt"):
+        first.before()                                    # neither file: the error names the missing checkpoint
 
 
 def test_plan_rooms_gives_every_egocentric_planner_the_rooms_channel(tmp_path):
@@ -257,7 +306,7 @@ def test_every_variant_builds_its_jobs_and_a_bad_variant_is_refused(tmp_path):
         assert row.name in EXTRA_ROWS and row.variant in VARIANTS
     seen = _parse(jobs["eval/object/threediff_wo_f-seen"].argv)
     assert config_from_args(seen).protocol == ProtocolConfig(aggregation="seen", n_samples=30)   # the paper's
-    assert seen.agent == str(tmp_path / "checkpoints" / "threediff_wo_f" / "checkpoint.pt")
+    assert seen.agent == str(tmp_path / "checkpoints" / "threediff_wo_f" / "threediff_wo_f.pt")   # as shipped
     with pytest.raises(ValueError, match=r"\['aggregate'\] are not ProtocolConfig fields"):
         Row("x-seen", "threediff", {"aggregate": "seen"})
     with pytest.raises(ValueError, match="goals must be some of"):

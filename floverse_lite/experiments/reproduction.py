@@ -26,6 +26,10 @@
              SEQUENCES_PER_SCENE per eval apartment, for ThreeDiff (mean and seen check), its w/o F, the
              explorer and A* trusting depth.
 
+Every job after ThreeDiff's or its w/o F's training reads the planner as data_samples/ ships it (SHIPPED:
+DIR/checkpoints/<name>/<name>.pt, fp16 EMA weights, written by `shipped` right before the first job that needs it):
+the run's rows, sweeps, sequences and refiner stage are those of the bundled file itself.
+
 Each job's command is made from a `commands.TrainRun` or `commands.EvalRun` (or the options of scenes,
 collect, dagger) by `commands`, and runs in its own process. `quick_jobs(DIR)` is the evaluation part on
 the bundled sample apartments and planners with few episodes: a smoke run, not a measurement.
@@ -59,6 +63,9 @@ TABLE6_AGENTS = ("threediff", "threediff" + SEEN, "threediff_wo_f", "explorer", 
 # of the highest mean SR on the development apartments, measured once for the bundled refiner)
 REFINER_ROUND, REFINER_PER_EPISODE = 3, 12
 REFINER_SCHEDULE, REFINER_SNAPSHOT, REFINER_SNAPSHOT_EVERY = 6000, 4500, 1500
+# the planners data_samples/ ships: every job after their training reads ck/<name>/<name>.pt, the file as bundled
+# (`shipped`: fp16 weights, `models.checkpoint.strip`), so that the run's rows are those of the bundled file
+SHIPPED = ("threediff", "threediff_wo_f")
 
 
 @dataclass(frozen=True)
@@ -125,7 +132,41 @@ def full_jobs(rc: ReproduceConfig, out) -> list[Job]:
             if j.name.startswith("eval/") and j.name.split("/")[-1] in ("threediff", "threediff" + SEEN)]
     rest = [j for j in jobs if j not in head]
     k = [j.name for j in rest].index("train/threediff") + 1
-    return rest[:k] + head + _refiner_jobs(rc, sc, ds, ck, out) + rest[k:]
+    return _reading_shipped(rest[:k] + head + _refiner_jobs(rc, sc, ds, ck, out) + rest[k:], ck)
+
+
+def shipped(run) -> Path:
+    """The planner file data_samples/ ships of the training run folder `run` (run/<name>.pt: its checkpoint.pt
+    stripped to fp16 EMA weights by `models.checkpoint.strip`), written once, atomically."""
+    from ..models.checkpoint import strip
+
+    run = Path(run)
+    dst = run / f"{run.name}.pt"
+    if not dst.is_file():
+        strip(run / "checkpoint.pt", dst)
+    return dst
+
+
+def _reading_shipped(jobs: list[Job], ck: Path) -> list[Job]:
+    """`jobs` with every command that names a SHIPPED planner's training checkpoint reading its shipped file
+    instead, `shipped` run first (before the job's own `before`, which may read the file: `refined_planner`).
+    Training jobs keep their checkpoints: the joint stage continues ThreeDiff's fp32 run."""
+    swap = {str(ck / n / "checkpoint.pt"): ck / n / f"{n}.pt" for n in SHIPPED}
+    files = {str(f): f for f in swap.values()}
+
+    def read_shipped(j: Job) -> Job:
+        hits = [swap.get(str(a)) or files[str(a)] for a in j.argv if str(a) in swap or str(a) in files]
+        if not hits or (len(j.argv) > 3 and j.argv[3] == "train"):
+            return j
+        own = j.before
+
+        def before(files=tuple(hits), own=own):
+            for f in files:
+                shipped(f.parent)
+            if own is not None:
+                own()
+        return replace(j, argv=[str(swap[str(a)]) if str(a) in swap else a for a in j.argv], before=before)
+    return [read_shipped(j) for j in jobs]
 
 
 def _refiner_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path, out: Path) -> list[Job]:
@@ -135,7 +176,7 @@ def _refiner_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path, out: Path) 
     from ..evaluation.variants import FRAME, goal_types
     from .commands import command_argv, evaluate_argv
 
-    shards, planner, folder = max(1, rc.workers), ck / "threediff" / "checkpoint.pt", ck / FRAME
+    shards, planner, folder = max(1, rc.workers), ck / "threediff" / "threediff.pt", ck / FRAME   # the shipped file
     on = {} if rc.device == "auto" else {"device": rc.device}
     rounds = [Job(f"dagger/{REFINER_ROUND}/{i}", command_argv(
         "dagger", data=ds, scenes=sc / "train", checkpoint=planner, round=REFINER_ROUND,
@@ -149,7 +190,8 @@ def _refiner_jobs(rc: ReproduceConfig, sc: Path, ds: Path, ck: Path, out: Path) 
     evals = [Job(f"eval/{g}/{FRAME}", evaluate_argv(eval_run(
         folder / "planner.pt", sc / "eval", out / "eval" / g / FRAME, g, per, FRAME, device=rc.device,
         samples=rc.samples)), "refiner", after=(train.name,),
-        before=lambda: refined_planner(planner, folder / f"refiner_{REFINER_SNAPSHOT}.pt", folder / "planner.pt"))
+        before=lambda: refined_planner(shipped(planner.parent), folder / f"refiner_{REFINER_SNAPSHOT}.pt",
+                                       folder / "planner.pt"))
         for g in goal_types(FRAME)]
     return [*rounds, train, *evals]
 
