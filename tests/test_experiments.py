@@ -541,3 +541,32 @@ def test_bundle_run_copies_the_records_without_positions_and_never_a_checkpoint(
     assert paths == ["checkpoints/threediff/checkpoint.pt", "mine.pt"]
     with pytest.raises(FloverseError, match="holds no evaluation records"):
         bundle_run(tmp_path / "nothing", tmp_path / "b2")
+
+
+def test_ship_planners_copies_the_files_the_jobs_read_or_refuses_before_writing(tmp_path):
+    """ship_planners: ThreeDiff's and w/o F's shipped files and logs, and the refiner stage's kept snapshot, into a
+    samples folder byte for byte; a run missing one of them writes nothing and names every missing file."""
+    from floverse_lite.errors import FloverseError
+    from floverse_lite.evaluation.variants import FRAME
+    from floverse_lite.experiments.reproduction import REFINER_SNAPSHOT
+    from floverse_lite.experiments.results import ship_planners
+
+    src, samples = tmp_path / "run", tmp_path / "samples"
+    ck = src / "checkpoints"
+    files = {ck / n / f"{n}.pt": samples / f"{n}.pt" for n in SHIPPED}
+    files.update({ck / n / "log.csv": samples / f"{n}_log.csv" for n in SHIPPED})
+    files[ck / FRAME / f"refiner_{REFINER_SNAPSHOT}.pt"] = samples / "checkpoints" / "threediff_refiner.pt"
+    for i, a in enumerate(files):
+        a.parent.mkdir(parents=True, exist_ok=True)
+        a.write_bytes(f"file {i}".encode())
+    (ck / "threediff" / "checkpoint.pt").write_bytes(b"the fp32 run")        # never shipped
+    keep = sorted(files)[0]
+    gone = keep.read_bytes()
+    keep.unlink()
+    with pytest.raises(FloverseError, match=str(keep)):
+        ship_planners(src, samples)
+    assert not samples.exists()                                  # nothing written
+    keep.write_bytes(gone)
+    assert sorted(ship_planners(src, samples)) == sorted(files.values())
+    assert all(b.read_bytes() == a.read_bytes() for a, b in files.items())
+    assert sorted(p.name for p in samples.rglob("*") if p.is_file()) == sorted(b.name for b in files.values())

@@ -127,3 +127,29 @@ def bundle_run(src, dst) -> list[Path]:
         (dst / log.relative_to(src)).parent.mkdir(parents=True, exist_ok=True)
         atomic_write(dst / log.relative_to(src), log.read_bytes())
     return made
+
+
+def ship_planners(src, samples) -> list[Path]:
+    """Copy the planners a `reproduce` folder `src` made for shipping into the samples folder `samples` as
+    data_samples/ holds them: each `reproduction.SHIPPED` planner's shipped file checkpoints/NAME/NAME.pt (the
+    file the run's jobs read) to NAME.pt with its training log as NAME_log.csv, and the refiner stage's kept
+    snapshot checkpoints/FRAME/refiner_STEP.pt to checkpoints/threediff_refiner.pt. Returns the files written.
+    FloverseError naming every missing file before anything is written (a run whose jobs have not all made them)."""
+    from ..errors import FloverseError
+    from ..evaluation.variants import FRAME
+    from ..fileio import atomic_write
+    from .reproduction import REFINER_SNAPSHOT, SHIPPED
+
+    src, samples = Path(src), Path(samples)
+    ck = src / "checkpoints"
+    pairs = [p for n in SHIPPED for p in ((ck / n / f"{n}.pt", samples / f"{n}.pt"),
+                                          (ck / n / "log.csv", samples / f"{n}_log.csv"))]
+    pairs.append((ck / FRAME / f"refiner_{REFINER_SNAPSHOT}.pt", samples / "checkpoints" / "threediff_refiner.pt"))
+    missing = [str(a) for a, _ in pairs if not a.is_file()]
+    if missing:
+        raise FloverseError(f"{src} lacks {', '.join(missing)}: its planners' jobs have not all finished "
+                            "(rerun `reproduce --out` with the same options to finish them)")
+    for a, b in pairs:
+        b.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(b, a.read_bytes())
+    return [b for _, b in pairs]
