@@ -338,9 +338,11 @@ def test_the_command_line_names_the_change_and_overwrite_starts_afresh(tmp_path,
     assert json.loads((tmp_path / "out" / "run.json").read_text())["config"]["seed"] == 4
 
 
-# the development history: its records may name a planner by the path it had when they were made (its SHA-256
-# says which), and its pages say which planner that is
-HISTORY = ("results/development/", "results/refiner/")
+# the records of planners no longer bundled at the path they name (its SHA-256 says which file made them), whose
+# pages say which planner that is: the development history, and the first full run with the studies made on its
+# ThreeDiff (the fp16 file's rows, the sampler grid, the samplings)
+HISTORY = ("results/development/", "results/refiner/", "results/full_norooms/", "results/norooms_fp16/",
+           "results/samplers/", "results/sampling/")
 
 
 def test_every_bundled_record_that_names_a_bundled_file_was_made_by_it():
@@ -363,3 +365,28 @@ def test_every_bundled_record_that_names_a_bundled_file_was_made_by_it():
         if sha[where] != fp["sha256"] and not rel.startswith(HISTORY):
             stale.append(f"{rel} names {fp['path']}")
     assert not stale, "records made by another file than the one bundled at their path:\n" + "\n".join(stale)
+
+
+def test_the_full_run_evaluated_the_files_data_samples_ships(tmp_path):
+    """Every record of the bundled full run made by ThreeDiff, its w/o F or ThreeDiff with the run's refiner inside
+    names a file whose SHA-256 is that of the bundled threediff.pt, threediff_wo_f.pt, or the planner file
+    `with_refiner(threediff.pt, checkpoints/threediff_refiner.pt)` writes: the run's rows are the shipped files' rows."""
+    from floverse_lite.evaluation.variants import FRAME
+    from floverse_lite.experiments.reproduction import SHIPPED
+    from floverse_lite.models.checkpoint import with_refiner
+    from floverse_lite.samples import THREEDIFF_REFINER_CHECKPOINT
+
+    refined = with_refiner(THREEDIFF_CHECKPOINT, THREEDIFF_REFINER_CHECKPOINT, tmp_path / "planner.pt")
+    want = {f"checkpoints/{n}/{n}.pt": provenance.file_sha256(SAMPLES_DIR / f"{n}.pt") for n in SHIPPED}
+    want[f"checkpoints/{FRAME}/planner.pt"] = provenance.file_sha256(refined)
+    seen = {k: 0 for k in want}
+    for run in sorted((SAMPLES_DIR / "results" / "full").glob("**/run.json")):
+        fp = json.loads(run.read_text()).get("fingerprint") or {}
+        if fp.get("kind") != "checkpoint":
+            continue
+        rel = run.parent.relative_to(SAMPLES_DIR / "results" / "full").as_posix()
+        assert fp["path"] not in {f"checkpoints/{n}/checkpoint.pt" for n in SHIPPED}, f"{rel} ran the fp32 weights"
+        if fp["path"] in want:
+            assert fp["sha256"] == want[fp["path"]], f"{rel} was made by another file than the bundled one"
+            seen[fp["path"]] += 1
+    assert all(seen.values()), f"rows of each shipped file are bundled: {seen}"
