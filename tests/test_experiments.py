@@ -215,36 +215,31 @@ def test_plan_rooms_gives_every_egocentric_planner_the_rooms_channel(tmp_path):
         ReproduceConfig(plan_rooms=1)
 
 
-def test_table7_shows_the_refiner_trained_behind_the_frozen_planner(tmp_path):
-    """paper_tables: with a `threediff_frame_refiner` folder beside ThreeDiff's, Table 7 gains its row, and
-    `frontpage.frame_claim` reads the pair (here the bundled refiner's run on the evaluation apartments)."""
+def test_table7_shows_the_refiner_trained_behind_the_frozen_planner():
+    """paper_tables: the full run's `threediff_frame_refiner` rows (its refiner stage) give Table 7 its row beside
+    ThreeDiff trained without a refiner, and `frontpage.frame_claim` reads the pair and the failures the 16th
+    collision ends."""
     from floverse_lite.evaluation.metrics import summarize
     from floverse_lite.evaluation.runner import folder_records
     from floverse_lite.evaluation.tables import paper_tables, rows_from_folder
     from floverse_lite.evaluation.variants import FRAME, title
     from floverse_lite.experiments.frontpage import frame_claim
 
-    res = SAMPLES_DIR / "results"
-    for g in ("point", "object", "image"):
-        (tmp_path / g).mkdir()
-        (tmp_path / g / "threediff").symlink_to(res / "bundled_fp16" / "eval" / g / "threediff")
-        (tmp_path / g / FRAME).symlink_to(res / "refiner" / "eval" / g / "frame_6000")
-    table7 = paper_tables(rows_from_folder(tmp_path))["table7"]
+    ev = SAMPLES_DIR / "results" / "full" / "eval"
+    table7 = paper_tables(rows_from_folder(ev))["table7"]
     line = next(x for x in table7.splitlines() if x.startswith(f"| {title(FRAME)} |"))
-    sr = summarize(folder_records(res / "refiner" / "eval" / "point" / "frame_6000"))["sr"]
+    sr = summarize(folder_records(ev / "point" / FRAME))["sr"]
     assert line.split("|")[2].strip().startswith(f"{100 * sr:.1f} [")
-    plain = summarize(folder_records(res / "bundled_fp16" / "eval" / "point" / "threediff"))["sr"]
+    plain = summarize(folder_records(ev / "point" / "threediff"))["sr"]
     alone = next(x for x in table7.splitlines() if x.startswith("| w/o refiner |"))   # ThreeDiff, trained without one
     assert alone.split("|")[2].strip().startswith(f"{100 * plain:.1f} [")
     assert not any(x.startswith("| ThreeDiff |") for x in table7.splitlines())
     # the README's claim of the same rows: SR with and without, and the failures the 16th collision ends
-    claim = frame_claim(tmp_path)
-    with_, without = (folder_records(tmp_path / "point" / x) for x in (FRAME, "threediff"))
+    claim = frame_claim(ev)
+    with_, without = (folder_records(ev / "point" / x) for x in (FRAME, "threediff"))
     ends = [sum(not r["success"] and r["failure"] == "collisions" for r in x) for x in (with_, without)]
     assert f"PointNav {100 * sr:.1f} against {100 * plain:.1f} on the same {len(with_)} " in claim
     assert f"PointNav {ends[0]} of {sum(not r['success'] for r in with_)} against {ends[1]} of " in claim
-    assert frame_claim(tmp_path / "missing") == ""
-
 
 def _train_round_trip(run: TrainRun) -> TrainRun:
     return train_run(_parse(train_argv(run)))

@@ -62,7 +62,7 @@ def test_failure_and_spl_tables(evals):
 
 
 def test_two_folders_table_on_the_bundled_records():
-    full, fp16 = SAMPLES_DIR / "results" / "full" / "eval", SAMPLES_DIR / "results" / "bundled_fp16" / "eval"
+    full, fp16 = SAMPLES_DIR / "results" / "full_norooms" / "eval", SAMPLES_DIR / "results" / "norooms_fp16" / "eval"
     if not (full / "point" / "threediff").is_dir():
         pytest.skip("no bundled full-run records")
     t = paired(folder_records(full / "point" / "threediff"), folder_records(fp16 / "point" / "threediff"))
