@@ -56,14 +56,14 @@ TRIED = [
     ("threediff_round1_joint_refiner", "the round-1 planner + 300 joint steps with a refiner (§5.3)",
      "threediff_round1"),
     ("threediff", "+ DAgger round 2 (the round-1 planner's states), each DAgger state with its walked path: "
-     "the bundled ThreeDiff", "threediff_round1"),
+     "the first full run's ThreeDiff (no rooms channel)", "threediff_round1"),
     ("threediff_wo_f", "the same without a floor plan (w/o F)", "threediff"),
-    ("threediff_refiner", "the bundled ThreeDiff + the stand-in refiner of `checkpoints/refiner.pt`", "threediff"),
-    ("threediff_seen", "the bundled ThreeDiff, aggregation `seen` instead of the mean (the kit's, not the paper's)",
+    ("threediff_refiner", "that ThreeDiff + the stand-in refiner of `checkpoints/refiner.pt`", "threediff"),
+    ("threediff_seen", "that ThreeDiff, aggregation `seen` instead of the mean (the kit's, not the paper's)",
      "threediff"),
-    ("threediff_round3", "+ DAgger round 3 (the bundled ThreeDiff's states), mean of 30", "threediff"),
-    ("threediff_6", "the bundled ThreeDiff as `threediff.pt` holds it (fp16 weights), 6 episodes per apartment and "
-     "goal type instead of 2", "threediff"),
+    ("threediff_round3", "+ DAgger round 3 (that ThreeDiff's states), mean of 30", "threediff"),
+    ("threediff_6", "that ThreeDiff as a fp16 file (`models.checkpoint.strip`), 6 episodes per apartment and goal "
+     "type instead of 2", "threediff"),
     ("threediff_visited", "the same recipe from scratch, the plan crop with a second channel: the plan within 1 m "
      "of the path walked so far (`--set plan_visited=true`, the round-1 and last planners; trained with 2 threads), "
      "6 episodes per apartment", "threediff_6"),
