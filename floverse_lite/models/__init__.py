@@ -11,7 +11,8 @@ The planner (§5.1):
 - `diffusion`: DDPM over trajectories, and the one place actions are normalised;
 - `planner`: `PlannerConfig` and `ThreeDiffPlanner`, the conditions and the trajectory diffusion;
 - `policy`: `PlannerPolicy`, a trained planner that the evaluator drives, B episodes per call;
-- `rowwise`: layers computed row by row, so that an episode's numbers do not depend on its batch mates.
+- `rowwise`: layers computed row by row, so that an episode's numbers do not depend on its batch mates;
+- `roomguess`: the room type an image goal's view shows, the rooms channel of image goals (the kit's).
 The depth-based refiner (§5.2):
 - `bev`: depth image -> bird's-eye-view occupancy in front of the agent;
 - `sdf`: the BEV map's signed distance field, its read-out at waypoints, the collision loss, f_SDF;

@@ -88,6 +88,9 @@ class PlannerConfig:
                                         # zeros otherwise; `planviews.EgocentricView`, `geometry.typedrooms`)
     room_prior: dict = field(default_factory=dict)   # P(room type | category) of the training apartments
                                         # (`data.rooms.dataset_room_prior`; training fills it with plan_rooms)
+    image_rooms: bool = False           # the kit's variant of plan_rooms: image goals shade their rooms too, by the
+                                        # room type a frozen `roomguess.RoomGuess` tells from the goal view
+                                        # (trained first, on the training apartments' image goals: `train.roomguess`)
     distilled_steps: int = 0            # K' > 0: a student distilled to sample in K' DDIM steps only (`train.distill`)
 
     def __post_init__(self):
@@ -110,6 +113,8 @@ class PlannerConfig:
         if self.plan_rooms and plan_image_view(self.plan_view) != "egocentric":
             raise ValueError(f"plan_rooms shades the rooms on the egocentric crop: plan_view must be "
                              f"'egocentric' or 'ego_route', not {self.plan_view!r}")
+        if self.image_rooms and not self.plan_rooms:
+            raise ValueError("image_rooms shades image goals' rooms in the rooms channel: it needs plan_rooms=True")
         if not isinstance(self.room_prior, dict):
             raise ValueError(f"room_prior must be a dict {{category: {{room type: probability}}}}, not "
                              f"{type(self.room_prior).__name__}")
@@ -162,7 +167,7 @@ class PlannerConfig:
         d = asdict(self)
         d["modalities"], d["down_dims"] = list(self.modalities), list(self.down_dims)
         d["room_prior"] = {k: dict(v) for k, v in self.room_prior.items()}
-        for name in ("distilled_steps", "plan_visited", "plan_rooms", "room_prior"):
+        for name in ("distilled_steps", "plan_visited", "plan_rooms", "room_prior", "image_rooms"):
             if not d[name]:
                 del d[name]                 # a planner without them stores the config it always had
         return d
@@ -223,6 +228,10 @@ class ThreeDiffPlanner(nn.Module):
                                   nn.Linear(c.cond_dim, c.cond_dim))
         self.unet = ConditionalUnet1D(2, c.cond_dim, c.down_dims, blocks=c.unet_blocks)
         self.diffusion = TrajectoryDiffusion(c.diffusion_steps, c.horizon)
+        if c.image_rooms:                # frozen: trained on its own before the planner (`train.roomguess`)
+            from .roomguess import RoomGuess
+
+            self.room_guess = RoomGuess().requires_grad_(False)
 
     # -- per-frame features (cached by the policy: each frame is encoded once)
     def encode_frames(self, rgb: torch.Tensor, depth: torch.Tensor) -> dict:

@@ -108,6 +108,8 @@ class EgocentricView:
         self.sx, self.sy = f.shape[1] * f.resolution / w, f.shape[0] * f.resolution / h   # m per small pixel
         self.origin = f.origin
         self.room_small = None   # (h, w) float32: each typed room's weight, on the pooled grid
+        # (len(ROOM_TYPES),) float32 weight per room type, or None
+        self.room_weights = None if room_weights is None else np.asarray(room_weights, np.float32).reshape(-1)
         if rooms is not None and room_weights is not None:
             lut = np.concatenate([[0.0], np.asarray(room_weights, np.float32).reshape(-1)]).astype(np.float32)
             types = cv2.resize(rooms.raster(f), (w, h), interpolation=cv2.INTER_NEAREST)   # NO_ROOM = -1 -> 0

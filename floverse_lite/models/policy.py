@@ -118,9 +118,13 @@ class PlannerPolicy:
             label = torch.from_numpy(self._labels.vector(task.category)).to(dev)[None]
         with torch.no_grad(), rows_alone(self.model):
             goal_image_feat = None
+            # the rooms channel's weights (plan_rooms): the category's prior, or the room the goal view shows
+            room_w = goal_weights(c.room_prior, task.category if task.goal_type == "object" else None)
             if task.goal_type == "image":
                 g = torch.from_numpy(image_input(np.asarray(task.goal_image, np.uint8), c.image_size)).to(dev)
                 goal_image_feat = self.model.encode_goal_image(g.permute(2, 0, 1)[None].float() / 255.0)
+                if c.image_rooms:
+                    room_w = self.model.room_guess.weights(g.permute(2, 0, 1)[None].float() / 255.0)[0].cpu().numpy()
             plan_feat = None
             if c.plan_view == "global":
                 p = torch.from_numpy(global_view(task.floor_plan, c.plan_size)).to(dev)[None, None]
@@ -132,8 +136,7 @@ class PlannerPolicy:
                                    dtype=torch.float32, device=dev),
             goal_xy=goal_xy, label=label, goal_image_feat=goal_image_feat, plan_feat=plan_feat,
             route=(RouteField(task.floor_plan, goal_xy) if uses_route(c.plan_view) and goal_xy is not None else None),
-            ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution, task.rooms,
-                                goal_weights(c.room_prior, task.category if task.goal_type == "object" else None))
+            ego=(EgocentricView(task.floor_plan, c.plan_size, c.ego_resolution, task.rooms, room_w)
                  if plan_image_view(c.plan_view) == "egocentric"
                  else None))
 

@@ -6,5 +6,6 @@
 - `joint`: the joint stage, planner and refiner trained together on the same batch;
 - `refiner`: the depth-based refiner trained alone, and measurements of what it does;
 - `own_plans`: the refiner trained behind a frozen planner, on the plans that planner draws;
-- `distill`: a few-step student of a trained planner, its U-Net matched to the teacher's DDIM steps.
+- `distill`: a few-step student of a trained planner, its U-Net matched to the teacher's DDIM steps;
+- `roomguess`: the room-type guesser of image goals fitted on a dataset's image episodes (`image_rooms`).
 """

@@ -80,16 +80,23 @@ class PlannerSamples:
         (the poses of its inferences up to the state, as the policy keeps them in closed loop), or "none",
         the current position repeated as for recovery samples (how the round-1 planner of docs/threediff.md
         is trained).
+    image_room_weights: {episode id: (len(ROOM_TYPES),) weights} of the image episodes, the rooms channel of an
+        image goal (`train.roomguess.image_room_weights`); required with `PlannerConfig.image_rooms`, whose
+        crops then hold one more channel: the rooms shaded by those weights (zeros for the other episodes),
+        which `batch` swaps in for the category's where the image goal is drawn.
     """
 
     def __init__(self, root, scenes, config: PlannerConfig, max_episodes: int | None = None, progress=False,
-                 recovery: bool = False, dagger: int = 0, dagger_path: str = "walked"):
+                 recovery: bool = False, dagger: int = 0, dagger_path: str = "walked",
+                 image_room_weights: dict | None = None):
         from ..data.recovery import load_recovery
 
         from tqdm import tqdm
 
         self.config = c = config
         self.dagger_path = validate.check_choice("dagger_path", dagger_path, DAGGER_PATHS)
+        if c.image_rooms and image_room_weights is None:
+            raise ValueError("a planner with image_rooms needs image_room_weights (train.roomguess) for its samples")
         root = Path(root)
         S, L, s = c.image_size, c.history, c.history_stride
         if s % STRIDE:
@@ -134,8 +141,15 @@ class PlannerSamples:
                              else None)
             pi, plan = plan_index[key]
             route = RouteField(plan, ep.goal[:2]) if uses_route(c.plan_view) else None
-            ego = (EgocentricView(plan, c.plan_size, c.ego_resolution, *_room_inputs(root, ep, c))
-                   if plan_image_view(c.plan_view) == "egocentric" else None)
+            ego = ego_image = None
+            if plan_image_view(c.plan_view) == "egocentric":
+                rooms, weights = _room_inputs(root, ep, c)
+                ego = EgocentricView(plan, c.plan_size, c.ego_resolution, rooms, weights)
+                if c.image_rooms and ep.goal_type == "image":     # the rooms the goal view suggests
+                    if ep.episode_id not in image_room_weights:
+                        raise EpisodeError(f"no image_room_weights for image episode {ep.episode_id}")
+                    ego_image = EgocentricView(plan, c.plan_size, c.ego_resolution, rooms,
+                                               image_room_weights[ep.episode_id])
             has_img = "goal_rgb" in a
             if has_img:
                 goal_images.append(image_input(a["goal_rgb"], S))
@@ -153,13 +167,13 @@ class PlannerSamples:
                 fut = np.clip(np.arange(t + 1, t + 1 + c.horizon), 0, n - 1)
                 cols["target"].append(to_agent_frame(poses[fut, :2], here))
                 cols["path"].append(path_input(poses[:t + 1, :2], here, c.path_points))
-                _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c, pi, e, poses[:t + 1, :2])
+                _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c, pi, e, poses[:t + 1, :2], ego_image)
             for folder in folders:
                 rec = load_recovery(root, ep, folder)
                 m = 0 if rec is None else len(rec["poses"])
                 n_dagger += m if folder != "recovery" else 0
                 n_recovery += m
-                self._add_current_frame_samples(cols, rgb, depth, rec, m, ep, route, ego, pi, e)
+                self._add_current_frame_samples(cols, rgb, depth, rec, m, ep, route, ego, pi, e, ego_image)
         self.n_recovery = n_recovery                                        # recovery (and DAgger) samples among them
         self.n_dagger = n_dagger                                            # DAgger samples among those
         self.episodes = episodes
@@ -181,7 +195,7 @@ class PlannerSamples:
         self.label = np.asarray(ep_label, np.float32)                       # (E, 384)
         self.goal_image_idx = np.asarray(ep_goal_image, np.int64)          # (E,)
 
-    def _add_current_frame_samples(self, cols, rgb, depth, rec, n, ep, route, ego, pi, e):
+    def _add_current_frame_samples(self, cols, rgb, depth, rec, n, ep, route, ego, pi, e, ego_image=None):
         """Append the first n samples of a recovery-format file `rec` of episode ep (plan index pi, episode
         index e) to the columns and frame lists: current frame only, the history masked; the walked path is
         the closed-loop one for DAgger states (their file's `visited` poses), none for recovery samples."""
@@ -202,7 +216,7 @@ class PlannerSamples:
             own = "visited" in rec and self.dagger_path == "walked"
             walked = rec["visited"][:int(rec["source"][j]) + 1, :2] if own else here[None, :2]
             cols["path"].append(path_input(walked, here, c.path_points))
-            _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c, pi, e, walked)
+            _add_goal_and_plan(cols, here, ep.goal[:2], route, ego, c, pi, e, walked, ego_image)
 
     def __len__(self) -> int:
         return len(self.target)
@@ -238,22 +252,29 @@ class PlannerSamples:
             b["plan"] = torch.from_numpy(self.global_plans[self.plan_idx[idx]]).float()[:, None] / 255.0
         elif view == "egocentric":
             b["plan"] = torch.from_numpy(self.ego[idx]).float() / 255.0                   # (B, C, P, P)
-            if c.plan_rooms:     # the goal's rooms say its category: gone where the category is masked
+            if c.image_rooms:    # the category's rooms where the label is drawn, the goal view's where the image is
+                p = b["plan"]
+                rooms = p[:, -2] * gm[:, 1, None, None] + p[:, -1] * gm[:, 2, None, None]
+                b["plan"] = torch.cat([p[:, :-2], rooms[:, None]], dim=1)
+            elif c.plan_rooms:   # the goal's rooms say its category: gone where the category is masked
                 b["plan"][:, -1] *= gm[:, 1, None, None]
         return {k: v.to(device) for k, v in b.items()}
 
 
 def _add_goal_and_plan(cols: dict, here, goal_xy, route, ego, config: PlannerConfig, plan_index: int, episode: int,
-                       walked):
+                       walked, ego_image=None):
     """Append the goal and floor-plan columns of one sample at world pose `here` (3,): the point goal in
     its agent frame, the route sub-goal (or zeros), the egocentric crop (when that view is used; (C, P, P)
-    u8, with `plan_visited` the band of `walked`, (k, 2) world positions, as its second channel), the
-    plan's index and the episode's."""
+    u8, with `plan_visited` the band of `walked`, (k, 2) world positions, as its second channel; with
+    `image_rooms` one more channel, `ego_image`'s rooms or zeros), the plan's index and the episode's."""
     cols["goal_point"].append(goal_point_input(goal_xy, here))
     cols["route"].append(route_input(route, here, config.route_lookahead))
     if ego is not None:
-        cols["ego"].append((ego.channels(here, walked if config.plan_visited else None, config.plan_rooms)
-                            * 255).astype(np.uint8))
+        chans = ego.channels(here, walked if config.plan_visited else None, config.plan_rooms)
+        if config.image_rooms:
+            extra = ego_image.rooms(here) if ego_image is not None else np.zeros_like(chans[-1])
+            chans = np.concatenate([chans, extra[None]], axis=0)
+        cols["ego"].append((chans * 255).astype(np.uint8))
     cols["plan"].append(plan_index)
     cols["episode"].append(episode)
 

@@ -27,7 +27,7 @@ import torch
 
 
 class EMA:
-    """w_ema <- d w_ema + (1 - d) w after each step (buffers copied)."""
+    """w_ema <- d w_ema + (1 - d) w after each step (frozen weights and buffers copied)."""
 
     def __init__(self, model: torch.nn.Module, decay: float):
         self.decay, self.model = decay, copy.deepcopy(model).eval()
@@ -38,7 +38,10 @@ class EMA:
     def update(self, model: torch.nn.Module, step: int):
         d = min(self.decay, (1 + step) / (10 + step))   # warm-up: early steps follow the weights closely
         for e, p in zip(self.model.parameters(), model.parameters()):
-            e.mul_(d).add_(p.detach(), alpha=1 - d)
+            if p.requires_grad:
+                e.mul_(d).add_(p.detach(), alpha=1 - d)
+            else:                           # a frozen part (`models.roomguess`): copied, not rounded by the mean
+                e.copy_(p.detach())
         for e, b in zip(self.model.buffers(), model.buffers()):
             e.copy_(b)
 

@@ -256,9 +256,13 @@ class _Run:
         held_names = held_out_scenes(scenes)
         fit_names = [s for s in scenes if s not in held_names]
         t0 = time.time()
+        # image_rooms: the room-type guesser first, on the image goals of the fit scenes (a resumed run's own)
+        self.room_guess, room_w = _room_guess(data, fit_names, held_names, config, tc.seed, state, self.show) \
+            if config.image_rooms else (None, None)
         self.fit = PlannerSamples(data, fit_names, config, tc.max_episodes, progress=self.show, recovery=tc.recovery,
-                                  dagger=tc.dagger, dagger_path=tc.dagger_path)
-        self.held = PlannerSamples(data, held_names, config, tc.max_episodes) if held_names else None
+                                  dagger=tc.dagger, dagger_path=tc.dagger_path, image_room_weights=room_w)
+        self.held = PlannerSamples(data, held_names, config, tc.max_episodes,
+                                   image_room_weights=room_w) if held_names else None
         self.prep_s = time.time() - t0
 
         torch.manual_seed(tc.seed)
@@ -272,6 +276,9 @@ class _Run:
             start = _init_weights(tc.init, config)                         # CheckpointError naming the file
             model.load_state_dict(start)
             self.ema.model.load_state_dict(start)
+        if state is None and self.room_guess is not None:   # frozen: the planner and its EMA hold the same one
+            for m in (model, self.ema.model):
+                m.room_guess.load_state_dict(self.room_guess.state_dict())
         if state is not None:   # CPU tensors, copied into the device's parameters (the optimiser state moved)
             model.load_state_dict(state["model"])
             self.ema.model.load_state_dict(state["ema"])
@@ -428,6 +435,30 @@ def run_manifest(data, config: PlannerConfig, tc: TrainConfig) -> dict:
     if tc.init:
         out["init"] = checkpoint_fingerprint(tc.init)      # the starting planner's file, by its sha256
     return out
+
+
+def _room_guess(data, fit_names, held_names, config: PlannerConfig, seed: int, state, show: bool):
+    """(the frozen `RoomGuess`, {image episode id: rooms-channel weights}) for a planner with image_rooms: the
+    one a resumed run's checkpoint `state` holds, or one fitted on the image goals of `fit_names` (seed `seed`),
+    its accuracy on `held_names` printed."""
+    from ..models.roomguess import RoomGuess
+    from . import roomguess as rg
+    from .roomguess import fit_room_guess, image_goal_rooms, image_room_weights, room_accuracy
+
+    fit = image_goal_rooms(data, fit_names, config.image_size)
+    held = image_goal_rooms(data, held_names, config.image_size)
+    if state is not None:
+        net = RoomGuess()
+        net.load_state_dict({k.removeprefix("room_guess."): v for k, v in state["model"].items()
+                             if k.startswith("room_guess.")})
+        net.eval().requires_grad_(False)
+    else:
+        net = fit_room_guess(fit[0], fit[1], seed=seed, steps=rg.FIT_STEPS)
+    if show:
+        acc = room_accuracy(net, held[0], held[1])
+        print(f"room guess of image goals: {len(fit[2])} fit, {len(held[2])} held out"
+              + (f", held-out accuracy {acc:.2f}" if acc is not None else ""), flush=True)
+    return net, {**image_room_weights(net, *fit[::2]), **image_room_weights(net, *held[::2])}
 
 
 def _init_weights(path, config: PlannerConfig) -> dict:
