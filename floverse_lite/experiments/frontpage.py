@@ -414,9 +414,9 @@ def refiner_runs(root: Path | None = None) -> list[tuple[str, str, int, list, li
 
 
 def refiner_dev() -> str:
-    """The refiners trained behind the first full run's frozen ThreeDiff on its own plans (`train.own_plans`), each snapshot
-    in closed loop on the development apartments with the paper's mean of 30, paired with the same planner without
-    a refiner on the same episodes: SR per goal type, and how many failures the 16th collision ended."""
+    """The refiners trained behind the first full run's frozen ThreeDiff on its own plans (`train.own_plans`), each
+    snapshot in closed loop on the development apartments with the paper's mean of 30, paired with the same planner
+    without a refiner on the same episodes: SR per goal type, and how many failures the 16th collision ended."""
     runs = refiner_runs()
     if not runs:
         return "No refiner snapshots are bundled.\n"
@@ -429,7 +429,8 @@ def refiner_dev() -> str:
     for g, _ in GOALS:
         s = summarize([r for r in base if r["goal_type"] == g])
         cells.append(f"{100 * s['sr']:.1f} (n {s['n']})")
-    out.append("| none (the first full run's ThreeDiff alone) | - | " + " | ".join(cells) + " | " + _collision_ends(base) + " |")
+    out.append("| none (the first full run's ThreeDiff alone) | - | " + " | ".join(cells) + " | "
+               + _collision_ends(base) + " |")
     for name, _, step, recs, base in runs:
         cells = []
         for g, _ in GOALS:
