@@ -95,3 +95,28 @@ def test_ddp_two_cpu_processes_match_one(tmp_path):
     state = load_checkpoint(tmp_path / "two" / "checkpoint.pt")
     assert state["step"] == 6 and state["joint"]["step"] == 2 and state["refiner"]["step"] == 2
     assert "2 joint steps with the refiner" in two.stdout
+
+
+def test_a_run_resumed_from_its_checkpoint_ends_with_the_weights_of_one_never_stopped(tmp_path):
+    """A run stopped after its step-3 checkpoint and resumed trains to the same weights, bit for bit (on one
+    machine), as the same run never stopped: the checkpoint holds the optimiser, schedule, EMA and generator."""
+    import shutil
+
+    cfg = PlannerConfig.lite(**TINY)
+    tc = TrainConfig(steps=6, batch_size=8, eval_every=3, keep_every=3, max_episodes=4, heldout_samples=8, lr=1e-3,
+                     threads=1)
+    train(DATA, tmp_path / "whole", cfg, tc, progress=False)
+    stopped = tmp_path / "stopped"                      # what the run left at its step-3 checkpoint
+    stopped.mkdir()
+    shutil.copy(tmp_path / "whole" / "checkpoint_3.pt", stopped / "checkpoint.pt")
+    shutil.copy(tmp_path / "whole" / "run.json", stopped / "run.json")
+    rows = (tmp_path / "whole" / "log.csv").read_text().splitlines()
+    (stopped / "log.csv").write_text("\n".join(rows[:2]) + "\n")
+    assert load_checkpoint(stopped / "checkpoint.pt")["step"] == 3
+    train(DATA, stopped, cfg, tc, progress=False)
+    a, b = load_checkpoint(tmp_path / "whole" / "checkpoint.pt"), load_checkpoint(stopped / "checkpoint.pt")
+    assert a["step"] == b["step"] == 6
+    assert all(torch.equal(a["ema"][k], b["ema"][k]) for k in a["ema"])
+    assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+    losses = [[r["loss"] for r in read_log(run / "log.csv")] for run in (tmp_path / "whole", stopped)]
+    assert losses[0] == losses[1] and len(losses[0]) == 2
