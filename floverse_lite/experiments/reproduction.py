@@ -152,10 +152,10 @@ def _reading_shipped(jobs: list[Job], ck: Path) -> list[Job]:
     instead, `shipped` run first (before the job's own `before`, which may read the file: `refined_planner`).
     Training jobs keep their checkpoints: the joint stage continues ThreeDiff's fp32 run."""
     swap = {str(ck / n / "checkpoint.pt"): ck / n / f"{n}.pt" for n in SHIPPED}
-    files = {str(f): f for f in swap.values()}
+    reads = {**swap, **{str(f): f for f in swap.values()}}       # either path of a shipped planner -> its file
 
     def read_shipped(j: Job) -> Job:
-        hits = [swap.get(str(a)) or files[str(a)] for a in j.argv if str(a) in swap or str(a) in files]
+        hits = [reads[str(a)] for a in j.argv if str(a) in reads]
         if not hits or (len(j.argv) > 3 and j.argv[3] == "train"):
             return j
         own = j.before

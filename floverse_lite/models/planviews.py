@@ -111,7 +111,7 @@ class EgocentricView:
         # (len(ROOM_TYPES),) float32 weight per room type, or None
         self.room_weights = None if room_weights is None else np.asarray(room_weights, np.float32).reshape(-1)
         if rooms is not None and room_weights is not None:
-            lut = np.concatenate([[0.0], np.asarray(room_weights, np.float32).reshape(-1)]).astype(np.float32)
+            lut = np.concatenate([[0.0], self.room_weights]).astype(np.float32)
             types = cv2.resize(rooms.raster(f), (w, h), interpolation=cv2.INTER_NEAREST)   # NO_ROOM = -1 -> 0
             self.room_small = lut[types.astype(np.int64) + 1]
 

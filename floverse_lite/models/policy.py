@@ -122,9 +122,10 @@ class PlannerPolicy:
             room_w = goal_weights(c.room_prior, task.category if task.goal_type == "object" else None)
             if task.goal_type == "image":
                 g = torch.from_numpy(image_input(np.asarray(task.goal_image, np.uint8), c.image_size)).to(dev)
-                goal_image_feat = self.model.encode_goal_image(g.permute(2, 0, 1)[None].float() / 255.0)
+                g = g.permute(2, 0, 1)[None].float() / 255.0                       # (1, 3, S, S) in [0, 1]
+                goal_image_feat = self.model.encode_goal_image(g)
                 if c.image_rooms:
-                    room_w = self.model.room_guess.weights(g.permute(2, 0, 1)[None].float() / 255.0)[0].cpu().numpy()
+                    room_w = self.model.room_guess.weights(g)[0].cpu().numpy()
             plan_feat = None
             if c.plan_view == "global":
                 p = torch.from_numpy(global_view(task.floor_plan, c.plan_size)).to(dev)[None, None]

@@ -24,7 +24,8 @@ from ..geometry.typedrooms import NO_ROOM
 from ..models.inputs import image_input
 from ..models.roomguess import RoomGuess
 
-FIT_STEPS, FIT_BATCH, FIT_LR = 1500, 64, 2e-3     # measured on the kit's 200 training apartments: 0.89 held out
+# on the full run's 200 training apartments at 64 px (292 image goals fitted, 32 held out): 0.75-0.78 held out
+FIT_STEPS, FIT_BATCH, FIT_LR = 1500, 64, 2e-3
 
 
 def image_goal_rooms(root, scenes, size: int) -> tuple[np.ndarray, np.ndarray, list[str]]:

@@ -442,23 +442,22 @@ def _room_guess(data, fit_names, held_names, config: PlannerConfig, seed: int, s
     one a resumed run's checkpoint `state` holds, or one fitted on the image goals of `fit_names` (seed `seed`),
     its accuracy on `held_names` printed."""
     from ..models.roomguess import RoomGuess
-    from . import roomguess as rg
-    from .roomguess import fit_room_guess, image_goal_rooms, image_room_weights, room_accuracy
+    from . import roomguess as rg       # FIT_STEPS read at the call (tests shorten it)
 
-    fit = image_goal_rooms(data, fit_names, config.image_size)
-    held = image_goal_rooms(data, held_names, config.image_size)
+    fit = rg.image_goal_rooms(data, fit_names, config.image_size)
+    held = rg.image_goal_rooms(data, held_names, config.image_size)
     if state is not None:
         net = RoomGuess()
         net.load_state_dict({k.removeprefix("room_guess."): v for k, v in state["model"].items()
                              if k.startswith("room_guess.")})
         net.eval().requires_grad_(False)
     else:
-        net = fit_room_guess(fit[0], fit[1], seed=seed, steps=rg.FIT_STEPS)
+        net = rg.fit_room_guess(fit[0], fit[1], seed=seed, steps=rg.FIT_STEPS)
     if show:
-        acc = room_accuracy(net, held[0], held[1])
+        acc = rg.room_accuracy(net, held[0], held[1])
         print(f"room guess of image goals: {len(fit[2])} fit, {len(held[2])} held out"
               + (f", held-out accuracy {acc:.2f}" if acc is not None else ""), flush=True)
-    return net, {**image_room_weights(net, *fit[::2]), **image_room_weights(net, *held[::2])}
+    return net, {**rg.image_room_weights(net, *fit[::2]), **rg.image_room_weights(net, *held[::2])}
 
 
 def _init_weights(path, config: PlannerConfig) -> dict:
