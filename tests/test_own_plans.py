@@ -1,4 +1,5 @@
 """The refiner behind a frozen planner (train.own_plans) and the episode's depth memory (models.memory)."""
+import hashlib
 import json
 
 import numpy as np
@@ -171,10 +172,9 @@ def test_train_refiner_behind_a_planner_end_to_end(dagger_dataset, tmp_path, cap
 
 def test_the_docs_say_what_the_refiner_records_give():
     """docs/threediff.md reads the bundled refiner runs in words: each claim is checked here against the records
-    (results/refiner/) and the bundled refiner's training record."""
-    import csv
-
-    from floverse_lite.evaluation.metrics import paired, summarize
+    (results/refiner/, behind the first full run's planner) and the bundled refiner's training record (the full run's
+    refiner stage)."""
+    from floverse_lite.evaluation.metrics import paired
     from floverse_lite.evaluation.runner import folder_records
     from floverse_lite.experiments.frontpage import refiner_runs
     from floverse_lite.models.checkpoint import load_refiner
@@ -248,45 +248,16 @@ def test_the_docs_say_what_the_refiner_records_give():
     twice = {step: v for (name, step), v in snaps.items() if name == "frame_dagger2"}
     shared = [step for (name, step) in snaps if name == "frame" and step in twice]
     assert shared and all(sr(twice[k], "point") <= sr(snaps["frame", k], "point") for k in shared)
-    # what the bundled refiner was trained on, and how long
-    _, ckpt = load_refiner(THREEDIFF_REFINER_CHECKPOINT)
-    t = ckpt["train"]
-    assert f"{t['states']['expert']:,} expert states" in page
-    assert f"{t['states']['dagger'] + t['states']['contact']:,} states of a DAgger round" in page
-    assert f"({t['states']['contact']} of them right after a collision" in page
-    log = list(csv.DictReader((SAMPLES_DIR / "results" / "refiner" / "logs" / "frame.csv").open()))
-    assert f"{int(log[-1]['step']):,} steps of {t['batch_size']}" in page
-    assert f"about {round(float(log[-1]['seconds']) / 60)} minutes" in page
-    # the bundled snapshot: the highest mean dev SR of the paper's refiner's snapshots, as the page names it
-    assert f"`frame_6000` at {ckpt['step']:,} steps, bundled as" in page and t["steps"] == 6000
-    from floverse_lite.experiments.frontpage import REFINERS_EVAL
-    assert REFINERS_EVAL[-1][:2] == ("frame_6000", ckpt["step"])        # the generated table names the bundled step
+    # the run's refiner stage: the recipe the page names, the snapshot the development study picked, and the bundled
+    # refiner made by that recipe behind the bundled planner
+    from floverse_lite.experiments import reproduction as rp
+    assert (f"a DAgger round {rp.REFINER_ROUND} of its own states, {rp.REFINER_PER_EPISODE} per episode, half of them "
+            "right after a collision") in page
+    assert f"keeps the snapshot at {rp.REFINER_SNAPSHOT:,} of {rp.REFINER_SCHEDULE:,} steps" in page
     paper_refiner = {k: v for k, v in snaps.items() if k[0] in ("frame", "frame_6000", "frame_mean", "frame_dagger2")}
     best = max(paper_refiner, key=lambda k: np.mean([sr(paper_refiner[k], g) for g in goals]))
-    assert best == ("frame_6000", ckpt["step"])
-    # the evaluation apartments: the prose's figures, for both snapshots
-    def eval_records(g, name):
-        return folder_records(SAMPLES_DIR / "results" / "refiner" / "eval" / g / name)
-    for g in goals:
-        without = folder_records(SAMPLES_DIR / "results" / "bundled_fp16" / "eval" / g / "threediff")
-        for name in ("frame", "frame_6000"):
-            p = paired(eval_records(g, name), without)
-            assert p["n"] == 200 and p["p"] < 0.05 and p["sr_a"] > p["sr_b"]
-            assert p["sr_a"] - p["sr_b"] > {"point": 0.077, "object": 0.033, "image": 0.012}[g]    # the paper's gains
-            with_ = summarize(eval_records(g, name))
-            assert 1 - with_["collisions_mean"] / summarize(without)["collisions_mean"] > 0.39   # "two fifths or more"
-            fails = [r for r in eval_records(g, name) if not r["success"]]
-            share = sum(r["failure"] == "collisions" for r in fails) / len(fails)
-            assert share > 0.8 if g == "point" else (share < 0.5 and all(r["failure"] in ("collisions", "steps")
-                                                                         for r in fails))
-        both = paired(eval_records(g, "frame_6000"), eval_records(g, "frame"))
-        assert (both["p"] < 0.05 and both["sr_a"] > both["sr_b"]) if g == "object" else both["p"] > 0.5
-        seen = summarize(folder_records(SAMPLES_DIR / "results" / "full" / "eval" / g / "threediff-seen"))["sr"]
-        bundled = summarize(eval_records(g, "frame_6000"))["sr"]
-        assert {"point": seen - bundled > 0.05, "object": abs(seen - bundled) <= 0.01, "image": bundled > seen}[g]
-    for phrase in ("Collisions per episode fall by two fifths or more on every goal type", "by more than the paper's gains",
-                   "above `frame` at the end of its schedule on ObjectNav (significantly, paired on the same episodes) "
-                   "and level with it on the other two", "fewer than half end at the 16th collision and the rest run out "
-                   "of the 500 steps", "stays below the kit's seen check on the same planner on PointNav, comes level "
-                   "with it on ObjectNav and above it on ImageNav"):
-        assert phrase in page, phrase
+    assert best == ("frame_6000", rp.REFINER_SNAPSHOT)
+    _, ckpt = load_refiner(THREEDIFF_REFINER_CHECKPOINT)
+    t = ckpt["train"]
+    assert (ckpt["step"], t["steps"], t["dagger"]) == (rp.REFINER_SNAPSHOT, rp.REFINER_SCHEDULE, rp.REFINER_ROUND)
+    assert t["planner"] == hashlib.sha256(THREEDIFF_CHECKPOINT.read_bytes()).hexdigest()

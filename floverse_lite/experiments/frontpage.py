@@ -31,7 +31,7 @@ Sections (NAME):
 - `refiner_dev`: refiners trained behind the first full run's frozen ThreeDiff, per snapshot, against no refiner
   on the development apartments;
 - `refiner_eval`: the full run's Table 7: ThreeDiff with the refiner of its refiner stage, and its joint stage,
-  against ThreeDiff alone in the 40 evaluation apartments.
+  against ThreeDiff alone in the 40 evaluation apartments, and what the bundled refiner was trained on.
 
 The speed study (`samplers`, `sampling_eval`, `distilled`) and the refiner's development (`refiner_dev`) ran on
 the first full run's ThreeDiff (NOROOMS: results/full_norooms/, its fp16 file's rows results/norooms_fp16/).
@@ -490,7 +490,25 @@ def refiner_eval(full: Path | None = None) -> str:
                        f"{t['n']} | {100 * t['sr_a']:.1f} / {100 * t['sr_b']:.1f} | {t['only_a']} | {t['only_b']} | "
                        f"{_p(t['p'])} | {sa['collisions_mean']:.2f} / {sb['collisions_mean']:.2f} | "
                        f"{_ends_against(a, b).replace(' against ', ' / ')} |")
-    return "\n".join(out) + "\n" if len(out) > 2 else "The full run holds no refiner rows.\n"
+    if len(out) == 2:
+        return "The full run holds no refiner rows.\n"
+    return "\n".join(out) + "\n\n" + refiner_trained() + "\n"
+
+
+def refiner_trained(path: Path | None = None) -> str:
+    """What the bundled refiner (default `samples.THREEDIFF_REFINER_CHECKPOINT`) was trained on, from its "train"
+    record and log: the states of each kind, the plans per state, its step of the schedule, the batch, the minutes
+    of its steps (wall time of the run that made it, under that run's load) and the planner's SHA-256 prefix."""
+    from ..models.checkpoint import load_refiner
+    from ..samples import THREEDIFF_REFINER_CHECKPOINT
+
+    _, ck = load_refiner(path or THREEDIFF_REFINER_CHECKPOINT)
+    t, s = ck["train"], ck["train"]["states"]
+    return (f"The bundled refiner (`checkpoints/threediff_refiner.pt`) is the snapshot at {ck['step']:,} of "
+            f"{t['steps']:,} steps of {t['batch_size']}, on {t['plans']} plans of the planner of SHA-256 "
+            f"{t['planner'][:8]}… at each of {s['expert']:,} expert states and {s['dagger'] + s['contact']:,} states "
+            f"of DAgger rounds 1 to {t['dagger']} ({s['contact']:,} of them right after a collision); its steps took "
+            f"{round(ck['log'][-1]['seconds'] / 60)} minutes of one core, beside the run's other jobs.")
 
 
 # the rows rooms_full compares between the two full runs (w/o F reads no plan, so no rooms channel: its gap is the
