@@ -31,7 +31,8 @@ Sections (NAME):
 - `refiner_dev`: refiners trained behind the first full run's frozen ThreeDiff, per snapshot, against no refiner
   on the development apartments;
 - `refiner_eval`: the full run's Table 7: ThreeDiff with the refiner of its refiner stage, and its joint stage,
-  against ThreeDiff alone in the 40 evaluation apartments, and what the bundled refiner was trained on.
+  against ThreeDiff alone in the 40 evaluation apartments, and what the bundled refiner was trained on;
+- `training`: the full run's training runs, their steps, minutes and last held-out loss.
 
 The speed study (`samplers`, `sampling_eval`, `distilled`) and the refiner's development (`refiner_dev`) ran on
 the first full run's ThreeDiff (NOROOMS: results/full_norooms/, its fp16 file's rows results/norooms_fp16/).
@@ -511,6 +512,31 @@ def refiner_trained(path: Path | None = None) -> str:
             f"{round(ck['log'][-1]['seconds'] / 60)} minutes of one core, beside the run's other jobs.")
 
 
+# the full run's training runs in the order the run makes them (results/full/checkpoints/NAME/log.csv)
+TRAINED = (("round0", "round-0 planner (the chain's first, the expert's samples)"),
+           ("round1", "round-1 planner (+ DAgger round 1)"), ("threediff", "ThreeDiff (+ DAgger rounds 1 and 2)"),
+           ("threediff_wo_f", "ThreeDiff w/o F"), ("point_only", "Point-only"), ("object_only", "Object-only"),
+           ("image_only", "Image-only"), ("threediff_global", "the whole plan as an image"),
+           ("threediff_egocentric", "the egocentric crop, no route"),
+           ("threediff_joint_refiner", "the joint stage (ThreeDiff continued with a new refiner)"))
+
+
+def training(full: Path | None = None) -> str:
+    """The full run's training runs (TRAINED): steps, minutes of steps (the log's wall time, two jobs at a time on
+    the run's CPU, beside whatever else ran there) and the last held-out loss; a run without a log is left out."""
+    import csv
+
+    ck = (full or _results() / "full") / "checkpoints"
+    out = ["| planner | steps | minutes of steps | held-out loss at the end |", "|---|---|---|---|"]
+    for name, what in TRAINED:
+        log = ck / name / "log.csv"
+        if log.is_file():
+            last = list(csv.DictReader(log.open()))[-1]
+            out.append(f"| {what} (`{name}`) | {int(last['step']):,} | {float(last['seconds']) / 60:.1f} | "
+                       f"{float(last['heldout_loss']):.4f} |")
+    return "\n".join(out) + "\n" if len(out) > 2 else "The full run holds no training logs.\n"
+
+
 # the rows rooms_full compares between the two full runs (w/o F reads no plan, so no rooms channel: its gap is the
 # runs' noise alone, over DAgger states drawn by other planners)
 ROOMS_ROWS = ("threediff", "threediff-seen", "threediff_wo_f", "threediff_wo_f-seen")
@@ -547,7 +573,7 @@ def _collision_ends(records: list) -> str:
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
             "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval,
             "distilled": distilled, "refiner_dev": refiner_dev, "refiner_eval": refiner_eval,
-            "rooms_seeds": rooms_seeds, "rooms_full": rooms_full}
+            "rooms_seeds": rooms_seeds, "rooms_full": rooms_full, "training": training}
 
 
 def sections(names=None) -> dict[str, str]:
