@@ -261,3 +261,39 @@ def test_the_docs_say_what_the_refiner_records_give():
     t = ckpt["train"]
     assert (ckpt["step"], t["steps"], t["dagger"]) == (rp.REFINER_SNAPSHOT, rp.REFINER_SCHEDULE, rp.REFINER_ROUND)
     assert t["planner"] == hashlib.sha256(THREEDIFF_CHECKPOINT.read_bytes()).hexdigest()
+
+
+def test_the_docs_say_what_the_runs_refiner_rows_give():
+    """docs/threediff.md reads the full run's Table 7 rows (ThreeDiff with the refiner of the run's refiner stage
+    inside, `variants.FRAME`, against ThreeDiff alone and against the kit's seen check, the paper's mean of 30) in
+    words: each claim is checked here against the records."""
+    from floverse_lite.evaluation.metrics import paired, summarize
+    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.evaluation.tables import PAPER
+    from floverse_lite.evaluation.variants import FRAME
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    ev = SAMPLES_DIR / "results" / "full" / "eval"
+    t7 = PAPER["table7"]
+    for phrase in ("above ThreeDiff alone on every goal type, significantly on each (paired on the same episodes), "
+                   "and by more than the paper's gains", "collisions per episode fall by more than half on every "
+                   "goal type", "ends few of the object and image failures with it (the rest run out of the 500 "
+                   "steps, still searching)", "On PointNav few failures are left, and most of those still end at a "
+                   "collision", "below the seen check on PointNav (significantly), within noise of it on ObjectNav "
+                   "and ImageNav"):
+        assert phrase in page, phrase
+
+    def ends(recs):
+        fails = [r for r in recs if not r["success"]]
+        return sum(r["failure"] == "collisions" for r in fails) / len(fails), len(fails)
+    for g in ("point", "object", "image"):
+        alone, refined, seen = (folder_records(ev / g / n) for n in ("threediff", FRAME, "threediff-seen"))
+        t = paired(alone, refined)
+        assert t["n"] == 200 and t["p"] < 0.05 and t["sr_b"] - t["sr_a"] > (t7["ThreeDiff"][g][0] -
+                                                                            t7["w/o refiner"][g][0]) / 100
+        assert summarize(refined)["collisions_mean"] < summarize(alone)["collisions_mean"] / 2
+        assert ends(alone)[0] > 0.85
+        share, n = ends(refined)
+        assert (share > 0.5 and n < 0.1 * 200) if g == "point" else share < 0.1
+        s = paired(seen, refined)
+        assert (s["p"] < 0.05 and s["sr_a"] > s["sr_b"]) if g == "point" else s["p"] > 0.05
