@@ -217,7 +217,8 @@ def test_the_docs_say_what_the_refiner_records_give():
     assert sum(r["failure"] == "steps" for r in refined) > sum(r["failure"] == "steps" for r in alone)
     assert sum(r["failure"] == "collisions" for r in refined) <= sum(r["failure"] == "collisions" for r in alone) + 1
     # the joint stage from the bundled planner: below the planner alone on PointNav at every checkpoint, far below at
-    # first; its planner alone within noise of the bundled one; its refiner behind the frozen planner no clear gain
+    # first; its planner alone within noise of the one it started from; its refiner behind the frozen planner no
+    # clear gain
     assert ("it is below the planner alone on PointNav at every checkpoint but the last, far below at first, and "
             "rises at every checkpoint until it comes level at the last; it is never clearly above the planner alone "
             "on any goal type") in page
@@ -232,7 +233,7 @@ def test_the_docs_say_what_the_refiner_records_give():
         for _, v in joint:
             t = paired([r for r in base if r["goal_type"] == g], [r for r in v if r["goal_type"] == g])
             assert not (t["sr_b"] > t["sr_a"] and t["p"] < 0.05)
-    assert "within noise of the bundled planner on every goal type" in page
+    assert "within noise of the planner it started from on every goal type" in page
     planner_alone = [v for (name, _), v in snaps.items() if name == "joint_planner"]
     refiner_alone = [v for (name, _), v in snaps.items() if name == "joint_refiner"]
     assert len(planner_alone) >= 2 and len(refiner_alone) >= 2          # in the middle of the curve and at its end
