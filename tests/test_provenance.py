@@ -218,11 +218,12 @@ def test_bundled_run_folders_still_read_and_old_manifests_still_compare(tmp_path
     from floverse_lite.evaluation import runner
     from floverse_lite.evaluation.tables import rows_from_folder
 
-    src = FULL / "point" / "threediff"
+    first = SAMPLES_DIR / "results" / "full_norooms" / "eval"     # the first full run: an older run.json format
+    src = first / "point" / "threediff"
     copy = tmp_path / "threediff"
     shutil.copytree(src, copy)
     assert write_summary(copy) == json.loads((src / "summary.json").read_text())
-    rows = rows_from_folder(FULL)
+    rows = rows_from_folder(first)
     assert rows["threediff"]["by_goal_type"]["point"] == json.loads((src / "summary.json").read_text())[
         "by_goal_type"]["point"]
     # a run.json without a fingerprint (an older format) is compared on what it has
