@@ -493,7 +493,8 @@ def refiner_eval(full: Path | None = None) -> str:
                        f"{_ends_against(a, b).replace(' against ', ' / ')} |")
     if len(out) == 2:
         return "The full run holds no refiner rows.\n"
-    return "\n".join(out) + "\n\n" + refiner_trained() + "\n"
+    # the bundled refiner file is the bundled run's; another run's folder is read for its rows only
+    return "\n".join(out) + "\n" + ("\n" + refiner_trained() + "\n" if full is None else "")
 
 
 def refiner_trained(path: Path | None = None) -> str:
@@ -524,16 +525,15 @@ TRAINED = (("round0", "round-0 planner (the chain's first, the expert's samples)
 def training(full: Path | None = None) -> str:
     """The full run's training runs (TRAINED): steps, minutes of steps (the log's wall time, two jobs at a time on
     the run's CPU, beside whatever else ran there) and the last held-out loss; a run without a log is left out."""
-    import csv
+    from ..train.trainer import read_log
 
     ck = (full or _results() / "full") / "checkpoints"
-    out = ["| planner | steps | minutes of steps | held-out loss at the end |", "|---|---|---|---|"]
+    out = ["| planner | run | steps | minutes of steps | held-out loss at the end |", "|---|---|---|---|---|"]
     for name, what in TRAINED:
-        log = ck / name / "log.csv"
-        if log.is_file():
-            last = list(csv.DictReader(log.open()))[-1]
-            out.append(f"| {what} (`{name}`) | {int(last['step']):,} | {float(last['seconds']) / 60:.1f} | "
-                       f"{float(last['heldout_loss']):.4f} |")
+        if (ck / name / "log.csv").is_file():
+            last = read_log(ck / name / "log.csv")[-1]
+            out.append(f"| {what} | `{name}` | {int(last['step']):,} | {last['seconds'] / 60:.1f} | "
+                       f"{last['heldout_loss']:.4f} |")
     return "\n".join(out) + "\n" if len(out) > 2 else "The full run holds no training logs.\n"
 
 
