@@ -31,7 +31,7 @@ def test_develop_reports_the_variant_against_the_baseline_on_the_same_episodes(t
     paired = [line for line in report.splitlines() if line.startswith("| variant | threediff | 1 |")]
     assert len(paired) == 2                                                               # one per goal type
     # the same checkpoint on the same episodes: the same outcome, so no discordant episode and p = 1
-    assert all(line.endswith("| 0 | 0 | 1.00 |") for line in paired)
+    assert all(line.endswith("| 0 | 0 | p = 1.00 |") for line in paired)
     # the baseline ran once, cached beside the run, and both ran the same episode ids
     [cache] = (tmp_path / "dev_eval").iterdir()
     assert cache.name.startswith("threediff_")
@@ -107,7 +107,7 @@ def test_the_recipe_table_reads_runs_and_tests_each_against_its_reference(tmp_pa
     assert lines[0].startswith("| variant | change | train min | PointNav SR / SPL (n) | collisions / ep")
     assert lines[2] == "| base | bundled | - | 40.0 / 36.0 (10) | 8.7 | 5 of 6 | - | - |"
     # new solves e1-e6 where base failed, base e7 where new failed: exact McNemar p = 2 * (1 + 7) / 2**7 = 0.125
-    assert lines[3] == "| new | depth only | 10 | 90.0 / 81.0 (10) | 2.5 | 1 of 1 | base | PointNav 6/1, 0.12 |"
+    assert lines[3] == "| new | depth only | 10 | 90.0 / 81.0 (10) | 2.5 | 1 of 1 | base | PointNav 6/1, p = 0.12 |"
     with pytest.raises(ValueError, match="not a row"):
         recipe_table([("new", "x", new, "nobody")])
     with pytest.raises(FloverseError, match="no development records"):

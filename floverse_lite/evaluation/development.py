@@ -27,7 +27,7 @@ from ..provenance import run_name
 from .learned import learned_factory
 from .metrics import paired, summarize
 from .runner import EvalConfig, evaluate, folder_records
-from .tables import GOALS, failure_table, paired_table, results_table
+from .tables import GOALS, failure_table, p_text, paired_table, results_table
 
 DEV_SEED = 70000                       # the first development apartment
 EVAL_SEEDS = range(50000, 50040)       # the evaluation apartments: never used for development
@@ -262,7 +262,7 @@ def recipe_table(entries: list[tuple[str, str, dict, str | None]], goals=GOALS) 
                 p = paired([r for r in row["records"] if r["goal_type"] == g],
                            [r for r in by_name[against]["records"] if r["goal_type"] == g])
                 if p["n"]:
-                    tests.append(f"{t} {p['only_a']}/{p['only_b']}, {p['p']:.2g}")
+                    tests.append(f"{t} {p['only_a']}/{p['only_b']}, {p_text(p['p'])}")
         cells += [against or "-", "; ".join(tests) or "-"]
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"

@@ -189,7 +189,7 @@ def paired_table(pairs: list[tuple[str, list[dict], str, list[dict]]], goal: str
         t = paired([r for r in ra if r["goal_type"] == goal], [r for r in rb if r["goal_type"] == goal])
         if t["n"]:
             out.append(f"| {na} | {nb} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | {t['only_a']} | "
-                       f"{t['only_b']} | {t['p']:.2f} |")
+                       f"{t['only_b']} | {p_text(t['p'])} |")
     return "\n".join(out) + "\n"
 
 
@@ -400,9 +400,14 @@ def paired_in_folder(eval_dir, goal: str, a: str, b: str) -> dict:
     return paired(folder_records(Path(eval_dir) / goal / a), folder_records(Path(eval_dir) / goal / b))
 
 
+def p_text(p: float) -> str:
+    """A p-value as the kit's pages print it: 'p < 0.001', 'p = 0.005' (three places below 0.01), 'p = 0.19'."""
+    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}" if p < 0.01 else f"p = {p:.2f}"
+
+
 def paired_phrase(t: dict) -> str:
     """One reading of a `metrics.paired` result: 'SR a against SR b on the N episodes both ran (...)'."""
-    p = "p < 0.001" if t["p"] < 0.001 else f"p = {t['p']:.3f}" if t["p"] < 0.01 else f"p = {t['p']:.2f}"
+    p = p_text(t["p"])
     return (f"{100 * t['sr_a']:.1f} against {100 * t['sr_b']:.1f} on the {t['n']} episodes both ran "
             f"({t['only_a']} solved only by the first, {t['only_b']} only by the second; McNemar {p})")
 
@@ -455,7 +460,7 @@ def two_folders_table(dir_a, dir_b, name_a: str, name_b: str, agents, goals=("po
             t = paired(folder_records(Path(dir_a) / goal / agent), folder_records(Path(dir_b) / goal / agent))
             if t["n"]:
                 out.append(f"| {KIT_ROW_LABELS.get(agent, agent)} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | "
-                           f"{100 * t['sr_b']:.1f} | {t['only_a']} | {t['only_b']} | {t['p']:.2f} |")
+                           f"{100 * t['sr_b']:.1f} | {t['only_a']} | {t['only_b']} | {p_text(t['p'])} |")
     return "\n".join(out) + "\n"
 
 

@@ -67,7 +67,9 @@ def _results() -> Path:
 
 
 def _p(p: float) -> str:
-    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}" if p < 0.01 else f"p = {p:.2f}"
+    from ..evaluation.tables import p_text
+
+    return p_text(p)
 
 
 def _pair(eval_dir: Path, goal: str, a: str, b: str, sequences: bool = False) -> dict | None:
@@ -298,7 +300,7 @@ def fp16() -> str:
             t = paired(a, b) if a and b else None
             if t and t["n"]:
                 out.append(f"| {label} | {name} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
-                           f"{t['only_a']} | {t['only_b']} | {t['p']:.2f} |")
+                           f"{t['only_a']} | {t['only_b']} | {_p(t['p'])} |")
     return "\n".join(out) + "\n"
 
 
@@ -341,7 +343,7 @@ def sampling_eval() -> str:
                 a = summarize([r for r in paper if r["episode_id"] in ids])
                 b = summarize([r for r in this if r["episode_id"] in ids])
                 out.append(f"| {name} | {row} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
-                           f"{t['only_a']} | {t['only_b']} | {t['p']:.2f} | {100 * a['spl']:.1f} / "
+                           f"{t['only_a']} | {t['only_b']} | {_p(t['p'])} | {100 * a['spl']:.1f} / "
                            f"{100 * b['spl']:.1f} | {a['collisions_mean']:.2f} / {b['collisions_mean']:.2f} |")
     return "\n".join(out) + "\n" if len(out) > 2 else "No records of other samplings are bundled.\n"
 
@@ -380,7 +382,7 @@ def distilled() -> str:
         sa, sb = (summarize([r for r in x if r["episode_id"] in ids]) for x in (a, b))
         inf = [sum(r["inferences"] for r in x if r["episode_id"] in ids) / len(ids) for x in (a, b)]
         out.append(f"| {where} | {agg} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
-                   f"{t['only_a']} | {t['only_b']} | {t['p']:.2f} | {100 * sa['spl']:.1f} / {100 * sb['spl']:.1f} | "
+                   f"{t['only_a']} | {t['only_b']} | {_p(t['p'])} | {100 * sa['spl']:.1f} / {100 * sb['spl']:.1f} | "
                    f"{sa['collisions_mean']:.2f} / {sb['collisions_mean']:.2f} | {inf[0]:.1f} / {inf[1]:.1f} |")
     return "\n".join(out) + "\n" if len(out) > 2 else "No records of the distilled student are bundled.\n"
 
@@ -436,7 +438,7 @@ def refiner_dev() -> str:
         cells = []
         for g, _ in GOALS:
             t = paired([r for r in base if r["goal_type"] == g], [r for r in recs if r["goal_type"] == g])
-            cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {t['p']:.2f})" if t["n"] else "-")
+            cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {_p(t['p'])})" if t["n"] else "-")
         out.append(f"| `{name}` | {step} | " + " | ".join(cells) + " | " + _collision_ends(recs) + " |")
     out += _seen_rows()
     return "\n".join(legend) + "\n\n" + "\n".join(out) + "\n"
@@ -455,7 +457,7 @@ def _seen_rows() -> list[str]:
     cells = []
     for g, _ in GOALS:
         t = paired([r for r in alone if r["goal_type"] == g], [r for r in refined if r["goal_type"] == g])
-        cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {t['p']:.2f})")
+        cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {_p(t['p'])})")
     step = json.loads((seen / "frame" / "step.json").read_text())["step"]
     out.append(f"| `frame` with the seen check (paired with the seen check alone) | {step} | " + " | ".join(cells) +
                " | " + _collision_ends(refined) + " |")

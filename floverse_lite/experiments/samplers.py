@@ -23,6 +23,7 @@ from pathlib import Path
 
 from ..evaluation.metrics import paired, summarize
 from ..evaluation.runner import EvalConfig, folder_records
+from ..evaluation.tables import p_text
 from .commands import EvalRun
 
 PRESET = ("ddpm", 10, 30)                                   # the paper's 30 samples x 10 DDPM steps
@@ -109,7 +110,7 @@ def grid_markdown(rows) -> str:
                 "|---|---|---|---|---|---|---|---|---|---|"]
         for r in (r for r in rows if r["aggregation"] == agg):
             c = r["paired"]
-            vs = (f"{100 * (c['sr_a'] - c['sr_b']):+.1f} ({c['only_a']} won, {c['only_b']} lost)", f"{c['p']:.2f}") \
+            vs = (f"{100 * (c['sr_a'] - c['sr_b']):+.1f} ({c['only_a']} won, {c['only_b']} lost)", p_text(c["p"])) \
                 if c else ("", "")
             out.append(f"| {r['setting'].label} | {r['n']} | {r['sr']:.1f} | {r['spl']:.1f} | {r['collisions']:.2f} "
                        f"| {r['collision_failures']} | {r['waypoints']:.0f} | {r['inferences']:.1f} "
