@@ -298,3 +298,52 @@ def test_the_docs_say_what_the_runs_refiner_rows_give():
         assert (share > 0.5 and n < 0.1 * 200) if g == "point" else share < 0.1
         s = paired(seen, refined)
         assert (s["p"] < 0.05 and s["sr_a"] > s["sr_b"]) if g == "point" else s["p"] > 0.05
+
+
+def test_the_docs_say_what_the_two_full_runs_rooms_rows_give():
+    """docs/threediff.md reads the full run with the rooms channel against the first full run without it (the same
+    episodes, `frontpage.rooms_full`) and against the development seeds (`frontpage.ROOMS_SEEDS`) in words: each
+    claim is checked here against the records."""
+    from floverse_lite.evaluation.development import recipe_row
+    from floverse_lite.evaluation.metrics import across_runs, paired
+    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.experiments.frontpage import NOROOMS, ROOMS_SEEDS
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    for phrase in ("With the paper's mean of 30 the run with the channel is above on every goal type, significantly "
+                   "on PointNav only", "With the kit's seen check it is above on ObjectNav and ImageNav, "
+                   "significantly on both**; on PointNav both runs are near the ceiling, and the gap is within noise",
+                   "find the object-goal gain under both aggregations and none on point goals; under the mean of 30 "
+                   "the full run gains on point goals and not significantly on object goals"):
+        assert phrase in page, phrase
+    res = SAMPLES_DIR / "results"
+    for agent in ("threediff", "threediff-seen"):
+        for g in ("point", "object", "image"):
+            t = paired(*(folder_records(res / run / "eval" / g / agent) for run in (NOROOMS, "full")))
+            assert t["n"] == 200
+            if agent == "threediff":
+                assert t["sr_b"] > t["sr_a"] and (t["p"] < 0.05) == (g == "point"), (agent, g, t)
+            elif g == "point":
+                assert t["p"] > 0.05 and min(t["sr_a"], t["sr_b"]) > 0.9, t
+            else:
+                assert t["sr_b"] > t["sr_a"] and t["p"] < 0.05, (agent, g, t)
+    dev = res / "development"
+    for label, goals, pairs in ROOMS_SEEDS:
+        recs = {n: recipe_row(dev / n)["records"] for pair in pairs for n in pair}
+        for g in goals:
+            r = across_runs([([x for x in recs[a] if x["goal_type"] == g], [x for x in recs[b] if x["goal_type"] == g])
+                             for a, b in pairs])
+            if g == "object":
+                assert r["mean"] > 0 and r["p_pooled"] < 0.05, (label, r)
+            elif g == "point":
+                assert r["p_pooled"] > 0.05, r
+
+
+def test_no_page_or_notebook_holds_a_reading_still_to_write():
+    """Every reading is written: no placeholder token (NAME_READING, READING_TO_WRITE) on a page or in a notebook."""
+    import re
+
+    root = SAMPLES_DIR.parent
+    files = [root / "README.md", *(root / "docs").glob("*.md"), *(root / "notebooks").glob("*.ipynb")]
+    left = [f.name for f in files if re.search(r"\b(READING_TO_WRITE|[A-Z]+_READING)\b", f.read_text())]
+    assert not left, left
