@@ -241,3 +241,39 @@ def test_the_docs_say_what_the_rooms_channel_gives():
     for g, above in (("object", True), ("image", False), ("point", False)):
         t = pair("rooms_control_seen", "threediff_rooms_seen", g)
         assert (t["sr_b"] > t["sr_a"]) == above and t["p"] > 0.05
+
+
+def test_the_docs_say_what_the_image_rooms_variant_gives():
+    """docs/threediff.md reads the image-rooms study (results/development/*image_rooms*, `frontpage.
+    IMAGE_ROOMS_SEEDS`) in words: each claim checked against the bundled records."""
+    from floverse_lite.evaluation.development import recipe_row
+    from floverse_lite.evaluation.metrics import across_runs, paired
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    dev = SAMPLES_DIR / "results" / "development"
+
+    def recs(name, g):
+        return [r for r in recipe_row(dev / name)["records"] if r["goal_type"] == g]
+
+    seen = [(recs(f"image_rooms_control{s}_seen", "image"), recs(f"threediff_image_rooms{s}_seen", "image"))
+            for s in ("", "_s1", "_s2")]
+    assert "Image goals fail the seen check by searching (they run out of the 500 steps)" in page
+    for rs in (seen[0][0], seen[0][1]):
+        fails = [r["failure"] for r in rs if not r["success"]]
+        assert fails.count("steps") > 0.8 * len(fails)
+    assert ("With the seen check the variant finds more image goals** with every seed, significantly with seeds 0 "
+            "and 1; over the seeds the gain is significant on the pooled episodes, not with the seeds as the unit, "
+            "whose gains spread widely (seed 2's is small)") in page
+    tests = [paired(a, b) for a, b in seen]
+    assert all(t["n"] == 120 and t["sr_b"] > t["sr_a"] for t in tests)
+    assert [t["p"] < 0.05 for t in tests] == [True, True, False]
+    r = across_runs(seen)
+    assert r["p_pooled"] < 0.05 < r["p"] and min(r["gains"]) < r["mean"] / 2
+    assert ("With the paper's mean of 30 (seed 0) it is level with its control on every goal type**, within noise: "
+            "the shading costs point and object goals nothing, and does not lift image goals without the seen "
+            "check") in page
+    for g in ("point", "object", "image"):
+        t = paired(recs("image_rooms_control", g), recs("threediff_image_rooms", g))
+        assert t["n"] == 120 and t["p"] > 0.05 and t["sr_b"] >= t["sr_a"] - 0.02
+    assert "where both rows of a seed ran it (seed 0 only)" in page
+    assert not (dev / "threediff_image_rooms_s1").is_dir() and not (dev / "image_rooms_control_s1").is_dir()

@@ -98,6 +98,23 @@ TRIED = [
     ("depth_path_dagger_walked_look1", "route sub-goal 1 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_look3", "route sub-goal 3 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_wide", "U-Net 64/128/256 instead of 32/64/128", "depth_path_dagger_walked"),
+    ("image_rooms_control", "the full run's ThreeDiff (`reproduce --plan-rooms`: the rooms channel through the whole "
+     "DAgger chain), the control of the image-rooms study", "threediff_6"),
+    ("threediff_image_rooms", "image_rooms_control with image goals' rooms shaded too, by the room type a small CNN "
+     "tells from the goal view (`--set image_rooms=true`), trained on the same data with the same seed",
+     "image_rooms_control"),
+    ("image_rooms_control_seen", "image_rooms_control with aggregation `seen` (the kit's; image goals)",
+     "image_rooms_control"),
+    ("threediff_image_rooms_seen", "threediff_image_rooms with aggregation `seen` (the kit's; image goals)",
+     "image_rooms_control_seen"),
+    ("image_rooms_control_s1_seen", "image_rooms_control retrained with training seed 1, aggregation `seen` (image "
+     "goals)", "image_rooms_control_seen"),
+    ("threediff_image_rooms_s1_seen", "threediff_image_rooms with training seed 1, aggregation `seen` (image goals)",
+     "image_rooms_control_s1_seen"),
+    ("image_rooms_control_s2_seen", "image_rooms_control retrained with training seed 2, aggregation `seen` (image "
+     "goals)", "image_rooms_control_seen"),
+    ("threediff_image_rooms_s2_seen", "threediff_image_rooms with training seed 2, aggregation `seen` (image goals)",
+     "image_rooms_control_s2_seen"),
 ]
 
 

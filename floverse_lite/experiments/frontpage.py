@@ -259,32 +259,60 @@ ROOMS_SEEDS = (("mean of 30 (the paper's)", ("point", "object", "image"),
                 [(f"rooms_control{s}_seen", f"threediff_rooms{s}_seen") for s in ("", "_s1", "_s2")]))
 
 
-def rooms_seeds() -> str:
-    """The kit's rooms channel against the same run without it, over its training seeds (`ROOMS_SEEDS`): each
-    seed's gain on the same 120 episodes, then `metrics.across_runs` (the t-test with the seeds as the unit and
-    the pooled McNemar test)."""
+# the image-rooms pairs of results/development/ (the kit's variant: image goals' rooms shaded by a room type guessed
+# from the goal view), the same shape as ROOMS_SEEDS
+IMAGE_ROOMS_SEEDS = (("seen check (the kit's)", ("image",),
+                      [(f"image_rooms_control{s}_seen", f"threediff_image_rooms{s}_seen") for s in ("", "_s1", "_s2")]),
+                     ("mean of 30 (the paper's)", ("point", "object", "image"),
+                      [(f"image_rooms_control{s}", f"threediff_image_rooms{s}") for s in ("", "_s1", "_s2")]))
+
+
+def seeds_table(spec, splits_objects: bool = True) -> str:
+    """A variant against its control over training seeds (`spec`: ROOMS_SEEDS' shape): per aggregation and goal
+    type, each seed's gain on the episodes both ran, then `metrics.across_runs` (the t-test with the seeds as the
+    unit, "-" for one seed, and the pooled McNemar test); only the seeds whose two rows hold that goal type's
+    records. Object goals are split by category as well where `splits_objects`."""
     from ..evaluation.development import recipe_row
     from ..evaluation.metrics import across_runs
 
     folder = _results() / "development"
-    out = ["| aggregation | goal | seeds x episodes | gain per seed (points: rooms - control) | mean gain | "
-           "SD over the seeds | p (t-test over the seeds) | only control / only rooms (summed) | p (pooled McNemar) |",
-           "|---|---|---|---|---|---|---|---|---|"]
-    for label, goals, pairs in ROOMS_SEEDS:
+    out = ["| aggregation | goal | seeds x episodes | gain per seed (points: variant - control) | mean gain | "
+           "SD over the seeds | p (t-test over the seeds) | only control / only variant (summed) | "
+           "p (pooled McNemar) |", "|---|---|---|---|---|---|---|---|---|"]
+    for label, goals, pairs in spec:
         pairs = [(a, b) for a, b in pairs if (folder / a).is_dir() and (folder / b).is_dir()]
         recs = {n: recipe_row(folder / n)["records"] for pair in pairs for n in pair}
         # object goals also split by category: the prior counts the seen ones; an unseen one's channel reads zeros
         splits = [(g, dict(GOALS)[g], None) for g in goals] + [
-            ("object", f"ObjectNav, {w} categories", w == "seen") for w in ("seen", "unseen") if "object" in goals]
+            ("object", f"ObjectNav, {w} categories", w == "seen") for w in ("seen", "unseen")
+            if "object" in goals and splits_objects]
         for g, name, seen in splits:
             def keep(x):
                 return x["goal_type"] == g and (seen is None or x.get("category_seen") is seen)
-            r = across_runs([([x for x in recs[a] if keep(x)], [x for x in recs[b] if keep(x)]) for a, b in pairs])
-            n = sum(keep(x) for x in recs[pairs[0][0]])
-            out.append(f"| {label} | {name} | {r['k']} x {n} | " + " / ".join(f"{100 * x:+.1f}" for x in r["gains"])
-                       + f" | {100 * r['mean']:+.1f} | {100 * r['sd']:.1f} | {_p(r['p'])} | {r['only_a']} / "
-                       f"{r['only_b']} | {_p(r['p_pooled'])} |")
+            got = [([x for x in recs[a] if keep(x)], [x for x in recs[b] if keep(x)]) for a, b in pairs]
+            got = [(ra, rb) for ra, rb in got if ra and rb]
+            if not got:
+                continue
+            r = across_runs(got)
+            spread = (f"{100 * r['sd']:.1f} | {_p(r['p'])}") if r["k"] > 1 else "- | -"
+            out.append(f"| {label} | {name} | {r['k']} x {len(got[0][0])} | " + " / ".join(
+                f"{100 * x:+.1f}" for x in r["gains"]) + f" | {100 * r['mean']:+.1f} | {spread} | {r['only_a']} / "
+                f"{r['only_b']} | {_p(r['p_pooled'])} |")
     return "\n".join(out) + "\n"
+
+
+def rooms_seeds() -> str:
+    """The kit's rooms channel against the same run without it, over its training seeds (`ROOMS_SEEDS`): each
+    seed's gain on the same 120 episodes, then `metrics.across_runs` (the t-test with the seeds as the unit and
+    the pooled McNemar test)."""
+    return seeds_table(ROOMS_SEEDS)
+
+
+def image_rooms_seeds() -> str:
+    """The kit's image-rooms variant against its control (`IMAGE_ROOMS_SEEDS`), the same table as `rooms_seeds`:
+    image goals with the seen check over three training seeds, every goal type with the mean of 30 where both rows
+    ran it."""
+    return seeds_table(IMAGE_ROOMS_SEEDS, splits_objects=False)
 
 
 def fp16() -> str:
@@ -575,7 +603,7 @@ def _collision_ends(records: list) -> str:
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
             "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval,
             "distilled": distilled, "refiner_dev": refiner_dev, "refiner_eval": refiner_eval,
-            "rooms_seeds": rooms_seeds, "rooms_full": rooms_full, "training": training}
+            "rooms_seeds": rooms_seeds, "image_rooms_seeds": image_rooms_seeds, "rooms_full": rooms_full, "training": training}
 
 
 def sections(names=None) -> dict[str, str]:
