@@ -18,6 +18,8 @@ Sections (NAME):
   the episodes both rows ran (`metrics.paired`), with a verdict read off the test, and the run's time;
 - `fp16`: the first full run's ThreeDiff (results/full_norooms/) as a fp16 file against its fp32 weights on the same
   episodes;
+- `rooms_seeds`, `image_rooms_seeds`: the kit's rooms channel, and its variant that shades image goals' rooms too,
+  against their controls over training seeds on the development apartments (`seeds_table`);
 - `rooms_full`: the full run against the first full run (trained without the kit's rooms channel) on the same
   episodes;
 - `first_recipe`: the headline table of the first recipe's evaluation (data_samples/results/eval/);
