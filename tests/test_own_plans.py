@@ -327,6 +327,16 @@ def test_the_docs_say_what_the_two_full_runs_rooms_rows_give():
                 assert t["p"] > 0.05 and min(t["sr_a"], t["sr_b"]) > 0.9, t
             else:
                 assert t["sr_b"] > t["sr_a"] and t["p"] < 0.05, (agent, g, t)
+    assert ("w/o F, which reads no plan in either run, is within noise between the two runs on every goal type with "
+            "both aggregations**, and each of its gaps is smaller than every significant ThreeDiff gap above") in page
+    gaps = {(agent, g): paired(*(folder_records(res / run / "eval" / g / agent) for run in (NOROOMS, "full")))
+            for agent in ("threediff", "threediff-seen", "threediff_wo_f", "threediff_wo_f-seen")
+            for g in ("point", "object", "image")}
+    wof = [t for (agent, _), t in gaps.items() if agent.startswith("threediff_wo_f")]
+    significant = [abs(t["sr_b"] - t["sr_a"]) for (agent, _), t in gaps.items()
+                   if not agent.startswith("threediff_wo_f") and t["p"] < 0.05]
+    assert all(t["n"] == 100 and t["p"] > 0.05 for t in wof) and significant
+    assert max(abs(t["sr_b"] - t["sr_a"]) for t in wof) < min(significant)
     dev = res / "development"
     for label, goals, pairs in ROOMS_SEEDS:
         recs = {n: recipe_row(dev / n)["records"] for pair in pairs for n in pair}
