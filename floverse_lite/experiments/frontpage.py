@@ -150,7 +150,8 @@ def reproduces(full: Path | None = None) -> str:
     lines = [
         "- **The floor plan helps** (paper's Table 2: ThreeDiff above w/o F): " + "; ".join(
             _claim(ev, g, "threediff", "threediff_wo_f", (t2["ThreeDiff"][g][0], t2["ThreeDiff w/o F"][g][0]))
-            for g, _ in GOALS) + ".",
+            for g, _ in GOALS) + "; with the kit's seen check on both rows (the kit's best aggregation): " + "; ".join(
+            _claim(ev, g, "threediff-seen", "threediff_wo_f-seen") for g, _ in GOALS) + ".",
         "- **Joint masking helps** (paper's Table 3: ThreeDiff above the planner trained on one goal type): " +
         "; ".join(_claim(ev, g, "threediff", only[g], (t3["ThreeDiff"][g][0], t3[single[g]][g][0]))
                   for g, _ in GOALS) + ".",
