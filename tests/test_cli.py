@@ -75,7 +75,7 @@ def test_reproduce_tables_only_reads_eval_folders(tmp_path, capsys):
         lines = [json.dumps({"episode_id": f"e{i}", "goal_type": "point", "success": i in wins}) for i in range(4)]
         (tmp_path / "eval" / "point" / agent / "episodes.jsonl").write_text("\n".join(lines) + "\n")
     assert main(["reproduce", "--out", str(tmp_path), "--tables-only"]) == 0
-    assert "| ThreeDiff w/o F | ThreeDiff | 4 | 25.0 | 75.0 | 0 | 2 | 0.50 |" in (tmp_path / "results.md").read_text()
+    assert "| ThreeDiff w/o F | ThreeDiff | 4 | 25.0 | 75.0 | 0 | 2 | p = 0.50 |" in (tmp_path / "results.md").read_text()
     empty = tmp_path / "none"
     empty.mkdir()
     assert main(["reproduce", "--out", str(empty), "--tables-only"]) == 2

@@ -283,7 +283,7 @@ def test_paired_comparison_on_shared_episodes():
     balanced = paired(recs({0, 1, 2}, range(6)), recs({3, 4, 5}, range(6)))
     assert balanced["p"] == 1.0 and balanced["only_a"] == balanced["only_b"] == 3
     md = paired_table([("A", a, "B", b)])
-    assert "| A | B | 10 | 80.0 | 20.0 | 6 | 0 | 0.03 |" in md
+    assert "| A | B | 10 | 80.0 | 20.0 | 6 | 0 | p = 0.03 |" in md
 
 
 def test_across_runs_tests_the_seeds_gains_and_pools_the_episodes():
@@ -339,7 +339,7 @@ def test_sweep_tables_read_each_point_and_pair_on_its_episodes(tmp_path):
     rows = [l for l in t["sweeps"].splitlines() if l.startswith("| ") and "perturbation" not in l]
     assert rows == ["| unperturbed | 100.0 (n=4) | 50.0 (n=4) |", "| pose noise 0.5 m | 50.0 (n=4) | - |",
                     "| plan shifted 0.5 m | 25.0 (n=4) | 75.0 (n=4) |"]
-    assert "| ThreeDiff, plan shifted 0.5 m | A* + depth | 4 | 75.0 | 25.0 | 3 | 1 | 0.62 |" in t["sweeps_paired"]
+    assert "| ThreeDiff, plan shifted 0.5 m | A* + depth | 4 | 75.0 | 25.0 | 3 | 1 | p = 0.62 |" in t["sweeps_paired"]
     assert "ThreeDiff, pose noise" not in t["sweeps_paired"]          # ThreeDiff did not run that point
     assert "A* + depth, " not in t["sweeps_paired"]                   # the reference is not paired with itself
     curves = curves_from_folder(tmp_path)

@@ -337,6 +337,8 @@ KIT_ROW_LABELS = {
     "image_only": "Image-only, mean of 30 (paper)",
     "object_only": "Object-only, mean of 30 (paper)",
     "threediff_joint_refiner": "ThreeDiff + refiner, joint stage §5.3 (paper)",
+    "threediff_frame_refiner": "ThreeDiff + the paper's refiner trained behind the frozen planner, mean of 30 (paper's "
+                               "refiner, kit's recipe)",
     "threediff_global": "ThreeDiff, global plan view (paper's view)",
     "threediff_egocentric": "ThreeDiff, egocentric plan view (paper's view)",
     "explorer": "Explorer on plan + depth: rooms, then frontiers; ORB matching for images (kit baseline)",
@@ -364,7 +366,7 @@ PAPER_TABLE_LAYOUT = {
          ("threediff", None), ("threediff-seen", None), ("astar-oracle-goal", None)), T5_GOALS,
         tuple((n, "table5", n) for n in ("ZSON", "NoMaD (pretrain)", "NoMaD (finetune)", "ThreeDiff"))),
     7: ("Table 7: the refiner", (("threediff", "ThreeDiff, no refiner, mean of 30 (paper)"),
-                                 ("threediff_joint_refiner", None)), GOALS,
+                                 ("threediff_joint_refiner", None), ("threediff_frame_refiner", None)), GOALS,
         (("w/o refiner", "table7", "w/o refiner"), ("ThreeDiff", "table7", "ThreeDiff"))),
 }
 
