@@ -357,3 +357,29 @@ def test_no_page_or_notebook_holds_a_reading_still_to_write():
     files = [root / "README.md", *(root / "docs").glob("*.md"), *(root / "notebooks").glob("*.ipynb")]
     left = [f.name for f in files if re.search(r"\b(READING_TO_WRITE|[A-Z]+_READING)\b", f.read_text())]
     assert not left, left
+
+
+def test_the_docs_say_what_the_runs_plan_rows_give():
+    """docs/threediff.md's reading of the full run's Table 2 and plan views: each claim checked against the
+    records (ThreeDiff against w/o F with the mean and with the seen check; the paper's two views against w/o F)."""
+    from floverse_lite.evaluation.metrics import paired
+    from floverse_lite.evaluation.runner import folder_records
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    assert ("ThreeDiff is above its w/o F on PointNav with both aggregations, and on ObjectNav with the kit's seen "
+            "check") in page and "on ImageNav it is above with neither" in page
+    assert ("are not above no plan on any goal type, and the egocentric crop is below it on PointNav") in page
+    ev = SAMPLES_DIR / "results" / "full" / "eval"
+
+    def t(g, a, b):
+        return paired(folder_records(ev / g / a), folder_records(ev / g / b))
+    for g in ("point", "object", "image"):
+        for agent, wo in (("threediff", "threediff_wo_f"), ("threediff-seen", "threediff_wo_f-seen")):
+            r = t(g, agent, wo)
+            up = r["sr_a"] > r["sr_b"] and r["p"] < 0.05
+            assert up == (g == "point" or (g == "object" and agent == "threediff-seen")), (g, agent, r)
+        for view in ("threediff_global", "threediff_egocentric"):
+            r = t(g, view, "threediff_wo_f")
+            assert not (r["sr_a"] > r["sr_b"] and r["p"] < 0.05), (g, view, r)
+            below = r["sr_a"] < r["sr_b"] and r["p"] < 0.05
+            assert below == (g == "point" and view == "threediff_egocentric"), (g, view, r)
