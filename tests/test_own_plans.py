@@ -298,6 +298,20 @@ def test_the_docs_say_what_the_runs_refiner_rows_give():
         assert (share > 0.5 and n < 0.1 * 200) if g == "point" else share < 0.1
         s = paired(seen, refined)
         assert (s["p"] < 0.05 and s["sr_a"] > s["sr_b"]) if g == "point" else s["p"] > 0.05
+    assert ("is below ThreeDiff alone on every goal type, significantly on PointNav and ImageNav, with more "
+            "collisions per episode on every goal type, and the 16th collision ends every one of its PointNav "
+            "failures") in page
+    from floverse_lite.evaluation.variants import JOINT
+
+    for g in ("point", "object", "image"):
+        alone, joint = folder_records(ev / g / "threediff"), folder_records(ev / g / JOINT)
+        t = paired(alone, joint)
+        assert t["n"] == 100 and t["sr_a"] > t["sr_b"] and (t["p"] < 0.05) == (g != "object"), (g, t)
+        ids = {r["episode_id"] for r in joint}
+        assert summarize(joint)["collisions_mean"] > summarize([r for r in alone if r["episode_id"] in ids])[
+            "collisions_mean"]
+        if g == "point":
+            assert all(r["failure"] == "collisions" for r in joint if not r["success"])
 
 
 def test_the_docs_say_what_the_two_full_runs_rooms_rows_give():
