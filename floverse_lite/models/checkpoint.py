@@ -120,7 +120,9 @@ def check_config(path, stored: dict, wanted: dict) -> None:
     """CheckpointError when a checkpoint's config differs from the one asked for (naming the keys)."""
     diff = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
     if diff:
-        pairs = ", ".join(f"{k}: checkpoint {stored.get(k)!r} vs asked {wanted.get(k)!r}" for k in diff)
+        def said(cfg, k):  # a key a config leaves out holds its default
+            return repr(cfg[k]) if k in cfg else "unset (the default)"
+        pairs = ", ".join(f"{k}: checkpoint {said(stored, k)} vs asked {said(wanted, k)}" for k in diff)
         raise CheckpointError(f"{path} holds a planner of another configuration ({pairs}); use another --out "
                               "folder or the same options as the run that wrote it")
 
