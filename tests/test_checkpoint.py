@@ -83,3 +83,9 @@ def test_with_refiner_stores_the_refiner_inside_a_copy_of_the_planner(tmp_path, 
     with pytest.raises(ck.CheckpointError, match="refines 8-waypoint plans; the planner .* plans 16"):
         ck.with_refiner(THREEDIFF_CHECKPOINT, short, tmp_path / "x.pt")
     assert not (tmp_path / "x.pt").exists()
+
+
+def test_a_config_mismatch_names_a_key_left_at_its_default():
+    """A key one config leaves out is its default: the error says so rather than printing None."""
+    with pytest.raises(ck.CheckpointError, match=r"plan_rooms: checkpoint True vs asked unset \(the default\)"):
+        ck.check_config("run/checkpoint.pt", {"plan_rooms": True, "plan_view": "ego_route"}, {"plan_view": "ego_route"})
