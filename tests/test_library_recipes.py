@@ -70,7 +70,8 @@ def check_own_agent(ns, tmp):
     table = ns["paired_table"]([("plan-once (mine)", mine, "A* on the plan (kit)", base)], goal="point")
     row = table.strip().splitlines()[-1].split("|")[1:-1]
     n, sr_a, sr_b, only_a, only_b, p = (c.strip() for c in row[2:])
-    assert int(n) == 6 and 0 <= float(sr_a) <= 100 and 0 <= float(sr_b) <= 100 and 0 < float(p) <= 1
+    assert p.startswith(("p = ", "p < ")) and 0 < float(p[4:]) <= 1                     # "p = 0.50", "p < 0.001"
+    assert int(n) == 6 and 0 <= float(sr_a) <= 100 and 0 <= float(sr_b) <= 100
     assert float(sr_a) == pytest.approx(100 * np.mean([r["success"] for r in mine]), abs=0.05)
 
 
