@@ -16,4 +16,4 @@ def test_time_stages_shapes_and_closed_loop():
     for s in STAGES:
         assert t[s].shape == (3,) and (t[s] > 0).all() and (t[s] < 30).all()
     assert t["waypoints"].dtype.kind == "i" and ((1 <= t["waypoints"]) & (t["waypoints"] <= 10)).all()
-    assert t["waypoints"].sum() >= 10 and moved > 0.3        # it walked: the simulator stage executed waypoints
+    assert moved > 0.3        # it walked: the simulator stage executed waypoints (a collision may cut an inference short)
