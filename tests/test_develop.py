@@ -31,7 +31,7 @@ def test_develop_reports_the_variant_against_the_baseline_on_the_same_episodes(t
     paired = [line for line in report.splitlines() if line.startswith("| variant | threediff | 1 |")]
     assert len(paired) == 2                                                               # one per goal type
     # the same checkpoint on the same episodes: the same outcome, so no discordant episode and p = 1
-    assert all(line.endswith("| 0 | 0 | 1.00 |") for line in paired)
+    assert all(line.endswith("| 0 | 0 | p = 1.00 |") for line in paired)
     # the baseline ran once, cached beside the run, and both ran the same episode ids
     [cache] = (tmp_path / "dev_eval").iterdir()
     assert cache.name.startswith("threediff_")
@@ -107,7 +107,7 @@ def test_the_recipe_table_reads_runs_and_tests_each_against_its_reference(tmp_pa
     assert lines[0].startswith("| variant | change | train min | PointNav SR / SPL (n) | collisions / ep")
     assert lines[2] == "| base | bundled | - | 40.0 / 36.0 (10) | 8.7 | 5 of 6 | - | - |"
     # new solves e1-e6 where base failed, base e7 where new failed: exact McNemar p = 2 * (1 + 7) / 2**7 = 0.125
-    assert lines[3] == "| new | depth only | 10 | 90.0 / 81.0 (10) | 2.5 | 1 of 1 | base | PointNav 6/1, 0.12 |"
+    assert lines[3] == "| new | depth only | 10 | 90.0 / 81.0 (10) | 2.5 | 1 of 1 | base | PointNav 6/1, p = 0.12 |"
     with pytest.raises(ValueError, match="not a row"):
         recipe_table([("new", "x", new, "nobody")])
     with pytest.raises(FloverseError, match="no development records"):
@@ -241,3 +241,39 @@ def test_the_docs_say_what_the_rooms_channel_gives():
     for g, above in (("object", True), ("image", False), ("point", False)):
         t = pair("rooms_control_seen", "threediff_rooms_seen", g)
         assert (t["sr_b"] > t["sr_a"]) == above and t["p"] > 0.05
+
+
+def test_the_docs_say_what_the_image_rooms_variant_gives():
+    """docs/threediff.md reads the image-rooms study (results/development/*image_rooms*, `frontpage.
+    IMAGE_ROOMS_SEEDS`) in words: each claim checked against the bundled records."""
+    from floverse_lite.evaluation.development import recipe_row
+    from floverse_lite.evaluation.metrics import across_runs, paired
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    dev = SAMPLES_DIR / "results" / "development"
+
+    def recs(name, g):
+        return [r for r in recipe_row(dev / name)["records"] if r["goal_type"] == g]
+
+    seen = [(recs(f"image_rooms_control{s}_seen", "image"), recs(f"threediff_image_rooms{s}_seen", "image"))
+            for s in ("", "_s1", "_s2")]
+    assert "Image goals fail the seen check by searching (they run out of the 500 steps)" in page
+    for rs in (seen[0][0], seen[0][1]):
+        fails = [r["failure"] for r in rs if not r["success"]]
+        assert fails.count("steps") > 0.8 * len(fails)
+    assert ("With the seen check the variant finds more image goals** with every seed, significantly with seeds 0 "
+            "and 1; over the seeds the gain is significant on the pooled episodes, not with the seeds as the unit, "
+            "whose gains spread widely (seed 2's is small)") in page
+    tests = [paired(a, b) for a, b in seen]
+    assert all(t["n"] == 120 and t["sr_b"] > t["sr_a"] for t in tests)
+    assert [t["p"] < 0.05 for t in tests] == [True, True, False]
+    r = across_runs(seen)
+    assert r["p_pooled"] < 0.05 < r["p"] and min(r["gains"]) < r["mean"] / 2
+    assert ("With the paper's mean of 30 (seed 0) it is level with its control on every goal type**, within noise: "
+            "the shading costs point and object goals nothing, and does not lift image goals without the seen "
+            "check") in page
+    for g in ("point", "object", "image"):
+        t = paired(recs("image_rooms_control", g), recs("threediff_image_rooms", g))
+        assert t["n"] == 120 and t["p"] > 0.05 and t["sr_b"] >= t["sr_a"] - 0.02
+    assert "where both rows of a seed ran it (seed 0 only)" in page
+    assert not (dev / "threediff_image_rooms_s1").is_dir() and not (dev / "image_rooms_control_s1").is_dir()

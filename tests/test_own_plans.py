@@ -1,4 +1,5 @@
 """The refiner behind a frozen planner (train.own_plans) and the episode's depth memory (models.memory)."""
+import hashlib
 import json
 
 import numpy as np
@@ -171,10 +172,9 @@ def test_train_refiner_behind_a_planner_end_to_end(dagger_dataset, tmp_path, cap
 
 def test_the_docs_say_what_the_refiner_records_give():
     """docs/threediff.md reads the bundled refiner runs in words: each claim is checked here against the records
-    (results/refiner/) and the bundled refiner's training record."""
-    import csv
-
-    from floverse_lite.evaluation.metrics import paired, summarize
+    (results/refiner/, behind the first full run's planner) and the bundled refiner's training record (the full run's
+    refiner stage)."""
+    from floverse_lite.evaluation.metrics import paired
     from floverse_lite.evaluation.runner import folder_records
     from floverse_lite.experiments.frontpage import refiner_runs
     from floverse_lite.models.checkpoint import load_refiner
@@ -217,7 +217,8 @@ def test_the_docs_say_what_the_refiner_records_give():
     assert sum(r["failure"] == "steps" for r in refined) > sum(r["failure"] == "steps" for r in alone)
     assert sum(r["failure"] == "collisions" for r in refined) <= sum(r["failure"] == "collisions" for r in alone) + 1
     # the joint stage from the bundled planner: below the planner alone on PointNav at every checkpoint, far below at
-    # first; its planner alone within noise of the bundled one; its refiner behind the frozen planner no clear gain
+    # first; its planner alone within noise of the one it started from; its refiner behind the frozen planner no
+    # clear gain
     assert ("it is below the planner alone on PointNav at every checkpoint but the last, far below at first, and "
             "rises at every checkpoint until it comes level at the last; it is never clearly above the planner alone "
             "on any goal type") in page
@@ -232,7 +233,7 @@ def test_the_docs_say_what_the_refiner_records_give():
         for _, v in joint:
             t = paired([r for r in base if r["goal_type"] == g], [r for r in v if r["goal_type"] == g])
             assert not (t["sr_b"] > t["sr_a"] and t["p"] < 0.05)
-    assert "within noise of the bundled planner on every goal type" in page
+    assert "within noise of the planner it started from on every goal type" in page
     planner_alone = [v for (name, _), v in snaps.items() if name == "joint_planner"]
     refiner_alone = [v for (name, _), v in snaps.items() if name == "joint_refiner"]
     assert len(planner_alone) >= 2 and len(refiner_alone) >= 2          # in the middle of the curve and at its end
@@ -248,45 +249,151 @@ def test_the_docs_say_what_the_refiner_records_give():
     twice = {step: v for (name, step), v in snaps.items() if name == "frame_dagger2"}
     shared = [step for (name, step) in snaps if name == "frame" and step in twice]
     assert shared and all(sr(twice[k], "point") <= sr(snaps["frame", k], "point") for k in shared)
-    # what the bundled refiner was trained on, and how long
-    _, ckpt = load_refiner(THREEDIFF_REFINER_CHECKPOINT)
-    t = ckpt["train"]
-    assert f"{t['states']['expert']:,} expert states" in page
-    assert f"{t['states']['dagger'] + t['states']['contact']:,} states of a DAgger round" in page
-    assert f"({t['states']['contact']} of them right after a collision" in page
-    log = list(csv.DictReader((SAMPLES_DIR / "results" / "refiner" / "logs" / "frame.csv").open()))
-    assert f"{int(log[-1]['step']):,} steps of {t['batch_size']}" in page
-    assert f"about {round(float(log[-1]['seconds']) / 60)} minutes" in page
-    # the bundled snapshot: the highest mean dev SR of the paper's refiner's snapshots, as the page names it
-    assert f"`frame_6000` at {ckpt['step']:,} steps, bundled as" in page and t["steps"] == 6000
-    from floverse_lite.experiments.frontpage import REFINERS_EVAL
-    assert REFINERS_EVAL[-1][:2] == ("frame_6000", ckpt["step"])        # the generated table names the bundled step
+    # the run's refiner stage: the recipe the page names, the snapshot the development study picked, and the bundled
+    # refiner made by that recipe behind the bundled planner
+    from floverse_lite.experiments import reproduction as rp
+    assert (f"a DAgger round {rp.REFINER_ROUND} of its own states, {rp.REFINER_PER_EPISODE} per episode, half of them "
+            "right after a collision") in page
+    assert f"keeps the snapshot at {rp.REFINER_SNAPSHOT:,} of {rp.REFINER_SCHEDULE:,} steps" in page
     paper_refiner = {k: v for k, v in snaps.items() if k[0] in ("frame", "frame_6000", "frame_mean", "frame_dagger2")}
     best = max(paper_refiner, key=lambda k: np.mean([sr(paper_refiner[k], g) for g in goals]))
-    assert best == ("frame_6000", ckpt["step"])
-    # the evaluation apartments: the prose's figures, for both snapshots
-    def eval_records(g, name):
-        return folder_records(SAMPLES_DIR / "results" / "refiner" / "eval" / g / name)
-    for g in goals:
-        without = folder_records(SAMPLES_DIR / "results" / "bundled_fp16" / "eval" / g / "threediff")
-        for name in ("frame", "frame_6000"):
-            p = paired(eval_records(g, name), without)
-            assert p["n"] == 200 and p["p"] < 0.05 and p["sr_a"] > p["sr_b"]
-            assert p["sr_a"] - p["sr_b"] > {"point": 0.077, "object": 0.033, "image": 0.012}[g]    # the paper's gains
-            with_ = summarize(eval_records(g, name))
-            assert 1 - with_["collisions_mean"] / summarize(without)["collisions_mean"] > 0.39   # "two fifths or more"
-            fails = [r for r in eval_records(g, name) if not r["success"]]
-            share = sum(r["failure"] == "collisions" for r in fails) / len(fails)
-            assert share > 0.8 if g == "point" else (share < 0.5 and all(r["failure"] in ("collisions", "steps")
-                                                                         for r in fails))
-        both = paired(eval_records(g, "frame_6000"), eval_records(g, "frame"))
-        assert (both["p"] < 0.05 and both["sr_a"] > both["sr_b"]) if g == "object" else both["p"] > 0.5
-        seen = summarize(folder_records(SAMPLES_DIR / "results" / "full" / "eval" / g / "threediff-seen"))["sr"]
-        bundled = summarize(eval_records(g, "frame_6000"))["sr"]
-        assert {"point": seen - bundled > 0.05, "object": abs(seen - bundled) <= 0.01, "image": bundled > seen}[g]
-    for phrase in ("Collisions per episode fall by two fifths or more on every goal type", "by more than the paper's gains",
-                   "above `frame` at the end of its schedule on ObjectNav (significantly, paired on the same episodes) "
-                   "and level with it on the other two", "fewer than half end at the 16th collision and the rest run out "
-                   "of the 500 steps", "stays below the kit's seen check on the same planner on PointNav, comes level "
-                   "with it on ObjectNav and above it on ImageNav"):
+    assert best == ("frame_6000", rp.REFINER_SNAPSHOT)
+    _, ckpt = load_refiner(THREEDIFF_REFINER_CHECKPOINT)
+    t = ckpt["train"]
+    assert (ckpt["step"], t["steps"], t["dagger"]) == (rp.REFINER_SNAPSHOT, rp.REFINER_SCHEDULE, rp.REFINER_ROUND)
+    assert t["planner"] == hashlib.sha256(THREEDIFF_CHECKPOINT.read_bytes()).hexdigest()
+
+
+def test_the_docs_say_what_the_runs_refiner_rows_give():
+    """docs/threediff.md reads the full run's Table 7 rows (ThreeDiff with the refiner of the run's refiner stage
+    inside, `variants.FRAME`, against ThreeDiff alone and against the kit's seen check, the paper's mean of 30) in
+    words: each claim is checked here against the records."""
+    from floverse_lite.evaluation.metrics import paired, summarize
+    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.evaluation.tables import PAPER
+    from floverse_lite.evaluation.variants import FRAME
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    ev = SAMPLES_DIR / "results" / "full" / "eval"
+    t7 = PAPER["table7"]
+    for phrase in ("above ThreeDiff alone on every goal type, significantly on each (paired on the same episodes), "
+                   "and by more than the paper's gains", "collisions per episode fall by more than half on every "
+                   "goal type", "ends few of the object and image failures with it (the rest run out of the 500 "
+                   "steps, still searching)", "On PointNav few failures are left, and most of those still end at a "
+                   "collision", "below the seen check on PointNav (significantly), within noise of it on ObjectNav "
+                   "and ImageNav"):
         assert phrase in page, phrase
+
+    def ends(recs):
+        fails = [r for r in recs if not r["success"]]
+        return sum(r["failure"] == "collisions" for r in fails) / len(fails), len(fails)
+    for g in ("point", "object", "image"):
+        alone, refined, seen = (folder_records(ev / g / n) for n in ("threediff", FRAME, "threediff-seen"))
+        t = paired(alone, refined)
+        assert t["n"] == 200 and t["p"] < 0.05 and t["sr_b"] - t["sr_a"] > (t7["ThreeDiff"][g][0] -
+                                                                            t7["w/o refiner"][g][0]) / 100
+        assert summarize(refined)["collisions_mean"] < summarize(alone)["collisions_mean"] / 2
+        assert ends(alone)[0] > 0.85
+        share, n = ends(refined)
+        assert (share > 0.5 and n < 0.1 * 200) if g == "point" else share < 0.1
+        s = paired(seen, refined)
+        assert (s["p"] < 0.05 and s["sr_a"] > s["sr_b"]) if g == "point" else s["p"] > 0.05
+    assert ("is below ThreeDiff alone on every goal type, significantly on PointNav and ImageNav, with more "
+            "collisions per episode on every goal type, and the 16th collision ends every one of its PointNav "
+            "failures") in page
+    from floverse_lite.evaluation.variants import JOINT
+
+    for g in ("point", "object", "image"):
+        alone, joint = folder_records(ev / g / "threediff"), folder_records(ev / g / JOINT)
+        t = paired(alone, joint)
+        assert t["n"] == 100 and t["sr_a"] > t["sr_b"] and (t["p"] < 0.05) == (g != "object"), (g, t)
+        ids = {r["episode_id"] for r in joint}
+        assert summarize(joint)["collisions_mean"] > summarize([r for r in alone if r["episode_id"] in ids])[
+            "collisions_mean"]
+        if g == "point":
+            assert all(r["failure"] == "collisions" for r in joint if not r["success"])
+
+
+def test_the_docs_say_what_the_two_full_runs_rooms_rows_give():
+    """docs/threediff.md reads the full run with the rooms channel against the first full run without it (the same
+    episodes, `frontpage.rooms_full`) and against the development seeds (`frontpage.ROOMS_SEEDS`) in words: each
+    claim is checked here against the records."""
+    from floverse_lite.evaluation.development import recipe_row
+    from floverse_lite.evaluation.metrics import across_runs, paired
+    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.experiments.frontpage import NOROOMS, ROOMS_SEEDS
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    for phrase in ("With the paper's mean of 30 the run with the channel is above on every goal type, significantly "
+                   "on PointNav only", "With the kit's seen check it is above on ObjectNav and ImageNav, "
+                   "significantly on both**; on PointNav both runs are near the ceiling, and the gap is within noise",
+                   "find the object-goal gain under both aggregations and none on point goals; under the mean of 30 "
+                   "the full run gains on point goals and not significantly on object goals"):
+        assert phrase in page, phrase
+    res = SAMPLES_DIR / "results"
+    for agent in ("threediff", "threediff-seen"):
+        for g in ("point", "object", "image"):
+            t = paired(*(folder_records(res / run / "eval" / g / agent) for run in (NOROOMS, "full")))
+            assert t["n"] == 200
+            if agent == "threediff":
+                assert t["sr_b"] > t["sr_a"] and (t["p"] < 0.05) == (g == "point"), (agent, g, t)
+            elif g == "point":
+                assert t["p"] > 0.05 and min(t["sr_a"], t["sr_b"]) > 0.9, t
+            else:
+                assert t["sr_b"] > t["sr_a"] and t["p"] < 0.05, (agent, g, t)
+    assert ("w/o F, which reads no plan in either run, is within noise between the two runs on every goal type with "
+            "both aggregations**, and each of its gaps is smaller than every significant ThreeDiff gap above") in page
+    gaps = {(agent, g): paired(*(folder_records(res / run / "eval" / g / agent) for run in (NOROOMS, "full")))
+            for agent in ("threediff", "threediff-seen", "threediff_wo_f", "threediff_wo_f-seen")
+            for g in ("point", "object", "image")}
+    wof = [t for (agent, _), t in gaps.items() if agent.startswith("threediff_wo_f")]
+    significant = [abs(t["sr_b"] - t["sr_a"]) for (agent, _), t in gaps.items()
+                   if not agent.startswith("threediff_wo_f") and t["p"] < 0.05]
+    assert all(t["n"] == 100 and t["p"] > 0.05 for t in wof) and significant
+    assert max(abs(t["sr_b"] - t["sr_a"]) for t in wof) < min(significant)
+    dev = res / "development"
+    for label, goals, pairs in ROOMS_SEEDS:
+        recs = {n: recipe_row(dev / n)["records"] for pair in pairs for n in pair}
+        for g in goals:
+            r = across_runs([([x for x in recs[a] if x["goal_type"] == g], [x for x in recs[b] if x["goal_type"] == g])
+                             for a, b in pairs])
+            if g == "object":
+                assert r["mean"] > 0 and r["p_pooled"] < 0.05, (label, r)
+            elif g == "point":
+                assert r["p_pooled"] > 0.05, r
+
+
+def test_no_page_or_notebook_holds_a_reading_still_to_write():
+    """Every reading is written: no placeholder token (NAME_READING, READING_TO_WRITE) on a page or in a notebook."""
+    import re
+
+    root = SAMPLES_DIR.parent
+    files = [root / "README.md", *(root / "docs").glob("*.md"), *(root / "notebooks").glob("*.ipynb")]
+    left = [f.name for f in files if re.search(r"\b(READING_TO_WRITE|[A-Z]+_READING)\b", f.read_text())]
+    assert not left, left
+
+
+def test_the_docs_say_what_the_runs_plan_rows_give():
+    """docs/threediff.md's reading of the full run's Table 2 and plan views: each claim checked against the
+    records (ThreeDiff against w/o F with the mean and with the seen check; the paper's two views against w/o F)."""
+    from floverse_lite.evaluation.metrics import paired
+    from floverse_lite.evaluation.runner import folder_records
+
+    page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
+    assert ("ThreeDiff is above its w/o F on PointNav with both aggregations, and on ObjectNav with the kit's seen "
+            "check") in page and "on ImageNav it is above with neither" in page
+    assert ("are not above no plan on any goal type, and the egocentric crop is below it on PointNav") in page
+    ev = SAMPLES_DIR / "results" / "full" / "eval"
+
+    def t(g, a, b):
+        return paired(folder_records(ev / g / a), folder_records(ev / g / b))
+    for g in ("point", "object", "image"):
+        for agent, wo in (("threediff", "threediff_wo_f"), ("threediff-seen", "threediff_wo_f-seen")):
+            r = t(g, agent, wo)
+            up = r["sr_a"] > r["sr_b"] and r["p"] < 0.05
+            assert up == (g == "point" or (g == "object" and agent == "threediff-seen")), (g, agent, r)
+        for view in ("threediff_global", "threediff_egocentric"):
+            r = t(g, view, "threediff_wo_f")
+            assert not (r["sr_a"] > r["sr_b"] and r["p"] < 0.05), (g, view, r)
+            below = r["sr_a"] < r["sr_b"] and r["p"] < 0.05
+            assert below == (g == "point" and view == "threediff_egocentric"), (g, view, r)

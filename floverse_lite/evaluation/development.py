@@ -27,7 +27,7 @@ from ..provenance import run_name
 from .learned import learned_factory
 from .metrics import paired, summarize
 from .runner import EvalConfig, evaluate, folder_records
-from .tables import GOALS, failure_table, paired_table, results_table
+from .tables import GOALS, failure_table, p_text, paired_table, results_table
 
 DEV_SEED = 70000                       # the first development apartment
 EVAL_SEEDS = range(50000, 50040)       # the evaluation apartments: never used for development
@@ -56,14 +56,14 @@ TRIED = [
     ("threediff_round1_joint_refiner", "the round-1 planner + 300 joint steps with a refiner (§5.3)",
      "threediff_round1"),
     ("threediff", "+ DAgger round 2 (the round-1 planner's states), each DAgger state with its walked path: "
-     "the bundled ThreeDiff", "threediff_round1"),
+     "the first full run's ThreeDiff (no rooms channel)", "threediff_round1"),
     ("threediff_wo_f", "the same without a floor plan (w/o F)", "threediff"),
-    ("threediff_refiner", "the bundled ThreeDiff + the stand-in refiner of `checkpoints/refiner.pt`", "threediff"),
-    ("threediff_seen", "the bundled ThreeDiff, aggregation `seen` instead of the mean (the kit's, not the paper's)",
+    ("threediff_refiner", "that ThreeDiff + the stand-in refiner of `checkpoints/refiner.pt`", "threediff"),
+    ("threediff_seen", "that ThreeDiff, aggregation `seen` instead of the mean (the kit's, not the paper's)",
      "threediff"),
-    ("threediff_round3", "+ DAgger round 3 (the bundled ThreeDiff's states), mean of 30", "threediff"),
-    ("threediff_6", "the bundled ThreeDiff as `threediff.pt` holds it (fp16 weights), 6 episodes per apartment and "
-     "goal type instead of 2", "threediff"),
+    ("threediff_round3", "+ DAgger round 3 (that ThreeDiff's states), mean of 30", "threediff"),
+    ("threediff_6", "that ThreeDiff as a fp16 file (`models.checkpoint.strip`), 6 episodes per apartment and goal "
+     "type instead of 2", "threediff"),
     ("threediff_visited", "the same recipe from scratch, the plan crop with a second channel: the plan within 1 m "
      "of the path walked so far (`--set plan_visited=true`, the round-1 and last planners; trained with 2 threads), "
      "6 episodes per apartment", "threediff_6"),
@@ -98,6 +98,23 @@ TRIED = [
     ("depth_path_dagger_walked_look1", "route sub-goal 1 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_look3", "route sub-goal 3 m ahead instead of 2 m", "depth_path_dagger_walked"),
     ("depth_path_dagger_walked_wide", "U-Net 64/128/256 instead of 32/64/128", "depth_path_dagger_walked"),
+    ("image_rooms_control", "the full run's ThreeDiff (`reproduce --plan-rooms`: the rooms channel through the whole "
+     "DAgger chain), the control of the image-rooms study", "threediff_6"),
+    ("threediff_image_rooms", "image_rooms_control with image goals' rooms shaded too, by the room type a small CNN "
+     "tells from the goal view (`--set image_rooms=true`), trained on the same data with the same seed",
+     "image_rooms_control"),
+    ("image_rooms_control_seen", "image_rooms_control with aggregation `seen` (the kit's; image goals)",
+     "image_rooms_control"),
+    ("threediff_image_rooms_seen", "threediff_image_rooms with aggregation `seen` (the kit's; image goals)",
+     "image_rooms_control_seen"),
+    ("image_rooms_control_s1_seen", "image_rooms_control retrained with training seed 1, aggregation `seen` (image "
+     "goals)", "image_rooms_control_seen"),
+    ("threediff_image_rooms_s1_seen", "threediff_image_rooms with training seed 1, aggregation `seen` (image goals)",
+     "image_rooms_control_s1_seen"),
+    ("image_rooms_control_s2_seen", "image_rooms_control retrained with training seed 2, aggregation `seen` (image "
+     "goals)", "image_rooms_control_seen"),
+    ("threediff_image_rooms_s2_seen", "threediff_image_rooms with training seed 2, aggregation `seen` (image goals)",
+     "image_rooms_control_s2_seen"),
 ]
 
 
@@ -262,7 +279,7 @@ def recipe_table(entries: list[tuple[str, str, dict, str | None]], goals=GOALS) 
                 p = paired([r for r in row["records"] if r["goal_type"] == g],
                            [r for r in by_name[against]["records"] if r["goal_type"] == g])
                 if p["n"]:
-                    tests.append(f"{t} {p['only_a']}/{p['only_b']}, {p['p']:.2g}")
+                    tests.append(f"{t} {p['only_a']}/{p['only_b']}, {p_text(p['p'])}")
         cells += [against or "-", "; ".join(tests) or "-"]
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
