@@ -331,9 +331,12 @@ def test_the_docs_say_what_the_two_full_runs_rooms_rows_give():
                    "the full run gains on point goals and not significantly on object goals"):
         assert phrase in page, phrase
     res = SAMPLES_DIR / "results"
+    gaps = {(agent, g): paired(*(folder_records(res / run / "eval" / g / agent) for run in (NOROOMS, "full")))
+            for agent in ("threediff", "threediff-seen", "threediff_wo_f", "threediff_wo_f-seen")
+            for g in ("point", "object", "image")}
     for agent in ("threediff", "threediff-seen"):
         for g in ("point", "object", "image"):
-            t = paired(*(folder_records(res / run / "eval" / g / agent) for run in (NOROOMS, "full")))
+            t = gaps[agent, g]
             assert t["n"] == 200
             if agent == "threediff":
                 assert t["sr_b"] > t["sr_a"] and (t["p"] < 0.05) == (g == "point"), (agent, g, t)
@@ -343,9 +346,6 @@ def test_the_docs_say_what_the_two_full_runs_rooms_rows_give():
                 assert t["sr_b"] > t["sr_a"] and t["p"] < 0.05, (agent, g, t)
     assert ("w/o F, which reads no plan in either run, is within noise between the two runs on every goal type with "
             "both aggregations**, and each of its gaps is smaller than every significant ThreeDiff gap above") in page
-    gaps = {(agent, g): paired(*(folder_records(res / run / "eval" / g / agent) for run in (NOROOMS, "full")))
-            for agent in ("threediff", "threediff-seen", "threediff_wo_f", "threediff_wo_f-seen")
-            for g in ("point", "object", "image")}
     wof = [t for (agent, _), t in gaps.items() if agent.startswith("threediff_wo_f")]
     significant = [abs(t["sr_b"] - t["sr_a"]) for (agent, _), t in gaps.items()
                    if not agent.startswith("threediff_wo_f") and t["p"] < 0.05]
@@ -376,24 +376,20 @@ def test_no_page_or_notebook_holds_a_reading_still_to_write():
 def test_the_docs_say_what_the_runs_plan_rows_give():
     """docs/threediff.md's reading of the full run's Table 2 and plan views: each claim checked against the
     records (ThreeDiff against w/o F with the mean and with the seen check; the paper's two views against w/o F)."""
-    from floverse_lite.evaluation.metrics import paired
-    from floverse_lite.evaluation.runner import folder_records
+    from floverse_lite.evaluation.tables import paired_in_folder
 
     page = " ".join((SAMPLES_DIR.parent / "docs" / "threediff.md").read_text().split())
     assert ("ThreeDiff is above its w/o F on PointNav with both aggregations, and on ObjectNav with the kit's seen "
             "check") in page and "on ImageNav it is above with neither" in page
     assert ("are not above no plan on any goal type, and the egocentric crop is below it on PointNav") in page
     ev = SAMPLES_DIR / "results" / "full" / "eval"
-
-    def t(g, a, b):
-        return paired(folder_records(ev / g / a), folder_records(ev / g / b))
     for g in ("point", "object", "image"):
         for agent, wo in (("threediff", "threediff_wo_f"), ("threediff-seen", "threediff_wo_f-seen")):
-            r = t(g, agent, wo)
+            r = paired_in_folder(ev, g, agent, wo)
             up = r["sr_a"] > r["sr_b"] and r["p"] < 0.05
             assert up == (g == "point" or (g == "object" and agent == "threediff-seen")), (g, agent, r)
         for view in ("threediff_global", "threediff_egocentric"):
-            r = t(g, view, "threediff_wo_f")
+            r = paired_in_folder(ev, g, view, "threediff_wo_f")
             assert not (r["sr_a"] > r["sr_b"] and r["p"] < 0.05), (g, view, r)
             below = r["sr_a"] < r["sr_b"] and r["p"] < 0.05
             assert below == (g == "point" and view == "threediff_egocentric"), (g, view, r)

@@ -50,7 +50,7 @@ from pathlib import Path
 
 from ..evaluation.metrics import paired, summarize
 from ..evaluation.runner import folder_records
-from ..evaluation.tables import PAPER, cell, rows_from_folder
+from ..evaluation.tables import PAPER, cell, p_text, rows_from_folder
 from ..evaluation.variants import FRAME
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -66,12 +66,6 @@ def _results() -> Path:
     from ..samples import SAMPLES_DIR
 
     return SAMPLES_DIR / "results"
-
-
-def _p(p: float) -> str:
-    from ..evaluation.tables import p_text
-
-    return p_text(p)
 
 
 def _pair(eval_dir: Path, goal: str, a: str, b: str, sequences: bool = False) -> dict | None:
@@ -105,7 +99,7 @@ def _claim(eval_dir: Path, goal: str, a: str, b: str, paper: tuple | None = None
         return f"{dict(GOALS)[goal]}: not run"
     tail = f"; paper {paper[0]:.1f} against {paper[1]:.1f}" if paper else ""
     return (f"{dict(GOALS)[goal]} {100 * t['sr_a']:.1f} against {100 * t['sr_b']:.1f} on the same {t['n']} "
-            f"({t['only_a']} against {t['only_b']}, {_p(t['p'])}{tail}): {_verdict(t, claim)}")
+            f"({t['only_a']} against {t['only_b']}, {p_text(t['p'])}{tail}): {_verdict(t, claim)}")
 
 
 def _rows_table(rows: dict, shown) -> list[str]:
@@ -297,10 +291,10 @@ def seeds_table(spec, splits_objects: bool = True) -> str:
             if not got:
                 continue
             r = across_runs(got)
-            spread = (f"{100 * r['sd']:.1f} | {_p(r['p'])}") if r["k"] > 1 else "- | -"
+            spread = f"{100 * r['sd']:.1f} | {p_text(r['p'])}" if r["k"] > 1 else "- | -"
             out.append(f"| {label} | {name} | {r['k']} x {len(got[0][0])} | " + " / ".join(
                 f"{100 * x:+.1f}" for x in r["gains"]) + f" | {100 * r['mean']:+.1f} | {spread} | {r['only_a']} / "
-                f"{r['only_b']} | {_p(r['p_pooled'])} |")
+                f"{r['only_b']} | {p_text(r['p_pooled'])} |")
     return "\n".join(out) + "\n"
 
 
@@ -331,7 +325,7 @@ def fp16() -> str:
             t = paired(a, b) if a and b else None
             if t and t["n"]:
                 out.append(f"| {label} | {name} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
-                           f"{t['only_a']} | {t['only_b']} | {_p(t['p'])} |")
+                           f"{t['only_a']} | {t['only_b']} | {p_text(t['p'])} |")
     return "\n".join(out) + "\n"
 
 
@@ -374,7 +368,7 @@ def sampling_eval() -> str:
                 a = summarize([r for r in paper if r["episode_id"] in ids])
                 b = summarize([r for r in this if r["episode_id"] in ids])
                 out.append(f"| {name} | {row} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
-                           f"{t['only_a']} | {t['only_b']} | {_p(t['p'])} | {100 * a['spl']:.1f} / "
+                           f"{t['only_a']} | {t['only_b']} | {p_text(t['p'])} | {100 * a['spl']:.1f} / "
                            f"{100 * b['spl']:.1f} | {a['collisions_mean']:.2f} / {b['collisions_mean']:.2f} |")
     return "\n".join(out) + "\n" if len(out) > 2 else "No records of other samplings are bundled.\n"
 
@@ -413,7 +407,7 @@ def distilled() -> str:
         sa, sb = (summarize([r for r in x if r["episode_id"] in ids]) for x in (a, b))
         inf = [sum(r["inferences"] for r in x if r["episode_id"] in ids) / len(ids) for x in (a, b)]
         out.append(f"| {where} | {agg} | {goal} | {t['n']} | {100 * t['sr_a']:.1f} | {100 * t['sr_b']:.1f} | "
-                   f"{t['only_a']} | {t['only_b']} | {_p(t['p'])} | {100 * sa['spl']:.1f} / {100 * sb['spl']:.1f} | "
+                   f"{t['only_a']} | {t['only_b']} | {p_text(t['p'])} | {100 * sa['spl']:.1f} / {100 * sb['spl']:.1f} | "
                    f"{sa['collisions_mean']:.2f} / {sb['collisions_mean']:.2f} | {inf[0]:.1f} / {inf[1]:.1f} |")
     return "\n".join(out) + "\n" if len(out) > 2 else "No records of the distilled student are bundled.\n"
 
@@ -469,7 +463,7 @@ def refiner_dev() -> str:
         cells = []
         for g, _ in GOALS:
             t = paired([r for r in base if r["goal_type"] == g], [r for r in recs if r["goal_type"] == g])
-            cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {_p(t['p'])})" if t["n"] else "-")
+            cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {p_text(t['p'])})" if t["n"] else "-")
         out.append(f"| `{name}` | {step} | " + " | ".join(cells) + " | " + _collision_ends(recs) + " |")
     out += _seen_rows()
     return "\n".join(legend) + "\n\n" + "\n".join(out) + "\n"
@@ -488,7 +482,7 @@ def _seen_rows() -> list[str]:
     cells = []
     for g, _ in GOALS:
         t = paired([r for r in alone if r["goal_type"] == g], [r for r in refined if r["goal_type"] == g])
-        cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {_p(t['p'])})")
+        cells.append(f"{100 * t['sr_b']:.1f} ({t['only_a']} / {t['only_b']}, {p_text(t['p'])})")
     step = json.loads((seen / "frame" / "step.json").read_text())["step"]
     out.append(f"| `frame` with the seen check (paired with the seen check alone) | {step} | " + " | ".join(cells) +
                " | " + _collision_ends(refined) + " |")
@@ -522,7 +516,7 @@ def refiner_eval(full: Path | None = None) -> str:
             sa, sb = (summarize([r for r in x if r["episode_id"] in ids]) for x in (a, b))
             out.append(f"| {goal} | *{t7['w/o refiner'][g][0]:.1f} → {t7['ThreeDiff'][g][0]:.1f}* | {what} | "
                        f"{t['n']} | {100 * t['sr_a']:.1f} / {100 * t['sr_b']:.1f} | {t['only_a']} | {t['only_b']} | "
-                       f"{_p(t['p'])} | {sa['collisions_mean']:.2f} / {sb['collisions_mean']:.2f} | "
+                       f"{p_text(t['p'])} | {sa['collisions_mean']:.2f} / {sb['collisions_mean']:.2f} | "
                        f"{_ends_against(a, b).replace(' against ', ' / ')} |")
     if len(out) == 2:
         return "The full run holds no refiner rows.\n"
@@ -606,7 +600,8 @@ def _collision_ends(records: list) -> str:
 SECTIONS = {"headline": headline, "fp16": fp16, "reproduces": reproduces, "first_recipe": first_recipe,
             "recipe_table": recipe_table, "samplers": samplers, "sampling_eval": sampling_eval,
             "distilled": distilled, "refiner_dev": refiner_dev, "refiner_eval": refiner_eval,
-            "rooms_seeds": rooms_seeds, "image_rooms_seeds": image_rooms_seeds, "rooms_full": rooms_full, "training": training}
+            "rooms_seeds": rooms_seeds, "image_rooms_seeds": image_rooms_seeds, "rooms_full": rooms_full,
+            "training": training}
 
 
 def sections(names=None) -> dict[str, str]:
